@@ -1,0 +1,1 @@
+"""Vehicle and controller presets (installed as the data package ``quadsim.presets``)."""

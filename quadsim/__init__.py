@@ -1,0 +1,3 @@
+"""quadsim: batch experiment runner for quadrotor control research."""
+
+__version__ = "0.1.0"
