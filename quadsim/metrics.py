@@ -1,0 +1,366 @@
+r"""Performance metrics over recorded signals of a batch of runs.
+
+Every function takes signals sampled at times ``t`` of shape ``(N,)`` (strictly increasing,
+normally uniform, :math:`t_k = k\,\Delta t`) with the batch on the second axis, shape
+``(N, B)``, and returns one value per run, shape ``(B,)``. Nothing here simulates; these are
+pure reductions along the time axis, vectorised over the batch.
+
+Conventions
+-----------
+* Tracking error :math:`e = r - y` (reference minus output), as in the controllers.
+* Integrals use the composite trapezoidal rule on the sample grid
+  (:func:`scipy.integrate.trapezoid`); its error for a smooth integrand :math:`f` is bounded by
+  :math:`(t_{N-1} - t_0)\,\Delta t^2 \max|f''| / 12`. Non-smooth signals (a switching ``sgn``
+  input) are integrated as the piecewise-linear interpolant of their samples.
+* Crossing times (rise, settling) are found by linear interpolation between the two samples
+  that bracket the crossing; for a smooth signal the timing error is
+  :math:`O(\Delta t^2\,|\ddot y| / |\dot y|)`.
+* NaN safety: a run whose signals contain a non-finite sample (a diverged simulation) gets NaN
+  for every metric; the other runs of the batch are unaffected and no floating-point warning
+  escapes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import trapezoid
+
+__all__ = [
+    "MetricSettings",
+    "StepLike",
+    "divergence",
+    "input_metrics",
+    "tracking_metrics",
+]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class MetricSettings:
+    """Parameters of the tracking metrics.
+
+    Attributes
+    ----------
+    ss_window : float
+        Fraction of the run, at its end, over which the steady-state error is averaged;
+        in (0, 1]. The window always holds at least the final sample.
+    settling_band : float
+        Half-width of the settling band as a fraction of the step size :math:`|\\Delta|`
+        (0.02 is the usual 2 % criterion); > 0.
+    rise_low, rise_high : float
+        Fractions of the step between which the rise time is measured, 0 < low < high < 1.
+    pct_floor : float
+        Units of the signal (m or rad). When the mean :math:`|r|` over the steady-state window
+        is below this, ``ss_error_pct`` is NaN: a percentage of (nearly) zero means nothing.
+    """
+
+    ss_window: float = 0.1
+    settling_band: float = 0.02
+    rise_low: float = 0.1
+    rise_high: float = 0.9
+    pct_floor: float = 1e-6
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.ss_window <= 1.0:
+            raise ValueError(f"ss_window must lie in (0, 1], got {self.ss_window}")
+        if not self.settling_band > 0.0:
+            raise ValueError(f"settling_band must be positive, got {self.settling_band}")
+        if not 0.0 < self.rise_low < self.rise_high < 1.0:
+            raise ValueError(
+                f"need 0 < rise_low < rise_high < 1, got {self.rise_low}, {self.rise_high}"
+            )
+        if not self.pct_floor >= 0.0:
+            raise ValueError(f"pct_floor must be non-negative, got {self.pct_floor}")
+
+
+class StepLike(Protocol):
+    """What the metrics need of a step segment (``quadsim.trajectories.StepSegment``).
+
+    The reference holds ``final`` on ``[t_start, t_end]`` after stepping there from
+    ``initial`` at ``t_start``.
+    """
+
+    @property
+    def t_start(self) -> float: ...
+    @property
+    def t_end(self) -> float: ...
+    @property
+    def initial(self) -> float: ...
+    @property
+    def final(self) -> float: ...
+
+
+def _as_time(t: ArrayLike) -> FloatArray:
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2:
+        raise ValueError(f"t must be one-dimensional with at least 2 samples, got {t.shape}")
+    if not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0.0):
+        raise ValueError("t must be finite and strictly increasing")
+    return t
+
+
+def _as_signal(x: ArrayLike, n: int, name: str) -> FloatArray:
+    x = np.asarray(x, dtype=float)
+    if x.ndim < 2 or x.shape[0] != n:
+        raise ValueError(f"{name} must have shape (N={n}, B, ...), got {x.shape}")
+    return x
+
+
+def _time_tolerance(t: FloatArray) -> float:
+    # Segment and window edges are given as floats that should coincide with grid points;
+    # k*dt rounds differently from the edge, so compare with a slack far below one step.
+    return 1e-9 * float(np.min(np.diff(t)))
+
+
+def _crossing_time(t: FloatArray, x: FloatArray, level: float, k: NDArray[np.intp]) -> FloatArray:
+    r"""Time at which ``x`` reaches ``level`` between samples ``k - 1`` and ``k``.
+
+    ``k`` (per run) is the first sample at or past the level; when ``k = 0`` the signal is
+    already past the level at the first sample and that sample's time is returned. The
+    crossing is located by linear interpolation,
+    :math:`t^* = t_{k-1} + (L - x_{k-1}) (t_k - t_{k-1}) / (x_k - x_{k-1})`.
+    """
+    k_prev = np.maximum(k - 1, 0)
+    x_prev = np.take_along_axis(x, k_prev[None, :], axis=0)[0]
+    x_next = np.take_along_axis(x, k[None, :], axis=0)[0]
+    dx = x_next - x_prev
+    # dx is nonzero whenever k > 0 (x_prev is on one side of the level, x_next on the other);
+    # the guard only keeps k = 0 from dividing by zero.
+    frac = np.where(k > 0, (level - x_prev) / np.where(dx == 0.0, 1.0, dx), 0.0)
+    return t[k_prev] + frac * (t[k] - t[k_prev])
+
+
+def _rise_time(t_seg: FloatArray, progress: FloatArray, low: float, high: float) -> FloatArray:
+    """Time from the first crossing of ``low`` to the first crossing of ``high`` (per run)."""
+    times = []
+    for level in (low, high):
+        crossed = progress >= level
+        k = np.argmax(crossed, axis=0)
+        t_cross = _crossing_time(t_seg, progress, level, k)
+        times.append(np.where(crossed.any(axis=0), t_cross, np.nan))
+    return times[1] - times[0]
+
+
+def _settling_time(
+    t_seg: FloatArray, deviation: FloatArray, band: float, t_step: float
+) -> FloatArray:
+    """Time after ``t_step`` from which ``deviation`` stays within ``band`` (per run).
+
+    0 if the deviation never leaves the band, NaN if it is still outside at the segment's last
+    sample.
+    """
+    n = t_seg.size
+    outside = deviation > band
+    ever_outside = outside.any(axis=0)
+    last_out = n - 1 - np.argmax(outside[::-1], axis=0)
+    settled = last_out < n - 1
+    # The band is entered for good between last_out and the next sample; reuse the first-
+    # crossing interpolation on the negated deviation, which rises through -band there.
+    k_in = np.minimum(last_out + 1, n - 1)
+    t_in = _crossing_time(t_seg, -deviation, -band, k_in)
+    return np.where(ever_outside, np.where(settled, t_in - t_step, np.nan), 0.0)
+
+
+def tracking_metrics(
+    t: ArrayLike,
+    output: ArrayLike,
+    reference: ArrayLike,
+    segments: Sequence[StepLike] = (),
+    settings: MetricSettings = MetricSettings(),  # noqa: B008 (frozen, hence safe to share)
+) -> dict[str, FloatArray]:
+    r"""Tracking metrics of one output channel for a batch of runs.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s], strictly increasing.
+    output : array_like, shape (N, B)
+        Measured output :math:`y` [m or rad].
+    reference : array_like, shape (N, B)
+        Reference :math:`r`, same units.
+    segments : sequence of StepSegment
+        Step segments of this channel's reference, common to all runs (only ``t_start``,
+        ``t_end``, ``initial`` and ``final`` are read). Segments with a zero step, or with
+        fewer than two samples inside the run, are skipped by the step metrics.
+    settings : MetricSettings
+        Window, band and rise-time levels.
+
+    Returns
+    -------
+    dict of str to ndarray, each of shape (B,)
+        With :math:`e = r - y`, :math:`T = t_{N-1} - t_0`, :math:`W` the samples of the last
+        ``ss_window`` fraction of the run and, per segment, :math:`\Delta = y_f - y_i`:
+
+        ``ss_error_abs``
+            :math:`\operatorname{mean}_W |e|` [m or rad] (sample mean).
+        ``ss_error_pct``
+            :math:`100\, \operatorname{mean}_W |e| / \operatorname{mean}_W |r|` [%]; NaN where
+            :math:`\operatorname{mean}_W |r|` < ``pct_floor``.
+        ``rmse``
+            :math:`\sqrt{\int e^2 dt / T}`, the time-averaged RMS error [m or rad].
+        ``iae``, ``ise``, ``itae``
+            :math:`\int |e|\,dt`, :math:`\int e^2 dt`, :math:`\int (t - t_0) |e|\,dt`
+            [m·s, m²·s, m·s²], all by the trapezoidal rule.
+        ``overshoot_pct``
+            Max over segments of
+            :math:`100 \max(0, \max_{seg} (y - y_f) \operatorname{sgn}\Delta) / |\Delta|` [%].
+        ``rise_time``
+            For the first segment with :math:`\Delta \ne 0`, the time between the first
+            crossings of ``rise_low`` and ``rise_high`` of :math:`(y - y_i)/\Delta` [s]; NaN if
+            the upper level is never reached.
+        ``settling_time``
+            Max over segments of the time after ``t_start`` from which
+            :math:`|y - y_f| \le` ``settling_band`` :math:`|\Delta|` holds up to ``t_end`` [s];
+            0 if the output never leaves the band, NaN if it has not settled by ``t_end``.
+
+        The three step metrics are NaN when no segment applies. Every metric is NaN for a run
+        whose ``output`` or ``reference`` contains a non-finite sample.
+
+    Notes
+    -----
+    Segment samples are those with :math:`t_{start} \le t_k \le t_{end}` (both ends included,
+    with a slack of :math:`10^{-9} \Delta t` for rounding of the grid): the output is continuous,
+    so the sample at ``t_end`` still belongs to the response of this segment.
+    """
+    t = _as_time(t)
+    y = _as_signal(output, t.size, "output")
+    r = _as_signal(reference, t.size, "reference")
+    if y.ndim != 2 or r.shape != y.shape:
+        raise ValueError(f"output and reference must both be (N, B), got {y.shape}, {r.shape}")
+    n_runs = y.shape[1]
+    tol = _time_tolerance(t)
+    duration = t[-1] - t[0]
+    finite = np.isfinite(y).all(axis=0) & np.isfinite(r).all(axis=0)
+
+    nan_runs = np.full(n_runs, np.nan)
+    # Diverged runs may overflow or produce inf - inf; their results are discarded below, so
+    # silence the floating-point flags instead of letting them escape as warnings.
+    with np.errstate(all="ignore"):
+        e = r - y
+        abs_e = np.abs(e)
+        in_window = t >= t[-1] - settings.ss_window * duration - tol
+        ss_abs = abs_e[in_window].mean(axis=0)
+        ref_level = np.abs(r[in_window]).mean(axis=0)
+        ss_pct = np.where(ref_level >= settings.pct_floor, 100.0 * ss_abs / ref_level, np.nan)
+        ise = trapezoid(e * e, t, axis=0)
+        metrics = {
+            "ss_error_abs": ss_abs,
+            "ss_error_pct": ss_pct,
+            "rmse": np.sqrt(ise / duration),
+            "iae": trapezoid(abs_e, t, axis=0),
+            "ise": ise,
+            "itae": trapezoid((t - t[0])[:, None] * abs_e, t, axis=0),
+        }
+
+        overshoots, settlings = [], []
+        rise_time = None
+        for segment in segments:
+            step = float(segment.final) - float(segment.initial)
+            mask = (t >= segment.t_start - tol) & (t <= segment.t_end + tol)
+            if step == 0.0 or np.count_nonzero(mask) < 2:
+                continue
+            t_seg, y_seg = t[mask], y[mask]
+            direction = np.sign(step)
+            excess = ((y_seg - segment.final) * direction).max(axis=0)
+            overshoots.append(100.0 * np.maximum(excess, 0.0) / abs(step))
+            settlings.append(
+                _settling_time(
+                    t_seg,
+                    np.abs(y_seg - segment.final),
+                    settings.settling_band * abs(step),
+                    float(segment.t_start),
+                )
+            )
+            if rise_time is None:
+                rise_time = _rise_time(
+                    t_seg,
+                    (y_seg - segment.initial) / step,
+                    settings.rise_low,
+                    settings.rise_high,
+                )
+
+        # np.max propagates NaN, so a segment that never settles makes the run's settling
+        # time NaN rather than being ignored.
+        metrics["overshoot_pct"] = np.max(overshoots, axis=0) if overshoots else nan_runs
+        metrics["rise_time"] = nan_runs if rise_time is None else rise_time
+        metrics["settling_time"] = np.max(settlings, axis=0) if settlings else nan_runs
+
+    return {key: np.where(finite, value, np.nan) for key, value in metrics.items()}
+
+
+def input_metrics(t: ArrayLike, u: ArrayLike) -> dict[str, FloatArray]:
+    r"""Control effort and chattering of inputs for a batch of runs.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s], strictly increasing.
+    u : array_like, shape (N, B) or (N, B, M)
+        Input samples [N or N·m]; trailing axes (several inputs) are reduced independently.
+
+    Returns
+    -------
+    dict of str to ndarray, each of shape ``u.shape[1:]``
+        ``effort``
+            :math:`\int u^2\,dt` by the trapezoidal rule [N²·s or N²·m²·s].
+        ``chattering``
+            Total variation per unit time,
+            :math:`\sum_k |u_{k+1} - u_k| / (t_{N-1} - t_0)` [N/s or N·m/s]. For a switching
+            law this is (switching amplitude) × (switches per second).
+
+        Entries whose input contains a non-finite sample are NaN.
+    """
+    t = _as_time(t)
+    u = _as_signal(u, t.size, "u")
+    finite = np.isfinite(u).all(axis=0)
+    with np.errstate(all="ignore"):
+        effort = trapezoid(u * u, t, axis=0)
+        chattering = np.abs(np.diff(u, axis=0)).sum(axis=0) / (t[-1] - t[0])
+    return {
+        "effort": np.where(finite, effort, np.nan),
+        "chattering": np.where(finite, chattering, np.nan),
+    }
+
+
+def divergence(
+    t: ArrayLike, states: ArrayLike, envelope: ArrayLike
+) -> tuple[BoolArray, FloatArray]:
+    r"""Detect runs whose state went non-finite or left a sanity envelope.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s], strictly increasing.
+    states : array_like, shape (N, B, S)
+        State trajectories.
+    envelope : array_like, shape (S,)
+        Absolute bound per state component (its units); ``np.inf`` leaves it unbounded.
+
+    Returns
+    -------
+    diverged : ndarray of bool, shape (B,)
+        True where some sample has a non-finite component or :math:`|x_j| > \bar x_j`.
+    t_diverged : ndarray of float, shape (B,)
+        Time of the first such sample [s]; NaN where the run did not diverge.
+    """
+    t = _as_time(t)
+    x = _as_signal(states, t.size, "states")
+    bound = np.asarray(envelope, dtype=float)
+    if x.ndim != 3 or bound.shape != x.shape[2:]:
+        raise ValueError(
+            f"states must be (N, B, S) and envelope (S,), got {x.shape} and {bound.shape}"
+        )
+    if np.any(np.isnan(bound)) or np.any(bound < 0.0):
+        raise ValueError("envelope bounds must be non-negative (np.inf for unbounded)")
+    with np.errstate(invalid="ignore"):
+        bad = (~np.isfinite(x) | (np.abs(x) > bound)).any(axis=2)
+    diverged = bad.any(axis=0)
+    first_bad = np.argmax(bad, axis=0)
+    return diverged, np.where(diverged, t[first_bad], np.nan)
