@@ -1,7 +1,7 @@
-"""Reference trajectories for quadrotor tracking experiments.
+r"""Reference trajectories for quadrotor tracking experiments.
 
-A trajectory maps sample times ``t`` (s) to a desired position :math:`p_d(t) \\in \\mathbb{R}^3`
-(m, world frame, z up), its velocity and acceleration, and a desired yaw :math:`\\psi_d(t)`
+A trajectory maps sample times ``t`` (s) to a desired position :math:`p_d(t) \in \mathbb{R}^3`
+(m, world frame, z up), its velocity and acceleration, and a desired yaw :math:`\psi_d(t)`
 (rad) with its rate and acceleration. Every derivative is evaluated in closed form, so
 ``vel`` and ``acc`` are the exact derivatives of ``pos`` (and ``yaw_rate``, ``yaw_acc`` of
 ``yaw``) wherever the reference is smooth; nothing is differentiated numerically.
@@ -14,7 +14,7 @@ Conventions
 * An ideal step has zero velocity and acceleration everywhere (its derivative is a Dirac
   impulse, which a tracking controller cannot use); this is how the source paper's figures
   show the square reference.
-* Yaw is continuous (never wrapped to :math:`(-\\pi, \\pi]`), so a tangent-following yaw on a
+* Yaw is continuous (never wrapped to :math:`(-\pi, \pi]`), so a tangent-following yaw on a
   circle grows without bound; controllers are expected to wrap the yaw *error*.
 * Times before a trajectory's start and after its end hold the first and last value with zero
   derivatives.
@@ -132,12 +132,12 @@ class Trajectory(abc.ABC):
 
 
 def minimum_jerk(u: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Minimum-jerk (quintic) rest-to-rest blend and its derivatives.
+    r"""Minimum-jerk (quintic) rest-to-rest blend and its derivatives.
 
     .. math::
-        \\sigma(u) = 10 u^3 - 15 u^4 + 6 u^5, \\qquad u \\in [0, 1],
+        \sigma(u) = 10 u^3 - 15 u^4 + 6 u^5, \qquad u \in [0, 1],
 
-    the unique quintic with :math:`\\sigma(0) = 0`, :math:`\\sigma(1) = 1` and zero first and
+    the unique quintic with :math:`\sigma(0) = 0`, :math:`\sigma(1) = 1` and zero first and
     second derivatives at both ends (Flash & Hogan, 1985). `u` is clipped to ``[0, 1]``, so the
     blend holds 0 before and 1 after with zero derivatives, and the result is C2 everywhere.
 
@@ -149,7 +149,7 @@ def minimum_jerk(u: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     Returns
     -------
     sigma, dsigma, d2sigma : ndarray
-        :math:`\\sigma`, :math:`d\\sigma/du` and :math:`d^2\\sigma/du^2` at the clipped `u`
+        :math:`\sigma`, :math:`d\sigma/du` and :math:`d^2\sigma/du^2` at the clipped `u`
         (derivatives with respect to `u`; divide by `T` and `T**2` for time derivatives).
     """
     u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
@@ -171,11 +171,11 @@ def _constant_yaw(t: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray, np
 
 
 def _ramped_clock(t: np.ndarray, ramp_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Warped time s(t) whose rate rises from 0 to 1 along a minimum-jerk blend.
+    r"""Warped time s(t) whose rate rises from 0 to 1 along a minimum-jerk blend.
 
-    With :math:`\\dot s = \\sigma(t / T_r)`, a periodic path traversed as :math:`f(s(t))` starts
+    With :math:`\dot s = \sigma(t / T_r)`, a periodic path traversed as :math:`f(s(t))` starts
     at rest and reaches its nominal speed at :math:`T_r` with continuous acceleration;
-    afterwards :math:`s = t - T_r / 2`. Integrating :math:`\\sigma` gives
+    afterwards :math:`s = t - T_r / 2`. Integrating :math:`\sigma` gives
     :math:`s = T_r (5u^4/2 - 3u^5 + u^6)` during the ramp. ``ramp_time == 0`` gives s = t.
     For t < 0 the clock stays at s = 0.
     """
@@ -188,16 +188,16 @@ def _ramped_clock(t: np.ndarray, ramp_time: float) -> tuple[np.ndarray, np.ndarr
 
 
 class SetpointSequence(Trajectory):
-    """Piecewise-constant setpoints joined by ideal steps or minimum-jerk transitions.
+    r"""Piecewise-constant setpoints joined by ideal steps or minimum-jerk transitions.
 
     The position is `initial` for :math:`t < t_1` and ``setpoints[i]`` from
     ``switch_times[i]`` on. With a transition time :math:`T > 0` each change is spread over
     :math:`[t_i, t_i + T]`:
 
     .. math::
-        p(t) = p_0 + \\sum_i (p_i - p_{i-1})\\, \\sigma\\!\\left(\\frac{t - t_i}{T}\\right),
+        p(t) = p_0 + \sum_i (p_i - p_{i-1})\, \sigma\!\left(\frac{t - t_i}{T}\right),
 
-    with :math:`\\sigma` from :func:`minimum_jerk`, so pos, vel and acc are continuous and exact
+    with :math:`\sigma` from :func:`minimum_jerk`, so pos, vel and acc are continuous and exact
     derivatives of each other. With :math:`T = 0` the steps are ideal (vel = acc = 0).
 
     Parameters
@@ -364,18 +364,18 @@ class Square(SetpointSequence):
 
 
 class Circle(Trajectory):
-    """Circle (helix when ``climb_rate != 0``) in the horizontal plane.
+    r"""Circle (helix when ``climb_rate != 0``) in the horizontal plane.
 
     .. math::
-        \\theta(t) = \\theta_0 \\pm \\omega s(t), \\quad
-        p(t) = \\begin{pmatrix} c_x + R\\cos\\theta \\\\ c_y + R\\sin\\theta \\\\
-        z_0 + \\dot z\\, s(t) \\end{pmatrix}, \\quad \\omega = 2\\pi / P,
+        \theta(t) = \theta_0 \pm \omega s(t), \quad
+        p(t) = \begin{pmatrix} c_x + R\cos\theta \\ c_y + R\sin\theta \\
+        z_0 + \dot z\, s(t) \end{pmatrix}, \quad \omega = 2\pi / P,
 
     where s(t) = t, or with ``ramp_time > 0`` a warped clock whose rate rises from 0 to 1 along
     a minimum-jerk blend over the ramp (the reference then starts at rest with continuous
     acceleration, and afterwards lags the unramped one by half the ramp time). After the ramp
-    the speed is :math:`\\sqrt{(R\\omega)^2 + \\dot z^2}` and the horizontal acceleration is
-    centripetal, :math:`R\\omega^2`.
+    the speed is :math:`\sqrt{(R\omega)^2 + \dot z^2}` and the horizontal acceleration is
+    centripetal, :math:`R\omega^2`.
 
     Parameters
     ----------
@@ -388,14 +388,14 @@ class Circle(Trajectory):
     altitude : float, optional
         z_0, altitude at the start [m].
     climb_rate : float, optional
-        :math:`\\dot z` [m/s]; nonzero gives a helix.
+        :math:`\dot z` [m/s]; nonzero gives a helix.
     phase : float, optional
-        :math:`\\theta_0`, polar angle of the start point about the center [rad].
+        :math:`\theta_0`, polar angle of the start point about the center [rad].
     clockwise : bool, optional
         Direction seen from above (z up); counter-clockwise by default.
     yaw_mode : {"fixed", "tangent"}, optional
         "fixed" holds `yaw`; "tangent" points the nose along the horizontal velocity,
-        :math:`\\psi = \\theta \\pm \\pi/2` (continuous, unwrapped), plus `yaw` as an offset.
+        :math:`\psi = \theta \pm \pi/2` (continuous, unwrapped), plus `yaw` as an offset.
     yaw : float, optional
         Fixed yaw, or offset from the tangent heading [rad].
     ramp_time : float, optional
@@ -432,7 +432,7 @@ class Circle(Trajectory):
 
     @property
     def angular_speed(self) -> float:
-        """Signed angular speed :math:`\\pm 2\\pi / P` [rad/s] (negative when clockwise)."""
+        r"""Signed angular speed :math:`\pm 2\pi / P` [rad/s] (negative when clockwise)."""
         return (-1.0 if self.clockwise else 1.0) * 2.0 * np.pi / self.period
 
     def evaluate(self, t: ArrayLike) -> Reference:
@@ -462,11 +462,11 @@ class Circle(Trajectory):
 
 
 class FigureEight(Trajectory):
-    """Figure-eight: a 1:2 Lissajous curve in the horizontal plane at constant altitude.
+    r"""Figure-eight: a 1:2 Lissajous curve in the horizontal plane at constant altitude.
 
     .. math::
-        \\theta = 2\\pi s(t) / P, \\quad x = c_x + a \\sin\\theta, \\quad
-        y = c_y + b \\sin 2\\theta, \\quad z = z_0,
+        \theta = 2\pi s(t) / P, \quad x = c_x + a \sin\theta, \quad
+        y = c_y + b \sin 2\theta, \quad z = z_0,
 
     so the curve satisfies :math:`((y - c_y)/b)^2 = 4u^2(1 - u^2)` with
     :math:`u = (x - c_x)/a`, and crosses itself at the center. s(t) is the clock of

@@ -30,7 +30,7 @@ Yaw = Annotated[float, Field(ge=-math.pi, le=math.pi)]
 
 
 class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
 
 
 class HoverStepSpec(_Spec):
