@@ -1,0 +1,22 @@
+"""Fractional calculus: Grünwald–Letnikov weights, offline and online operators.
+
+The GL operator of order :math:`a` with step :math:`h` is
+:math:`D^a x(t_n) \\approx h^{-a} \\sum_{j=0}^{n} w_j x_{n-j}` (see :mod:`.weights`).
+:func:`grunwald_letnikov` evaluates it on whole signals; the online operators created by
+:func:`make_online_operator` evaluate it one sample at a time for a batch of lanes.
+"""
+
+from quadsim.fractional.direct import DirectOperator
+from quadsim.fractional.factory import ONLINE_METHODS, make_online_operator
+from quadsim.fractional.offline import grunwald_letnikov
+from quadsim.fractional.online import OnlineFractionalOperator
+from quadsim.fractional.weights import gl_weights
+
+__all__ = [
+    "ONLINE_METHODS",
+    "DirectOperator",
+    "OnlineFractionalOperator",
+    "gl_weights",
+    "grunwald_letnikov",
+    "make_online_operator",
+]

@@ -1,0 +1,76 @@
+"""Direct (reference) online Grünwald–Letnikov operator: the full sum at every step."""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from quadsim.fractional.online import OnlineFractionalOperator
+from quadsim.fractional.weights import gl_weights
+
+__all__ = ["DirectOperator"]
+
+
+class DirectOperator(OnlineFractionalOperator):
+    """Online GL operator evaluating the full sum :math:`\\sum_{j \\le n} w_j x_{n-j}` each step.
+
+    This is the reference: exact up to the round-off of one dot product,
+    :math:`O(n \\varepsilon) \\sum_j |w_j| \\max|x|` in the worst case (BLAS summation).
+
+    Cost and memory
+    ---------------
+    Step ``n`` costs :math:`O(n L)` flops (one BLAS matrix-vector product per distinct order),
+    so a run of ``N`` steps costs :math:`O(N^2 L)`. Memory: the whole history, ``N L`` doubles,
+    plus ``N`` doubles of weights per distinct order.
+
+    Parameters
+    ----------
+    order, dt, shape, n_steps
+        See :class:`~quadsim.fractional.OnlineFractionalOperator`. No options.
+    """
+
+    method = "direct"
+
+    def __init__(
+        self, order: ArrayLike, dt: float, shape: tuple[int, ...], n_steps: int, **options: Any
+    ) -> None:
+        super().__init__(order, dt, shape, n_steps, **options)
+        n_lanes, n_steps = self._n_lanes, self.n_steps
+        # Weights stored time-reversed so that the window for step n is the contiguous tail
+        # reversed_weights[:, N-1-n:], aligned with history[:n+1].
+        self._reversed_weights = np.ascontiguousarray(
+            gl_weights(self._group_orders, n_steps)[:, ::-1]
+        )
+        # Lanes are permuted so that each distinct order owns a contiguous column block: one
+        # BLAS call per order, no per-lane Python work.
+        if self.n_groups > 1:
+            self._lane_permutation = np.argsort(self._lane_group, kind="stable")
+            self._lane_unpermutation = np.argsort(self._lane_permutation)
+            counts = np.bincount(self._lane_group, minlength=self.n_groups)
+            bounds = np.concatenate(([0], np.cumsum(counts)))
+            self._group_slices = [slice(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
+            self._sum_buffer = np.empty(n_lanes)
+        self._history = np.zeros((n_steps, n_lanes))
+
+    def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        n, n_steps = self.n, self.n_steps
+        if self.n_groups == 1:
+            self._history[n] = x
+            return self._reversed_weights[0, n_steps - 1 - n :] @ self._history[: n + 1]
+        np.take(x, self._lane_permutation, out=self._history[n])
+        past = self._history[: n + 1]
+        for group, lanes in enumerate(self._group_slices):
+            np.dot(
+                self._reversed_weights[group, n_steps - 1 - n :],
+                past[:, lanes],
+                out=self._sum_buffer[lanes],
+            )
+        return self._sum_buffer[self._lane_unpermutation]
+
+    def _reset_impl(self) -> None:
+        # Rows beyond n are never read before being written, so the history need not be
+        # cleared; zeroing it keeps the state unambiguous for inspection.
+        self._history.fill(0.0)
