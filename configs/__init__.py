@@ -1,1 +1,1 @@
-"""Vehicle and controller presets (installed as the data package ``quadsim.presets``)."""
+"""Vehicle and controller presets (installed as the data package ``quadsim.configs``)."""

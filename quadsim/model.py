@@ -1,0 +1,204 @@
+r"""Rigid-body quadrotor model, vectorised over a leading batch axis.
+
+The 12-state model of ``docs/model.md`` (z up, Z-Y-X Euler angles):
+
+.. math::
+
+    \ddot x &= \tfrac{u_1}{m}(c\phi\, s\theta\, c\psi + s\phi\, s\psi) - \tfrac{K_{t,x}}{m} v_{rel,x}
+              + \tfrac{F_x}{m} \\
+    \ddot y &= \tfrac{u_1}{m}(c\phi\, s\theta\, s\psi - s\phi\, c\psi) - \tfrac{K_{t,y}}{m} v_{rel,y}
+              + \tfrac{F_y}{m} \\
+    \ddot z &= \tfrac{u_1}{m}\, c\phi\, c\theta - \tfrac{K_{t,z}}{m} v_{rel,z} - g + \tfrac{F_z}{m} \\
+    \dot p &= [(I_y - I_z) q r - K_r p - J_r q \Omega + u_\phi + M_x] / I_x \\
+    \dot q &= [(I_z - I_x) p r - K_r q + J_r p \Omega + u_\theta + M_y] / I_y \\
+    \dot r &= [(I_x - I_y) p q - K_r r + u_\psi + M_z] / I_z
+
+with :math:`v_{rel} = v - v_{wind}`, exact Euler kinematics
+:math:`\dot\eta = W(\phi, \theta)\,\omega`, an additive inertial-frame force disturbance
+:math:`F` [N] and a body-frame torque disturbance :math:`M` [N m].
+
+A state array has shape ``(B, 12)`` with columns :data:`STATE_NAMES`; inputs ``(B, 4)`` are
+``(u1, u_phi, u_theta, u_psi)`` in N and N m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+STATE_NAMES: tuple[str, ...] = (
+    "x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r",
+)  # fmt: skip
+INPUT_NAMES: tuple[str, ...] = ("u1", "u_phi", "u_theta", "u_psi")
+
+# Column indices, named once so that the control laws read like the equations.
+X, Y, Z, VX, VY, VZ, PHI, THETA, PSI, P, Q, R = range(12)
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Physical parameters of a batch of vehicles; every field has a leading batch axis.
+
+    Used twice per simulation: as the **plant** that is integrated and as the **design** model
+    the controllers are built from (the hats of the control laws). The two may differ.
+
+    Attributes
+    ----------
+    mass : ndarray, shape (B,)
+        Mass m [kg].
+    inertia : ndarray, shape (B, 3)
+        Principal moments of inertia (Ix, Iy, Iz) [kg m^2].
+    drag : ndarray, shape (B, 3)
+        Linear translational drag coefficients Kt per inertial axis [N s/m].
+    rot_drag : ndarray, shape (B, 3)
+        Rotational drag coefficients Kr per body axis [N m s/rad].
+    rotor_inertia : ndarray, shape (B,)
+        Rotor inertia Jr [kg m^2] of the gyroscopic term.
+    gravity : ndarray, shape (B,)
+        Gravitational acceleration g [m/s^2].
+    """
+
+    mass: np.ndarray
+    inertia: np.ndarray
+    drag: np.ndarray
+    rot_drag: np.ndarray
+    rotor_inertia: np.ndarray
+    gravity: np.ndarray
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.mass.shape[0])
+
+    @classmethod
+    def stack(cls, items: list[VehicleParams]) -> VehicleParams:
+        """Concatenate parameter sets along the batch axis."""
+        return cls(
+            **{f.name: np.concatenate([getattr(i, f.name) for i in items]) for f in fields(cls)}
+        )
+
+    @classmethod
+    def single(
+        cls,
+        mass: float,
+        inertia: tuple[float, float, float],
+        drag: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        rot_drag: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        rotor_inertia: float = 0.0,
+        gravity: float = 9.81,
+    ) -> VehicleParams:
+        """Parameters of one vehicle as a batch of size 1."""
+        return cls(
+            mass=np.array([mass], dtype=float),
+            inertia=np.array([inertia], dtype=float),
+            drag=np.array([drag], dtype=float),
+            rot_drag=np.array([rot_drag], dtype=float),
+            rotor_inertia=np.array([rotor_inertia], dtype=float),
+            gravity=np.array([gravity], dtype=float),
+        )
+
+
+@dataclass(frozen=True)
+class Exogenous:
+    """Exogenous inputs of one sample, held constant over a control step (zero-order hold).
+
+    Attributes
+    ----------
+    wind : ndarray, shape (B, 3)
+        Wind velocity in the inertial frame [m/s]; drag acts on ``v - wind``.
+    force : ndarray, shape (B, 3)
+        Additive force disturbance in the inertial frame [N].
+    torque : ndarray, shape (B, 3)
+        Additive torque disturbance in the body frame [N m].
+    rotor_residual : ndarray, shape (B,)
+        Residual rotor speed Omega = w1 - w2 + w3 - w4 [rad/s] of the gyroscopic term
+        (0 when no rotor model is used).
+    """
+
+    wind: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    rotor_residual: np.ndarray
+
+    @classmethod
+    def zeros(cls, batch_size: int) -> Exogenous:
+        return cls(
+            wind=np.zeros((batch_size, 3)),
+            force=np.zeros((batch_size, 3)),
+            torque=np.zeros((batch_size, 3)),
+            rotor_residual=np.zeros(batch_size),
+        )
+
+
+def euler_rates(state: np.ndarray) -> np.ndarray:
+    r"""Euler angle rates :math:`\dot\eta = W(\phi,\theta)\,\omega`, shape (B, 3) [rad/s]."""
+    phi, theta = state[:, PHI], state[:, THETA]
+    p, q, r = state[:, P], state[:, Q], state[:, R]
+    s_phi, c_phi = np.sin(phi), np.cos(phi)
+    c_theta = np.cos(theta)
+    qs_rc = q * s_phi + r * c_phi
+    out = np.empty((state.shape[0], 3))
+    out[:, 0] = p + qs_rc * np.tan(theta)
+    out[:, 1] = q * c_phi - r * s_phi
+    out[:, 2] = qs_rc / c_theta
+    return out
+
+
+def state_derivative(
+    state: np.ndarray, inputs: np.ndarray, params: VehicleParams, exo: Exogenous
+) -> np.ndarray:
+    """Time derivative of the 12-state model.
+
+    Parameters
+    ----------
+    state : ndarray, shape (B, 12)
+        ``x, y, z`` [m], ``vx, vy, vz`` [m/s], ``phi, theta, psi`` [rad], ``p, q, r`` [rad/s].
+    inputs : ndarray, shape (B, 4)
+        Total thrust u1 [N] and body torques (u_phi, u_theta, u_psi) [N m].
+    params : VehicleParams
+        Plant parameters (batch B).
+    exo : Exogenous
+        Wind, disturbances and rotor residual speed of the current sample.
+
+    Returns
+    -------
+    ndarray, shape (B, 12)
+    """
+    phi, theta, psi = state[:, PHI], state[:, THETA], state[:, PSI]
+    p, q, r = state[:, P], state[:, Q], state[:, R]
+    s_phi, c_phi = np.sin(phi), np.cos(phi)
+    s_theta, c_theta = np.sin(theta), np.cos(theta)
+    s_psi, c_psi = np.sin(psi), np.cos(psi)
+    m = params.mass
+    ix, iy, iz = params.inertia[:, 0], params.inertia[:, 1], params.inertia[:, 2]
+    jr_omega = params.rotor_inertia * exo.rotor_residual
+    u1 = inputs[:, 0]
+
+    dx = np.empty_like(state)
+    dx[:, X : Z + 1] = state[:, VX : VZ + 1]
+    v_rel = state[:, VX : VZ + 1] - exo.wind
+    thrust_over_m = u1 / m
+    dx[:, VX] = thrust_over_m * (c_phi * s_theta * c_psi + s_phi * s_psi)
+    dx[:, VY] = thrust_over_m * (c_phi * s_theta * s_psi - s_phi * c_psi)
+    dx[:, VZ] = thrust_over_m * (c_phi * c_theta) - params.gravity
+    dx[:, VX : VZ + 1] += (exo.force - params.drag * v_rel) / m[:, None]
+
+    qs_rc = q * s_phi + r * c_phi
+    dx[:, PHI] = p + qs_rc * s_theta / c_theta
+    dx[:, THETA] = q * c_phi - r * s_phi
+    dx[:, PSI] = qs_rc / c_theta
+
+    kr = params.rot_drag
+    dx[:, P] = (
+        (iy - iz) * q * r - kr[:, 0] * p - jr_omega * q + inputs[:, 1] + exo.torque[:, 0]
+    ) / ix
+    dx[:, Q] = (
+        (iz - ix) * p * r - kr[:, 1] * q + jr_omega * p + inputs[:, 2] + exo.torque[:, 1]
+    ) / iy
+    dx[:, R] = ((ix - iy) * p * q - kr[:, 2] * r + inputs[:, 3] + exo.torque[:, 2]) / iz
+    return dx
+
+
+def hover_thrust(params: VehicleParams) -> np.ndarray:
+    """Thrust that balances gravity at level attitude, m g [N], shape (B,)."""
+    return params.mass * params.gravity

@@ -1,0 +1,78 @@
+"""Building blocks shared by the scenario schema: strict models and vector/channel types."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+
+
+class StrictModel(BaseModel):
+    """Base of every schema model: unknown keys, NaN and infinity are errors."""
+
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, populate_by_name=True, validate_default=True
+    )
+
+
+def _broadcast3(value: Any) -> Any:
+    # A scalar means "the same on every axis": drag coefficients are often quoted that way.
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return (value, value, value)
+    return value
+
+
+Vector3 = tuple[float, float, float]
+NonNegative3 = Annotated[
+    tuple[
+        Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]
+    ],
+    BeforeValidator(_broadcast3),
+]
+Positive3 = Annotated[
+    tuple[
+        Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]
+    ],
+    BeforeValidator(_broadcast3),
+]
+
+CHANNELS: tuple[str, ...] = ("z", "roll", "pitch", "yaw")
+
+
+def _broadcast_channels(value: Any) -> Any:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return {c: value for c in CHANNELS}
+    return value
+
+
+class _Channels(StrictModel):
+    """Values for the four controlled channels: altitude z and the roll, pitch, yaw angles."""
+
+    def as_tuple(self) -> tuple[float, float, float, float]:
+        return tuple(getattr(self, c) for c in CHANNELS)  # type: ignore[return-value]
+
+
+class NonNegativeChannels(_Channels):
+    z: float = Field(ge=0, description="altitude channel")
+    roll: float = Field(ge=0, description="roll channel")
+    pitch: float = Field(ge=0, description="pitch channel")
+    yaw: float = Field(ge=0, description="yaw channel")
+
+
+class PositiveChannels(_Channels):
+    z: float = Field(gt=0, description="altitude channel")
+    roll: float = Field(gt=0, description="roll channel")
+    pitch: float = Field(gt=0, description="pitch channel")
+    yaw: float = Field(gt=0, description="yaw channel")
+
+
+class OrderChannels(_Channels):
+    z: float = Field(ge=0, lt=1, description="altitude channel, 0 <= beta < 1")
+    roll: float = Field(ge=0, lt=1, description="roll channel, 0 <= beta < 1")
+    pitch: float = Field(ge=0, lt=1, description="pitch channel, 0 <= beta < 1")
+    yaw: float = Field(ge=0, lt=1, description="yaw channel, 0 <= beta < 1")
+
+
+NonNegativePerChannel = Annotated[NonNegativeChannels, BeforeValidator(_broadcast_channels)]
+PositivePerChannel = Annotated[PositiveChannels, BeforeValidator(_broadcast_channels)]
+OrderPerChannel = Annotated[OrderChannels, BeforeValidator(_broadcast_channels)]

@@ -1,0 +1,242 @@
+"""Schema of a scenario file: one experiment, every controller flown on the same plant."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from .. import presets
+from .common import StrictModel, Vector3
+from .controllers import ControllerSpec
+from .trajectory import TrajectorySpec
+from .vehicle import PlantSpec, VehicleSpec
+
+MAX_STEPS = 10_000_000
+AXES = ("x", "y", "z")
+
+
+class WindSpec(StrictModel):
+    """Wind in the inertial frame; it acts through drag on the air-relative velocity."""
+
+    constant: Vector3 = Field((0.0, 0.0, 0.0), description="constant wind velocity [m/s]")
+
+
+class _DisturbanceBase(StrictModel):
+    target: Literal["force", "torque"] = Field(
+        description="force: inertial-frame force [N]; torque: body-frame torque [N m]"
+    )
+    axis: Literal["x", "y", "z"] = Field(description="axis the disturbance acts along")
+    t_start: float = Field(0.0, ge=0, description="start time [s], >= 0")
+    t_end: float | None = Field(None, gt=0, description="end time [s] (none: until the end)")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> _DisturbanceBase:
+        if self.t_end is not None and self.t_end <= self.t_start:
+            raise ValueError("t_end must be later than t_start")
+        return self
+
+
+class StepDisturbance(_DisturbanceBase):
+    """A constant force or torque switched on at ``t_start`` (and off at ``t_end``)."""
+
+    kind: Literal["step"] = Field(description="disturbance kind")
+    magnitude: float = Field(description="size of the step [N or N m]")
+
+
+class SinusoidDisturbance(_DisturbanceBase):
+    """``offset + amplitude sin(2 pi f (t - t_start) + phase)`` while active."""
+
+    kind: Literal["sinusoid"] = Field(description="disturbance kind")
+    amplitude: float = Field(ge=0, description="amplitude [N or N m], >= 0")
+    frequency: float = Field(gt=0, le=1000, description="frequency f [Hz], in (0, 1000]")
+    phase: float = Field(0.0, description="phase at t_start [rad]")
+    offset: float = Field(0.0, description="constant offset [N or N m]")
+
+
+DisturbanceSpec = Annotated[StepDisturbance | SinusoidDisturbance, Field(discriminator="kind")]
+
+
+class InitialStateSpec(StrictModel):
+    """Initial state; by default the vehicle rests at the reference's starting point."""
+
+    position: Vector3 | None = Field(None, description="x, y, z [m] (default: reference at t=0)")
+    velocity: Vector3 = Field((0.0, 0.0, 0.0), description="vx, vy, vz [m/s]")
+    attitude_deg: Vector3 | None = Field(
+        None, description="roll, pitch, yaw [deg] (default: 0, 0, reference yaw)"
+    )
+    rates: Vector3 = Field((0.0, 0.0, 0.0), description="body rates p, q, r [rad/s]")
+
+
+SIGNAL_GROUPS = ("state", "reference", "error", "input", "wind", "diagnostics")
+
+
+class OutputSpec(StrictModel):
+    """What is written to ``timeseries.parquet``."""
+
+    timeseries: bool = Field(True, description="write the time series at all")
+    decimation: int = Field(
+        10, ge=1, le=1_000_000, description="keep every n-th control step [-], >= 1"
+    )
+    signals: list[Literal["state", "reference", "error", "input", "wind", "diagnostics"]] = Field(
+        list(SIGNAL_GROUPS), description=f"signal groups to write, any of {list(SIGNAL_GROUPS)}"
+    )
+
+
+class MetricsSpec(StrictModel):
+    """Settings of the summary metrics."""
+
+    ss_window: float = Field(
+        0.1, gt=0, le=1, description="final fraction of the run used for steady-state error, (0, 1]"
+    )
+    settling_band: float = Field(
+        0.02, gt=0, lt=1, description="settling band as a fraction of the step size, (0, 1)"
+    )
+
+
+class FractionalSpec(StrictModel):
+    """Which online Grunwald-Letnikov method evaluates the fractional operators."""
+
+    method: str = Field("direct", description="online method name (see quadsim.fractional)")
+    options: dict[str, float | int] = Field(
+        default_factory=dict, description="method options, e.g. {length: 2000} for window"
+    )
+
+    @field_validator("method")
+    @classmethod
+    def _known(cls, value: str) -> str:
+        from ..fractional import ONLINE_METHODS
+
+        if value not in ONLINE_METHODS:
+            raise ValueError(f"unknown method {value!r}; choose one of {list(ONLINE_METHODS)}")
+        return value
+
+
+class EnvelopeSpec(StrictModel):
+    """Sanity envelope: a run leaving it is flagged ``diverged`` and frozen."""
+
+    position: float = Field(1e4, gt=0, description="max |x|, |y|, |z| [m]")
+    velocity: float = Field(1e3, gt=0, description="max |vx|, |vy|, |vz| [m/s]")
+    tilt_deg: float = Field(
+        89.0, gt=0, le=180, description="max |roll|, |pitch| [deg] before the run is diverged"
+    )
+    rate: float = Field(1e3, gt=0, description="max |p|, |q|, |r| [rad/s]")
+
+
+class Scenario(StrictModel):
+    """One experiment: a vehicle, a plant, a trajectory, disturbances and the controllers."""
+
+    name: str = Field(
+        description="scenario name, used in the output folder; letters, digits, _ . -",
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$",
+    )
+    description: str = Field("", description="free text")
+    duration: float = Field(gt=0, le=1e5, description="simulated time [s], in (0, 1e5]")
+    dt: float = Field(
+        0.001, gt=0, le=0.1, description="control sample time and RK4 step [s], in (0, 0.1]"
+    )
+    substeps: int = Field(1, ge=1, le=100, description="RK4 substeps per control sample [-]")
+    seed: int = Field(0, ge=0, description="seed of every random stream of the scenario")
+    vehicle: VehicleSpec = Field(
+        description="design model: a preset name (configs/vehicles) or an inline vehicle"
+    )
+    plant: PlantSpec = Field(
+        default_factory=PlantSpec, description="deviations of the simulated plant from vehicle"
+    )
+    trajectory: TrajectorySpec = Field(description="reference trajectory")
+    wind: WindSpec = Field(default_factory=WindSpec, description="wind")
+    disturbances: list[DisturbanceSpec] = Field(
+        default_factory=list, description="additive force/torque disturbances"
+    )
+    initial: InitialStateSpec = Field(default_factory=InitialStateSpec, description="initial state")
+    controllers: list[ControllerSpec] = Field(
+        min_length=1,
+        description="controllers to compare: inline specs or {preset: NAME, ...overrides}",
+    )
+    fractional: FractionalSpec = Field(
+        default_factory=FractionalSpec, description="fractional operator method"
+    )
+    metrics: MetricsSpec = Field(default_factory=MetricsSpec, description="metric settings")
+    output: OutputSpec = Field(default_factory=OutputSpec, description="time-series output")
+    envelope: EnvelopeSpec = Field(default_factory=EnvelopeSpec, description="divergence bounds")
+
+    @field_validator("vehicle", mode="before")
+    @classmethod
+    def _resolve_vehicle_preset(cls, value: Any) -> Any:
+        return _resolve_preset("vehicles", value)
+
+    @field_validator("controllers", mode="before")
+    @classmethod
+    def _resolve_controller_presets(cls, value: Any) -> Any:
+        if not isinstance(value, list):
+            return value
+        return [_resolve_preset("controllers", item) for item in value]
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Scenario:
+        if self.dt >= self.duration:
+            raise ValueError(f"dt ({self.dt} s) must be smaller than duration ({self.duration} s)")
+        ratio = self.duration / self.dt
+        if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+            raise ValueError(
+                f"duration ({self.duration} s) must be a whole number of steps dt ({self.dt} s); "
+                f"e.g. duration {round(ratio) * self.dt:g} s"
+            )
+        if round(ratio) > MAX_STEPS:
+            raise ValueError(f"duration/dt = {round(ratio)} steps exceeds the limit {MAX_STEPS}")
+        names = [c.name for c in self.controllers]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"controller names must be unique; repeated: {duplicates}")
+        for d in self.disturbances:
+            if d.t_start >= self.duration:
+                raise ValueError(f"a disturbance starts at {d.t_start} s, after the run ends")
+        return self
+
+    @property
+    def n_steps(self) -> int:
+        """Number of control steps, duration / dt."""
+        return round(self.duration / self.dt)
+
+    @property
+    def plant_vehicle(self) -> VehicleSpec:
+        """The simulated plant: the design vehicle with ``plant`` applied."""
+        return self.plant.apply(self.vehicle)
+
+    def resolved(self) -> dict[str, Any]:
+        """The fully resolved scenario (presets expanded, defaults filled) as plain data."""
+        return self.model_dump(mode="json", by_alias=True)
+
+    def fingerprint(self) -> str:
+        """Short SHA-256 of the resolved scenario; names the output folder."""
+        canonical = json.dumps(self.resolved(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()[:10]
+
+
+def _resolve_preset(kind: str, value: Any) -> Any:
+    """Expand ``NAME`` or ``{preset: NAME, **overrides}`` into the preset's mapping."""
+    if isinstance(value, str):
+        value = {"preset": value}
+    if not isinstance(value, dict) or "preset" not in value:
+        return value
+    overrides = {k: v for k, v in value.items() if k != "preset"}
+    name = value["preset"]
+    if not isinstance(name, str):
+        raise ValueError(f"preset must be a name, one of {list(presets.available(kind))}")
+    try:
+        base = presets.load_preset(kind, name)
+    except KeyError as exc:
+        raise ValueError(exc.args[0]) from None
+    return _deep_merge(base, overrides)
+
+
+def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _deep_merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
