@@ -10,12 +10,14 @@ from quadsim.fractional.direct import DirectOperator
 from quadsim.fractional.factory import ONLINE_METHODS, make_online_operator
 from quadsim.fractional.offline import grunwald_letnikov
 from quadsim.fractional.online import OnlineFractionalOperator
+from quadsim.fractional.partitioned import PartitionedOperator
 from quadsim.fractional.weights import gl_weights
 
 __all__ = [
     "ONLINE_METHODS",
     "DirectOperator",
     "OnlineFractionalOperator",
+    "PartitionedOperator",
     "gl_weights",
     "grunwald_letnikov",
     "make_online_operator",

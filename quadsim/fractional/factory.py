@@ -8,11 +8,12 @@ from numpy.typing import ArrayLike
 
 from quadsim.fractional.direct import DirectOperator
 from quadsim.fractional.online import OnlineFractionalOperator
+from quadsim.fractional.partitioned import PartitionedOperator
 
 __all__ = ["ONLINE_METHODS", "make_online_operator"]
 
 _METHOD_CLASSES: dict[str, type[OnlineFractionalOperator]] = {
-    cls.method: cls for cls in (DirectOperator,)
+    cls.method: cls for cls in (DirectOperator, PartitionedOperator)
 }
 
 #: Names accepted by :func:`make_online_operator`.

@@ -105,7 +105,11 @@ class OnlineFractionalOperator(abc.ABC):
     @property
     def nbytes(self) -> int:
         """Memory held by the operator's numpy buffers [bytes]."""
-        return sum(value.nbytes for value in vars(self).values() if isinstance(value, np.ndarray))
+        total = 0
+        for value in vars(self).values():
+            arrays = value if isinstance(value, list | tuple) else (value,)
+            total += sum(array.nbytes for array in arrays if isinstance(array, np.ndarray))
+        return total
 
     def step(self, x: ArrayLike) -> NDArray[np.float64]:
         """Push the sample at :math:`t_n = n\\,\\Delta t` and return the operator value there.

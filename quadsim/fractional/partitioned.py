@@ -1,0 +1,139 @@
+"""Exact online Grünwald–Letnikov operator by non-uniformly partitioned FFT convolution."""
+
+from __future__ import annotations
+
+import operator
+from typing import Any
+
+import numpy as np
+import scipy.fft
+from numpy.typing import ArrayLike, NDArray
+
+from quadsim.fractional.online import OnlineFractionalOperator
+from quadsim.fractional.weights import gl_weights
+
+__all__ = ["PartitionedOperator"]
+
+
+class PartitionedOperator(OnlineFractionalOperator):
+    """Exact online GL operator at near-linear total cost (partitioned FFT convolution).
+
+    The lags of the GL sum are split into a near field :math:`0 \\le j < b` and far-field
+    segments :math:`[s_k, 2 s_k)`, :math:`s_k = 2^k b`:
+
+    .. math::
+
+        \\sum_{j=0}^{n} w_j x_{n-j} = \\underbrace{\\sum_{j<b} w_j x_{n-j}}_{\\text{direct}}
+        + \\sum_k \\sum_{m} \\big(w_{[s_k, 2s_k)} * x_{[m s_k, (m+1) s_k)}\\big)(n).
+
+    The near field is summed directly at every step. For segment :math:`k`, each input block
+    :math:`[m s_k, (m+1) s_k)` is convolved with the weight segment by one zero-padded real FFT
+    of length :math:`2 s_k` as soon as the block is complete; because the segment starts at lag
+    :math:`s_k`, the :math:`2 s_k - 1` outputs it feeds, :math:`n \\ge (m+1) s_k`, all lie in the
+    future and are added to an accumulator. This is the non-uniformly partitioned convolution of
+    zero-latency audio convolution (Gardner 1995) and of Hairer, Lubich & Schlichte (1985), with
+    the segment spectra precomputed because the weights and `n_steps` are known.
+
+    Accuracy: the same sum as :class:`~quadsim.fractional.DirectOperator`, reordered; the
+    difference is round-off, :math:`O(\\varepsilon \\log N) \\sum_j |w_j| \\max|x|` (measured below
+    1e-14 relative to that scale, see ``docs/benchmarks.md``).
+
+    Cost and memory
+    ---------------
+    Step cost is :math:`O(b L)` plus, amortised, :math:`O(L \\log s_k)` per segment, i.e.
+    :math:`O(L (b + \\log^2 N))` per step and :math:`O(N L (b + \\log^2 N))` per run (the FFT
+    work arrives in bursts: the step that completes a block of :math:`s_k` samples does
+    :math:`O(s_k L \\log s_k)`). Memory: history and far-field accumulator, ``2 N L`` doubles;
+    near-field weights, ``b L`` doubles (``b`` if all lanes share one order); segment spectra,
+    about ``2 N`` complex numbers per distinct order.
+
+    Parameters
+    ----------
+    order, dt, shape, n_steps
+        See :class:`~quadsim.fractional.OnlineFractionalOperator`.
+    near_field : int, optional
+        Number of lags :math:`b` summed directly (default 64); a power of two keeps every FFT a
+        power of two. Small values shift work from the direct sum to small FFTs.
+    """
+
+    method = "partitioned"
+
+    def __init__(
+        self,
+        order: ArrayLike,
+        dt: float,
+        shape: tuple[int, ...],
+        n_steps: int,
+        *,
+        near_field: int = 64,
+        **options: Any,
+    ) -> None:
+        super().__init__(order, dt, shape, n_steps, **options)
+        near_field = operator.index(near_field)
+        if near_field < 1:
+            raise ValueError(f"near_field must be at least 1, got {near_field}")
+        self.near_field = near_field
+        n_steps, n_lanes = self.n_steps, self._n_lanes
+
+        # Segment [s, 2s) is needed only if some output n < N can reach lag s.
+        sizes = []
+        size = near_field
+        while size < n_steps:
+            sizes.append(size)
+            size *= 2
+        self._segment_sizes = tuple(sizes)
+        n_weights = 2 * sizes[-1] if sizes else near_field
+        weights = gl_weights(self._group_orders, n_weights)
+
+        # Near-field weights time-reversed: row i multiplies x_{n - (b-1) + i}.
+        near_reversed = weights[:, :near_field][:, ::-1]
+        if self.n_groups == 1:
+            self._near_weights = np.ascontiguousarray(near_reversed[0])
+        else:
+            self._near_weights = np.ascontiguousarray(near_reversed[self._lane_group].T)
+
+        # Spectra of the weight segments, shape (s + 1, G): one per distinct order, gathered
+        # to the lanes at use so that equal orders share one spectrum.
+        self._segment_spectra = [
+            np.ascontiguousarray(scipy.fft.rfft(weights[:, s : 2 * s], n=2 * s, axis=-1).T)
+            for s in sizes
+        ]
+        self._history = np.zeros((n_steps, n_lanes))
+        self._far_field = np.zeros((n_steps, n_lanes))
+
+    def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        n, near_field = self.n, self.near_field
+        self._history[n] = x
+        first = max(0, n - near_field + 1)
+        recent = self._history[first : n + 1]
+        weights = self._near_weights[near_field - (n + 1 - first) :]
+        if self.n_groups == 1:
+            value = weights @ recent
+        else:
+            value = np.einsum("jl,jl->l", weights, recent)
+        value += self._far_field[n]
+
+        # The sample just stored completes a block of every segment size dividing n + 1.
+        completed = n + 1
+        if completed < self.n_steps:
+            for segment, size in enumerate(self._segment_sizes):
+                if completed % size:
+                    break
+                self._add_far_field(segment, size, completed)
+        return value
+
+    def _add_far_field(self, segment: int, size: int, block_end: int) -> None:
+        """Add the contribution of input block [block_end - size, block_end) through weight
+        segment [size, 2 size) to the outputs block_end, block_end + 1, ..."""
+        block = self._history[block_end - size : block_end]
+        spectrum = scipy.fft.rfft(block, n=2 * size, axis=0)
+        kernel = self._segment_spectra[segment]
+        spectrum *= kernel if self.n_groups == 1 else kernel[:, self._lane_group]
+        contribution = scipy.fft.irfft(spectrum, n=2 * size, axis=0)
+        # Output block_end + t receives contribution[t], t < 2 size - 1; beyond N is not needed.
+        stop = min(self.n_steps, block_end + 2 * size - 1)
+        self._far_field[block_end:stop] += contribution[: stop - block_end]
+
+    def _reset_impl(self) -> None:
+        self._history.fill(0.0)
+        self._far_field.fill(0.0)
