@@ -84,7 +84,7 @@ INTEGRATORS: dict[str, type[ExplicitRungeKutta]] = {"rk4": RK4, "euler": Explici
 def integrate_fixed_step(
     method: ExplicitRungeKutta, fun: Derivative, t0: float, y0: np.ndarray, h: float, n_steps: int
 ) -> np.ndarray:
-    """Integrate ``n_steps`` fixed steps; returns the trajectory, shape ``(n_steps + 1,) + y0.shape``."""
+    """Integrate ``n_steps`` fixed steps; the trajectory has shape ``(n_steps + 1,) + y0.shape``."""
     out = np.empty((n_steps + 1,) + y0.shape)
     out[0] = y0
     y = y0

@@ -4,11 +4,12 @@ The 12-state model of ``docs/model.md`` (z up, Z-Y-X Euler angles):
 
 .. math::
 
-    \ddot x &= \tfrac{u_1}{m}(c\phi\, s\theta\, c\psi + s\phi\, s\psi) - \tfrac{K_{t,x}}{m} v_{rel,x}
-              + \tfrac{F_x}{m} \\
-    \ddot y &= \tfrac{u_1}{m}(c\phi\, s\theta\, s\psi - s\phi\, c\psi) - \tfrac{K_{t,y}}{m} v_{rel,y}
-              + \tfrac{F_y}{m} \\
-    \ddot z &= \tfrac{u_1}{m}\, c\phi\, c\theta - \tfrac{K_{t,z}}{m} v_{rel,z} - g + \tfrac{F_z}{m} \\
+    \ddot x &= \tfrac{u_1}{m}(c\phi\, s\theta\, c\psi + s\phi\, s\psi)
+              - \tfrac{K_{t,x}}{m} v_{rel,x} + \tfrac{F_x}{m} \\
+    \ddot y &= \tfrac{u_1}{m}(c\phi\, s\theta\, s\psi - s\phi\, c\psi)
+              - \tfrac{K_{t,y}}{m} v_{rel,y} + \tfrac{F_y}{m} \\
+    \ddot z &= \tfrac{u_1}{m}\, c\phi\, c\theta - \tfrac{K_{t,z}}{m} v_{rel,z} - g
+              + \tfrac{F_z}{m} \\
     \dot p &= [(I_y - I_z) q r - K_r p - J_r q \Omega + u_\phi + M_x] / I_x \\
     \dot q &= [(I_z - I_x) p r - K_r q + J_r p \Omega + u_\theta + M_y] / I_y \\
     \dot r &= [(I_x - I_y) p q - K_r r + u_\psi + M_z] / I_z

@@ -3,8 +3,8 @@ r"""Sliding mode controllers: fractional order (FOSMC, the paper's) and classica
 For each channel i in (z, phi, theta, psi) with tracking error e (reference - measured):
 
 FOSMC
-    :math:`S = D^\beta \dot e + \lambda e`, reaching law :math:`\dot S = -\eta S - k\,\mathrm{sw}(S)`,
-    which gives (paper eqs. 27-33, signs restored)
+    :math:`S = D^\beta \dot e + \lambda e`, reaching law
+    :math:`\dot S = -\eta S - k\,\mathrm{sw}(S)`, which gives (paper eqs. 27-33, signs restored)
 
     .. math::
 

@@ -99,7 +99,13 @@ class MetricsSpec(StrictModel):
 class FractionalSpec(StrictModel):
     """Which online Grunwald-Letnikov method evaluates the fractional operators."""
 
-    method: str = Field("direct", description="online method name (see quadsim.fractional)")
+    method: str = Field(
+        "partitioned",
+        description=(
+            "online method: partitioned (exact, fast; default), direct (exact, O(n) per step), "
+            "soe, window"
+        ),
+    )
     options: dict[str, float | int] = Field(
         default_factory=dict, description="method options, e.g. {length: 2000} for window"
     )
