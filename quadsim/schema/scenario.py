@@ -6,10 +6,10 @@ import hashlib
 import json
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_serializer, model_validator
 
 from .. import presets
-from .common import StrictModel, Vector3
+from .common import NonNegative3, Positive3, StrictModel, Vector3
 from .controllers import ControllerSpec
 from .trajectory import TrajectorySpec
 from .vehicle import PlantSpec, VehicleSpec
@@ -18,10 +18,77 @@ MAX_STEPS = 10_000_000
 AXES = ("x", "y", "z")
 
 
+class TurbulenceSpec(StrictModel):
+    """Dryden turbulence, MIL-F-8785C low altitude (see :mod:`quadsim.wind`).
+
+    Intensity from ``intensity`` (W20 = 15/30/45 kt) or ``w20``; ``sigma`` and ``length_scale``
+    override the altitude formulas. One random stream per run (scenario seed + fingerprint).
+    """
+
+    model: Literal["dryden"] = Field("dryden", description="turbulence model")
+    intensity: Literal["light", "moderate", "severe"] = Field(
+        "moderate", description="MIL-F-8785C level: W20 = 15 (light), 30, 45 (severe) kt"
+    )
+    w20: float | None = Field(
+        None, gt=0, le=100, description="wind speed at 20 ft [m/s]; overrides intensity"
+    )
+    sigma: NonNegative3 | None = Field(
+        None, description="explicit RMS (sigma_u, sigma_v, sigma_w) [m/s]; overrides W20"
+    )
+    length_scale: Positive3 | None = Field(
+        None, description="explicit (L_u, L_v, L_w) [m]; overrides the altitude formulas"
+    )
+    altitude: float | None = Field(
+        None,
+        gt=0,
+        description="height for the length scales [m] (default: mean reference altitude; "
+        "clamped to 10-1000 ft)",
+    )
+    airspeed: float | None = Field(
+        None,
+        gt=0,
+        description="frozen-turbulence speed V [m/s] (default: horizontal constant-wind speed)",
+    )
+    airspeed_floor: float | None = Field(
+        None,
+        gt=0,
+        description="lower bound on V [m/s] near hover (default: sigma_u, the eddy-turnover "
+        "bound; see quadsim.wind)",
+    )
+
+
+class GustSpec(StrictModel):
+    """A discrete 1 - cos gust of the wind velocity."""
+
+    t_start: float = Field(ge=0, description="start time [s], >= 0")
+    duration: float = Field(gt=0, description="length T of the 1 - cos shape [s], > 0")
+    amplitude: Vector3 = Field(description="peak wind velocity (x, y, z) [m/s]")
+    hold: bool = Field(
+        False,
+        description="false: rise and return over T; true: rise over T and hold (MIL-F-8785C)",
+    )
+
+
 class WindSpec(StrictModel):
-    """Wind in the inertial frame; it acts through drag on the air-relative velocity."""
+    """Wind in the inertial frame; it acts through drag on the air-relative velocity.
+
+    The sum of a constant wind, optional Dryden turbulence and optional discrete gusts.
+    """
 
     constant: Vector3 = Field((0.0, 0.0, 0.0), description="constant wind velocity [m/s]")
+    turbulence: TurbulenceSpec | None = Field(None, description="Dryden turbulence (none: off)")
+    gusts: list[GustSpec] = Field(default_factory=list, description="discrete 1 - cos gusts")
+
+    @model_serializer(mode="wrap")
+    def _omit_unused(self, handler: Any) -> dict[str, Any]:
+        # Leave the unused extensions out so that fingerprints of calm-air scenarios written
+        # before turbulence and gusts existed do not change.
+        data = handler(self)
+        if data.get("turbulence") is None:
+            data.pop("turbulence", None)
+        if not data.get("gusts"):
+            data.pop("gusts", None)
+        return data
 
 
 class _DisturbanceBase(StrictModel):
