@@ -37,6 +37,7 @@ from .model import (
 )
 from .schema import Scenario, VehicleSpec
 from .schema.scenario import SinusoidDisturbance, StepDisturbance
+from .wind import scenario_wind_series
 
 ProgressCallback = Callable[[int, int], None]
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -183,9 +184,14 @@ class BatchSimulation:
                 self.disturbances[index[key]][1][lanes_of_run] = True
         self._exo = Exogenous.zeros(n_lanes)
         self._exo.wind[...] = self.wind
+        # Turbulence and gusts: the whole wind history per run, (N+1, R, 3), or None (calm).
+        altitudes = self.ref_pos[:, self.traj_of_run, 2].mean(axis=0)
+        self.wind_series = scenario_wind_series(self.scenarios, self.t, altitudes)
 
     def exogenous(self, t: float) -> Exogenous:
         exo = self._exo
+        if self.wind_series is not None:
+            exo.wind[...] = self.wind_series[round(t / self.dt), self.run_of_lane]
         if self.disturbances:
             exo.force[...] = 0.0
             exo.torque[...] = 0.0
@@ -414,7 +420,11 @@ def timeseries_frame(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd
                 cols[name] = inputs[keep, i, j]
         if "wind" in groups:
             for j, name in enumerate(("x", "y", "z")):
-                cols[f"wind_{name}"] = np.full(keep.size, sim.wind[i, j])
+                cols[f"wind_{name}"] = (
+                    np.full(keep.size, sim.wind[i, j])
+                    if sim.wind_series is None
+                    else sim.wind_series[keep, lane.run, j]
+                )
         if "diagnostics" in groups:
             for name in DIAGNOSTIC_NAMES:
                 cols[name] = records[name][keep, i]

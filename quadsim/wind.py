@@ -357,3 +357,73 @@ def one_minus_cosine_gust(
         inside = (tau >= 0) & (tau <= duration)
         shape = np.where(inside, 0.5 * (1.0 - np.cos(2.0 * np.pi * tau / duration)), 0.0)
     return shape[..., None] * amplitude
+
+
+def scenario_wind_series(
+    scenarios: Sequence, t: np.ndarray, altitudes: np.ndarray
+) -> np.ndarray | None:
+    """Wind velocity of every run on the time grid, or None when every run has constant wind.
+
+    Parameters
+    ----------
+    scenarios : sequence of quadsim.schema.Scenario
+        The runs (R) of a batch.
+    t : ndarray, shape (N,)
+        Uniform sample times [s], ``t[k] = k dt``.
+    altitudes : ndarray, shape (R,)
+        Default height of each run for the length scales [m] (its mean reference altitude).
+
+    Returns
+    -------
+    ndarray, shape (N, R, 3) or None
+        Constant wind + Dryden turbulence + gusts [m/s], inertial frame.
+    """
+    if not any(s.wind.turbulence is not None or s.wind.gusts for s in scenarios):
+        return None
+    series = np.empty((t.size, len(scenarios), 3))
+    series[...] = np.array([s.wind.constant for s in scenarios], dtype=float)
+    for r, scenario in enumerate(scenarios):
+        for gust in scenario.wind.gusts:
+            series[:, r] += one_minus_cosine_gust(
+                t, gust.t_start, gust.duration, np.array(gust.amplitude), gust.hold
+            )
+    turbulent = [r for r, s in enumerate(scenarios) if s.wind.turbulence is not None]
+    if turbulent:
+        dt = float(t[1] - t[0])
+        params = [turbulence_parameters(scenarios[r], altitudes[r]) for r in turbulent]
+        generator = DrydenTurbulence(
+            np.array([p[0] for p in params]),
+            np.array([p[1] for p in params]),
+            np.array([p[2] for p in params]),
+            dt,
+            [
+                run_seed_sequence(scenarios[r].seed, scenarios[r].fingerprint(), STREAM_TURBULENCE)
+                for r in turbulent
+            ],
+            heading=np.array([p[3] for p in params]),
+        )
+        series[:, turbulent] += generator.sample(t.size)
+    return series
+
+
+def turbulence_parameters(scenario, altitude: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(sigma, length, floored airspeed, heading) of a scenario's turbulence spec.
+
+    The airspeed defaults to the horizontal speed of the constant wind, the frame's u axis
+    points along it (along x in calm air), and the floor defaults to sigma_u.
+    """
+    spec = scenario.wind.turbulence
+    w20 = spec.w20 if spec.w20 is not None else W20_KNOTS[spec.intensity] * KNOT
+    sigma, length = dryden_low_altitude(spec.altitude or altitude, w20)
+    if spec.sigma is not None:
+        sigma = np.array(spec.sigma, dtype=float)
+    if spec.length_scale is not None:
+        length = np.array(spec.length_scale, dtype=float)
+    mean_x, mean_y = scenario.wind.constant[0], scenario.wind.constant[1]
+    horizontal = float(np.hypot(mean_x, mean_y))
+    airspeed = spec.airspeed if spec.airspeed is not None else horizontal
+    floor = spec.airspeed_floor if spec.airspeed_floor is not None else float(sigma[0])
+    # A zero sigma_u with no explicit floor still needs a positive speed for the filters.
+    airspeed = max(airspeed, floor, 1e-6)
+    heading = float(np.arctan2(mean_y, mean_x)) if horizontal > 0 else 0.0
+    return sigma, length, airspeed, heading

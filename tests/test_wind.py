@@ -195,3 +195,46 @@ def test_one_minus_cosine_gust_shape():
     eps = 1e-7
     near = one_minus_cosine_gust(np.array([3 - eps, 3 + eps]), 1.0, 2.0, amplitude, hold=True)
     assert abs(near[0, 0] - near[1, 0]) < 1e-6
+
+
+def _windy(seed: int):
+    from conftest import make_scenario
+
+    return make_scenario(
+        seed=seed,
+        duration=1.0,
+        controllers=["fbl_paper"],
+        wind={
+            "constant": [1.0, 0.0, 0.0],
+            "turbulence": {"intensity": "moderate"},
+            "gusts": [{"t_start": 0.2, "duration": 0.4, "amplitude": [0.0, 3.0, 0.0]}],
+        },
+        output={"decimation": 1, "signals": ["state", "wind"]},
+    )
+
+
+def test_simulated_wind_is_each_runs_own_stream_independent_of_batch_order():
+    from quadsim.simulation import simulate
+
+    a, b = _windy(1), _windy(2)
+    ab = simulate([a, b]).timeseries
+    ba = simulate([b, a]).timeseries
+    alone = simulate(a).timeseries
+    cols = ["wind_x", "wind_y", "wind_z", "x", "y", "z"]
+    pick = lambda frame, s: frame[frame.run_id == s.fingerprint()][cols].to_numpy()  # noqa: E731
+    np.testing.assert_array_equal(pick(ab, a), pick(ba, a))
+    np.testing.assert_array_equal(pick(ab, a), pick(alone, a))
+    assert not np.allclose(pick(ab, a)[:, 2], pick(ab, b)[:, 2])
+
+    # The recorded wind is constant + the closed-form gust + the run's Dryden stream, rebuilt
+    # here from the MIL-F-8785C formulas at the mean reference altitude.
+    t = np.arange(a.n_steps + 1) * a.dt
+    altitude = np.mean(a.trajectory.build().evaluate(t).pos[:, 2])
+    sigma, length = dryden_low_altitude(altitude, W20_KNOTS["moderate"] * KNOT)
+    airspeed = max(1.0, sigma[0])  # the constant wind speed, floored at sigma_u
+    turbulence = DrydenTurbulence(
+        sigma[None], length[None], [airspeed], a.dt, [run_seed_sequence(1, a.fingerprint(), 0)]
+    ).sample(t.size)[:, 0]
+    expected = turbulence + [1.0, 0.0, 0.0]
+    expected += one_minus_cosine_gust(t, 0.2, 0.4, np.array([0.0, 3.0, 0.0]), hold=False)
+    np.testing.assert_allclose(pick(ab, a)[:, :3], expected, rtol=1e-12, atol=1e-12)
