@@ -1,0 +1,769 @@
+r"""Parameter sweeps: many scenario variants as chunks of one batched simulation, resumable.
+
+A sweep is a base scenario and a set of parameters (:mod:`quadsim.sweep_targets`), each with
+values written in the grammar of :mod:`quadsim.sweep_grammar`. :func:`expand` turns it into
+*points*, each a fully validated :class:`~quadsim.schema.Scenario`:
+
+- ``grid`` (default): the cartesian product of the parameters' values, the last parameter
+  varying fastest;
+- ``zip``: the i-th values of every parameter together (all lists of one length);
+- ``samples = N``: parameters given as distributions are drawn N times, by plain Monte Carlo
+  from ``numpy.random.default_rng(seed)`` or, with ``lhs``, by a Latin hypercube
+  (:class:`scipy.stats.qmc.LatinHypercube`); parameters given as lists are crossed with the
+  draws.
+
+:func:`run_sweep` groups the points into chunks that fit a memory budget and simulates each
+chunk as one :class:`~quadsim.simulation.BatchSimulation`. Every lane of a batch evolves by
+elementwise operations, so point i of a sweep equals a single simulation of the same resolved
+scenario (to round-off of the BLAS sums in the fractional operators). Results go to
+``OUT/<name>-<hash>/``::
+
+    manifest.json                 spec, fingerprint, versions, chunk plan and per-chunk status
+    chunks/chunk-00000.parquet    summary rows of one chunk (written atomically, last)
+    timeseries/controller=NAME/chunk-00000.parquet   decimated series (opt-in)
+    summary.parquet               all chunks, in point order
+
+A chunk file is the proof that its chunk is complete, so re-running the same sweep skips the
+chunks that exist; the manifest's fingerprint of the expanded points guards against resuming
+into a sweep whose base scenario or presets have changed since.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import re
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+import yaml
+from pydantic import Field, ValidationError
+
+from .errors import FieldProblem, ScenarioError
+from .io import provenance, write_json, write_parquet
+from .model import INPUT_NAMES, STATE_NAMES
+from .schema import Scenario, load_scenario, scenario_from_dict
+from .schema.common import StrictModel
+from .schema.loading import problems_from_validation
+from .simulation import BatchSimulation, summarize
+from .sweep_grammar import Distribution, GrammarError, Scalar, parse_values
+from .sweep_targets import Target, TargetError, resolve_target, set_path
+
+__all__ = [
+    "DEFAULT_MAX_MEMORY",
+    "SweepPlan",
+    "SweepResult",
+    "SweepSpec",
+    "bytes_per_lane",
+    "expand",
+    "load_sweep",
+    "parse_memory",
+    "run_sweep",
+    "sweep",
+]
+
+DEFAULT_MAX_MEMORY = 2 * 1024**3  # bytes; leaves room for two chunks in flight on 8 GiB
+
+#: Float64 values recorded or held per lane and sample by the simulation and its metrics:
+#: states (12), inputs (4), diagnostics (7) and the temporaries of the summary (tilt, guard,
+#: broadcast references), rounded up.
+RECORD_DOUBLES = 30
+
+#: Float64 values per FOSMC lane and sample held by the two fractional operators (4 channels
+#: each): history (and accumulator) plus weights or spectra, assuming every lane has its own
+#: order (the worst case of a beta sweep). From the memory notes of each method's docstring.
+FRACTIONAL_DOUBLES = {"direct": 16, "partitioned": 48}
+
+
+class SweepSpec(StrictModel):
+    """A sweep as written in a ``sweep:`` block (or assembled from the command line)."""
+
+    name: str = Field(
+        "sweep", pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$", description="sweep name (folder)"
+    )
+    base: str | None = Field(
+        None, description="base scenario file, relative to the sweep file (default: this file)"
+    )
+    params: dict[str, str | float | int | bool | list[str | float | int | bool]] = Field(
+        default_factory=dict, description="parameter name -> values (grammar or YAML list)"
+    )
+    mode: Literal["grid", "zip"] = Field("grid", description="grid (cartesian) or zip")
+    samples: int | None = Field(None, ge=1, le=10_000_000, description="Monte Carlo draws")
+    seed: int = Field(0, ge=0, description="seed of the draws")
+    lhs: bool = Field(False, description="Latin hypercube instead of plain Monte Carlo draws")
+
+
+@dataclass
+class Parameter:
+    """One swept parameter: its name, values (or distribution) and destinations."""
+
+    name: str
+    values: list[Scalar] | Distribution
+    target: Target
+
+    @property
+    def column(self) -> str:
+        return f"param_{self.name}"
+
+
+@dataclass
+class SweepPlan:
+    """An expanded sweep: the points as validated scenarios, and their table."""
+
+    spec: SweepSpec
+    base: Scenario
+    parameters: list[Parameter]
+    points: pd.DataFrame  # one row per point: point index and param_<name> columns
+    scenarios: list[Scenario]
+
+    @property
+    def n_points(self) -> int:
+        return len(self.scenarios)
+
+    @property
+    def n_lanes(self) -> int:
+        return sum(len(s.controllers) for s in self.scenarios)
+
+    def definition(self) -> dict[str, Any]:
+        """What names the sweep's folder: the spec as written, with the base by name."""
+        spec = self.spec.model_dump(mode="json")
+        spec["base"] = self.base.name
+        return spec
+
+    def folder_name(self) -> str:
+        return f"{self.spec.name}-{_digest(self.definition())}"
+
+    def fingerprint(self) -> str:
+        """Hash of the definition and every expanded point (changes if the base changes)."""
+        return _digest(
+            {
+                "definition": self.definition(),
+                "base": self.base.fingerprint(),
+                "points": [s.fingerprint() for s in self.scenarios],
+            }
+        )
+
+
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` returns."""
+
+    folder: Path
+    summary: pd.DataFrame
+    manifest: dict[str, Any]
+    wall_time: float
+    chunks_run: int
+    chunks_reused: int
+    vehicle_steps: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _digest(data: Any) -> str:
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:10]
+
+
+# -- loading ----------------------------------------------------------------------------------
+
+
+def load_sweep(path: str | Path) -> tuple[SweepSpec, Scenario]:
+    """Read a sweep file or a scenario file (with or without a ``sweep:`` block).
+
+    A file with ``sweep: {base: other.yaml, ...}`` names its base scenario (relative to the
+    file) and holds nothing else; a file with ``sweep:`` and scenario fields is its own base;
+    a plain scenario file is a base with an empty sweep (parameters come from the caller).
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ScenarioError(str(path), [FieldProblem("", f"cannot read: {exc.strerror}")]) from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(str(path), [FieldProblem("", f"YAML syntax error: {exc}")]) from None
+    if not isinstance(data, dict):
+        raise ScenarioError(str(path), [FieldProblem("", "the file must contain a mapping")])
+    block = data.pop("sweep", None) or {}
+    try:
+        spec = SweepSpec.model_validate(block)
+    except ValidationError as exc:
+        problems = problems_from_validation(exc, SweepSpec)
+        raise ScenarioError(
+            str(path), [FieldProblem(f"sweep.{p.location}", p.problem, p.allowed) for p in problems]
+        ) from None
+    if spec.base is not None:
+        if data:
+            raise ScenarioError(
+                str(path),
+                [FieldProblem(", ".join(data), "a sweep file with sweep.base has no other keys")],
+            )
+        base = load_scenario((path.parent / spec.base).resolve())
+    else:
+        base = scenario_from_dict(data, source=str(path))
+        if "name" not in block:
+            spec = spec.model_copy(update={"name": path.stem})
+    return spec, base
+
+
+# -- expansion --------------------------------------------------------------------------------
+
+
+def _param_error(name: str, problem: str, allowed: str = "") -> ScenarioError:
+    return ScenarioError("sweep", [FieldProblem(f"--param {name}", problem, allowed)])
+
+
+def _parameters(spec: SweepSpec, resolved: dict[str, Any]) -> list[Parameter]:
+    if not spec.params:
+        raise ScenarioError("sweep", [FieldProblem("params", "no parameters to sweep")])
+    out = []
+    for name, text in spec.params.items():
+        try:
+            target = resolve_target(name, resolved)
+        except TargetError as exc:
+            raise _param_error(name, str(exc)) from None
+        try:
+            values = parse_values(text)
+        except GrammarError as exc:
+            raise _param_error(name, str(exc)) from None
+        out.append(Parameter(name, values, target))
+    return out
+
+
+def _draws(spec: SweepSpec, dists: list[Parameter]) -> np.ndarray:
+    """Uniform numbers of shape (samples, n_dists): Monte Carlo or Latin hypercube."""
+    assert spec.samples is not None
+    if spec.lhs:
+        from scipy.stats import qmc
+
+        return qmc.LatinHypercube(d=len(dists), seed=spec.seed).random(spec.samples)
+    return np.random.default_rng(spec.seed).random((spec.samples, len(dists)))
+
+
+def _point_values(spec: SweepSpec, parameters: list[Parameter]) -> list[dict[str, Scalar]]:
+    lists = [p for p in parameters if not isinstance(p.values, Distribution)]
+    dists = [p for p in parameters if isinstance(p.values, Distribution)]
+    if dists and spec.samples is None:
+        raise _param_error(
+            dists[0].name, f"{dists[0].values} is a distribution; give --samples N to draw from it"
+        )
+    if spec.samples is not None and not dists:
+        raise ScenarioError(
+            "sweep", [FieldProblem("--samples", "no parameter is a distribution to draw from")]
+        )
+    if spec.mode == "zip" and lists:
+        lengths = {p.name: len(p.values) for p in lists}  # type: ignore[arg-type]
+        if len(set(lengths.values())) > 1:
+            text = ", ".join(f"{n}: {k}" for n, k in lengths.items())
+            raise ScenarioError(
+                "sweep",
+                [FieldProblem("--mode zip", f"parameters have unequal lengths ({text})")],
+            )
+        combos = list(zip(*(p.values for p in lists), strict=True))  # type: ignore[misc]
+    else:
+        combos = list(itertools.product(*(p.values for p in lists)))  # type: ignore[misc]
+    grid = [dict(zip((p.name for p in lists), combo, strict=True)) for combo in combos]
+    if not dists:
+        return grid
+    u = _draws(spec, dists)
+    draws = np.column_stack([p.values.transform(u[:, j]) for j, p in enumerate(dists)])  # type: ignore[union-attr]
+    return [
+        {**g, **{p.name: float(row[j]) for j, p in enumerate(dists)}} for g in grid for row in draws
+    ]
+
+
+def _apply(resolved: dict[str, Any], parameters: Sequence[Parameter], values: dict) -> dict:
+    data = json.loads(json.dumps(resolved))  # a deep copy of plain JSON data
+    for p in parameters:
+        if p.name in values:
+            for address in p.target.addresses:
+                set_path(data, address, values[p.name])
+    return data
+
+
+def expand(spec: SweepSpec, base: Scenario) -> SweepPlan:
+    """Expand a sweep into validated point scenarios.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the parameter for unknown names, malformed values, empty ranges, zip of unequal
+        lengths and values the schema rejects.
+    """
+    resolved = base.resolved()
+    parameters = _parameters(spec, resolved)
+    # Check each value of each list parameter alone first, so a rejected value is reported
+    # against the parameter that carries it rather than against a whole point.
+    for p in parameters:
+        if isinstance(p.values, Distribution):
+            continue
+        for value in dict.fromkeys(p.values):
+            _validate(_apply(resolved, [p], {p.name: value}), f"{p.name}={value}", [p])
+    rows = _point_values(spec, parameters)
+    scenarios = []
+    for i, values in enumerate(rows):
+        label = ", ".join(
+            f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items()
+        )
+        scenarios.append(
+            _validate(_apply(resolved, parameters, values), f"point {i} ({label})", parameters)
+        )
+    table = pd.DataFrame(
+        {"point": np.arange(len(rows)), **{p.column: [r[p.name] for r in rows] for p in parameters}}
+    )
+    return SweepPlan(spec, base, parameters, table, scenarios)
+
+
+def _validate(data: dict, label: str, parameters: Sequence[Parameter]) -> Scenario:
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        problems = problems_from_validation(exc, Scenario)
+        names = ", ".join(p.name for p in parameters)
+        raise ScenarioError(
+            f"sweep parameter {label}",
+            [FieldProblem(p.location, p.problem, p.allowed) for p in problems]
+            + ([] if len(parameters) == 1 else [FieldProblem("parameters", f"swept: {names}")]),
+        ) from None
+
+
+# -- chunking ---------------------------------------------------------------------------------
+
+
+def parse_memory(text: str | int | float) -> int:
+    """``"2GiB"``, ``"512MB"``, ``"1.5G"`` or a number of bytes -> bytes."""
+    if isinstance(text, int | float):
+        return int(text)
+    match = re.fullmatch(r"\s*(\d+(?:\.\d*)?)\s*([kKmMgGtT]?)(i?)[bB]?\s*", text)
+    if match is None:
+        raise ValueError(f"cannot read memory size {text!r}; e.g. 2GiB, 512MB, 1.5G")
+    number, unit, binary = float(match.group(1)), match.group(2).upper(), match.group(3)
+    base = 1024 if (binary or unit) else 1
+    return int(number * base ** " KMGT".index(unit or " "))
+
+
+def bytes_per_lane(scenario: Scenario, controller_type: str) -> int:
+    """Estimated peak bytes of one lane: full-rate records plus fractional operator state."""
+    doubles = RECORD_DOUBLES
+    if controller_type == "fosmc":
+        doubles += FRACTIONAL_DOUBLES.get(scenario.fractional.method, 16)
+    return 8 * (scenario.n_steps + 1) * doubles
+
+
+def plan_chunks(
+    scenarios: Sequence[Scenario], max_memory: int, max_points: int | None = None
+) -> list[list[int]]:
+    """Split point indices into chunks: compatible time grids, and within the memory budget.
+
+    Points of one chunk share duration, dt, substeps and fractional method (one batch must);
+    a chunk never exceeds ``max_memory`` by :func:`bytes_per_lane`, except that a single point
+    always makes a chunk.
+    """
+    groups: dict[str, list[int]] = {}
+    for i, s in enumerate(scenarios):
+        key = json.dumps([s.duration, s.dt, s.substeps, s.fractional.model_dump()])
+        groups.setdefault(key, []).append(i)
+    chunks: list[list[int]] = []
+    for members in groups.values():
+        current: list[int] = []
+        used = 0
+        for i in members:
+            cost = sum(bytes_per_lane(scenarios[i], c.type) for c in scenarios[i].controllers)
+            full = max_points is not None and len(current) >= max_points
+            if current and (used + cost > max_memory or full):
+                chunks.append(current)
+                current, used = [], 0
+            current.append(i)
+            used += cost
+        if current:
+            chunks.append(current)
+    return chunks
+
+
+# -- one chunk --------------------------------------------------------------------------------
+
+
+def run_chunk(
+    scenarios: list[dict[str, Any]],
+    decimation: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[pd.DataFrame, pd.DataFrame | None, float]:
+    """Simulate one chunk as one batch: (summary rows, decimated time series or None, seconds).
+
+    Takes and returns plain data so it can run in another process or on a Dask worker.
+    """
+    start = time.perf_counter()
+    batch = [Scenario.model_validate(s) for s in scenarios]
+    sim = BatchSimulation(batch)
+    records = sim.run(progress)
+    summary = summarize(sim, records)
+    series = None if decimation is None else _timeseries(sim, records, decimation)
+    return summary, series, time.perf_counter() - start
+
+
+def _timeseries(sim: BatchSimulation, records: dict, decimation: int) -> pd.DataFrame:
+    """Long table of states, inputs and position references, every ``decimation`` steps."""
+    keep = np.arange(0, sim.n_steps + 1, decimation)
+    n_lanes, n_keep = len(sim.lanes), keep.size
+    cols: dict[str, Any] = {
+        "run_index": np.repeat([lane.run for lane in sim.lanes], n_keep),
+        "controller": np.repeat(
+            [sim.scenarios[ln.run].controllers[ln.controller].name for ln in sim.lanes], n_keep
+        ),
+        "step": np.tile(keep, n_lanes),
+        "t": np.tile(sim.t[keep], n_lanes),
+    }
+    states = records["states"][keep].transpose(1, 0, 2).reshape(-1, 12)
+    inputs = records["inputs"][keep].transpose(1, 0, 2).reshape(-1, 4)
+    ref = sim.ref_pos[keep][:, sim.traj_of_lane].transpose(1, 0, 2).reshape(-1, 3)
+    for j, name in enumerate(STATE_NAMES):
+        cols[name] = states[:, j]
+    for j, name in enumerate(INPUT_NAMES):
+        cols[name] = inputs[:, j]
+    for j, name in enumerate(("x_ref", "y_ref", "z_ref")):
+        cols[name] = ref[:, j]
+    return pd.DataFrame(cols)
+
+
+# -- running ----------------------------------------------------------------------------------
+
+
+SweepProgress = Callable[[float, int], None]  # (points done, vehicle-steps done)
+
+
+def _chunk_path(folder: Path, index: int) -> Path:
+    return folder / "chunks" / f"chunk-{index:05d}.parquet"
+
+
+def _completed(folder: Path, index: int, points: list[int]) -> pd.DataFrame | None:
+    path = _chunk_path(folder, index)
+    if not path.exists():
+        return None
+    try:
+        frame = pd.read_parquet(path)
+    except Exception:  # an unreadable file is re-computed, never trusted
+        return None
+    if sorted(set(frame["point"].tolist())) != sorted(points):
+        return None
+    return frame
+
+
+def _open_folder(plan: SweepPlan, out: Path, chunks: list[list[int]]) -> tuple[Path, dict]:
+    folder = Path(out) / plan.folder_name()
+    manifest_path = folder / "manifest.json"
+    fingerprint = plan.fingerprint()
+    if manifest_path.exists():
+        manifest = json.loads(manifest_path.read_text())
+        if manifest.get("fingerprint") != fingerprint:
+            raise ScenarioError(
+                str(folder),
+                [
+                    FieldProblem(
+                        "fingerprint",
+                        f"this folder holds a sweep with fingerprint {manifest.get('fingerprint')}"
+                        f", but the spec now expands to {fingerprint}: the base scenario or a "
+                        "preset changed since it was started. Refusing to mix results; remove "
+                        "the folder or choose another --out",
+                    )
+                ],
+            )
+        return folder, manifest
+    manifest = {
+        "kind": "sweep",
+        "name": plan.spec.name,
+        "spec": plan.spec.model_dump(mode="json"),
+        "definition": plan.definition(),
+        "fingerprint": fingerprint,
+        "base_scenario": plan.base.resolved(),
+        "base_fingerprint": plan.base.fingerprint(),
+        "n_points": plan.n_points,
+        "n_lanes": plan.n_lanes,
+        "n_steps": sorted({s.n_steps for s in plan.scenarios}),
+        "chunks": [
+            {"index": i, "points": pts, "status": "pending"} for i, pts in enumerate(chunks)
+        ],
+        "provenance": provenance(),
+        "status": "running",
+    }
+    write_json(manifest, manifest_path)
+    return folder, manifest
+
+
+def run_sweep(
+    plan: SweepPlan,
+    out: str | Path = "results",
+    *,
+    max_memory: int = DEFAULT_MAX_MEMORY,
+    max_points: int | None = None,
+    executor: Literal["local", "dask"] = "local",
+    workers: int = 1,
+    scheduler: str | None = None,
+    scheduler_file: str | None = None,
+    timeseries: bool = False,
+    decimation: int | None = None,
+    progress: SweepProgress | None = None,
+) -> SweepResult:
+    """Run (or resume) an expanded sweep and write its results.
+
+    Parameters
+    ----------
+    plan : SweepPlan
+        From :func:`expand`.
+    out : path
+        Parent folder; results go to ``out/<name>-<hash>/``.
+    max_memory : int
+        Memory budget of one chunk in flight [bytes] (divided among local workers).
+    max_points : int, optional
+        Upper bound on points per chunk (on top of the memory budget).
+    executor : {"local", "dask"}
+        ``local`` runs chunks in this process (``workers = 1``) or in a process pool;
+        ``dask`` submits them to a Dask distributed cluster at ``scheduler`` (address) or
+        ``scheduler_file``. Only this process writes files.
+    timeseries : bool
+        Also write decimated time series (every ``decimation`` steps; default the base
+        scenario's ``output.decimation``) as a dataset partitioned by controller.
+    progress : callable, optional
+        Called as ``progress(points_done, vehicle_steps_done)``.
+
+    Returns
+    -------
+    SweepResult
+    """
+    start = time.perf_counter()
+    budget = max_memory // max(1, workers if executor == "local" else 1)
+    # On resume the chunk plan of the manifest is kept: results do not depend on it, but the
+    # chunk files do.
+    chunks = plan_chunks(plan.scenarios, budget, max_points)
+    folder, manifest = _open_folder(plan, Path(out), chunks)
+    chunks = [c["points"] for c in manifest["chunks"]]
+    every = (decimation or plan.base.output.decimation) if timeseries else None
+    resolved = [s.resolved() for s in plan.scenarios]
+    steps_of = [s.n_steps * len(s.controllers) for s in plan.scenarios]
+
+    frames: dict[int, pd.DataFrame] = {}
+    todo = []
+    for i, pts in enumerate(chunks):
+        frame = _completed(folder, i, pts)
+        if frame is None:
+            todo.append(i)
+        else:
+            frames[i] = frame
+            manifest["chunks"][i]["status"] = "done"
+    reused = len(frames)
+    points_done = float(sum(len(chunks[i]) for i in frames))
+    steps_done = sum(steps_of[p] for i in frames for p in chunks[i])
+    if progress is not None:
+        progress(points_done, steps_done)
+
+    def finish(i: int, result: tuple[pd.DataFrame, pd.DataFrame | None, float]) -> None:
+        summary, series, seconds = result
+        frame = _decorate(plan, chunks[i], summary, i)
+        if series is not None:
+            series = series.assign(
+                run_id=[plan.scenarios[chunks[i][r]].fingerprint() for r in series["run_index"]],
+                point=[chunks[i][r] for r in series["run_index"]],
+            ).drop(columns="run_index")
+            for name, part in series.groupby("controller", sort=False):
+                path = folder / "timeseries" / f"controller={name}" / f"chunk-{i:05d}.parquet"
+                write_parquet(part.drop(columns="controller"), path)
+        write_parquet(frame, _chunk_path(folder, i))  # last: marks the chunk complete
+        frames[i] = frame
+        manifest["chunks"][i].update(status="done", wall_time_s=round(seconds, 3), lanes=len(frame))
+        write_json(manifest, folder / "manifest.json")
+
+    ran = 0
+    if todo and executor == "local" and workers <= 1:
+        for i in todo:
+            n_pts = len(chunks[i])
+            chunk_steps = sum(steps_of[p] for p in chunks[i])
+
+            def report(k: int, n: int, _p=points_done, _s=steps_done, _n=n_pts, _c=chunk_steps):
+                if progress is not None:
+                    progress(_p + _n * k / n, _s + int(_c * k / n))
+
+            finish(i, run_chunk([resolved[p] for p in chunks[i]], every, report))
+            ran += 1
+            points_done += n_pts
+            steps_done += chunk_steps
+    elif todo:
+        pool, owned, client = _executor(executor, workers, scheduler, scheduler_file)
+        try:
+            futures = {
+                pool.submit(run_chunk, [resolved[p] for p in chunks[i]], every): i for i in todo
+            }
+            for future in as_completed(futures):
+                i = futures[future]
+                finish(i, future.result())
+                ran += 1
+                points_done += len(chunks[i])
+                steps_done += sum(steps_of[p] for p in chunks[i])
+                if progress is not None:
+                    progress(points_done, steps_done)
+        finally:
+            if owned:
+                pool.shutdown()
+            if client is not None:
+                client.close()
+
+    summary = pd.concat([frames[i] for i in range(len(chunks))], ignore_index=True)
+    summary = summary.sort_values(["point", "controller_index"], kind="stable")
+    summary = summary.drop(columns="controller_index").reset_index(drop=True)
+    write_parquet(summary, folder / "summary.parquet")
+    wall = time.perf_counter() - start
+    manifest.update(status="complete", files=_files(folder))
+    write_json(manifest, folder / "manifest.json")
+    return SweepResult(folder, summary, manifest, wall, ran, reused, vehicle_steps=steps_done)
+
+
+def _files(folder: Path) -> list[str]:
+    return sorted(
+        str(p.relative_to(folder))
+        for p in folder.rglob("*.parquet")
+        if not p.name.startswith(".") and p.parent.name != "chunks"
+    ) + ["manifest.json"]
+
+
+def _decorate(plan: SweepPlan, points: list[int], summary: pd.DataFrame, chunk: int):
+    """Sweep rows: global point index, parameter columns and status in front of the metrics."""
+    point = np.asarray(points)[summary["run_index"].to_numpy()]
+    controller_index = summary.groupby("run_index").cumcount().to_numpy()
+    params = plan.points.set_index("point").loc[point].reset_index(drop=True)
+    front = pd.DataFrame(
+        {
+            "point": point,
+            "run_id": summary["run_id"].to_numpy(),
+            "chunk": chunk,
+            "controller_index": controller_index,
+        }
+    )
+    rest = summary.drop(columns=["run_id", "run_index"]).reset_index(drop=True)
+    status = np.where(rest["diverged"].to_numpy(), "diverged", "ok")
+    return pd.concat([front, params, rest], axis=1).assign(status=status)
+
+
+def _executor(
+    kind: str, workers: int, scheduler: str | None, scheduler_file: str | None
+) -> tuple[Executor, bool, Any]:
+    if kind == "local":
+        return ProcessPoolExecutor(max_workers=workers), True, None
+    if kind != "dask":
+        raise ValueError(f"unknown executor {kind!r}; choose local or dask")
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ScenarioError(
+            "sweep",
+            [
+                FieldProblem(
+                    "--executor dask", "needs dask.distributed: pip install quadsim[distributed]"
+                )
+            ],
+        ) from None
+    if scheduler_file:
+        client = Client(scheduler_file=scheduler_file)
+    elif scheduler:
+        client = Client(scheduler)
+    else:
+        raise ScenarioError(
+            "sweep",
+            [FieldProblem("--executor dask", "give --scheduler ADDRESS or --scheduler-file PATH")],
+        )
+    return client.get_executor(), False, client
+
+
+# -- the one-call API -------------------------------------------------------------------------
+
+
+def sweep(
+    source: str | Path | Scenario,
+    params: dict[str, Any] | None = None,
+    *,
+    out: str | Path = "results",
+    mode: Literal["grid", "zip"] | None = None,
+    samples: int | None = None,
+    seed: int | None = None,
+    lhs: bool | None = None,
+    name: str | None = None,
+    **options: Any,
+) -> SweepResult:
+    """Load, expand and run a sweep in one call.
+
+    Parameters
+    ----------
+    source : path or Scenario
+        A sweep file, a scenario file (with or without a ``sweep:`` block) or a scenario.
+    params : dict, optional
+        Parameter name -> values, added to (and overriding) the file's ``params``.
+    mode, samples, seed, lhs, name
+        Override the file's sweep settings when given.
+    **options
+        Passed to :func:`run_sweep` (``max_memory``, ``executor``, ``timeseries``, ...).
+
+    Examples
+    --------
+    >>> result = quadsim.sweep("scenarios/hover.yaml", {"beta": "linspace(0.1,0.9,9)"})
+    ... # doctest: +SKIP
+    """
+    spec = build_spec(source, params, mode=mode, samples=samples, seed=seed, lhs=lhs, name=name)
+    return run_sweep(expand(*spec), out, **options)
+
+
+def build_spec(
+    source: str | Path | Scenario, params: dict[str, Any] | None = None, **overrides: Any
+) -> tuple[SweepSpec, Scenario]:
+    """The sweep spec and base scenario of ``source`` with ``params`` and overrides merged."""
+    if isinstance(source, Scenario):
+        spec, base = SweepSpec(name=source.name), source
+    else:
+        spec, base = load_sweep(source)
+    update = {k: v for k, v in overrides.items() if v is not None}
+    update["params"] = {**spec.params, **(params or {})}
+    try:
+        spec = SweepSpec.model_validate({**spec.model_dump(), **update})
+    except ValidationError as exc:
+        raise ScenarioError("sweep", problems_from_validation(exc, SweepSpec)) from None
+    return spec, base
+
+
+def parse_param_option(text: str) -> tuple[str, str]:
+    """``NAME=VALUES`` from the command line -> (name, values text)."""
+    name, sep, values = text.partition("=")
+    if not sep or not name.strip() or not values.strip():
+        raise ScenarioError(
+            "sweep", [FieldProblem(f"--param {text}", "expected NAME=VALUES, e.g. beta=0.3,0.5")]
+        )
+    return name.strip(), values.strip()
+
+
+def chunk_plan_summary(plan: SweepPlan, max_memory: int, max_points: int | None) -> str:
+    """One line: points, lanes, chunks and the estimated memory per chunk."""
+    chunks = plan_chunks(plan.scenarios, max_memory, max_points)
+    biggest = max(
+        sum(
+            bytes_per_lane(plan.scenarios[i], c.type)
+            for i in ch
+            for c in plan.scenarios[i].controllers
+        )
+        for ch in chunks
+    )
+    return (
+        f"{plan.n_points} points x controllers = {plan.n_lanes} runs in {len(chunks)} chunk(s), "
+        f"largest ~{biggest / 2**20:.0f} MiB (budget {max_memory / 2**20:.0f} MiB)"
+    )
+
+
+def headline(summary: pd.DataFrame, metrics: Sequence[str], max_rows: int = 30) -> pd.DataFrame:
+    """Metric vs parameters, one column per controller and metric (rows thinned to max_rows)."""
+    params = [c for c in summary.columns if c.startswith("param_")]
+    wide = summary.pivot(index="point", columns="controller", values=list(metrics))
+    wide.columns = [f"{ctrl}:{metric}" for metric, ctrl in wide.columns]
+    order = sorted(wide.columns, key=lambda c: c.split(":")[0])
+    table = summary.drop_duplicates("point").set_index("point")[params].join(wide[order])
+    if len(table) > max_rows:
+        table = table.iloc[np.unique(np.linspace(0, len(table) - 1, max_rows).round().astype(int))]
+    return table.reset_index()
