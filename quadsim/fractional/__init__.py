@@ -11,14 +11,19 @@ from quadsim.fractional.factory import ONLINE_METHODS, make_online_operator
 from quadsim.fractional.offline import grunwald_letnikov
 from quadsim.fractional.online import OnlineFractionalOperator
 from quadsim.fractional.partitioned import PartitionedOperator
+from quadsim.fractional.soe import SOEOperator, soe_tail_modes
 from quadsim.fractional.weights import gl_weights
+from quadsim.fractional.window import WindowOperator
 
 __all__ = [
     "ONLINE_METHODS",
     "DirectOperator",
     "OnlineFractionalOperator",
     "PartitionedOperator",
+    "SOEOperator",
+    "WindowOperator",
     "gl_weights",
     "grunwald_letnikov",
     "make_online_operator",
+    "soe_tail_modes",
 ]

@@ -23,8 +23,8 @@ class DirectOperator(OnlineFractionalOperator):
     Cost and memory
     ---------------
     Step ``n`` costs :math:`O(n L)` flops (one BLAS matrix-vector product per distinct order),
-    so a run of ``N`` steps costs :math:`O(N^2 L)`. Memory: the whole history, ``N L`` doubles,
-    plus ``N`` doubles of weights per distinct order.
+    so a run of ``N`` steps costs :math:`O(N^2 L)`. Memory: the whole history, ``N L`` doubles
+    (lane-major), plus ``N`` doubles of weights per distinct order.
 
     Parameters
     ----------
@@ -44,8 +44,8 @@ class DirectOperator(OnlineFractionalOperator):
         self._reversed_weights = np.ascontiguousarray(
             gl_weights(self._group_orders, n_steps)[:, ::-1]
         )
-        # Lanes are permuted so that each distinct order owns a contiguous column block: one
-        # BLAS call per order, no per-lane Python work.
+        # Lanes are permuted so that each distinct order owns a contiguous block of rows of the
+        # lane-major history: one BLAS matrix-vector product per order, no per-lane work.
         if self.n_groups > 1:
             self._lane_permutation = np.argsort(self._lane_group, kind="stable")
             self._lane_unpermutation = np.argsort(self._lane_permutation)
@@ -53,24 +53,21 @@ class DirectOperator(OnlineFractionalOperator):
             bounds = np.concatenate(([0], np.cumsum(counts)))
             self._group_slices = [slice(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
             self._sum_buffer = np.empty(n_lanes)
-        self._history = np.zeros((n_steps, n_lanes))
+        self._history = np.zeros((n_lanes, n_steps))
 
     def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         n, n_steps = self.n, self.n_steps
+        past = self._history[:, : n + 1]
         if self.n_groups == 1:
-            self._history[n] = x
-            return self._reversed_weights[0, n_steps - 1 - n :] @ self._history[: n + 1]
-        np.take(x, self._lane_permutation, out=self._history[n])
-        past = self._history[: n + 1]
+            self._history[:, n] = x
+            return past @ self._reversed_weights[0, n_steps - 1 - n :]
+        self._history[:, n] = x[self._lane_permutation]
         for group, lanes in enumerate(self._group_slices):
-            np.dot(
-                self._reversed_weights[group, n_steps - 1 - n :],
-                past[:, lanes],
-                out=self._sum_buffer[lanes],
-            )
+            # `@` then a copy: np.dot(..., out=) bypasses BLAS for strided rows (3x slower).
+            self._sum_buffer[lanes] = past[lanes] @ self._reversed_weights[group, n_steps - 1 - n :]
         return self._sum_buffer[self._lane_unpermutation]
 
     def _reset_impl(self) -> None:
-        # Rows beyond n are never read before being written, so the history need not be
+        # Columns beyond n are never read before being written, so the history need not be
         # cleared; zeroing it keeps the state unambiguous for inspection.
         self._history.fill(0.0)

@@ -9,11 +9,13 @@ from numpy.typing import ArrayLike
 from quadsim.fractional.direct import DirectOperator
 from quadsim.fractional.online import OnlineFractionalOperator
 from quadsim.fractional.partitioned import PartitionedOperator
+from quadsim.fractional.soe import SOEOperator
+from quadsim.fractional.window import WindowOperator
 
 __all__ = ["ONLINE_METHODS", "make_online_operator"]
 
 _METHOD_CLASSES: dict[str, type[OnlineFractionalOperator]] = {
-    cls.method: cls for cls in (DirectOperator, PartitionedOperator)
+    cls.method: cls for cls in (DirectOperator, PartitionedOperator, SOEOperator, WindowOperator)
 }
 
 #: Names accepted by :func:`make_online_operator`.
