@@ -145,6 +145,154 @@ def validate(scenario: Annotated[Path, typer.Argument(help="Scenario YAML file."
     console.print(f"# valid: {spec.n_steps} steps, fingerprint {spec.fingerprint()}")
 
 
+# --- compare / plot / report -------------------------------------------------------------
+
+
+def _compare_fail(exc) -> None:
+    err_console.print(exc.format(), markup=False, highlight=False)
+    raise typer.Exit(code=2)
+
+
+@app.command()
+def compare(
+    results: Annotated[Path, typer.Argument(help="Results folder, or a folder holding several.")],
+    baseline: Annotated[
+        Path | None, typer.Option("--baseline", "-b", help="Baseline JSON (values, rules).")
+    ] = None,
+    rule: Annotated[
+        list[str] | None,
+        typer.Option("--rule", "-r", help="Relation rule, e.g. 'fosmc.z_rmse <= fbl.z_rmse'."),
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the outcome as JSON.")] = False,
+    update: Annotated[
+        bool, typer.Option("--update-baseline", help="Rewrite the baseline with these results.")
+    ] = False,
+) -> None:
+    """Gate RESULTS on a baseline and relation rules: exit 0 pass, 1 fail, 2 bad input."""
+    import json
+
+    from .compare import CompareError, load_baseline, load_summaries, update_baseline
+    from .compare import compare as run_compare
+    from .errors import FieldProblem
+
+    try:
+        summary = load_summaries(results)
+        if update:
+            if baseline is None:
+                raise CompareError(
+                    "--update-baseline", [FieldProblem("--baseline", "missing", "a file")]
+                )
+            written = update_baseline(summary, baseline)
+            console.print(f"baseline written: {baseline} ({len(written.values)} case(s))")
+            return
+        base = load_baseline(baseline) if baseline is not None else None
+        if base is None and not rule:
+            raise CompareError(
+                "compare", [FieldProblem("", "nothing to check", "--baseline and/or --rule")]
+            )
+        outcome = run_compare(summary, base, rule or [])
+    except CompareError as exc:
+        _compare_fail(exc)
+    if as_json:
+        console.print_json(json.dumps(outcome.to_json()))
+    else:
+        _print_comparison(outcome)
+    raise typer.Exit(code=0 if outcome.ok else 1)
+
+
+def _print_comparison(outcome) -> None:
+    moved = [c for c in outcome.tolerance_checks if not c["ok"]]
+    if moved:
+        table = Table(title="metrics beyond tolerance")
+        for col in ("case", "controller", "metric", "baseline", "current", "allowed"):
+            table.add_column(col, justify="right" if col in ("baseline", "current") else "left")
+        for c in moved:
+            allowed = f"±({_format(c['abs_tol'])} + {_format(c['rel_tol'])}·|b|)"
+            table.add_row(
+                c["case"],
+                c["controller"],
+                c["metric"],
+                _format(c["baseline"]),
+                _format(c["current"]),
+                allowed,
+            )
+        console.print(table)
+    if outcome.rule_checks:
+        table = Table(title="relation rules")
+        for col in ("rule", "case", "left", "right", "holds"):
+            table.add_column(col, justify="right" if col in ("left", "right") else "left")
+        for c in outcome.rule_checks:
+            table.add_row(
+                c["rule"],
+                c["case"],
+                _format(c["left"]),
+                _format(c["right"]),
+                "[green]yes[/]" if c["holds"] else "[red]NO[/]",
+            )
+        console.print(table)
+    for m in outcome.missing:
+        console.print(f"[red]missing[/]: {m['case']}/{m['controller']}: {m['problem']}")
+    for n in outcome.new:
+        console.print(f"new (not in baseline): {n['case']}/{n['controller']}")
+    n_tol = len(outcome.tolerance_checks)
+    verdict = "[green]PASS[/]" if outcome.ok else "[red]FAIL[/]"
+    console.print(
+        f"{verdict}: {n_tol - len(moved)}/{n_tol} metrics within tolerance, "
+        f"{sum(c['holds'] for c in outcome.rule_checks)}/{len(outcome.rule_checks)} rules hold"
+    )
+
+
+@app.command()
+def plot(
+    results: Annotated[
+        list[Path], typer.Argument(help="Results folder(s); two runs = exact vs uncertain mass.")
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the figures.")] = Path(
+        "figures"
+    ),
+    formats: Annotated[
+        str, typer.Option("--format", "-f", help="Comma-separated: png, svg, pdf.")
+    ] = "png",
+    dpi: Annotated[int, typer.Option("--dpi", help="Resolution of raster formats.")] = 100,
+) -> None:
+    """Plot the paper's figures (positions vs reference, paths, inputs; sweeps) from RESULTS."""
+    from .compare import CompareError
+
+    try:
+        from .plotting import plot_results
+    except ImportError as exc:  # matplotlib missing: a clear message, not a traceback
+        err_console.print(f"quadsim plot needs matplotlib: {exc}")
+        raise typer.Exit(code=2) from None
+    try:
+        files = plot_results(results, out, formats=[f.strip() for f in formats.split(",")], dpi=dpi)
+    except CompareError as exc:
+        _compare_fail(exc)
+    for f in files:
+        console.print(str(f))
+
+
+@app.command()
+def report(
+    results: Annotated[list[Path], typer.Argument(help="Results folder(s) to report on.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="HTML file (default RESULTS/report.html).")
+    ] = None,
+) -> None:
+    """Write one self-contained HTML report: scenario, metrics, figures and provenance."""
+    from .compare import CompareError
+
+    try:
+        from .report import write_report
+    except ImportError as exc:
+        err_console.print(f"quadsim report needs matplotlib: {exc}")
+        raise typer.Exit(code=2) from None
+    try:
+        path = write_report(results, out)
+    except CompareError as exc:
+        _compare_fail(exc)
+    console.print(f"report: {path}")
+
+
 # -- sweep ------------------------------------------------------------------------------------
 
 #: Metrics of the final sweep table (all metric columns are in summary.parquet).
