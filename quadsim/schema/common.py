@@ -7,6 +7,16 @@ from typing import Annotated, Any
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 
+class FieldValueError(ValueError):
+    """A cross-field check that fails because of one field: ``field`` is its location relative
+    to the model that raised it (e.g. ``("controllers", 1, "name")``), so that the error
+    message names that field instead of the model as a whole."""
+
+    def __init__(self, field: tuple[str | int, ...], message: str):
+        super().__init__(message)
+        self.field = tuple(field)
+
+
 class StrictModel(BaseModel):
     """Base of every schema model: unknown keys, NaN and infinity are errors."""
 

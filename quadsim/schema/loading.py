@@ -11,6 +11,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from ..errors import FieldProblem, ScenarioError
+from .common import FieldValueError
 from .scenario import Scenario
 
 
@@ -59,6 +60,21 @@ def problems_from_validation(exc: ValidationError, model: type[BaseModel]) -> li
     for error in exc.errors(include_url=False):
         loc = tuple(error["loc"])
         message = error["msg"].removeprefix("Value error, ")
+        cause = error.get("ctx", {}).get("error")
+        if isinstance(cause, FieldValueError):
+            # A cross-field check names the field it blames, relative to the failing model.
+            loc += cause.field
+        if error["type"] == "union_tag_invalid":
+            # The tag itself is the bad field; say which tags exist.
+            tag_field = error["ctx"]["discriminator"].strip("'")
+            problems.append(
+                FieldProblem(
+                    _dotted(model, loc + (tag_field,)),
+                    f"unknown {tag_field} {error['ctx']['tag']!r}",
+                    f"{tag_field} one of {error['ctx']['expected_tags']}",
+                )
+            )
+            continue
         if error["type"] == "extra_forbidden":
             parent = _field_owner(model, loc[:-1])
             known = sorted(_field_names(parent)) if parent is not None else []

@@ -9,7 +9,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, field_validator, model_serializer, model_validator
 
 from .. import presets
-from .common import NonNegative3, Positive3, StrictModel, Vector3
+from .common import FieldValueError, NonNegative3, Positive3, StrictModel, Vector3
 from .controllers import ControllerSpec
 from .trajectory import TrajectorySpec
 from .vehicle import PlantSpec, VehicleSpec
@@ -102,7 +102,7 @@ class _DisturbanceBase(StrictModel):
     @model_validator(mode="after")
     def _ordered(self) -> _DisturbanceBase:
         if self.t_end is not None and self.t_end <= self.t_start:
-            raise ValueError("t_end must be later than t_start")
+            raise FieldValueError(("t_end",), "t_end must be later than t_start")
         return self
 
 
@@ -250,22 +250,35 @@ class Scenario(StrictModel):
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         if self.dt >= self.duration:
-            raise ValueError(f"dt ({self.dt} s) must be smaller than duration ({self.duration} s)")
+            raise FieldValueError(
+                ("dt",), f"dt ({self.dt} s) must be smaller than duration ({self.duration} s)"
+            )
         ratio = self.duration / self.dt
         if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
-            raise ValueError(
+            raise FieldValueError(
+                ("duration",),
                 f"duration ({self.duration} s) must be a whole number of steps dt ({self.dt} s); "
-                f"e.g. duration {round(ratio) * self.dt:g} s"
+                f"e.g. duration {round(ratio) * self.dt:g} s",
             )
         if round(ratio) > MAX_STEPS:
-            raise ValueError(f"duration/dt = {round(ratio)} steps exceeds the limit {MAX_STEPS}")
+            raise FieldValueError(
+                ("duration",), f"duration/dt = {round(ratio)} steps exceeds the limit {MAX_STEPS}"
+            )
         names = [c.name for c in self.controllers]
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
-            raise ValueError(f"controller names must be unique; repeated: {duplicates}")
-        for d in self.disturbances:
+            second = [i for i, n in enumerate(names) if n == duplicates[0]][1]
+            raise FieldValueError(
+                ("controllers", second, "name"),
+                f"controller names must be unique; repeated: {duplicates}",
+            )
+        for i, d in enumerate(self.disturbances):
             if d.t_start >= self.duration:
-                raise ValueError(f"a disturbance starts at {d.t_start} s, after the run ends")
+                raise FieldValueError(
+                    ("disturbances", i, "t_start"),
+                    f"a disturbance starts at {d.t_start} s, after the run ends "
+                    f"({self.duration} s)",
+                )
         return self
 
     @property

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field, model_validator
 
-from .common import NonNegative3, Positive3, StrictModel
+from .common import FieldValueError, NonNegative3, Positive3, StrictModel
 
 
 class VehicleSpec(StrictModel):
@@ -62,8 +62,9 @@ class PlantSpec(StrictModel):
                 getattr(self, quantity) is not None
                 and getattr(self, f"{quantity}_scale") is not None
             ):
-                raise ValueError(
-                    f"give either plant.{quantity} or plant.{quantity}_scale, not both"
+                raise FieldValueError(
+                    (f"{quantity}_scale",),
+                    f"give either plant.{quantity} or plant.{quantity}_scale, not both",
                 )
         return self
 
