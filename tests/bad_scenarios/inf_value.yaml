@@ -1,0 +1,8 @@
+# expect: wind.constant
+name: bad
+duration: 1.0
+dt: 0.01
+vehicle: paper_2kg
+trajectory: {type: hover, position: [0, 0, 2]}
+wind: {constant: [.inf, 0, 0]}
+controllers: [fbl_paper]

@@ -1,0 +1,3 @@
+# expect: <top level>
+- name: bad
+- duration: 1.0

@@ -1,0 +1,8 @@
+# expect: controllers
+# allowed: fosmc_paper
+name: bad
+duration: 1.0
+dt: 0.01
+vehicle: paper_2kg
+trajectory: {type: hover, position: [0, 0, 2]}
+controllers: [fbl_paper, fosmc_papr]

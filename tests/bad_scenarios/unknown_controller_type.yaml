@@ -1,0 +1,8 @@
+# expect: controllers[0].type
+# allowed: fbl
+name: bad
+duration: 1.0
+dt: 0.01
+vehicle: paper_2kg
+trajectory: {type: hover, position: [0, 0, 2]}
+controllers: [{type: nonexistent_law, name: law, kp: 1.0}]

@@ -1,0 +1,5 @@
+# expect: line 4
+name: bad
+duration: [1.0
+dt: 0.01
+vehicle: paper_2kg
