@@ -40,8 +40,13 @@ from .schema.scenario import SinusoidDisturbance, StepDisturbance
 from .wind import scenario_wind_series
 
 ProgressCallback = Callable[[int, int], None]
+#: Controller types whose constructors take the scenario's fractional method.
+FRACTIONAL_CONTROLLER_TYPES = ("fosmc", "robust_fosmc", "adaptive_fosmc")
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 DIAGNOSTIC_NAMES = ("phi_d", "theta_d", "guard", "s_z", "s_phi", "s_theta", "s_psi")
+#: Diagnostics recorded only when a controller of the batch produces them (switching gain k and
+#: equivalent control u_eq of the robust/adaptive sliding-mode laws).
+EXTRA_DIAGNOSTIC_PREFIXES = ("k_", "ueq_")
 
 
 def vehicle_params(specs: Sequence[VehicleSpec]) -> VehicleParams:
@@ -219,7 +224,7 @@ class BatchSimulation:
             cls = CONTROLLER_TYPES[specs[0].type]
             design = VehicleParams(**{f: getattr(self.design, f)[ids] for f in _PARAM_FIELDS})
             options = {}
-            if specs[0].type == "fosmc":
+            if specs[0].type in FRACTIONAL_CONTROLLER_TYPES:
                 options = {"fractional_method": fractional.method, **fractional.options}
             controller = cls(specs, design, self.dt, self.n_steps + 1, **options)
             self.controllers.append((controller, ids))
@@ -263,6 +268,8 @@ class BatchSimulation:
             for controller, ids in self.controllers:
                 u[ids] = controller.compute(state[ids], _take(ref, ids))
                 for name, values in controller.diagnostics.items():
+                    if name not in diagnostics:  # a controller's own diagnostic, e.g. robust k
+                        diagnostics[name] = np.full((n_samples, n_lanes), np.nan)
                     diagnostics[name][k, ids] = values
             u[~alive] = 0.0
             states[k] = state
@@ -426,7 +433,8 @@ def timeseries_frame(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd
                     else sim.wind_series[keep, lane.run, j]
                 )
         if "diagnostics" in groups:
-            for name in DIAGNOSTIC_NAMES:
+            extra = [n for n in records if n.startswith(EXTRA_DIAGNOSTIC_PREFIXES)]
+            for name in (*DIAGNOSTIC_NAMES, *extra):
                 cols[name] = records[name][keep, i]
         frames.append(pd.DataFrame(cols))
     if not frames:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from .common import (
     NonNegativePerChannel,
@@ -105,4 +105,83 @@ class SMCSpec(_SlidingModeBase):
     name: str = Field("smc", description="label in tables and files", pattern=NAME_PATTERN)
 
 
-ControllerSpec = Annotated[FBLSpec | FOSMCSpec | SMCSpec, Field(discriminator="type")]
+class UncertaintyBoundsSpec(StrictModel):
+    """Declared plant uncertainty of the robust FOSMC (paper sec. 4)."""
+
+    mass: tuple[float, float] = Field(description="plant mass range [m_min, m_max] [kg], > 0")
+    inertia_scale: tuple[float, float] = Field(
+        (1.0, 1.0), description="plant inertia / design inertia range [s_min, s_max] [-], > 0"
+    )
+    drag: tuple[float, float] | None = Field(
+        None, description="translational drag range [Kt_min, Kt_max] [N s/m] (default: design)"
+    )
+    force: float = Field(0.0, ge=0, description="bound on unmodelled force |F| [N], >= 0")
+    torque: float = Field(0.0, ge=0, description="bound on unmodelled torque |M| [N m], >= 0")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> UncertaintyBoundsSpec:
+        for name in ("mass", "inertia_scale", "drag"):
+            pair = getattr(self, name)
+            if pair is not None and not (0 <= pair[0] <= pair[1] and pair[1] > 0):
+                raise ValueError(f"{name} range must satisfy 0 < min <= max, got {list(pair)}")
+        if self.mass[0] <= 0 or self.inertia_scale[0] <= 0:
+            raise ValueError("mass and inertia_scale ranges must be positive")
+        return self
+
+
+class RobustFOSMCSpec(_SlidingModeBase):
+    """FOSMC whose switching gain k is derived every sample from declared uncertainty bounds.
+
+    k >= zeta (F_bar + eta0) + (zeta - 1) |u_eq| with b_hat = sqrt(b_min b_max),
+    zeta = sqrt(b_max / b_min) (Slotine & Li 1991, sec. 7.2; the paper's eq. 68).
+    """
+
+    type: Literal["robust_fosmc"] = Field(description="controller type")
+    name: str = Field("robust_fosmc", description="label in tables and files", pattern=NAME_PATTERN)
+    beta: OrderPerChannel = Field(description="fractional order beta per channel, 0 <= beta < 1")
+    k: NonNegativePerChannel = Field(
+        0.0, description="unused: k is derived from the bounds (kept for a uniform schema)"
+    )
+    eta0: NonNegativePerChannel = Field(
+        description="reaching margin eta0 per channel [m/s^2 for z, rad/s^2 for angles], >= 0"
+    )
+    bounds: UncertaintyBoundsSpec = Field(description="declared plant uncertainty")
+
+
+class AdaptiveFOSMCSpec(_SlidingModeBase):
+    """FOSMC with a switching gain adapted online, k_dot = gamma |S| outside a dead zone."""
+
+    type: Literal["adaptive_fosmc"] = Field(description="controller type")
+    name: str = Field(
+        "adaptive_fosmc", description="label in tables and files", pattern=NAME_PATTERN
+    )
+    beta: OrderPerChannel = Field(description="fractional order beta per channel, 0 <= beta < 1")
+    k: NonNegativePerChannel = Field(description="initial switching gain k(0) per channel, >= 0")
+    gamma: NonNegativePerChannel = Field(
+        description="adaptation rate gamma per channel [gain units per (S units s)], >= 0"
+    )
+    dead_zone: NonNegativePerChannel = Field(
+        0.01, description="no adaptation while |S| <= this [units of S], >= 0"
+    )
+    k_max: PositivePerChannel = Field(
+        50.0, description="upper bound of the adapted gain (projection) per channel, > 0"
+    )
+
+
+class PIDSpec(_ControllerBase):
+    """Cascaded PID with gravity and tilt compensation and clamping anti-windup."""
+
+    type: Literal["pid"] = Field(description="controller type")
+    name: str = Field("pid", description="label in tables and files", pattern=NAME_PATTERN)
+    kp: PositivePerChannel = Field(description="proportional gains per channel [1/s^2], > 0")
+    kd: PositivePerChannel = Field(description="derivative gains per channel [1/s], > 0")
+    ki: NonNegativePerChannel = Field(description="integral gains per channel [1/s^3], >= 0")
+    integral_limit: PositivePerChannel = Field(
+        1.0, description="clamp of |ki * integral| per channel [m/s^2 or rad/s^2], > 0"
+    )
+
+
+ControllerSpec = Annotated[
+    FBLSpec | FOSMCSpec | SMCSpec | RobustFOSMCSpec | AdaptiveFOSMCSpec | PIDSpec,
+    Field(discriminator="type"),
+]
