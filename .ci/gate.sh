@@ -17,5 +17,5 @@ results="${QUADSIM_GATE_RESULTS:-$(mktemp -d "${TMPDIR:-/tmp}/quadsim-gate.XXXXX
 for scenario in "$suite"/*.yaml; do
     "$quadsim" run "$scenario" --out "$results" --quiet >/dev/null
 done
-echo "suite results: $results"
+echo "suite results: $results" >&2
 exec "$quadsim" compare "$results" --baseline "$suite/baseline.json" "$@"

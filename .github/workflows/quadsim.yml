@@ -25,7 +25,7 @@ jobs:
       - name: Regression gate (scenarios/ci against scenarios/ci/baseline.json)
         env:
           QUADSIM_GATE_RESULTS: ${{ runner.temp }}/gate
-        run: .ci/gate.sh --json > gate.json; status=$?; cat gate.json; exit $status
+        run: status=0; .ci/gate.sh --json > gate.json || status=$?; cat gate.json; exit $status
       - name: Figures and report of the gate suite
         if: always()
         run: |
