@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from quadsim.model import Exogenous, VehicleParams
+from quadsim.model import VehicleParams
 from quadsim.schema import Scenario, scenario_from_dict
 
 #: A level hover at 2 m with a small step in x and z at 0.2 s; 2 s at 500 Hz (1000 steps).
@@ -34,22 +34,12 @@ def make_scenario(base: dict[str, Any] | None = None, **overrides: Any) -> Scena
 
 
 @pytest.fixture
-def brick_params() -> VehicleParams:
-    """A rigid body with three distinct principal moments and no drag (a tumbling brick)."""
-    return VehicleParams.single(mass=1.5, inertia=(0.02, 0.05, 0.07))
-
-
-@pytest.fixture
 def paper_params() -> VehicleParams:
     """The paper_2kg airframe as plain parameters (with its drag)."""
     return VehicleParams.single(
         mass=2.0, inertia=(1.2416, 1.2416, 2.4832), drag=(0.01,) * 3, rot_drag=(0.012,) * 3,
         gravity=9.8,
     )  # fmt: skip
-
-
-def zero_exogenous(batch_size: int = 1) -> Exogenous:
-    return Exogenous.zeros(batch_size)
 
 
 @pytest.fixture
