@@ -428,13 +428,14 @@ def sweep(
         except ScenarioError as exc:
             _fail(exc)
     metrics = [m for m in SWEEP_METRICS if m in result.summary]
-    table = headline(result.summary, metrics)
-    view = Table(title=f"{spec.name}: {plan.n_points} points, {result.wall_time:.1f} s")
-    for column in table.columns:
-        view.add_column(column.removeprefix("param_"), justify="right")
-    for row in table.itertuples(index=False):
-        view.add_row(*(_format(v) for v in row))
-    console.print(view)
+    # One table per controller keeps the columns readable: the parameters, then the metrics.
+    for controller, rows in headline(result.summary, metrics).groupby("controller", sort=False):
+        view = Table(title=f"{spec.name} / {controller}: {plan.n_points} points")
+        for column in rows.columns.drop("controller"):
+            view.add_column(column.removeprefix("param_"), justify="right")
+        for row in rows.drop(columns="controller").itertuples(index=False):
+            view.add_row(*(_format(v) for v in row))
+        console.print(view)
     diverged = int(result.summary["diverged"].sum())
     console.print(
         f"{result.chunks_run} chunk(s) run, {result.chunks_reused} reused; "

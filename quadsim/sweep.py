@@ -758,12 +758,10 @@ def chunk_plan_summary(plan: SweepPlan, max_memory: int, max_points: int | None)
 
 
 def headline(summary: pd.DataFrame, metrics: Sequence[str], max_rows: int = 30) -> pd.DataFrame:
-    """Metric vs parameters, one column per controller and metric (rows thinned to max_rows)."""
+    """Metrics vs parameters, one row per point and controller (points thinned to max_rows)."""
     params = [c for c in summary.columns if c.startswith("param_")]
-    wide = summary.pivot(index="point", columns="controller", values=list(metrics))
-    wide.columns = [f"{ctrl}:{metric}" for metric, ctrl in wide.columns]
-    order = sorted(wide.columns, key=lambda c: c.split(":")[0])
-    table = summary.drop_duplicates("point").set_index("point")[params].join(wide[order])
-    if len(table) > max_rows:
-        table = table.iloc[np.unique(np.linspace(0, len(table) - 1, max_rows).round().astype(int))]
-    return table.reset_index()
+    points = summary["point"].unique()
+    if len(points) > max_rows:
+        points = points[np.unique(np.linspace(0, len(points) - 1, max_rows).round().astype(int))]
+    rows = summary[summary["point"].isin(points)]
+    return rows[["controller", "point", *params, *metrics]].reset_index(drop=True)
