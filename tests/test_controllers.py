@@ -25,8 +25,10 @@ def lanes(result, name: str) -> pd.DataFrame:
 # -- FOSMC at beta = 0 is classical SMC --------------------------------------------------------
 
 
-@pytest.mark.parametrize("switching", ["sign", "tanh"])
-def test_fosmc_at_beta_zero_equals_classical_smc(switching):
+@pytest.mark.parametrize(
+    ("switching", "method"), [("sign", "direct"), ("sign", "partitioned"), ("tanh", "partitioned")]
+)
+def test_fosmc_at_beta_zero_equals_classical_smc(switching, method):
     """D^0 is the identity, so S and the reaching law of FOSMC(beta=0) are those of SMC.
 
     The two laws are separate code (the FOSMC one goes through the online Grunwald-Letnikov
@@ -37,6 +39,7 @@ def test_fosmc_at_beta_zero_equals_classical_smc(switching):
     gains = {"lambda": 4.0, "eta": 7.0, "k": 3.0, "switching": switching}
     scenario = make_scenario(
         plant={"mass": 3.0},
+        fractional={"method": method},
         controllers=[
             {"type": "fosmc", "name": "fosmc0", "beta": 0.0, **gains},
             {"type": "smc", "name": "smc", **gains},
