@@ -85,33 +85,35 @@ class PartitionedOperator(OnlineFractionalOperator):
         n_weights = 2 * sizes[-1] if sizes else near_field
         weights = gl_weights(self._group_orders, n_weights)
 
-        # Near-field weights time-reversed: row i multiplies x_{n - (b-1) + i}.
+        # Near-field weights time-reversed: column i multiplies x_{n - (b-1) + i}.
         near_reversed = weights[:, :near_field][:, ::-1]
         if self.n_groups == 1:
             self._near_weights = np.ascontiguousarray(near_reversed[0])
         else:
-            self._near_weights = np.ascontiguousarray(near_reversed[self._lane_group].T)
+            self._near_weights = np.ascontiguousarray(near_reversed[self._lane_group])
 
-        # Spectra of the weight segments, shape (s + 1, G): one per distinct order, gathered
+        # Spectra of the weight segments, shape (G, s + 1): one per distinct order, gathered
         # to the lanes at use so that equal orders share one spectrum.
         self._segment_spectra = [
-            np.ascontiguousarray(scipy.fft.rfft(weights[:, s : 2 * s], n=2 * s, axis=-1).T)
-            for s in sizes
+            scipy.fft.rfft(weights[:, s : 2 * s], n=2 * s, axis=-1) for s in sizes
         ]
-        self._history = np.zeros((n_steps, n_lanes))
-        self._far_field = np.zeros((n_steps, n_lanes))
+        # Lane-major (time along the last, contiguous axis): the block FFTs run along
+        # contiguous rows, 2-2.5x faster than along the strided time axis of (N, L).
+        self._history = np.zeros((n_lanes, n_steps))
+        self._far_field = np.zeros((n_lanes, n_steps))
 
     def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         n, near_field = self.n, self.near_field
-        self._history[n] = x
+        self._history[:, n] = x
         first = max(0, n - near_field + 1)
-        recent = self._history[first : n + 1]
-        weights = self._near_weights[near_field - (n + 1 - first) :]
+        recent = self._history[:, first : n + 1]
         if self.n_groups == 1:
-            value = weights @ recent
+            value = recent @ self._near_weights[near_field - (n + 1 - first) :]
         else:
-            value = np.einsum("jl,jl->l", weights, recent)
-        value += self._far_field[n]
+            value = np.einsum(
+                "lj,lj->l", self._near_weights[:, near_field - (n + 1 - first) :], recent
+            )
+        value += self._far_field[:, n]
 
         # The sample just stored completes a block of every segment size dividing n + 1.
         completed = n + 1
@@ -125,14 +127,14 @@ class PartitionedOperator(OnlineFractionalOperator):
     def _add_far_field(self, segment: int, size: int, block_end: int) -> None:
         """Add the contribution of input block [block_end - size, block_end) through weight
         segment [size, 2 size) to the outputs block_end, block_end + 1, ..."""
-        block = self._history[block_end - size : block_end]
-        spectrum = scipy.fft.rfft(block, n=2 * size, axis=0)
+        block = self._history[:, block_end - size : block_end]
+        spectrum = scipy.fft.rfft(block, n=2 * size, axis=-1)
         kernel = self._segment_spectra[segment]
-        spectrum *= kernel if self.n_groups == 1 else kernel[:, self._lane_group]
-        contribution = scipy.fft.irfft(spectrum, n=2 * size, axis=0)
+        spectrum *= kernel if self.n_groups == 1 else kernel[self._lane_group]
+        contribution = scipy.fft.irfft(spectrum, n=2 * size, axis=-1)
         # Output block_end + t receives contribution[t], t < 2 size - 1; beyond N is not needed.
         stop = min(self.n_steps, block_end + 2 * size - 1)
-        self._far_field[block_end:stop] += contribution[: stop - block_end]
+        self._far_field[:, block_end:stop] += contribution[:, : stop - block_end]
 
     def _reset_impl(self) -> None:
         self._history.fill(0.0)
