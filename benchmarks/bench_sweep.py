@@ -22,7 +22,7 @@ import tempfile
 import time
 
 from quadsim.schema import scenario_from_dict
-from quadsim.sweep import SweepSpec, chunk_plan_summary, expand, parse_memory, run_sweep
+from quadsim.sweeps import SweepSpec, chunk_plan_summary, expand, parse_memory, run_sweep
 
 
 def base(duration: float, dt: float) -> dict:

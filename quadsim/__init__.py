@@ -15,7 +15,7 @@ from .errors import ScenarioError  # noqa: E402
 from .io import write_run  # noqa: E402
 from .schema import Scenario, load_scenario  # noqa: E402
 from .simulation import SimulationResult, simulate  # noqa: E402
-from .sweep import sweep  # noqa: E402  (the function; the module is quadsim.sweep)
+from .sweeps import sweep  # noqa: E402
 
 __all__ = [
     "Scenario",

@@ -344,7 +344,7 @@ def sweep(
     from rich.progress import ProgressColumn
     from rich.text import Text
 
-    from .sweep import (
+    from .sweeps import (
         build_spec,
         chunk_plan_summary,
         expand,

@@ -46,7 +46,7 @@ def test_scenario_reference_is_generated_from_the_schema():
     assert committed == reference_markdown(), (
         "docs/scenario_reference.md is stale; regenerate it with "
         "python -c 'from quadsim.schema.reference import reference_markdown as r; "
-        "open(\"docs/scenario_reference.md\", \"w\").write(r())'"
+        'open("docs/scenario_reference.md", "w").write(r())\''
     )
 
 

@@ -12,7 +12,8 @@ import yaml
 from quadsim.errors import ScenarioError
 from quadsim.schema import scenario_from_dict
 from quadsim.simulation import simulate
-from quadsim.sweep import (
+from quadsim.sweep_targets import TargetError, resolve_target
+from quadsim.sweeps import (
     SweepSpec,
     build_spec,
     bytes_per_lane,
@@ -21,7 +22,6 @@ from quadsim.sweep import (
     plan_chunks,
     run_sweep,
 )
-from quadsim.sweep_targets import TargetError, resolve_target
 
 #: A short step response (300 control steps) under the paper's 2 kg -> 4 kg mismatch.
 BASE = {

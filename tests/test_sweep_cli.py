@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from quadsim.cli import app
 from quadsim.schema import scenario_from_dict
-from quadsim.sweep import SweepSpec, expand, run_sweep
+from quadsim.sweeps import SweepSpec, expand, run_sweep
 
 
 @pytest.fixture

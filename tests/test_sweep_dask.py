@@ -7,7 +7,7 @@ import pytest
 from test_sweep import BASE
 
 from quadsim.schema import scenario_from_dict
-from quadsim.sweep import SweepSpec, expand, run_sweep
+from quadsim.sweeps import SweepSpec, expand, run_sweep
 
 distributed = pytest.importorskip("distributed")
 
