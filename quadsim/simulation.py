@@ -173,6 +173,16 @@ class BatchSimulation:
             yaw_acc=self.ref_yaw_acc[k, idx],
         )
 
+    def _reference_rows(self, k: int, rows: slice | np.ndarray) -> ReferenceSample:
+        return ReferenceSample(
+            self.ref_pos[k, rows],
+            self.ref_vel[k, rows],
+            self.ref_acc[k, rows],
+            self.ref_yaw[k, rows],
+            self.ref_yaw_rate[k, rows],
+            self.ref_yaw_acc[k, rows],
+        )
+
     def _build_exogenous(self, run_of_lane: np.ndarray) -> None:
         n_lanes = len(run_of_lane)
         self.wind = np.array([self.scenarios[r].wind.constant for r in run_of_lane], dtype=float)
@@ -262,11 +272,17 @@ class BatchSimulation:
         h = self.dt / self.substeps
         u = np.zeros((n_lanes, 4))
         report_every = max(1, self.n_steps // 200)
+        # Per controller: its lanes as a slice when contiguous (views, no gathers) and the
+        # trajectory rows of its reference (a length-1 slice that broadcasts when all its lanes
+        # fly one trajectory), so that a sample's reference is a few views, not copies.
+        groups = [
+            (controller, _lane_selector(ids), _lane_selector(self.traj_of_lane[ids], shared=True))
+            for controller, ids in self.controllers
+        ]
 
         for k in range(n_samples):
-            ref = self.reference(k)
-            for controller, ids in self.controllers:
-                u[ids] = controller.compute(state[ids], _take(ref, ids))
+            for controller, ids, traj in groups:
+                u[ids] = controller.compute(state[ids], self._reference_rows(k, traj))
                 for name, values in controller.diagnostics.items():
                     if name not in diagnostics:  # a controller's own diagnostic, e.g. robust k
                         diagnostics[name] = np.full((n_samples, n_lanes), np.nan)
@@ -308,8 +324,14 @@ class BatchSimulation:
 _PARAM_FIELDS = ("mass", "inertia", "drag", "rot_drag", "rotor_inertia", "gravity")
 
 
-def _take(ref: ReferenceSample, ids: np.ndarray) -> ReferenceSample:
-    return ReferenceSample(*(getattr(ref, f)[ids] for f in ReferenceSample.__dataclass_fields__))
+def _lane_selector(ids: np.ndarray, shared: bool = False) -> slice | np.ndarray:
+    """``ids`` as a slice when they are consecutive (basic indexing gives views); with
+    ``shared``, a length-1 slice when all ids are equal (its rows broadcast over the lanes)."""
+    if shared and ids.size and np.all(ids == ids[0]):
+        return slice(int(ids[0]), int(ids[0]) + 1)
+    if ids.size and np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size)):
+        return slice(int(ids[0]), int(ids[0]) + ids.size)
+    return ids
 
 
 def disturbance_value(d: StepDisturbance | SinusoidDisturbance, t: float) -> float:
