@@ -11,6 +11,12 @@ A lane whose state leaves the sanity envelope or becomes non-finite is *diverged
 is frozen at the last good value, its inputs are zeroed, its recorded signals after that time
 are NaN and its metrics are NaN; the other lanes are unaffected, because every operation of
 the loop is elementwise over lanes.
+
+Two optional hardware models sit in the loop only when a scenario asks for them: sensors
+(:mod:`quadsim.sensors`) between the plant state and the controllers, which then see a noisy,
+biased, delayed measurement; and rotors (:mod:`quadsim.rotors`) between the controllers and the
+plant, which then gets the thrust and torques of the clipped, lagged rotor speeds and their
+residual speed Omega for the gyroscopic term.
 """
 
 from __future__ import annotations
@@ -35,8 +41,10 @@ from .model import (
     VehicleParams,
     state_derivative,
 )
+from .rotors import RotorModel
 from .schema import Scenario, VehicleSpec
 from .schema.scenario import SinusoidDisturbance, StepDisturbance
+from .sensors import STATE_GROUPS, SensorModel, sensor_seed_sequence
 from .wind import scenario_wind_series
 
 ProgressCallback = Callable[[int, int], None]
@@ -129,6 +137,7 @@ class BatchSimulation:
         self._build_references(run_of_lane)
         self._build_exogenous(run_of_lane)
         self._build_controllers()
+        self._build_hardware()
         self.initial_state = self._initial_state()
         env = [self.scenarios[lane.run].envelope for lane in self.lanes]
         bounds = np.empty((n_lanes, 12))
@@ -239,6 +248,36 @@ class BatchSimulation:
             controller = cls(specs, design, self.dt, self.n_steps + 1, **options)
             self.controllers.append((controller, ids))
 
+    def _build_hardware(self) -> None:
+        """Rotor and sensor models of the lanes whose runs ask for them (None if none does)."""
+        runs = [self.scenarios[lane.run] for lane in self.lanes]
+        self.rotor_lanes = np.array([i for i, s in enumerate(runs) if s.rotors.enabled], dtype=int)
+        self.rotors: RotorModel | None = None
+        if self.rotor_lanes.size:
+            # The allocation uses the plant's rotor coefficients (an ideal mixer); the plant
+            # schema has no rotor-coefficient deviations, so they equal the design's.
+            plants = [runs[i].plant_vehicle for i in self.rotor_lanes]
+            self.rotors = RotorModel(
+                [v.thrust_coeff for v in plants],
+                [v.torque_coeff for v in plants],
+                [v.arm_length for v in plants],
+                [runs[i].rotors.max_speed or np.inf for i in self.rotor_lanes],
+                [runs[i].rotors.time_constant for i in self.rotor_lanes],
+            )
+        sensor_runs = [r for r, s in enumerate(self.scenarios) if s.sensors is not None]
+        self.sensor_lanes = np.flatnonzero(np.isin(self.run_of_lane, sensor_runs))
+        self.sensors: SensorModel | None = None
+        if self.sensor_lanes.size:
+            specs = [runs[i].sensors for i in self.sensor_lanes]
+            position = {r: j for j, r in enumerate(sensor_runs)}
+            self.sensors = SensorModel(
+                np.array([_per_state(s.noise_std) for s in specs]),
+                np.array([_per_state(s.bias) for s in specs]),
+                np.array([round(s.delay / self.dt) for s in specs]),
+                np.array([position[self.run_of_lane[i]] for i in self.sensor_lanes]),
+                [sensor_seed_sequence(self.scenarios[r]) for r in sensor_runs],
+            )
+
     def _initial_state(self) -> np.ndarray:
         state = np.zeros((len(self.lanes), 12))
         ref0 = self.reference(0)
@@ -263,6 +302,15 @@ class BatchSimulation:
         diagnostics = {name: np.full((n_samples, n_lanes), np.nan) for name in DIAGNOSTIC_NAMES}
         diverged_at = np.full(n_lanes, -1, dtype=np.int64)
         alive = np.ones(n_lanes, dtype=bool)
+        # Hardware records, full-lane so that divergence handling indexes them like the states.
+        hardware: dict[str, np.ndarray] = {}
+        rotors, rotor_lanes = self.rotors, self.rotor_lanes
+        lagged = rotors is not None and rotors.has_lag
+        if rotors is not None:
+            hardware["rotor_speed"] = np.full((n_samples, n_lanes, 4), np.nan)
+            hardware["rotor_saturated"] = np.full((n_samples, n_lanes), np.nan)
+        if self.sensors is not None:
+            hardware["measured"] = np.full((n_samples, n_lanes, 12), np.nan)
 
         state = self.initial_state.copy()
         for controller, ids in self.controllers:
@@ -281,25 +329,48 @@ class BatchSimulation:
         ]
 
         for k in range(n_samples):
+            seen = state  # what the controllers measure
+            if self.sensors is not None:
+                seen = state.copy()
+                seen[self.sensor_lanes] = self.sensors.measure(state[self.sensor_lanes])
+                hardware["measured"][k, self.sensor_lanes] = seen[self.sensor_lanes]
             for controller, ids, traj in groups:
-                u[ids] = controller.compute(state[ids], self._reference_rows(k, traj))
+                u[ids] = controller.compute(seen[ids], self._reference_rows(k, traj))
                 for name, values in controller.diagnostics.items():
                     if name not in diagnostics:  # a controller's own diagnostic, e.g. robust k
                         diagnostics[name] = np.full((n_samples, n_lanes), np.nan)
                     diagnostics[name][k, ids] = values
             u[~alive] = 0.0
+            if rotors is not None:
+                # The commands become rotor speeds; the plant gets what those speeds produce.
+                rotors.set_command(u[rotor_lanes])
+                u[rotor_lanes], omega = rotors.inputs_at(0.0)
+                u[~alive] = 0.0
+                hardware["rotor_speed"][k, rotor_lanes] = rotors.speed_at(0.0)
+                hardware["rotor_saturated"][k, rotor_lanes] = rotors.saturated
             states[k] = state
             inputs[k] = u
             if k == self.n_steps:
                 break
             exo = self.exogenous(k * self.dt)
+            if rotors is not None:
+                exo.rotor_residual[rotor_lanes] = omega
 
-            def derivative(_t: float, y: np.ndarray, _u=u, _exo=exo) -> np.ndarray:
+            def derivative(
+                _t: float, y: np.ndarray, _u=u, _exo=exo, _t0=k * self.dt, _alive=alive
+            ) -> np.ndarray:
+                if lagged:
+                    # Lagged rotor speeds vary within the step: evaluate them at the stage time.
+                    _u = _u.copy()
+                    _u[rotor_lanes], _exo.rotor_residual[rotor_lanes] = rotors.inputs_at(_t - _t0)
+                    _u[~_alive] = 0.0
                 return state_derivative(y, _u, plant, _exo)
 
             new_state = state
             for sub in range(self.substeps):
                 new_state = rk4.step(derivative, k * self.dt + sub * h, new_state, h)
+            if rotors is not None:
+                rotors.advance(self.dt)
             # NaN fails the comparison, so non-finite states count as outside the envelope.
             inside = np.all(np.abs(new_state) <= self.envelope, axis=1)
             newly = alive & ~inside
@@ -316,12 +387,26 @@ class BatchSimulation:
         for i in np.flatnonzero(diverged_at >= 0):
             states[diverged_at[i] :, i] = np.nan
             inputs[diverged_at[i] :, i] = np.nan
-            for values in diagnostics.values():
+            for values in (*diagnostics.values(), *hardware.values()):
                 values[diverged_at[i] :, i] = np.nan
-        return {"states": states, "inputs": inputs, "diverged_at": diverged_at, **diagnostics}
+        return {
+            "states": states,
+            "inputs": inputs,
+            "diverged_at": diverged_at,
+            **diagnostics,
+            **hardware,
+        }
 
 
 _PARAM_FIELDS = ("mass", "inertia", "drag", "rot_drag", "rotor_inertia", "gravity")
+
+
+def _per_state(groups) -> np.ndarray:
+    """A sensor noise/bias spec as one value per state component, shape (12,)."""
+    out = np.empty(12)
+    for name, columns in STATE_GROUPS.items():
+        out[columns] = getattr(groups, name)
+    return out
 
 
 def _lane_selector(ids: np.ndarray, shared: bool = False) -> slice | np.ndarray:
@@ -396,6 +481,12 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
     metric_rows["guard_fraction"] = np.where(
         finite, np.nanmean(np.nan_to_num(guard), axis=0), np.nan
     )
+    if "rotor_saturated" in records:
+        # Fraction of samples with any rotor clipped; NaN without rotors or after divergence.
+        saturated = records["rotor_saturated"]
+        metric_rows["rotor_saturation_fraction"] = np.where(
+            np.isfinite(saturated).all(axis=0), np.nan_to_num(saturated).mean(axis=0), np.nan
+        )
     diverged_at = records["diverged_at"]
     metric_rows["diverged"] = diverged_at >= 0
     metric_rows["t_diverged"] = np.where(diverged_at >= 0, diverged_at * sim.dt, np.nan)
@@ -434,6 +525,9 @@ def timeseries_frame(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd
         if "state" in groups:
             for j, name in enumerate(STATE_NAMES):
                 cols[name] = states[keep, i, j]
+            if scenario.sensors is not None:  # what the controllers saw
+                for j, name in enumerate(STATE_NAMES):
+                    cols[f"{name}_meas"] = records["measured"][keep, i, j]
         if "reference" in groups:
             for j, name in enumerate(("x", "y", "z")):
                 cols[f"{name}_ref"] = ref_pos[:, j]
@@ -447,6 +541,10 @@ def timeseries_frame(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd
         if "input" in groups:
             for j, name in enumerate(INPUT_NAMES):
                 cols[name] = inputs[keep, i, j]
+            if scenario.rotors.enabled:
+                for j in range(4):
+                    cols[f"w{j + 1}"] = records["rotor_speed"][keep, i, j]
+                cols["rotor_saturated"] = records["rotor_saturated"][keep, i]
         if "wind" in groups:
             for j, name in enumerate(("x", "y", "z")):
                 cols[f"wind_{name}"] = (

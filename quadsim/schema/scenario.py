@@ -11,6 +11,7 @@ from pydantic import Field, field_validator, model_serializer, model_validator
 from .. import presets
 from .common import FieldValueError, NonNegative3, Positive3, StrictModel, Vector3
 from .controllers import ControllerSpec
+from .hardware import RotorSpec, SensorSpec
 from .trajectory import TrajectorySpec
 from .vehicle import PlantSpec, VehicleSpec
 
@@ -234,6 +235,25 @@ class Scenario(StrictModel):
     metrics: MetricsSpec = Field(default_factory=MetricsSpec, description="metric settings")
     output: OutputSpec = Field(default_factory=OutputSpec, description="time-series output")
     envelope: EnvelopeSpec = Field(default_factory=EnvelopeSpec, description="divergence bounds")
+    rotors: RotorSpec = Field(
+        default_factory=RotorSpec,
+        description="rotor model: mixer, speed saturation, motor lag (off by default)",
+    )
+    sensors: SensorSpec | None = Field(
+        None, description="measurement noise, bias and delay (none: controllers see the truth)"
+    )
+
+    @model_serializer(mode="wrap")
+    def _omit_unused(self, handler: Any) -> dict[str, Any]:
+        # Leave the hardware models out while they are off, so that the fingerprints (and
+        # seeds) of scenarios written before they existed do not change.
+        data = handler(self)
+        if isinstance(data, dict):
+            if not self.rotors.enabled:
+                data.pop("rotors", None)
+            if self.sensors is None:
+                data.pop("sensors", None)
+        return data
 
     @field_validator("vehicle", mode="before")
     @classmethod
@@ -278,6 +298,33 @@ class Scenario(StrictModel):
                     ("disturbances", i, "t_start"),
                     f"a disturbance starts at {d.t_start} s, after the run ends "
                     f"({self.duration} s)",
+                )
+        return self
+
+    @model_validator(mode="after")
+    def _hardware(self) -> Scenario:
+        if self.rotors.enabled:
+            needed = ("thrust_coeff", "torque_coeff", "arm_length")
+            missing = [f for f in needed if getattr(self.plant_vehicle, f) is None]
+            if missing:
+                raise FieldValueError(
+                    ("rotors", "enabled"),
+                    f"the rotor model needs the vehicle's {', '.join(needed)}; vehicle "
+                    f"{self.vehicle.name!r} lacks {', '.join(missing)} (give them in the vehicle "
+                    "or use a preset with rotor data, e.g. os4)",
+                )
+        if self.sensors is not None:
+            ratio = self.sensors.delay / self.dt
+            if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+                raise FieldValueError(
+                    ("sensors", "delay"),
+                    f"delay ({self.sensors.delay} s) must be a whole number of samples dt "
+                    f"({self.dt} s); e.g. delay {round(ratio) * self.dt:g} s",
+                )
+            if round(ratio) > self.n_steps:
+                raise FieldValueError(
+                    ("sensors", "delay"),
+                    f"delay ({self.sensors.delay} s) is longer than the run ({self.duration} s)",
                 )
         return self
 
