@@ -210,3 +210,43 @@ def test_disabled_rotors_leave_the_fingerprint_unchanged():
     on = make_scenario(OS4_HOVER, rotors={"enabled": True, "max_speed": 300.0})
     assert "rotors" not in plain.resolved()
     assert off.fingerprint() == plain.fingerprint() != on.fingerprint()
+
+
+def test_lagged_thrust_inside_rk4_keeps_fourth_order():
+    # Vertical spin-up from rest: z'' = (4 b w_c^2/m)(1 - e^{-t/tau})^2 - g, integrated twice in
+    # closed form. The speed is evaluated exactly at each stage time (as the simulation does),
+    # so RK4 stays fourth order: the error ratio is 16 when dt halves.
+    tau, wc, t_end = 0.05, 300.0, 0.5
+    params = VehicleParams.single(M, (7.5e-3, 7.5e-3, 1.3e-2), gravity=G)
+    a = 4 * B * wc**2 / M
+    e1, e2 = np.exp(-t_end / tau), np.exp(-2 * t_end / tau)
+    exact = (
+        a
+        * (
+            t_end**2 / 2
+            - 2 * (tau * t_end - tau**2 * (1 - e1))
+            + (tau * t_end / 2 - tau**2 / 4 * (1 - e2))
+        )
+        - G * t_end**2 / 2
+    )
+
+    def z_error(dt: float) -> float:
+        rotors = RotorModel(*_arrays(), max_speed=[np.inf], time_constant=[tau])
+        rotors.set_command(np.zeros((1, 4)))
+        command = np.array([[4 * B * wc**2, 0.0, 0.0, 0.0]])
+        y, exo = np.zeros((1, 12)), Exogenous.zeros(1)
+        for k in range(round(t_end / dt)):
+            rotors.set_command(command)
+
+            def f(t, s, _t0=k * dt):
+                u, exo.rotor_residual[:] = rotors.inputs_at(t - _t0)
+                return state_derivative(s, u, params, exo)
+
+            y = RK4().step(f, k * dt, y, dt)
+            rotors.advance(dt)
+        return float(y[0, 2] - exact)
+
+    errors = [z_error(dt) for dt in (0.01, 0.005, 0.0025)]
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    # Measured 15.92 and 15.98; a held (ZOH) thrust would be first order (ratio ~2).
+    np.testing.assert_allclose(ratios, 16.0, rtol=0.05)
