@@ -250,3 +250,27 @@ def test_lagged_thrust_inside_rk4_keeps_fourth_order():
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     # Measured 15.92 and 15.98; a held (ZOH) thrust would be first order (ratio ~2).
     np.testing.assert_allclose(ratios, 16.0, rtol=0.05)
+
+
+def test_a_batch_mixing_rotor_and_ideal_runs_equals_its_single_runs():
+    rotor_run = make_scenario(
+        OS4_HOVER,
+        name="rotor_run",
+        duration=1.0,
+        initial={"position": [0.0, 0.0, 1.8]},
+        rotors={"enabled": True, "max_speed": 300.0, "time_constant": 0.02},
+    )
+    ideal_run = make_scenario(OS4_HOVER, name="ideal_run", duration=1.0)
+    batch = simulate([ideal_run, rotor_run])
+    for run in (rotor_run, ideal_run):
+        single = simulate(run)
+        rows = batch.timeseries[batch.timeseries["run_id"] == run.fingerprint()]
+        cols = single.timeseries.columns
+        np.testing.assert_allclose(
+            rows[cols].select_dtypes("number").to_numpy(),
+            single.timeseries.select_dtypes("number").to_numpy(),
+            rtol=1e-12,
+            atol=1e-12,
+        )
+    fractions = batch.summary.set_index("scenario")["rotor_saturation_fraction"]
+    assert np.isnan(fractions["ideal_run"]) and fractions["rotor_run"] > 0.0
