@@ -4,6 +4,7 @@ Run from the repository root::
 
     .venv/bin/python benchmarks/bench_fractional.py           # full, a few minutes
     .venv/bin/python benchmarks/bench_fractional.py --quick   # reduced sizes, ~1 minute
+    .venv/bin/python benchmarks/bench_fractional.py --long-direct  # also direct at 1e6 steps
 
 BLAS is pinned to one thread before numpy is imported: the direct method is BLAS
 matrix-vector products, and on a shared two-core machine a multi-threaded OpenBLAS made them
@@ -100,27 +101,35 @@ def bench_cost_vs_step_index(quick: bool) -> None:
     )
 
 
-def bench_total_time_ratio(quick: bool) -> None:
+def bench_total_time_ratio(quick: bool, long_direct: bool) -> None:
     rng = np.random.default_rng(1)
+    if long_direct:
+        direct_pair = (10**5, 10**6)
+    else:
+        direct_pair = (10**3, 10**4) if quick else (10**4, 10**5)
     pairs = {
-        "direct": (10**3, 10**4) if quick else (10**4, 10**5),
+        "direct": direct_pair,
         "partitioned": (10**4, 10**5) if quick else (10**5, 10**6),
         "soe": (10**4, 10**5) if quick else (10**5, 10**6),
     }
+    repeats = 1 if quick else 2
     rows = []
     for method, (short, long) in pairs.items():
         totals = []
         for n_steps in (short, long):
             samples = rng.standard_normal((1, n_steps))
-            start = time.perf_counter()
-            run_timed(method, -0.5, (1,), samples)
-            totals.append(time.perf_counter() - start)
+            best = np.inf
+            for _ in range(repeats):  # the fastest repeat is the least disturbed by others
+                start = time.perf_counter()
+                run_timed(method, -0.5, (1,), samples)
+                best = min(best, time.perf_counter() - start)
+            totals.append(best)
         rows.append(
             [method, f"{short:.0e}", fmt_time(totals[0]), f"{long:.0e}", fmt_time(totals[1]),
              f"{totals[1] / totals[0]:.1f}x"]
         )  # fmt: skip
     print_table(
-        "Total time (construction + all steps), batch 1, 10x more steps",
+        "Total time (construction + all steps; best of 2 in full mode), batch 1, 10x more steps",
         ["method", "N short", "time", "N long", "time", "ratio"],
         rows,
     )
@@ -132,24 +141,29 @@ def bench_cost_vs_batch(quick: bool) -> None:
     direct_max_batch = 16 if quick else 256
     rng = np.random.default_rng(2)
     rows = []
-    for method in ("direct", "partitioned", "soe", "window"):
-        row_time, row_memory = [method], [method]
+    cases = [(m, False) for m in ("direct", "partitioned", "soe", "window")]
+    cases += [("partitioned", True), ("soe", True)]
+    for method, per_lane in cases:
+        label = f"{method}, per-lane orders" if per_lane else method
+        row_time, row_memory = [label], [label]
         for batch in batches:
             if method == "direct" and batch > direct_max_batch:
                 row_time.append("-")
                 row_memory.append(f"{batch * n_steps * 8 / 1e6:.1f} MB*")
                 continue
             samples = rng.standard_normal((batch, n_steps))
+            # Per-lane: every lane its own order (a sweep over orders), the worst case.
+            order = np.linspace(-0.95, 0.95, batch) if per_lane else -0.5
             _, times, op = run_timed(
-                method, -0.5, (batch,), samples, **METHOD_OPTIONS.get(method, {})
+                method, order, (batch,), samples, **METHOD_OPTIONS.get(method, {})
             )
             row_time.append(f"{fmt_time(times.mean())}")
             row_memory.append(f"{op.nbytes / 1e6:.2f} MB")
         rows.append(row_time)
-        rows.append([f"  memory ({method})"] + row_memory[1:])
+        rows.append([f"  memory ({label})"] + row_memory[1:])
     print_table(
-        f"Mean per-step cost vs batch (lanes), N = {n_steps} steps, one order; memory = nbytes "
-        "(* estimated, not run)",
+        f"Mean per-step cost vs number of lanes (batch x channels), N = {n_steps} steps, order "
+        "-0.5 unless per-lane; memory = nbytes (* estimated, not run)",
         ["method"] + [f"B = {b}" for b in batches],
         rows,
     )
@@ -253,6 +267,11 @@ def bench_offline(quick: bool) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="reduced sizes (about a minute)")
+    parser.add_argument(
+        "--long-direct",
+        action="store_true",
+        help="time the direct method for 1e5 and 1e6 steps (adds a few minutes)",
+    )
     args = parser.parse_args()
     print(
         f"# bench_fractional ({'quick' if args.quick else 'full'}): Python "
@@ -260,7 +279,7 @@ def main() -> None:
         f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}"
     )
     bench_cost_vs_step_index(args.quick)
-    bench_total_time_ratio(args.quick)
+    bench_total_time_ratio(args.quick, args.long_direct)
     bench_cost_vs_batch(args.quick)
     bench_near_field(args.quick)
     bench_exactness(args.quick)
