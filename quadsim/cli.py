@@ -49,8 +49,13 @@ HEADLINE_METRICS = (
     "u_theta_chattering",
     "u_psi_chattering",
     "max_tilt_deg",
+    "rotor_saturation_fraction",
     "diverged",
 )
+
+
+#: Shown only when some run has them (e.g. the rotor model is on).
+OPTIONAL_METRICS = ("rotor_saturation_fraction",)
 
 
 def _version(value: bool) -> None:
@@ -104,7 +109,7 @@ def metrics_table(summary, title: str) -> Table:
     for label in labels:
         table.add_column(label, justify="right")
     for metric in HEADLINE_METRICS:
-        if metric in summary:
+        if metric in summary and not (metric in OPTIONAL_METRICS and summary[metric].isna().all()):
             table.add_row(metric, *(_format(v) for v in summary[metric].tolist()))
     return table
 
@@ -133,7 +138,9 @@ def run(
         task = bar.add_task(f"{spec.name}", total=spec.n_steps)
         result = simulate(spec, progress=lambda k, n: bar.update(task, completed=k))
     folder = write_run(result, out)
-    console.print(metrics_table(result.summary, f"{spec.name}  ({result.wall_time:.2f} s)"))
+    console.print(
+        metrics_table(result.summary, f"{spec.name}  ({result.wall_time:.2f} s, {result.backend})")
+    )
     console.print(f"results: {folder}")
 
 
