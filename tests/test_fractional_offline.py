@@ -175,3 +175,22 @@ def test_offline_converges_first_order_to_closed_forms(label, order, signal, exa
         steps.append(dt)
     slope = first_order_slope(errors, steps)
     assert 0.97 < slope < 1.03, (label, order, slope, errors)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    a=st.floats(-1.0, 1.0),
+    b=st.floats(-1.0, 1.0),
+    n=st.integers(1, 200),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_offline_operators_compose(a: float, b: float, n: int, seed: int) -> None:
+    # D^b (D^a x) = D^(a+b) x exactly in discrete GL (the dt powers multiply too). Error budget:
+    # the FFT round-off of both stages, each O(eps log n) of its term size; the inner stage's
+    # error is amplified by the outer weights' l1 norm.
+    dt = 0.01
+    x = np.random.default_rng(seed).standard_normal(n)
+    composed = grunwald_letnikov(grunwald_letnikov(x, a, dt), b, dt)
+    direct = grunwald_letnikov(x, a + b, dt)
+    size = dt ** -(a + b) * np.abs(gl_weights(a, n)).sum() * np.abs(gl_weights(b, n)).sum()
+    np.testing.assert_allclose(composed, direct, rtol=0, atol=1e-13 * size * np.abs(x).max())
