@@ -9,6 +9,15 @@ Library API (what the command line uses)::
     result.timeseries   # pandas.DataFrame, long table
 """
 
+import os
+
+# The batch axis is quadsim's parallelism. Multi-threaded BLAS inside the per-step matrix-vector
+# products of the fractional operators was measured 5-20x slower and erratic on a loaded 2-core
+# machine (threads contend with each other, with sweep process pools and Dask workers), so one
+# thread is the default; set OPENBLAS_NUM_THREADS before importing quadsim to override. It only
+# takes effect if numpy has not been imported yet.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 __version__ = "0.1.0"
 
 from .errors import ScenarioError  # noqa: E402
