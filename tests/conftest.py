@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
-import copy
+import os
+
+# Before numpy is imported (see quadsim/__init__.py for why one BLAS thread).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import copy  # noqa: E402
 from typing import Any
 
-import numpy as np
-import pytest
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
-from quadsim.model import VehicleParams
-from quadsim.schema import Scenario, scenario_from_dict
+from quadsim.model import VehicleParams  # noqa: E402
+from quadsim.schema import Scenario, scenario_from_dict  # noqa: E402
 
 #: A level hover at 2 m with a small step in x and z at 0.2 s; 2 s at 500 Hz (1000 steps).
 SHORT_HOVER: dict[str, Any] = {
