@@ -19,7 +19,7 @@ from rich.progress import (
 from rich.table import Table
 
 from . import __version__
-from .errors import ScenarioError
+from .errors import InputError, ScenarioError
 
 app = typer.Typer(
     add_completion=False,
@@ -73,7 +73,7 @@ def main(
     """quadsim command line."""
 
 
-def _fail(exc: ScenarioError) -> None:
+def _fail(exc: InputError) -> None:
     err_console.print(exc.format(), markup=False, highlight=False)
     raise typer.Exit(code=2)
 
@@ -155,11 +155,6 @@ def validate(scenario: Annotated[Path, typer.Argument(help="Scenario YAML file."
 # --- compare / plot / report -------------------------------------------------------------
 
 
-def _compare_fail(exc) -> None:
-    err_console.print(exc.format(), markup=False, highlight=False)
-    raise typer.Exit(code=2)
-
-
 @app.command()
 def compare(
     results: Annotated[Path, typer.Argument(help="Results folder, or a folder holding several.")],
@@ -199,7 +194,7 @@ def compare(
             )
         outcome = run_compare(summary, base, rule or [])
     except CompareError as exc:
-        _compare_fail(exc)
+        _fail(exc)
     if as_json:
         console.print_json(json.dumps(outcome.to_json()))
     else:
@@ -273,7 +268,7 @@ def plot(
     try:
         files = plot_results(results, out, formats=[f.strip() for f in formats.split(",")], dpi=dpi)
     except CompareError as exc:
-        _compare_fail(exc)
+        _fail(exc)
     for f in files:
         console.print(str(f))
 
@@ -296,7 +291,7 @@ def report(
     try:
         path = write_report(results, out)
     except CompareError as exc:
-        _compare_fail(exc)
+        _fail(exc)
     console.print(f"report: {path}")
 
 

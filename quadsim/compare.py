@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .errors import FieldProblem
+from .errors import FieldProblem, InputError
 
 __all__ = [
     "BASELINE_FORMAT",
@@ -99,18 +99,10 @@ ID_COLUMNS = (
 PARAM_PREFIX = "param_"
 
 
-class CompareError(ValueError):
+class CompareError(InputError):
     """Unusable input to a comparison: every problem found, with what is allowed."""
 
-    def __init__(self, source: str, problems: list[FieldProblem]):
-        self.source = source
-        self.problems = problems
-        super().__init__(self.format())
-
-    def format(self) -> str:
-        lines = [f"{self.source}: cannot compare ({len(self.problems)} problem(s))"]
-        lines += [f"  - {p.format()}" for p in self.problems]
-        return "\n".join(lines)
+    heading = "cannot compare"
 
 
 # --------------------------------------------------------------------------- results

@@ -18,8 +18,11 @@ class FieldProblem:
         return f"{text} (allowed: {self.allowed})" if self.allowed else text
 
 
-class ScenarioError(ValueError):
-    """A scenario (or sweep) file that cannot be used, with every problem found in it."""
+class InputError(ValueError):
+    """Input a user must fix, with every problem found in it (the CLI exits 2 on it)."""
+
+    #: What could not be done, as in "<source>: invalid scenario (2 problem(s))".
+    heading = "invalid input"
 
     def __init__(self, source: str, problems: list[FieldProblem]):
         self.source = source
@@ -27,6 +30,12 @@ class ScenarioError(ValueError):
         super().__init__(self.format())
 
     def format(self) -> str:
-        lines = [f"{self.source}: invalid scenario ({len(self.problems)} problem(s))"]
+        lines = [f"{self.source}: {self.heading} ({len(self.problems)} problem(s))"]
         lines += [f"  - {p.format()}" for p in self.problems]
         return "\n".join(lines)
+
+
+class ScenarioError(InputError):
+    """A scenario (or sweep) file that cannot be used."""
+
+    heading = "invalid scenario"
