@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/bench_closed_loop.py [--batches 1,100,1000,4096] [--steps 2000]
-        [--controller fosmc_paper] [--method partitioned]
+        [--controller fosmc_paper] [--method partitioned] [--backend numpy|numba|auto]
     python benchmarks/bench_closed_loop.py --paper   # wall time of scenarios/paper_square.yaml
 
 Every lane flies the same short hover step with its own plant mass, so the batch is a real
@@ -25,7 +25,7 @@ from quadsim.schema import scenario_from_dict
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _batch(n: int, steps: int, controller: str, method: str) -> list:
+def _batch(n: int, steps: int, controller: str, method: str, backend: str = "auto") -> list:
     dt = 0.001
     return [
         scenario_from_dict(
@@ -43,33 +43,44 @@ def _batch(n: int, steps: int, controller: str, method: str) -> list:
                 "controllers": [controller],
                 "fractional": {"method": method},
                 "output": {"timeseries": False},
+                "backend": backend,
             }
         )
         for m in np.linspace(1.5, 5.0, n)
     ]
 
 
-def throughput(batches: list[int], steps: int, controller: str, method: str) -> None:
-    print(f"controller={controller} method={method} steps={steps}")
-    print(f"{'batch':>6} {'wall [s]':>9} {'us/step':>9} {'vehicle-steps/s':>16}")
+def throughput(
+    batches: list[int], steps: int, controller: str, method: str, backend: str, repeats: int
+) -> None:
+    print(f"controller={controller} method={method} steps={steps} backend={backend}")
+    print(f"{'batch':>6} {'wall [s]':>9} {'us/step':>9} {'vehicle-steps/s':>16}  backend")
+    simulate(_batch(1, 100, controller, method, backend))  # warm-up: imports, JIT cache load
     for n in batches:
-        scenarios = _batch(n, steps, controller, method)
-        start = time.perf_counter()
-        simulate(scenarios)
-        wall = time.perf_counter() - start
-        print(f"{n:>6} {wall:>9.2f} {1e6 * wall / steps:>9.1f} {n * steps / wall:>16.3g}")
+        scenarios = _batch(n, steps, controller, method, backend)
+        walls = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            result = simulate(scenarios)
+            walls.append(time.perf_counter() - start)
+        wall = statistics.median(walls)
+        print(
+            f"{n:>6} {wall:>9.3f} {1e6 * wall / steps:>9.1f} {n * steps / wall:>16.3g}  "
+            f"{result.backend}"
+        )
 
 
-def paper(repeats: int) -> None:
+def paper(repeats: int, backend: str = "auto") -> None:
     scenario = load_scenario(ROOT / "scenarios" / "paper_square.yaml")
-    simulate(scenario)  # warm-up: imports, FFT plans
+    scenario = scenario.model_copy(update={"backend": backend})
+    simulate(scenario)  # warm-up: imports, FFT plans, JIT cache load
     walls = []
     for _ in range(repeats):
         start = time.perf_counter()
         simulate(scenario)
         walls.append(time.perf_counter() - start)
     print(
-        f"paper_square: median {statistics.median(walls):.2f} s over {repeats} runs "
+        f"paper_square ({backend}): median {statistics.median(walls):.2f} s over {repeats} runs "
         f"(min {min(walls):.2f}, max {max(walls):.2f})"
     )
 
@@ -80,14 +91,18 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--controller", default="fosmc_paper")
     parser.add_argument("--method", default="partitioned")
+    parser.add_argument("--backend", default="auto", choices=["auto", "numpy", "numba"])
     parser.add_argument("--paper", action="store_true")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=5, help="--paper runs (batches: 1)")
+    parser.add_argument("--batch-repeats", type=int, default=1, help="runs per batch (median)")
     args = parser.parse_args()
     if args.paper:
-        paper(args.repeats)
+        paper(args.repeats, args.backend)
     else:
         batches = [int(b) for b in args.batches.split(",")]
-        throughput(batches, args.steps, args.controller, args.method)
+        throughput(
+            batches, args.steps, args.controller, args.method, args.backend, args.batch_repeats
+        )
 
 
 if __name__ == "__main__":

@@ -164,6 +164,7 @@ def write_run(result, out_dir: Path) -> Path:
                 "fingerprint": scenario.fingerprint(),
                 "scenario": resolved,
                 "wall_time_s": round(result.wall_time, 4),
+                "backend": getattr(result, "backend", "numpy"),
                 "n_steps": scenario.n_steps,
                 "lanes": len(result.lanes),
                 "files": sorted(

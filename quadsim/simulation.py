@@ -99,6 +99,8 @@ class SimulationResult:
     timeseries: pd.DataFrame
     wall_time: float
     lanes: list[Lane] = field(default_factory=list)
+    #: The backend that ran the time loop, ``numpy`` or ``numba``.
+    backend: str = "numpy"
 
 
 class BatchSimulation:
@@ -113,7 +115,7 @@ class BatchSimulation:
             raise ValueError("nothing to simulate: the batch is empty")
         first = scenarios[0]
         for s in scenarios[1:]:
-            for key in ("duration", "dt", "substeps"):
+            for key in ("duration", "dt", "substeps", "backend"):
                 if getattr(s, key) != getattr(first, key):
                     raise ValueError(f"runs of one batch must share {key}")
             if s.fractional != first.fractional:
@@ -147,6 +149,7 @@ class BatchSimulation:
         bounds[:, 8] = np.inf  # yaw is not wrapped and may grow on a circle
         bounds[:, 9:12] = np.array([e.rate for e in env])[:, None]
         self.envelope = bounds
+        self.backend = self._select_backend(first.backend)
 
     # -- construction -------------------------------------------------------------------------
 
@@ -294,8 +297,25 @@ class BatchSimulation:
 
     # -- the loop -----------------------------------------------------------------------------
 
+    def _select_backend(self, requested: str) -> str:
+        """``numpy`` or ``numba``: the one that runs the loop (see ``Scenario.backend``)."""
+        if requested == "numpy":
+            return "numpy"
+        from . import kernels
+
+        reason = kernels.unsupported_reason(self)
+        if reason is None:
+            return "numba"
+        if requested == "numba":
+            raise ValueError(f"backend numba cannot run this scenario: {reason}")
+        return "numpy"
+
     def run(self, progress: ProgressCallback | None = None) -> dict[str, np.ndarray]:
         """Integrate every lane over the whole time grid; returns the full-rate records."""
+        if self.backend == "numba":
+            from .kernels import run_compiled
+
+            return run_compiled(self, progress)
         n_lanes, n_samples = len(self.lanes), self.n_steps + 1
         states = np.empty((n_samples, n_lanes, 12))
         inputs = np.empty((n_samples, n_lanes, 4))
@@ -590,4 +610,5 @@ def simulate(
         timeseries=timeseries,
         wall_time=time.perf_counter() - start,
         lanes=sim.lanes,
+        backend=sim.backend,
     )

@@ -117,8 +117,9 @@ def test_noise_does_not_depend_on_batch_order_or_company():
 
 
 def test_sensors_off_changes_nothing():
-    plain = make_scenario(duration=1.0)
-    zero = make_scenario(duration=1.0, sensors={})
+    # One backend for both (auto would run the sensor-free one compiled, equal only to round-off).
+    plain = make_scenario(duration=1.0, backend="numpy")
+    zero = make_scenario(duration=1.0, sensors={}, backend="numpy")
     assert "sensors" not in plain.resolved()
     a, b = simulate(plain).timeseries, simulate(zero).timeseries
     pd.testing.assert_frame_equal(a[list(STATE_NAMES)], b[list(STATE_NAMES)], check_exact=True)

@@ -232,6 +232,14 @@ class Scenario(StrictModel):
     fractional: FractionalSpec = Field(
         default_factory=FractionalSpec, description="fractional operator method"
     )
+    backend: Literal["auto", "numpy", "numba"] = Field(
+        "auto",
+        description=(
+            "time-loop implementation: numpy (the reference), numba (compiled kernels; "
+            "pip install 'quadsim[fast]'), auto (numba if installed and every controller and "
+            "feature of the batch has a kernel, else numpy); results agree to round-off"
+        ),
+    )
     metrics: MetricsSpec = Field(default_factory=MetricsSpec, description="metric settings")
     output: OutputSpec = Field(default_factory=OutputSpec, description="time-series output")
     envelope: EnvelopeSpec = Field(default_factory=EnvelopeSpec, description="divergence bounds")
@@ -344,7 +352,10 @@ class Scenario(StrictModel):
 
     def fingerprint(self) -> str:
         """Short SHA-256 of the resolved scenario; names the output folder."""
-        canonical = json.dumps(self.resolved(), sort_keys=True, separators=(",", ":"))
+        data = self.resolved()
+        # The backend changes how, not what, is computed (results agree to round-off).
+        data.pop("backend", None)
+        canonical = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()[:10]
 
 
