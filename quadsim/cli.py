@@ -136,7 +136,10 @@ def run(
         transient=True,
     ) as bar:
         task = bar.add_task(f"{spec.name}", total=spec.n_steps)
-        result = simulate(spec, progress=lambda k, n: bar.update(task, completed=k))
+        try:
+            result = simulate(spec, progress=lambda k, n: bar.update(task, completed=k))
+        except ScenarioError as exc:  # a combination only the simulation can judge
+            _fail(ScenarioError(str(scenario), exc.problems))
     folder = write_run(result, out)
     console.print(
         metrics_table(result.summary, f"{spec.name}  ({result.wall_time:.2f} s, {result.backend})")

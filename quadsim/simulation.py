@@ -30,6 +30,7 @@ import pandas as pd
 
 from . import metrics as metric_fns
 from .controllers import CONTROLLER_TYPES, CascadedController, ReferenceSample
+from .errors import FieldProblem, ScenarioError
 from .integrators import RK4
 from .model import (
     INPUT_NAMES,
@@ -307,7 +308,14 @@ class BatchSimulation:
         if reason is None:
             return "numba"
         if requested == "numba":
-            raise ValueError(f"backend numba cannot run this scenario: {reason}")
+            raise ScenarioError(
+                self.scenarios[0].name,
+                [
+                    FieldProblem(
+                        "backend", f"numba cannot run this scenario: {reason}", "auto, numpy"
+                    )
+                ],
+            )
         return "numpy"
 
     def run(self, progress: ProgressCallback | None = None) -> dict[str, np.ndarray]:
