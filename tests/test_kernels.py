@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadsim import simulate
+from quadsim import ScenarioError, simulate
 from quadsim.schema import scenario_from_dict
 from quadsim.simulation import BatchSimulation, summarize
 
@@ -167,7 +167,7 @@ def test_auto_backend_selection_and_errors():
     pid_spec = {"type": "pid", "name": "pid", "kp": 10.0, "kd": 5.0, "ki": 0.0}
     pid = scenario_from_dict({**fosmc[0].model_dump(by_alias=True), "controllers": [pid_spec]})
     assert BatchSimulation([pid]).backend == "numpy"
-    with pytest.raises(ValueError, match="backend numba cannot run"):
+    with pytest.raises(ScenarioError, match="numba cannot run this scenario"):
         BatchSimulation([pid.model_copy(update={"backend": "numba"})])
     direct = scenario_from_dict(
         {**fosmc[0].model_dump(by_alias=True), "fractional": {"method": "direct"}}
