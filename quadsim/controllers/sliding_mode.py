@@ -28,6 +28,8 @@ SMC
 
 from __future__ import annotations
 
+import abc
+
 import numpy as np
 
 from ..fractional import make_online_operator
@@ -55,11 +57,13 @@ class _SlidingMode(CascadedController):
             return np.clip(surface / self.boundary, -1.0, 1.0)
         return np.tanh(surface / self.boundary)
 
+    @abc.abstractmethod
     def surface(self, error: np.ndarray, error_rate: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """Sliding variable S of every channel, shape (L, 4)."""
 
+    @abc.abstractmethod
     def reaching(self, bracket: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """The correction added to the desired acceleration: the bracket, or D^-beta of it."""
 
     def channel_inputs(self, error, error_rate, desired_acc, state, attitude_rates, cos_tilt):
         surface = self.surface(error, error_rate)
