@@ -15,7 +15,7 @@ standard deviation per sample is :math:`\sigma`, whatever dt.
 
 Random streams
 --------------
-One stream per *run*, from :func:`quadsim.wind.run_seed_sequence` with the tag
+One stream per *run*, from :func:`quadsim.streams.run_seed_sequence` with the tag
 :data:`STREAM_SENSORS`: keyed by the scenario seed and the run's fingerprint, so the same
 scenario gets the same noise in any batch and at any position in it. Every controller of a run
 sees the same noise sequence (common random numbers), so controllers are compared on equal
@@ -30,11 +30,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .wind import run_seed_sequence
+from .streams import RunNormals, run_seed_sequence
 
 __all__ = ["STATE_GROUPS", "STREAM_SENSORS", "SensorModel", "sensor_seed_sequence"]
 
-#: Stream tag of the sensor noise in :func:`quadsim.wind.run_seed_sequence` (0 is turbulence).
+#: Stream tag of the sensor noise in :func:`quadsim.streams.run_seed_sequence` (0 is turbulence).
 STREAM_SENSORS = 1
 #: Measurement groups and their columns of the 12-state, with units.
 STATE_GROUPS: dict[str, slice] = {
@@ -89,25 +89,12 @@ class SensorModel:
             raise ValueError("delay_samples needs one non-negative entry per lane")
         if np.any(self.noise_std < 0):
             raise ValueError("noise_std must be non-negative")
-        self._rngs = [np.random.default_rng(s) for s in seeds]
-        self._chunk = chunk
-        self._noise = np.empty((len(self._rngs), chunk, 12))
-        self._used = chunk
+        self._normals = RunNormals(seeds, 12, chunk)
         # Ring buffer of the last n_max + 1 noisy samples: slot j % size holds sample j.
         self._size = int(self.delay.max(initial=0)) + 1
         self._history = np.zeros((self._size, n_lanes, 12))
         self._k = 0
         self._lanes = np.arange(n_lanes)
-
-    def _normals(self) -> np.ndarray:
-        """Twelve standard normals per run for the next sample, shape (R, 12)."""
-        if self._used == self._chunk:
-            for r, rng in enumerate(self._rngs):
-                self._noise[r] = rng.standard_normal((self._chunk, 12))
-            self._used = 0
-        out = self._noise[:, self._used]
-        self._used += 1
-        return out
 
     def measure(self, state: np.ndarray) -> np.ndarray:
         """The measurement (L, 12) the controllers see at this sample; call once per sample.
@@ -118,7 +105,7 @@ class SensorModel:
             True state of the current sample :math:`x_k`.
         """
         k = self._k
-        sampled = state + self.bias + self.noise_std * self._normals()[self.run_of_lane]
+        sampled = state + self.bias + self.noise_std * self._normals.next()[self.run_of_lane]
         self._history[k % self._size] = sampled
         source = np.maximum(k - self.delay, 0)
         self._k += 1

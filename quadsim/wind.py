@@ -80,6 +80,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 
+from .streams import RunNormals, run_seed_sequence
+
 __all__ = [
     "FT",
     "KNOT",
@@ -202,15 +204,6 @@ def van_loan(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.nd
     return phi, 0.5 * (q + q.T)
 
 
-def run_seed_sequence(seed: int, fingerprint: str, stream: int) -> np.random.SeedSequence:
-    """The SeedSequence of one random source (``stream``) of one run.
-
-    Keyed by the scenario seed and the run's fingerprint (a hex digest of its resolved
-    scenario), never by the run's position in a batch.
-    """
-    return np.random.SeedSequence(entropy=seed, spawn_key=(int(fingerprint, 16), stream))
-
-
 class DrydenTurbulence:
     r"""Batched, exactly discretised Dryden turbulence for R independent runs.
 
@@ -280,21 +273,8 @@ class DrydenTurbulence:
                 stationary[r, block, block] = stat
                 self._c[r, axis, block] = c
                 start += order
-        self._rngs = [np.random.default_rng(s) for s in seeds]
-        self._chunk = chunk
-        self._buffer = np.empty((n_runs, chunk, 5))
-        self._used = chunk
-        self._state = np.einsum("rij,rj->ri", stationary, self._normals())
-
-    def _normals(self) -> np.ndarray:
-        """Five standard normals per run, drawn in order from each run's own stream."""
-        if self._used == self._chunk:
-            for r, rng in enumerate(self._rngs):
-                self._buffer[r] = rng.standard_normal((self._chunk, 5))
-            self._used = 0
-        out = self._buffer[:, self._used]
-        self._used += 1
-        return out
+        self._normals = RunNormals(seeds, 5, chunk)
+        self._state = np.einsum("rij,rj->ri", stationary, self._normals.next())
 
     def components(self) -> np.ndarray:
         """Turbulence (u, v, w) of the current sample in the wind axes [m/s], shape (R, 3)."""
@@ -303,7 +283,7 @@ class DrydenTurbulence:
     def step(self) -> np.ndarray:
         """Inertial-frame turbulence velocity of the current sample [m/s], (R, 3); advances."""
         uvw = self.components()
-        noise = np.einsum("rij,rj->ri", self._noise_factor, self._normals())
+        noise = np.einsum("rij,rj->ri", self._noise_factor, self._normals.next())
         self._state = np.einsum("rij,rj->ri", self._phi, self._state) + noise
         out = np.empty_like(uvw)
         out[:, 0] = self._cos_h * uvw[:, 0] - self._sin_h * uvw[:, 1]
