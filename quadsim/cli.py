@@ -58,6 +58,20 @@ HEADLINE_METRICS = (
 OPTIONAL_METRICS = ("rotor_saturation_fraction",)
 
 
+def progress_bar(*columns, quiet: bool) -> Progress:
+    """A transient progress bar on stderr: name, bar, ``columns``, elapsed and remaining time."""
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        *columns,
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        disable=quiet,
+        transient=True,
+    )
+
+
 def _version(value: bool) -> None:
     if value:
         console.print(f"quadsim {__version__}")
@@ -125,16 +139,7 @@ def run(
     from .simulation import simulate
 
     spec = _load(scenario)
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.percentage:>5.1f}%"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        disable=quiet,
-        transient=True,
-    ) as bar:
+    with progress_bar(TextColumn("{task.percentage:>5.1f}%"), quiet=quiet) as bar:
         task = bar.add_task(f"{spec.name}", total=spec.n_steps)
         try:
             result = simulate(spec, progress=lambda k, n: bar.update(task, completed=k))
@@ -397,16 +402,8 @@ def sweep(
             return Text(f"{rate:,.0f} vehicle-steps/s")
 
     err_console.print(line)
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed:.0f}/{task.total:.0f} points"),
-        StepsPerSecond(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        disable=quiet,
-        transient=True,
+    with progress_bar(
+        TextColumn("{task.completed:.0f}/{task.total:.0f} points"), StepsPerSecond(), quiet=quiet
     ) as bar:
         task = bar.add_task(spec.name, total=plan.n_points, steps=0, steps0=None)
 
