@@ -8,10 +8,11 @@ pure reductions along the time axis, vectorised over the batch.
 Conventions
 -----------
 * Tracking error :math:`e = r - y` (reference minus output), as in the controllers.
-* Integrals use the composite trapezoidal rule on the sample grid
-  (:func:`scipy.integrate.trapezoid`); its error for a smooth integrand :math:`f` is bounded by
-  :math:`(t_{N-1} - t_0)\,\Delta t^2 \max|f''| / 12`. Non-smooth signals (a switching ``sgn``
-  input) are integrated as the piecewise-linear interpolant of their samples.
+* Integrals use the composite trapezoidal rule on the sample grid (that of
+  :func:`scipy.integrate.trapezoid`, computed as one weighted sum); its error for a smooth
+  integrand :math:`f` is bounded by :math:`(t_{N-1} - t_0)\,\Delta t^2 \max|f''| / 12`.
+  Non-smooth signals (a switching ``sgn`` input) are integrated as the piecewise-linear
+  interpolant of their samples.
 * Crossing times (rise, settling) are found by linear interpolation between the two samples
   that bracket the crossing; for a smooth signal the timing error is
   :math:`O(\Delta t^2\,|\ddot y| / |\dot y|)`.
@@ -28,7 +29,6 @@ from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import trapezoid
 
 __all__ = [
     "MetricSettings",
@@ -111,6 +111,34 @@ def _as_signal(x: ArrayLike, n: int, name: str) -> FloatArray:
     if x.ndim < 2 or x.shape[0] != n:
         raise ValueError(f"{name} must have shape (N={n}, B, ...), got {x.shape}")
     return x
+
+
+def _trapezoid_weights(t: FloatArray) -> FloatArray:
+    r"""Weights :math:`w` with :math:`\sum_k w_k f_k` = the composite trapezoidal rule on ``t``.
+
+    :math:`w_k = (t_{k+1} - t_{k-1}) / 2` inside, half a step at the ends. One dot product
+    with these weights is one pass over the signal, where :func:`scipy.integrate.trapezoid`
+    makes several temporaries of its size; the two differ only by the order of the sum
+    (round-off).
+    """
+    half = 0.5 * np.diff(t)
+    w = np.zeros(t.size)
+    w[:-1] += half
+    w[1:] += half
+    return w
+
+
+def _integrate(w: FloatArray, f: FloatArray) -> FloatArray:
+    """Trapezoidal integral along axis 0 of ``f`` (any trailing shape) with weights ``w``."""
+    return np.tensordot(w, f, axes=(0, 0))
+
+
+def _time_slice(t: FloatArray, start: float, stop: float = np.inf) -> slice:
+    """The samples with ``start <= t_k <= stop``: ``t`` is increasing, so they are one slice
+    (basic indexing gives views, where a boolean mask would copy)."""
+    return slice(
+        int(np.searchsorted(t, start, side="left")), int(np.searchsorted(t, stop, side="right"))
+    )
 
 
 def _time_tolerance(t: FloatArray) -> float:
@@ -240,33 +268,37 @@ def tracking_metrics(
     finite = np.isfinite(y).all(axis=0) & np.isfinite(r).all(axis=0)
 
     nan_runs = np.full(n_runs, np.nan)
+    w = _trapezoid_weights(t)
     # Diverged runs may overflow or produce inf - inf; their results are discarded below, so
     # silence the floating-point flags instead of letting them escape as warnings.
     with np.errstate(all="ignore"):
         e = r - y
         abs_e = np.abs(e)
-        in_window = t >= t[-1] - settings.ss_window * duration - tol
-        ss_abs = abs_e[in_window].mean(axis=0)
-        ref_level = np.abs(r[in_window]).mean(axis=0)
+        window = _time_slice(t, t[-1] - settings.ss_window * duration - tol)
+        ss_abs = abs_e[window].mean(axis=0)
+        ref_level = np.abs(r[window]).mean(axis=0)
         ss_pct = np.where(ref_level >= settings.pct_floor, 100.0 * ss_abs / ref_level, np.nan)
-        ise = trapezoid(e * e, t, axis=0)
+        np.multiply(e, e, out=e)  # e is not needed any more: reuse it for e^2
+        ise = _integrate(w, e)
         metrics = {
             "ss_error_abs": ss_abs,
             "ss_error_pct": ss_pct,
             "rmse": np.sqrt(ise / duration),
-            "iae": trapezoid(abs_e, t, axis=0),
+            "iae": _integrate(w, abs_e),
             "ise": ise,
-            "itae": trapezoid((t - t[0])[:, None] * abs_e, t, axis=0),
+            # int (t - t0)|e| dt: the time factor folded into the weights (one pass, no copy)
+            "itae": _integrate(w * (t - t[0]), abs_e),
         }
+        del e, abs_e
 
         overshoots, settlings = [], []
         rise_time = None
         for segment in segments:
             step = float(segment.final) - float(segment.initial)
-            mask = (t >= segment.t_start - tol) & (t <= segment.t_end + tol)
-            if step == 0.0 or np.count_nonzero(mask) < 2:
+            rows = _time_slice(t, segment.t_start - tol, segment.t_end + tol)
+            if step == 0.0 or rows.stop - rows.start < 2:
                 continue
-            t_seg, y_seg = t[mask], y[mask]
+            t_seg, y_seg = t[rows], y[rows]
             direction = np.sign(step)
             excess = ((y_seg - segment.final) * direction).max(axis=0)
             overshoots.append(100.0 * np.maximum(excess, 0.0) / abs(step))
@@ -321,8 +353,9 @@ def input_metrics(t: ArrayLike, u: ArrayLike) -> dict[str, FloatArray]:
     u = _as_signal(u, t.size, "u")
     finite = np.isfinite(u).all(axis=0)
     with np.errstate(all="ignore"):
-        effort = trapezoid(u * u, t, axis=0)
-        chattering = np.abs(np.diff(u, axis=0)).sum(axis=0) / (t[-1] - t[0])
+        effort = _integrate(_trapezoid_weights(t), u * u)
+        steps = np.diff(u, axis=0)
+        chattering = np.abs(steps, out=steps).sum(axis=0) / (t[-1] - t[0])
     return {
         "effort": np.where(finite, effort, np.nan),
         "chattering": np.where(finite, chattering, np.nan),

@@ -465,7 +465,9 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
     states, inputs = records["states"], records["inputs"]
     n_lanes = len(sim.lanes)
     columns: dict[str, np.ndarray | list] = {}
-    columns["run_id"] = [sim.scenarios[lane.run].fingerprint() for lane in sim.lanes]
+    # One fingerprint per run, not per lane: each is a JSON dump and a hash of the scenario.
+    fingerprints = [s.fingerprint() for s in sim.scenarios]
+    columns["run_id"] = [fingerprints[lane.run] for lane in sim.lanes]
     columns["scenario"] = [sim.scenarios[lane.run].name for lane in sim.lanes]
     columns["run_index"] = np.array([lane.run for lane in sim.lanes])
     specs = [sim.scenarios[lane.run].controllers[lane.controller] for lane in sim.lanes]
@@ -477,18 +479,19 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
     metric_rows: dict[str, np.ndarray] = {}
     for u_traj in range(len(sim.trajectories)):
         lane_ids = np.flatnonzero(sim.traj_of_lane == u_traj)
+        rows = _lane_selector(lane_ids)  # a slice when consecutive: views, not gathers
         run0 = sim.scenarios[sim.lanes[lane_ids[0]].run]
         settings = metric_fns.MetricSettings(
             ss_window=run0.metrics.ss_window, settling_band=run0.metrics.settling_band
         )
         segments = sim.trajectories[u_traj].step_segments(run0.duration)
         signals = {
-            "x": (states[:, lane_ids, 0], sim.ref_pos[:, u_traj, 0][:, None]),
-            "y": (states[:, lane_ids, 1], sim.ref_pos[:, u_traj, 1][:, None]),
-            "z": (states[:, lane_ids, 2], sim.ref_pos[:, u_traj, 2][:, None]),
-            "phi": (states[:, lane_ids, PHI], records["phi_d"][:, lane_ids]),
-            "theta": (states[:, lane_ids, THETA], records["theta_d"][:, lane_ids]),
-            "psi": (states[:, lane_ids, PSI], sim.ref_yaw[:, u_traj][:, None]),
+            "x": (states[:, rows, 0], sim.ref_pos[:, u_traj, 0][:, None]),
+            "y": (states[:, rows, 1], sim.ref_pos[:, u_traj, 1][:, None]),
+            "z": (states[:, rows, 2], sim.ref_pos[:, u_traj, 2][:, None]),
+            "phi": (states[:, rows, PHI], records["phi_d"][:, rows]),
+            "theta": (states[:, rows, THETA], records["theta_d"][:, rows]),
+            "psi": (states[:, rows, PSI], sim.ref_yaw[:, u_traj][:, None]),
         }
         for axis, (output, reference) in signals.items():
             reference = np.broadcast_to(reference, output.shape)
@@ -501,13 +504,17 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
         for metric, v in values.items():
             metric_rows[f"{name}_{metric}"] = v
     with np.errstate(invalid="ignore"):
-        cos_tilt = np.cos(states[:, :, PHI]) * np.cos(states[:, :, THETA])
-        tilt = np.degrees(np.arccos(np.clip(cos_tilt, -1.0, 1.0)))
-    finite = np.isfinite(tilt).all(axis=0)
-    metric_rows["max_tilt_deg"] = np.where(finite, np.nanmax(np.nan_to_num(tilt), axis=0), np.nan)
-    guard = records["guard"]
+        cos_tilt = np.cos(states[:, :, PHI])
+        cos_tilt *= np.cos(states[:, :, THETA])
+        # The tilt arccos(cos_tilt) is non-finite exactly where cos_tilt is NaN (a non-finite
+        # attitude), and arccos decreases, so the largest tilt is that of the smallest cos_tilt:
+        # one arccos per lane instead of one per sample.
+        finite = ~np.isnan(cos_tilt).any(axis=0)
+        smallest = cos_tilt.min(axis=0)
+        max_tilt = np.degrees(np.arccos(np.clip(smallest, -1.0, 1.0)))
+    metric_rows["max_tilt_deg"] = np.where(finite, max_tilt, np.nan)
     metric_rows["guard_fraction"] = np.where(
-        finite, np.nanmean(np.nan_to_num(guard), axis=0), np.nan
+        finite, np.nan_to_num(records["guard"]).mean(axis=0), np.nan
     )
     if "rotor_saturated" in records:
         # Fraction of samples with any rotor clipped; NaN without rotors or after divergence.
