@@ -9,11 +9,18 @@ Because every lane is independent between two far-field updates of the fractiona
 the kernel advances each lane through a whole *chunk* of samples (the near-field length ``b``
 of :class:`~quadsim.fractional.PartitionedOperator`, 64 by default) before Python takes over:
 the loop over lanes is the outer one and the loop over the chunk's samples the inner one,
-which keeps each lane's operator history in cache. The kernel is serial (one core): numba's
-thread pool is not fork-safe with every threading layer, and sweeps fork process pools.
-Between chunks the far-field FFT blocks of the operators run in numpy/scipy exactly as in the
-reference (:meth:`PartitionedOperator._add_far_field`), so the per-step Python work is gone
-and the per-chunk work is a handful of calls.
+which keeps each lane's operator history in cache. Between chunks the far-field FFT blocks of
+the operators run in numpy/scipy exactly as in the reference
+(:meth:`PartitionedOperator._add_far_field`), so the per-step Python work is gone and the
+per-chunk work is a handful of calls.
+
+Large batches run on several cores: the lanes are split into contiguous ranges, and each range
+runs a chunk (kernel, then the far-field blocks of its own operator rows) in its own Python
+thread; the kernel releases the GIL (``nogil``) and scipy's FFTs do too. The ranges share no
+written memory, so the records are bitwise those of one thread. Plain threads rather than
+numba's ``prange``: with numba's default (OpenMP) threading layer a process that forks after a
+parallel region aborts, and sweeps fork process pools. :func:`set_threads` (or
+``QUADSIM_NUM_THREADS``) sets the number of threads; the default is the usable cores.
 
 Covered: controllers ``fbl``, ``smc`` and ``fosmc`` (fractional method ``partitioned``, the
 default), constant wind, turbulence/gust series, step and sinusoid disturbances, divergence
@@ -24,7 +31,9 @@ methods, rotor and sensor models) runs on the numpy backend; :func:`unsupported_
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor, wait
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -162,13 +171,12 @@ if numba is not None:
         f_w2, f_w2x, f_phi, f_gamma, f_value, f_rate, command,
         kp, kd, ki, integral, lam, eta, k_sw, boundary,
         hd, fd, wd, wrd, sd, hi, fi, wi, wri, si,
-        rec_states, rec_inputs, rec_diag,
+        rec_states, rec_inputs, rec_diag, j0, j1,
     ):  # fmt: skip
-        """Advance the lanes of one controller group over samples k0 <= k < k1."""
-        n_lanes = lanes.shape[0]
+        """Advance lanes j0 <= j < j1 of one controller group over samples k0 <= k < k1."""
         use_series = wind_series.shape[0] > 0
         n_dist = dist_values.shape[0]
-        for j in range(n_lanes):
+        for j in range(j0, j1):
             gl = lanes[j]
             y = state[gl].copy()
             u = np.empty(4)
@@ -359,7 +367,8 @@ if numba is not None:
             for i in range(12):
                 state[gl, i] = y[i]
 
-    run_group = njit(cache=True)(_run_group)
+    # nogil: disjoint lane ranges run in concurrent Python threads (see run_compiled).
+    run_group = njit(cache=True, nogil=True)(_run_group)
 
 
 # -- the driver -------------------------------------------------------------------------------
@@ -431,17 +440,73 @@ class _Group:
         """Samples between far-field updates (None: no fractional operator)."""
         return self.operators[0].near_field if self.operators else None
 
-    def after_chunk(self, k1: int) -> None:
-        """The operators' bookkeeping after samples < k1: step count and far-field blocks
-        (as PartitionedOperator._step_impl does after the sample that completes a block)."""
+    def far_field(self, k1: int, j0: int, j1: int) -> None:
+        """The far-field blocks completed by sample k1 - 1, for lanes j0 <= j < j1 only (as
+        PartitionedOperator._step_impl does after the sample that completes a block)."""
+        for op in self.operators:
+            if k1 < op.n_steps:
+                for segment, size in enumerate(op._segment_sizes):
+                    if k1 % size:
+                        break
+                    op._add_far_field(segment, size, k1, (4 * j0, 4 * j1))
+
+    def advance(self, k1: int) -> None:
+        """The operators' step count after samples < k1 (once all lane ranges are done)."""
         for op in self.operators:
             op.n = k1
-            completed = k1
-            if completed < op.n_steps:
-                for segment, size in enumerate(op._segment_sizes):
-                    if completed % size:
-                        break
-                    op._add_far_field(segment, size, completed)
+
+
+# -- threads ----------------------------------------------------------------------------------
+
+#: Fewest lanes worth a thread of their own: below this the hand-off costs more than it saves.
+MIN_LANES_PER_THREAD = 64
+_threads: int | None = None  # set_threads(); None: QUADSIM_NUM_THREADS or the usable cores
+_pool: ThreadPoolExecutor | None = None
+_pool_owner = (0, 0)  # (pid, workers) of _pool
+
+
+def set_threads(n: int | None) -> None:
+    """Set how many threads the compiled backend may use (None: the default).
+
+    Parameters
+    ----------
+    n : int or None
+        At least 1; 1 runs everything in the calling thread. The default is the environment
+        variable ``QUADSIM_NUM_THREADS`` if set, else the number of usable cores. Process-pool
+        sweep workers get their share of the cores (``quadsim.sweeps``).
+    """
+    global _threads
+    if n is not None and n < 1:
+        raise ValueError(f"need at least one thread, got {n}")
+    _threads = n
+
+
+def threads() -> int:
+    """The number of threads the compiled backend may use (see :func:`set_threads`)."""
+    if _threads is not None:
+        return _threads
+    env = os.environ.get("QUADSIM_NUM_THREADS")
+    if env:
+        return max(1, int(env))
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def _executor(workers: int) -> ThreadPoolExecutor:
+    """A thread pool of this process. Plain Python threads, not numba's threading layer:
+    numba's OpenMP layer aborts a process that forks after using it, and sweeps fork process
+    pools. A forked child inherits the pool object without its threads, so the pool is
+    remembered with the pid that made it and remade in a child."""
+    global _pool, _pool_owner
+    if _pool is None or _pool_owner != (os.getpid(), workers):
+        _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="quadsim-kernel")
+        _pool_owner = (os.getpid(), workers)
+    return _pool
+
+
+def _lane_ranges(n: int, parts: int) -> list[tuple[int, int]]:
+    """``parts`` contiguous, nearly equal ranges covering 0 <= j < n."""
+    edges = [n * p // parts for p in range(parts + 1)]
+    return list(zip(edges[:-1], edges[1:], strict=True))
 
 
 def run_compiled(
@@ -517,18 +582,39 @@ def run_compiled(
         raise RuntimeError("fractional operators of one batch must share near_field")
     report_every = max(1, n_steps // 200)
 
-    k0 = 0
-    while k0 < n_samples:
-        k1 = min(n_samples, k0 + chunk)
-        for g in groups:
+    # Lanes are independent between two far-field updates, and a lane's far-field blocks read
+    # and write only its own rows: disjoint lane ranges run a whole chunk (kernel, then their
+    # FFT blocks) in parallel threads with no shared writes; one join per chunk.
+    n_threads = max(1, min(threads(), n_lanes // MIN_LANES_PER_THREAD))
+    ranges = [_lane_ranges(g.lanes.shape[0], n_threads) for g in groups]
+
+    def advance(part: int, k0: int, k1: int) -> None:
+        for g, lane_ranges in zip(groups, ranges, strict=True):
+            j0, j1 = lane_ranges[part]
+            if j0 == j1:
+                continue
             run_group(
                 g.kind, g.switch, k0, k1, n_steps, sim.substeps, sim.dt, h, rk_a, rk_w,
                 g.lanes, traj_of_lane, *refs, state, alive, diverged_at, envelope,
                 *p_arrays, wind, wind_series, run_of_lane, dist_values, dist_target, dist_axis,
                 dist_mask, *g.design, *g.outer, *g.filter, *g.gains, *g.op_arrays,
-                states, inputs, diag,
+                states, inputs, diag, j0, j1,
             )  # fmt: skip
-            g.after_chunk(k1)
+            g.far_field(k1, j0, j1)
+
+    pool = _executor(n_threads) if n_threads > 1 else None
+    k0 = 0
+    while k0 < n_samples:
+        k1 = min(n_samples, k0 + chunk)
+        if pool is None:
+            advance(0, k0, k1)
+        else:
+            futures = [pool.submit(advance, p, k0, k1) for p in range(n_threads)]
+            wait(futures)  # all of them, even if one failed, before raising its error
+            for future in futures:
+                future.result()
+        for g in groups:
+            g.advance(k1)
         if progress is not None and (k0 // report_every != (k1 - 1) // report_every or k0 == 0):
             progress(min(k1 - 1, n_steps), n_steps)
         k0 = k1

@@ -258,7 +258,9 @@ def tracking_metrics(
     so the sample at ``t_end`` still belongs to the response of this segment.
     """
     t = _as_time(t)
-    y = _as_signal(output, t.size, "output")
+    # Contiguous once: y is read by about five passes below, and a column of a state record
+    # (N, B, 12) is strided, so each pass would pull twelve times the data through the cache.
+    y = np.ascontiguousarray(_as_signal(output, t.size, "output"))
     r = _as_signal(reference, t.size, "reference")
     if y.ndim != 2 or r.shape != y.shape:
         raise ValueError(f"output and reference must both be (N, B), got {y.shape}, {r.shape}")
@@ -350,7 +352,7 @@ def input_metrics(t: ArrayLike, u: ArrayLike) -> dict[str, FloatArray]:
         Entries whose input contains a non-finite sample are NaN.
     """
     t = _as_time(t)
-    u = _as_signal(u, t.size, "u")
+    u = np.ascontiguousarray(_as_signal(u, t.size, "u"))  # read twice; often a strided column
     finite = np.isfinite(u).all(axis=0)
     with np.errstate(all="ignore"):
         effort = _integrate(_trapezoid_weights(t), u * u)

@@ -48,6 +48,8 @@ from pydantic import Field, ValidationError
 
 from .errors import FieldProblem, ScenarioError
 from .io import provenance, write_json, write_parquet
+from .kernels import set_threads
+from .kernels import threads as kernel_threads
 from .model import INPUT_NAMES, STATE_NAMES
 from .schema import Scenario, load_scenario, scenario_from_dict
 from .schema.common import StrictModel
@@ -650,7 +652,11 @@ def _executor(
     kind: str, workers: int, scheduler: str | None, scheduler_file: str | None
 ) -> tuple[Executor, bool, Any]:
     if kind == "local":
-        return ProcessPoolExecutor(max_workers=workers), True, None
+        # Each worker process gets its share of the cores for the compiled kernels' threads:
+        # `workers` processes of all-core thread pools would oversubscribe the machine.
+        share = max(1, kernel_threads() // max(1, workers))
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=set_threads, initargs=(share,))
+        return pool, True, None
     if kind != "dask":
         raise ValueError(f"unknown executor {kind!r}; choose local or dask")
     try:

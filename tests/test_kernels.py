@@ -176,3 +176,43 @@ def test_auto_backend_selection_and_errors():
     # The backend is not part of what is computed: same fingerprint, and simulate reports it.
     assert fosmc[0].fingerprint() == fosmc[0].model_copy(update={"backend": "numpy"}).fingerprint()
     assert simulate(fosmc).backend == "numba"
+
+
+@pytest.fixture
+def lane_threads(monkeypatch):
+    """The kernels split even these few lanes over two threads."""
+    from quadsim import kernels
+
+    monkeypatch.setattr(kernels, "MIN_LANES_PER_THREAD", 1)
+    kernels.set_threads(2)
+    yield
+    kernels.set_threads(None)
+
+
+@pytest.mark.parametrize("case", ["fosmc", "smc_sat"])
+def test_threaded_lane_ranges_equal_numpy(lane_threads, case):
+    # Lane ranges of 1 and 2 lanes run in two threads, each with its own far-field rows.
+    controllers = CASES[case]
+    _assert_same(_batch(controllers, "numpy"), _batch(controllers, "numba"))
+
+
+def test_threaded_records_equal_serial_exactly(lane_threads):
+    # Splitting lanes changes no arithmetic: the records are bitwise those of one thread,
+    # here with two controller groups (each split in two) and a diverging lane.
+    from quadsim import kernels
+
+    controllers = [*CASES["fosmc"], *CASES["fbl"]]
+    extras = [{}, {}, {"envelope": {"velocity": 0.3}}, {}, {}, {}]
+    threaded = BatchSimulation(_batch(controllers, "numba", extras)).run()
+    kernels.set_threads(1)
+    serial = BatchSimulation(_batch(controllers, "numba", extras)).run()
+    assert set(threaded) == set(serial)
+    for key in serial:
+        np.testing.assert_array_equal(threaded[key], serial[key], err_msg=key)
+
+
+def test_set_threads_rejects_zero():
+    from quadsim import kernels
+
+    with pytest.raises(ValueError, match="at least one thread"):
+        kernels.set_threads(0)

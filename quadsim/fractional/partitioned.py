@@ -14,6 +14,9 @@ from quadsim.fractional.weights import gl_weights
 
 __all__ = ["PartitionedOperator"]
 
+#: Target size (doubles) of the zero-padded input block of one far-field FFT call.
+_FFT_VALUES = 2**18
+
 
 class PartitionedOperator(OnlineFractionalOperator):
     """Exact online GL operator at near-linear total cost (partitioned FFT convolution).
@@ -124,17 +127,38 @@ class PartitionedOperator(OnlineFractionalOperator):
                 self._add_far_field(segment, size, completed)
         return value
 
-    def _add_far_field(self, segment: int, size: int, block_end: int) -> None:
+    def _add_far_field(
+        self, segment: int, size: int, block_end: int, rows: tuple[int, int] | None = None
+    ) -> None:
         """Add the contribution of input block [block_end - size, block_end) through weight
-        segment [size, 2 size) to the outputs block_end, block_end + 1, ..."""
-        block = self._history[:, block_end - size : block_end]
-        spectrum = scipy.fft.rfft(block, n=2 * size, axis=-1)
+        segment [size, 2 size) to the outputs block_end, block_end + 1, ...
+
+        Parameters
+        ----------
+        segment, size : int
+            Index and length of the weight segment (``size = 2**segment * near_field``).
+        block_end : int
+            One past the last sample of the input block.
+        rows : (int, int), optional
+            Only the flat lanes ``start <= row < stop`` (default: all). Lanes are independent,
+            so disjoint row ranges may be updated concurrently (``quadsim.kernels`` does).
+        """
+        start, stop_row = (0, self._n_lanes) if rows is None else rows
         kernel = self._segment_spectra[segment]
-        spectrum *= kernel if self.n_groups == 1 else kernel[self._lane_group]
-        contribution = scipy.fft.irfft(spectrum, n=2 * size, axis=-1)
         # Output block_end + t receives contribution[t], t < 2 size - 1; beyond N is not needed.
         stop = min(self.n_steps, block_end + 2 * size - 1)
-        self._far_field[:, block_end:stop] += contribution[:, : stop - block_end]
+        # A few hundred rows per FFT call keep the padded block and its spectrum (about
+        # _FFT_VALUES doubles each) in cache; one call over thousands of lanes makes
+        # temporaries of tens of MB, fresh (page-faulting) memory at every call, and was 2x
+        # slower. Each row's transform is the same whatever the rows around it: same result.
+        step = max(1, _FFT_VALUES // (2 * size))
+        for r0 in range(start, stop_row, step):
+            r1 = min(stop_row, r0 + step)
+            block = self._history[r0:r1, block_end - size : block_end]
+            spectrum = scipy.fft.rfft(block, n=2 * size, axis=-1)
+            spectrum *= kernel if self.n_groups == 1 else kernel[self._lane_group[r0:r1]]
+            contribution = scipy.fft.irfft(spectrum, n=2 * size, axis=-1, overwrite_x=True)
+            self._far_field[r0:r1, block_end:stop] += contribution[:, : stop - block_end]
 
     def _reset_impl(self) -> None:
         self._history.fill(0.0)
