@@ -176,21 +176,26 @@ if numba is not None:
         """Advance lanes j0 <= j < j1 of one controller group over samples k0 <= k < k1."""
         use_series = wind_series.shape[0] > 0
         n_dist = dist_values.shape[0]
+        # Scratch of one lane, allocated once per call (not per lane or per step: the step
+        # loop is the hot path, and an allocation there costs as much as a derivative).
+        y = np.empty(12)
+        y_old = np.empty(12)
+        u = np.empty(4)
+        err = np.empty(4)
+        erate = np.empty(4)
+        dacc = np.empty(4)
+        surf = np.empty(4)
+        corr = np.empty(4)
+        w_l = np.empty(3)
+        f_l = np.empty(3)
+        t_l = np.empty(3)
+        ks = np.empty((4, 12))
+        ys = np.empty(12)
+        incr = np.empty(12)
         for j in range(j0, j1):
             gl = lanes[j]
-            y = state[gl].copy()
-            u = np.empty(4)
-            err = np.empty(4)
-            erate = np.empty(4)
-            dacc = np.empty(4)
-            surf = np.empty(4)
-            corr = np.empty(4)
-            w_l = np.empty(3)
-            f_l = np.empty(3)
-            t_l = np.empty(3)
-            ks = np.empty((4, 12))
-            ys = np.empty(12)
-            incr = np.empty(12)
+            for i in range(12):
+                y[i] = state[gl, i]
             m_p, g_p = p_mass[gl], p_gravity[gl]
             ix_p, iy_p, iz_p = p_inertia[gl, 0], p_inertia[gl, 1], p_inertia[gl, 2]
             jr_omega = p_rotor_inertia[gl] * 0.0  # no rotor model on this backend
@@ -336,7 +341,8 @@ if numba is not None:
                             t_l[dist_axis[d]] += value
 
                 # --- plant: RK4 substeps (integrators.RK4.step) ---
-                y_old = y.copy()
+                for i in range(12):
+                    y_old[i] = y[i]
                 for _sub in range(substeps):
                     for s in range(4):
                         if s == 0:
