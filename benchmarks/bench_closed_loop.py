@@ -4,10 +4,12 @@ Usage::
 
     python benchmarks/bench_closed_loop.py [--batches 1,100,1000,4096] [--steps 2000]
         [--controller fosmc_paper] [--method partitioned] [--backend numpy|numba|auto]
+        [--batch-repeats 3] [--threads N]
     python benchmarks/bench_closed_loop.py --paper   # wall time of scenarios/paper_square.yaml
 
 Every lane flies the same short hover step with its own plant mass, so the batch is a real
-sweep (per-lane parameters), not B copies of one array element. Prints one row per batch size.
+sweep (per-lane parameters), not B copies of one array element. Prints one row per batch size:
+the whole ``simulate()`` (construction, loop, metrics) and the time loop alone.
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim import load_scenario, simulate
+from quadsim import kernels, load_scenario, simulate
 from quadsim.schema import scenario_from_dict
+from quadsim.simulation import BatchSimulation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,20 +56,41 @@ def _batch(n: int, steps: int, controller: str, method: str, backend: str = "aut
 def throughput(
     batches: list[int], steps: int, controller: str, method: str, backend: str, repeats: int
 ) -> None:
-    print(f"controller={controller} method={method} steps={steps} backend={backend}")
-    print(f"{'batch':>6} {'wall [s]':>9} {'us/step':>9} {'vehicle-steps/s':>16}  backend")
+    """Print, per batch size, the throughput of the whole ``simulate()`` and of the loop alone.
+
+    ``simulate`` is construction + time loop + summary metrics (+ the empty time-series
+    table); ``loop`` is :meth:`BatchSimulation.run` alone, on a freshly built batch. Both are
+    medians over ``repeats`` runs in this process (the first run of a process also pays for
+    fresh memory pages; see ``min``/``max``).
+    """
+    print(
+        f"controller={controller} method={method} steps={steps} backend={backend} "
+        f"kernel threads={kernels.threads()}"
+    )
+    print(
+        f"{'batch':>6} {'simulate [s]':>12} {'(min-max)':>13} {'vehicle-steps/s':>16} "
+        f"{'loop [s]':>9} {'(min-max)':>13} {'loop vehicle-steps/s':>21}  backend"
+    )
     simulate(_batch(1, 100, controller, method, backend))  # warm-up: imports, JIT cache load
     for n in batches:
         scenarios = _batch(n, steps, controller, method, backend)
-        walls = []
+        whole, loop = [], []
         for _ in range(repeats):
             start = time.perf_counter()
             result = simulate(scenarios)
-            walls.append(time.perf_counter() - start)
-        wall = statistics.median(walls)
+            whole.append(time.perf_counter() - start)
+            used = result.backend
+            del result
+            sim = BatchSimulation(scenarios)
+            start = time.perf_counter()
+            records = sim.run()
+            loop.append(time.perf_counter() - start)
+            del records, sim
+        w, lp = statistics.median(whole), statistics.median(loop)
         print(
-            f"{n:>6} {wall:>9.3f} {1e6 * wall / steps:>9.1f} {n * steps / wall:>16.3g}  "
-            f"{result.backend}"
+            f"{n:>6} {w:>12.3f} {f'({min(whole):.2f}-{max(whole):.2f})':>13} "
+            f"{n * steps / w:>16.3g} {lp:>9.3f} {f'({min(loop):.2f}-{max(loop):.2f})':>13} "
+            f"{n * steps / lp:>21.3g}  {used}"
         )
 
 
@@ -95,7 +119,11 @@ def main() -> None:
     parser.add_argument("--paper", action="store_true")
     parser.add_argument("--repeats", type=int, default=5, help="--paper runs (batches: 1)")
     parser.add_argument("--batch-repeats", type=int, default=1, help="runs per batch (median)")
+    parser.add_argument(
+        "--threads", type=int, default=None, help="kernel threads (default: usable cores)"
+    )
     args = parser.parse_args()
+    kernels.set_threads(args.threads)
     if args.paper:
         paper(args.repeats, args.backend)
     else:
