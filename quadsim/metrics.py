@@ -399,3 +399,40 @@ def divergence(
     diverged = bad.any(axis=0)
     first_bad = np.argmax(bad, axis=0)
     return diverged, np.where(diverged, t[first_bad], np.nan)
+
+
+#: Unit of each tracked signal's error, by signal name.
+_SIGNAL_UNITS = {"x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
+#: Unit of each input, by input name.
+_INPUT_UNITS = {"u1": "N", "u_phi": "N m", "u_theta": "N m", "u_psi": "N m"}
+
+
+def metric_unit(column: str) -> str:
+    """The unit of a summary column ``<signal>_<metric>``, e.g. ``"m s"`` for ``z_iae``.
+
+    Returns ``"-"`` for dimensionless columns and ``""`` when the column is not a metric.
+    """
+    if column.endswith("_pct"):
+        return "%"
+    if column in ("max_tilt_deg",):
+        return "deg"
+    if column.endswith(("_fraction",)) or column == "diverged":
+        return "-"
+    if column.endswith(("_rise_time", "_settling_time")) or column == "t_diverged":
+        return "s"
+    for name, unit in _INPUT_UNITS.items():
+        if column == f"{name}_effort":
+            return f"{unit}^2 s"
+        if column == f"{name}_chattering":
+            return f"{unit}/s"
+    signal, _, metric = column.partition("_")
+    unit = _SIGNAL_UNITS.get(signal)
+    if unit is None:
+        return ""
+    return {
+        "ss_error_abs": unit,
+        "rmse": unit,
+        "iae": f"{unit} s",
+        "ise": f"{unit}^2 s",
+        "itae": f"{unit} s^2",
+    }.get(metric, "")

@@ -35,6 +35,7 @@ from matplotlib.figure import Figure
 
 from .compare import CompareError, param_columns
 from .errors import FieldProblem
+from .metrics import metric_unit
 
 __all__ = [
     "RunData",
@@ -217,6 +218,28 @@ def inputs_figure(runs: Sequence[RunData]) -> Figure:
     return fig
 
 
+#: Units of the common sweep parameters, by short name or last path element.
+PARAMETER_UNITS = {
+    "beta": "-",
+    "mass": "kg",
+    "design_mass": "kg",
+    "mass_scale": "-",
+    "inertia_scale": "-",
+    "drag_scale": "-",
+    "altitude": "m",
+    "lambda": "1/s",
+    "eta": "1/s",
+    "kp": "1/s^2",
+    "kd": "1/s",
+    "ki": "1/s^3",
+    "magnitude": "N or N m",
+}
+
+
+def _with_unit(label: str, unit: str) -> str:
+    return f"{label} [{unit}]" if unit else label
+
+
 def sweep_figure(summary: pd.DataFrame, metric: str, param: str) -> Figure:
     """``metric`` vs sweep parameter ``param`` per controller: median line, min-max band.
 
@@ -235,8 +258,8 @@ def sweep_figure(summary: pd.DataFrame, metric: str, param: str) -> Figure:
         if (stats["count"] > 1).any():
             ax.fill_between(x, stats["min"], stats["max"], color=line.get_color(), alpha=0.2, lw=0)
     name = param[len("param_") :]
-    ax.set_xlabel(name)
-    ax.set_ylabel(metric)
+    ax.set_xlabel(_with_unit(name, PARAMETER_UNITS.get(name.split(".")[-1], "")))
+    ax.set_ylabel(_with_unit(metric, metric_unit(metric)))
     ax.set_title(f"{metric} vs {name} (median, min-max band)")
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize="small")

@@ -417,3 +417,20 @@ def test_input_validation():
         MetricSettings(rise_low=0.9, rise_high=0.1)
     with pytest.raises(ValueError):
         MetricSettings(ss_window=0.0)
+
+
+def test_every_summary_metric_has_a_unit():
+    """Figures label their axes with metric_unit: no metric column of a run may lack one."""
+    from conftest import make_scenario
+
+    from quadsim.compare import ID_COLUMNS
+    from quadsim.metrics import metric_unit
+    from quadsim.simulation import simulate
+
+    summary = simulate(make_scenario()).summary
+    missing = [c for c in summary.columns if c not in ID_COLUMNS and not metric_unit(c)]
+    assert missing == []
+    assert metric_unit("z_iae") == "m s"
+    assert metric_unit("theta_ise") == "rad^2 s"
+    assert metric_unit("u_phi_chattering") == "N m/s"
+    assert metric_unit("x_overshoot_pct") == "%"

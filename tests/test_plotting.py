@@ -151,7 +151,7 @@ def test_sweep_figure_median_and_band():
     band = ax.collections[0].get_paths()[0].vertices
     # The band of fbl spans median - 0.1 .. median + 0.3 at every parameter value.
     assert band[:, 1].min() == pytest.approx(-0.1) and band[:, 1].max() == pytest.approx(2.3)
-    assert ax.get_xlabel() == "mass" and ax.get_ylabel() == "z_ss_error_pct"
+    assert ax.get_xlabel() == "mass [kg]" and ax.get_ylabel() == "z_ss_error_pct [%]"
 
 
 def test_report_is_self_contained(two_runs, tmp_path):
