@@ -136,29 +136,65 @@ if numba is not None:
         dx[11] = ((ix - iy) * p * q - kr[2] * r + u[3] + torque[2]) / iz
 
     @njit(cache=True, inline="always")
-    def _gl_step(history, far, weights, wrow, scale, row, n, x):
-        """One PartitionedOperator step of flat lane ``row`` at sample n (near field + far)."""
-        history[row, n] = x
+    def _gl_step4(history, far, weights, wrow, scale, row0, n, x, out):
+        """One PartitionedOperator step (near field + far field) at sample n of the four flat
+        lanes row0 .. row0 + 3 (one vehicle's four channels): inputs x[c], outputs out[c].
+
+        Each channel's near-field dot product is four interleaved partial sums, oldest first:
+        a single running sum is one long chain of dependent additions, and numpy's matvec
+        reorders the sum too (round-off level). Four partial sums alone still wait on the
+        adder's latency; the four channels are independent, so they run interleaved, sixteen
+        chains for the CPU to overlap (one channel at a time, this loop was about half of the
+        kernel's time). Each channel's operations and their order are those of one channel
+        alone, so the values are bitwise the same.
+        """
         b = weights.shape[1]
         first = n - b + 1
         if first < 0:
             first = 0
-        w = weights[wrow[row]]
         offset = b - (n + 1 - first) - first
-        # Four interleaved partial sums (oldest first): a single running sum is one long chain
-        # of dependent additions; numpy's matvec reorders the sum too (round-off level).
-        a0 = a1 = a2 = a3 = 0.0
+        h0, h1, h2, h3 = history[row0], history[row0 + 1], history[row0 + 2], history[row0 + 3]
+        w0, w1 = weights[wrow[row0]], weights[wrow[row0 + 1]]
+        w2, w3 = weights[wrow[row0 + 2]], weights[wrow[row0 + 3]]
+        h0[n] = x[0]
+        h1[n] = x[1]
+        h2[n] = x[2]
+        h3[n] = x[3]
+        a00 = a01 = a02 = a03 = 0.0
+        a10 = a11 = a12 = a13 = 0.0
+        a20 = a21 = a22 = a23 = 0.0
+        a30 = a31 = a32 = a33 = 0.0
         i = first
         while i + 3 <= n:
-            a0 += w[offset + i] * history[row, i]
-            a1 += w[offset + i + 1] * history[row, i + 1]
-            a2 += w[offset + i + 2] * history[row, i + 2]
-            a3 += w[offset + i + 3] * history[row, i + 3]
+            o = offset + i
+            a00 += w0[o] * h0[i]
+            a01 += w0[o + 1] * h0[i + 1]
+            a02 += w0[o + 2] * h0[i + 2]
+            a03 += w0[o + 3] * h0[i + 3]
+            a10 += w1[o] * h1[i]
+            a11 += w1[o + 1] * h1[i + 1]
+            a12 += w1[o + 2] * h1[i + 2]
+            a13 += w1[o + 3] * h1[i + 3]
+            a20 += w2[o] * h2[i]
+            a21 += w2[o + 1] * h2[i + 1]
+            a22 += w2[o + 2] * h2[i + 2]
+            a23 += w2[o + 3] * h2[i + 3]
+            a30 += w3[o] * h3[i]
+            a31 += w3[o + 1] * h3[i + 1]
+            a32 += w3[o + 2] * h3[i + 2]
+            a33 += w3[o + 3] * h3[i + 3]
             i += 4
         while i <= n:
-            a0 += w[offset + i] * history[row, i]
+            o = offset + i
+            a00 += w0[o] * h0[i]
+            a10 += w1[o] * h1[i]
+            a20 += w2[o] * h2[i]
+            a30 += w3[o] * h3[i]
             i += 1
-        return (((a0 + a1) + (a2 + a3)) + far[row, n]) * scale[row]
+        out[0] = (((a00 + a01) + (a02 + a03)) + far[row0, n]) * scale[row0]
+        out[1] = (((a10 + a11) + (a12 + a13)) + far[row0 + 1, n]) * scale[row0 + 1]
+        out[2] = (((a20 + a21) + (a22 + a23)) + far[row0 + 2, n]) * scale[row0 + 2]
+        out[3] = (((a30 + a31) + (a32 + a33)) + far[row0 + 3, n]) * scale[row0 + 3]
 
     def _run_group(
         kind, switch, k0, k1, n_steps, substeps, dt, h, rk_a, rk_w,
@@ -186,6 +222,8 @@ if numba is not None:
         dacc = np.empty(4)
         surf = np.empty(4)
         corr = np.empty(4)
+        frac_d = np.empty(4)
+        brackets = np.empty(4)
         w_l = np.empty(3)
         f_l = np.empty(3)
         t_l = np.empty(3)
@@ -259,13 +297,14 @@ if numba is not None:
                     u[2] = iy * (od1 - drift1)
                     u[3] = iz * (od2 - drift2)
                 else:  # _SlidingMode.channel_inputs
+                    if kind == 2:
+                        # The four channels' operator steps together (see _gl_step4); each
+                        # channel's values do not depend on the others.
+                        _gl_step4(hd, fd, wd, wrd, sd, 4 * j, k, erate, frac_d)
+                        for c in range(4):
+                            surf[c] = frac_d[c] + lam[j, c] * err[c]
                     for c in range(4):
-                        if kind == 2:
-                            row = 4 * j + c
-                            surf[c] = _gl_step(hd, fd, wd, wrd, sd, row, k, erate[c]) + (
-                                lam[j, c] * err[c]
-                            )
-                        else:
+                        if kind != 2:
                             surf[c] = erate[c] + lam[j, c] * err[c]
                         if switch == 0:
                             sw = _sign(surf[c])
@@ -275,9 +314,11 @@ if numba is not None:
                             sw = math.tanh(surf[c] / boundary[j])
                         bracket = lam[j, c] * erate[c] + eta[j, c] * surf[c] + k_sw[j, c] * sw
                         if kind == 2:
-                            corr[c] = _gl_step(hi, fi, wi, wri, si, 4 * j + c, k, bracket)
+                            brackets[c] = bracket
                         else:
                             corr[c] = bracket
+                    if kind == 2:
+                        _gl_step4(hi, fi, wi, wri, si, 4 * j, k, brackets, corr)
                     u[0] = (m_hat * (dacc[0] + g_hat + corr[0]) + d_drag[j, 2] * y[5]) / cos_tilt
                     u[1] = ix * (dacc[1] - drift0 + corr[1])
                     u[2] = iy * (dacc[2] - drift1 + corr[2])
