@@ -78,6 +78,10 @@ class VehicleParams:
             **{f.name: np.concatenate([getattr(i, f.name) for i in items]) for f in fields(cls)}
         )
 
+    def take(self, lanes: np.ndarray | slice) -> VehicleParams:
+        """The parameters of a subset of the batch (rows ``lanes`` of every field)."""
+        return VehicleParams(**{f.name: getattr(self, f.name)[lanes] for f in fields(self)})
+
     @classmethod
     def single(
         cls,

@@ -245,7 +245,7 @@ class BatchSimulation:
                 for i in lane_ids
             ]
             cls = CONTROLLER_TYPES[specs[0].type]
-            design = VehicleParams(**{f: getattr(self.design, f)[ids] for f in _PARAM_FIELDS})
+            design = self.design.take(ids)
             options = {}
             if specs[0].type in FRACTIONAL_CONTROLLER_TYPES:
                 options = {"fractional_method": fractional.method, **fractional.options}
@@ -424,9 +424,6 @@ class BatchSimulation:
             **diagnostics,
             **hardware,
         }
-
-
-_PARAM_FIELDS = ("mass", "inertia", "drag", "rot_drag", "rotor_inertia", "gravity")
 
 
 def _per_state(groups) -> np.ndarray:
