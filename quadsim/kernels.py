@@ -343,11 +343,11 @@ if numba is not None:
                 command[j, 0] = _clip(phi_cmd, -lim, lim)
                 command[j, 1] = _clip(theta_cmd, -lim, lim)
 
-                rec_diag[0, k, gl] = f_value[j, 0]
-                rec_diag[1, k, gl] = f_value[j, 1]
-                rec_diag[2, k, gl] = 1.0 if guard else 0.0
+                rec_diag[gl, k, 0] = f_value[j, 0]
+                rec_diag[gl, k, 1] = f_value[j, 1]
+                rec_diag[gl, k, 2] = 1.0 if guard else 0.0
                 for c in range(4):
-                    rec_diag[3 + c, k, gl] = surf[c] if kind != 0 else np.nan
+                    rec_diag[gl, k, 3 + c] = surf[c] if kind != 0 else np.nan
                 # CommandFilter.update
                 for c in range(2):
                     v_old, r_old = f_value[j, c], f_rate[j, c]
@@ -362,9 +362,9 @@ if numba is not None:
                     for c in range(4):
                         u[c] = 0.0
                 for i in range(12):
-                    rec_states[k, gl, i] = y[i]
+                    rec_states[gl, k, i] = y[i]
                 for c in range(4):
-                    rec_inputs[k, gl, c] = u[c]
+                    rec_inputs[gl, k, c] = u[c]
                 if k == n_steps:
                     break
 
@@ -568,9 +568,14 @@ def run_compiled(
     from .simulation import disturbance_value
 
     n_lanes, n_samples, n_steps = len(sim.lanes), sim.n_steps + 1, sim.n_steps
-    states = np.empty((n_samples, n_lanes, 12))
-    inputs = np.empty((n_samples, n_lanes, 4))
-    diag = np.empty((len(_DIAGNOSTICS), n_samples, n_lanes))  # the kernel writes every entry
+    # Lane-major memory (lane, sample, component): the kernel advances one lane through a
+    # chunk of samples at a time, so its writes are sequential. In the time-major layout of the
+    # numpy loop each sample of a lane lands on another page (a stride of L rows), and those
+    # scattered writes cost about a third of the kernel's time at 4096 lanes. The records are
+    # returned as (sample, lane, ...) views of these arrays, indexed like the numpy loop's.
+    states_by_lane = np.empty((n_lanes, n_samples, 12))
+    inputs_by_lane = np.empty((n_lanes, n_samples, 4))
+    diag_by_lane = np.empty((n_lanes, n_samples, len(_DIAGNOSTICS)))  # the kernel writes all
     diverged_at = np.full(n_lanes, -1, dtype=np.int64)
     alive = np.ones(n_lanes, dtype=np.bool_)
     state = np.ascontiguousarray(sim.initial_state, dtype=float).copy()
@@ -645,7 +650,7 @@ def run_compiled(
                 g.lanes, traj_of_lane, *refs, state, alive, diverged_at, envelope,
                 *p_arrays, wind, wind_series, run_of_lane, dist_values, dist_target, dist_axis,
                 dist_mask, *g.design, *g.outer, *g.filter, *g.gains, *g.op_arrays,
-                states, inputs, diag, j0, j1,
+                states_by_lane, inputs_by_lane, diag_by_lane, j0, j1,
             )  # fmt: skip
             g.far_field(k1, j0, j1)
 
@@ -668,6 +673,9 @@ def run_compiled(
     if progress is not None:
         progress(n_steps, n_steps)
 
+    states = states_by_lane.transpose(1, 0, 2)
+    inputs = inputs_by_lane.transpose(1, 0, 2)
+    diag = diag_by_lane.transpose(2, 1, 0)
     diagnostics = {name: diag[i] for i, name in enumerate(_DIAGNOSTICS)}
     for i in np.flatnonzero(diverged_at >= 0):
         states[diverged_at[i] :, i] = np.nan

@@ -159,3 +159,21 @@ def test_progress_callback_reaches_the_end():
     assert calls[-1] == (scenario.n_steps, scenario.n_steps)
     steps = [k for k, _ in calls]
     assert steps == sorted(steps)
+
+
+def test_summary_is_independent_of_its_lane_blocks(monkeypatch):
+    """``summarize`` computes the metrics a block of lanes at a time (for the cache); blocks
+    of 8 lanes must give the metrics of one block holding the whole batch. Reductions run per
+    lane along time, so only the round-off of a reordered vectorised sum may differ: 1e-12."""
+    from quadsim import simulation
+
+    scenarios = varied_scenarios() * 4  # 24 lanes, 18 of them flying one trajectory
+    monkeypatch.setattr(simulation, "_SUMMARY_BLOCK_VALUES", 1)  # blocks of 8 lanes
+    sim = simulation.BatchSimulation(scenarios)
+    records = sim.run()
+    assert np.bincount(sim.traj_of_lane).max() > 8
+    blocked = simulation.summarize(sim, records)
+    monkeypatch.setattr(simulation, "_SUMMARY_BLOCK_VALUES", 2**40)  # one block
+    whole = simulation.summarize(sim, records)
+    assert_frames_match(blocked, whole, 1e-12)
+    assert blocked["z_rmse"].notna().all()
