@@ -6,6 +6,7 @@ Usage::
         [--controller fosmc_paper] [--method partitioned] [--backend numpy|numba|auto]
         [--batch-repeats 3] [--threads N]
     python benchmarks/bench_closed_loop.py --paper   # wall time of scenarios/paper_square.yaml
+    python benchmarks/bench_closed_loop.py --phases --batches 4096 --steps 2000  # time split
 
 Every lane flies the same short hover step with its own plant mass, so the batch is a real
 sweep (per-lane parameters), not B copies of one array element. Prints one row per batch size:
@@ -94,6 +95,55 @@ def throughput(
         )
 
 
+def phases(batch: int, steps: int, controller: str, method: str, repeats: int) -> None:
+    """Print where the time of ``simulate()`` goes, each phase timed on its own, per run.
+
+    construction (``BatchSimulation``), the time loop (``run``; with the share of it the
+    far-field FFT blocks take, summed over the kernel threads), ``summarize`` (of it, the
+    scenario fingerprints, timed once more on their own) and the time-series table.
+    """
+    from quadsim import kernels as kernel_module
+    from quadsim.simulation import summarize, timeseries_frame
+
+    far_field = [0.0]
+    group = kernel_module._Group
+    original = group.far_field
+
+    def timed_far_field(self, *args):
+        start = time.perf_counter()
+        original(self, *args)
+        far_field[0] += time.perf_counter() - start
+
+    group.far_field = timed_far_field
+    simulate(_batch(1, 100, controller, method))  # warm-up
+    scenarios = _batch(batch, steps, controller, method)
+    print(f"batch={batch} steps={steps} controller={controller} threads={kernels.threads()}")
+    print(
+        f"{'run':>3} {'build [s]':>9} {'loop [s]':>8} {'(far field, thread-sum)':>23} "
+        f"{'summarize [s]':>13} {'(fingerprints)':>14} {'whole [s]':>9} {'vehicle-steps/s':>16}"
+    )
+    for run in range(repeats):
+        far_field[0] = 0.0
+        t0 = time.perf_counter()
+        sim = BatchSimulation(scenarios)
+        t1 = time.perf_counter()
+        records = sim.run()
+        t2 = time.perf_counter()
+        summarize(sim, records)
+        t3 = time.perf_counter()
+        timeseries_frame(sim, records)
+        t4 = time.perf_counter()
+        for scenario in scenarios:
+            scenario.fingerprint()
+        fingerprints = time.perf_counter() - t4
+        print(
+            f"{run:>3} {t1 - t0:>9.2f} {t2 - t1:>8.2f} {far_field[0]:>23.2f} {t3 - t2:>13.2f} "
+            f"{fingerprints:>14.2f} {t4 - t0:>9.2f} {batch * steps / (t4 - t0):>16.3g}"
+        )
+        del records, sim
+    group.far_field = original
+
+
 def paper(repeats: int, backend: str = "auto") -> None:
     scenario = load_scenario(ROOT / "scenarios" / "paper_square.yaml")
     scenario = scenario.model_copy(update={"backend": backend})
@@ -117,6 +167,9 @@ def main() -> None:
     parser.add_argument("--method", default="partitioned")
     parser.add_argument("--backend", default="auto", choices=["auto", "numpy", "numba"])
     parser.add_argument("--paper", action="store_true")
+    parser.add_argument(
+        "--phases", action="store_true", help="time each phase of simulate() (first batch)"
+    )
     parser.add_argument("--repeats", type=int, default=5, help="--paper runs (batches: 1)")
     parser.add_argument("--batch-repeats", type=int, default=1, help="runs per batch (median)")
     parser.add_argument(
@@ -126,6 +179,9 @@ def main() -> None:
     kernels.set_threads(args.threads)
     if args.paper:
         paper(args.repeats, args.backend)
+    elif args.phases:
+        batch = int(args.batches.split(",")[0])
+        phases(batch, args.steps, args.controller, args.method, max(3, args.batch_repeats))
     else:
         batches = [int(b) for b in args.batches.split(",")]
         throughput(

@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from . import metrics as metric_fns
+from .allocator import tune_allocator
 from .controllers import CONTROLLER_TYPES, CascadedController, ReferenceSample
 from .errors import FieldProblem, ScenarioError
 from .integrators import RK4
@@ -328,6 +329,7 @@ class BatchSimulation:
         sample outside the envelope or -1. The memory layout is the backend's (the compiled
         one returns views of lane-major arrays), so index them rather than rely on strides.
         """
+        tune_allocator()  # mid-sized temporaries from reused memory, not fresh pages
         if self.backend == "numba":
             from .kernels import run_compiled
 
