@@ -15,16 +15,22 @@ the whole ``simulate()`` (construction, loop, metrics) and the time loop alone.
 
 from __future__ import annotations
 
-import argparse
-import statistics
-import time
-from pathlib import Path
+import os
 
-import numpy as np
+# One BLAS thread, as in the quadsim command (quadsim/__init__.py), whose setting is too late
+# once numpy has been imported first, as it is here.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from quadsim import kernels, load_scenario, simulate
-from quadsim.schema import scenario_from_dict
-from quadsim.simulation import BatchSimulation
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from quadsim import kernels, load_scenario, simulate  # noqa: E402
+from quadsim.schema import scenario_from_dict  # noqa: E402
+from quadsim.simulation import BatchSimulation  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -506,7 +506,9 @@ class _Group:
 # -- threads ----------------------------------------------------------------------------------
 
 #: Fewest lanes worth a thread of their own: below this the hand-off costs more than it saves.
-MIN_LANES_PER_THREAD = 64
+#: A chunk of 64 samples takes about 1 us per lane and sample, a join some tens of us; two
+#: threads measured 1.2x faster than one at 40 lanes and 1.56x at 100 (FOSMC), no gain at 12.
+MIN_LANES_PER_THREAD = 16
 _threads: int | None = None  # set_threads(); None: QUADSIM_NUM_THREADS or the usable cores
 _pool: ThreadPoolExecutor | None = None
 _pool_owner = (0, 0)  # (pid, workers) of _pool

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import os
+
 import pandas as pd
 import pytest
 from test_sweep import BASE
 
+from quadsim import kernels
 from quadsim.schema import scenario_from_dict
-from quadsim.sweeps import SweepSpec, expand, run_sweep
+from quadsim.sweeps import SweepSpec, expand, run_chunk, run_sweep
 
 distributed = pytest.importorskip("distributed")
 
@@ -29,6 +32,13 @@ def test_dask_and_local_summaries_are_identical(tmp_path):
             executor="dask",
             scheduler=cluster.scheduler_address,
         )
+        # A task on a worker runs its kernels on one thread (the task's own): the worker's
+        # threads already cover the cores.
+        with distributed.Client(cluster) as client:
+            payload = [plan.scenarios[0].resolved()]
+            task = client.submit(lambda s: (run_chunk(s), kernels.threads())[1], payload)
+            assert task.result() == 1
+    assert kernels.threads() > 1 or len(os.sched_getaffinity(0)) == 1  # the driver keeps its own
     assert remote.chunks_run == 3
     pd.testing.assert_frame_equal(remote.summary, local.summary)
     pd.testing.assert_frame_equal(pool.summary, local.summary)
