@@ -230,6 +230,10 @@ if numba is not None:
         ks = np.empty((4, 12))
         ys = np.empty(12)
         incr = np.empty(12)
+        # One lane's records of this chunk, sample-major (states, inputs, diagnostics): written
+        # at each sample in cache, then copied out one record component at a time (below).
+        n_rec = rec_states.shape[0] + rec_inputs.shape[0] + rec_diag.shape[0]
+        chunk_rec = np.empty((k1 - k0, n_rec))
         for j in range(j0, j1):
             gl = lanes[j]
             for i in range(12):
@@ -343,11 +347,11 @@ if numba is not None:
                 command[j, 0] = _clip(phi_cmd, -lim, lim)
                 command[j, 1] = _clip(theta_cmd, -lim, lim)
 
-                rec_diag[gl, k, 0] = f_value[j, 0]
-                rec_diag[gl, k, 1] = f_value[j, 1]
-                rec_diag[gl, k, 2] = 1.0 if guard else 0.0
+                chunk_rec[k - k0, 16] = f_value[j, 0]
+                chunk_rec[k - k0, 17] = f_value[j, 1]
+                chunk_rec[k - k0, 18] = 1.0 if guard else 0.0
                 for c in range(4):
-                    rec_diag[gl, k, 3 + c] = surf[c] if kind != 0 else np.nan
+                    chunk_rec[k - k0, 19 + c] = surf[c] if kind != 0 else np.nan
                 # CommandFilter.update
                 for c in range(2):
                     v_old, r_old = f_value[j, c], f_rate[j, c]
@@ -362,9 +366,9 @@ if numba is not None:
                     for c in range(4):
                         u[c] = 0.0
                 for i in range(12):
-                    rec_states[gl, k, i] = y[i]
+                    chunk_rec[k - k0, i] = y[i]
                 for c in range(4):
-                    rec_inputs[gl, k, c] = u[c]
+                    chunk_rec[k - k0, 12 + c] = u[c]
                 if k == n_steps:
                     break
 
@@ -413,6 +417,18 @@ if numba is not None:
                         y[i] = y_old[i]
             for i in range(12):
                 state[gl, i] = y[i]
+            # Component-major records (component, lane, sample): each component of a lane is
+            # one contiguous run of samples, written here as a whole chunk at a time.
+            n_done = min(k1, n_steps + 1) - k0
+            for i in range(12):
+                for kk in range(n_done):
+                    rec_states[i, gl, k0 + kk] = chunk_rec[kk, i]
+            for c in range(4):
+                for kk in range(n_done):
+                    rec_inputs[c, gl, k0 + kk] = chunk_rec[kk, 12 + c]
+            for c in range(rec_diag.shape[0]):
+                for kk in range(n_done):
+                    rec_diag[c, gl, k0 + kk] = chunk_rec[kk, 16 + c]
 
     # nogil: disjoint lane ranges run in concurrent Python threads (see run_compiled).
     run_group = njit(cache=True, nogil=True)(_run_group)
@@ -570,14 +586,16 @@ def run_compiled(
     from .simulation import disturbance_value
 
     n_lanes, n_samples, n_steps = len(sim.lanes), sim.n_steps + 1, sim.n_steps
-    # Lane-major memory (lane, sample, component): the kernel advances one lane through a
-    # chunk of samples at a time, so its writes are sequential. In the time-major layout of the
-    # numpy loop each sample of a lane lands on another page (a stride of L rows), and those
-    # scattered writes cost about a third of the kernel's time at 4096 lanes. The records are
-    # returned as (sample, lane, ...) views of these arrays, indexed like the numpy loop's.
-    states_by_lane = np.empty((n_lanes, n_samples, 12))
-    inputs_by_lane = np.empty((n_lanes, n_samples, 4))
-    diag_by_lane = np.empty((n_lanes, n_samples, len(_DIAGNOSTICS)))  # the kernel writes all
+    # Component-major memory (component, lane, sample). The kernel advances one lane through a
+    # chunk of samples at a time; in the time-major layout of the numpy loop each sample of a
+    # lane landed on another page (a stride of L rows), and those scattered writes cost about a
+    # third of the kernel's time at 4096 lanes. Here a lane's chunk of each component is one
+    # contiguous run, and every signal the metrics read, (sample, lane) for one component, is
+    # a Fortran-ordered view they use without a copy. The records are returned as
+    # (sample, lane, ...) views of these arrays, indexed like the numpy loop's.
+    states_by_component = np.empty((12, n_lanes, n_samples))
+    inputs_by_component = np.empty((4, n_lanes, n_samples))
+    diag_by_component = np.empty((len(_DIAGNOSTICS), n_lanes, n_samples))  # all written
     diverged_at = np.full(n_lanes, -1, dtype=np.int64)
     alive = np.ones(n_lanes, dtype=np.bool_)
     state = np.ascontiguousarray(sim.initial_state, dtype=float).copy()
@@ -652,7 +670,7 @@ def run_compiled(
                 g.lanes, traj_of_lane, *refs, state, alive, diverged_at, envelope,
                 *p_arrays, wind, wind_series, run_of_lane, dist_values, dist_target, dist_axis,
                 dist_mask, *g.design, *g.outer, *g.filter, *g.gains, *g.op_arrays,
-                states_by_lane, inputs_by_lane, diag_by_lane, j0, j1,
+                states_by_component, inputs_by_component, diag_by_component, j0, j1,
             )  # fmt: skip
             g.far_field(k1, j0, j1)
 
@@ -675,9 +693,9 @@ def run_compiled(
     if progress is not None:
         progress(n_steps, n_steps)
 
-    states = states_by_lane.transpose(1, 0, 2)
-    inputs = inputs_by_lane.transpose(1, 0, 2)
-    diag = diag_by_lane.transpose(2, 1, 0)
+    states = states_by_component.transpose(2, 1, 0)
+    inputs = inputs_by_component.transpose(2, 1, 0)
+    diag = diag_by_component.transpose(0, 2, 1)
     diagnostics = {name: diag[i] for i, name in enumerate(_DIAGNOSTICS)}
     for i in np.flatnonzero(diverged_at >= 0):
         states[diverged_at[i] :, i] = np.nan

@@ -113,6 +113,18 @@ def _as_signal(x: ArrayLike, n: int, name: str) -> FloatArray:
     return x
 
 
+def _compact(x: FloatArray) -> FloatArray:
+    """``x`` itself if its elements are contiguous in C or Fortran order, else a C-ordered copy.
+
+    A signal of the compiled backend's records, (N, B) with time contiguous, is used as it is:
+    the elementwise passes follow its memory order and the reductions along axis 0 run along
+    contiguous time. (A C-ordered copy of it would be a transpose, the costliest copy there is.)
+    """
+    if x.flags.c_contiguous or x.flags.f_contiguous:
+        return x
+    return np.ascontiguousarray(x)
+
+
 def _trapezoid_weights(t: FloatArray) -> FloatArray:
     r"""Weights :math:`w` with :math:`\sum_k w_k f_k` = the composite trapezoidal rule on ``t``.
 
@@ -258,9 +270,9 @@ def tracking_metrics(
     so the sample at ``t_end`` still belongs to the response of this segment.
     """
     t = _as_time(t)
-    # Contiguous once: y is read by about five passes below, and a column of a state record
+    # Compact once: y is read by about five passes below, and a column of a state record
     # (N, B, 12) is strided, so each pass would pull twelve times the data through the cache.
-    y = np.ascontiguousarray(_as_signal(output, t.size, "output"))
+    y = _compact(_as_signal(output, t.size, "output"))
     r = _as_signal(reference, t.size, "reference")
     if y.ndim != 2 or r.shape != y.shape:
         raise ValueError(f"output and reference must both be (N, B), got {y.shape}, {r.shape}")
@@ -352,7 +364,7 @@ def input_metrics(t: ArrayLike, u: ArrayLike) -> dict[str, FloatArray]:
         Entries whose input contains a non-finite sample are NaN.
     """
     t = _as_time(t)
-    u = np.ascontiguousarray(_as_signal(u, t.size, "u"))  # read twice; often a strided column
+    u = _compact(_as_signal(u, t.size, "u"))  # read twice; often a strided column
     finite = np.isfinite(u).all(axis=0)
     with np.errstate(all="ignore"):
         effort = _integrate(_trapezoid_weights(t), u * u)
