@@ -10,7 +10,7 @@ page faults in the time loop and 350 000 in ``summarize``, a second of system ti
 the 2-core machine of ``docs/benchmarks.md``. Fixing the thresholds at their largest dynamic
 values (mmap above 32 MiB, trim above 512 MiB of free heap) serves them from memory the process
 already has: the faults drop to a few thousand, the loop from about 6.0 s to 5.5 s and
-``summarize`` from 1.85 s to 1.4 s.
+``summarize`` from 1.85 s to 1.4 s (measured with the lane-major records of that commit).
 
 The cost is that up to 512 MiB of freed heap memory stays with the process for reuse instead of
 going back to the system; arrays above 32 MiB (the records, the operator histories) are still
