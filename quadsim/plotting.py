@@ -196,7 +196,11 @@ def path_figure(runs: Sequence[RunData], view: str = "3d") -> Figure:
 
 
 def inputs_figure(runs: Sequence[RunData]) -> Figure:
-    r"""Control inputs :math:`u_1, u_\phi, u_\theta, u_\psi` over time, every controller."""
+    r"""Control inputs :math:`u_1, u_\phi, u_\theta, u_\psi` over time, every controller.
+
+    The line is the kept sample; the shaded band, where the table has ``<input>_min`` and
+    ``<input>_max``, is the input's range over the samples between two kept ones.
+    """
     runs = _runs_with_timeseries(runs)
     fig = Figure(figsize=(8.0, 7.0), layout="constrained")
     axes = fig.subplots(len(_INPUTS), 1, sharex=True)
@@ -210,6 +214,13 @@ def inputs_figure(runs: Sequence[RunData]) -> Figure:
                 )
                 line.set_label(label)
                 line.set_gid(f"{run.name}/{controller}/{signal}")
+                if f"{signal}_min" in lane:
+                    # The input's range between kept samples: chattering shows as a band.
+                    band = ax.fill_between(
+                        lane["t"], lane[f"{signal}_min"], lane[f"{signal}_max"],
+                        color=line.get_color(), alpha=0.25, lw=0,
+                    )  # fmt: skip
+                    band.set_gid(f"{run.name}/{controller}/{signal}/range")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     axes[0].legend(loc="best", fontsize="small")

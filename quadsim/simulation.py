@@ -595,8 +595,15 @@ def timeseries_frame(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd
             for j, name in enumerate(("phi", "theta", "psi")):
                 cols[f"e_{name}"] = ref_att[:, j] - states[keep, i, 6 + j]
         if "input" in groups:
+            # Each kept sample k also carries the extremes of the inputs over the samples it
+            # stands for, [k, k + decimation): a switching law chatters from sample to sample,
+            # and the kept sample alone aliases that into a constant-looking offset.
+            low = np.minimum.reduceat(inputs[:, i, :], keep, axis=0)
+            high = np.maximum.reduceat(inputs[:, i, :], keep, axis=0)
             for j, name in enumerate(INPUT_NAMES):
                 cols[name] = inputs[keep, i, j]
+                cols[f"{name}_min"] = low[:, j]
+                cols[f"{name}_max"] = high[:, j]
             if scenario.rotors.enabled:
                 for j in range(4):
                     cols[f"w{j + 1}"] = records["rotor_speed"][keep, i, j]

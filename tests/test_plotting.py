@@ -75,10 +75,21 @@ def test_position_lines_equal_parquet_data(two_runs):
                 np.testing.assert_array_equal(line.get_xdata(), lane["t"].to_numpy())
                 np.testing.assert_array_equal(line.get_ydata(), lane[axis].to_numpy())
             inputs = {ln.get_gid(): ln for ax in figures["inputs"].axes for ln in ax.get_lines()}
+            bands = {
+                c.get_gid(): c for ax in figures["inputs"].axes for c in ax.collections
+            }
             for signal in ("u1", "u_phi", "u_theta", "u_psi"):
                 np.testing.assert_array_equal(
                     inputs[f"{run.name}/{controller}/{signal}"].get_ydata(), lane[signal]
                 )
+                # the shaded range is the table's min/max: its outline runs along the maxima
+                # and back along the minima (fill_between closes the polygon at both ends)
+                outline = bands[f"{run.name}/{controller}/{signal}/range"].get_paths()[0]
+                y = outline.vertices[:, 1]
+                assert np.isin(lane[f"{signal}_max"], y).all()
+                assert np.isin(lane[f"{signal}_min"], y).all()
+                assert y.max() == lane[f"{signal}_max"].max()
+                assert y.min() == lane[f"{signal}_min"].min()
             path = {ln.get_gid(): ln for ln in figures["path_3d"].axes[0].get_lines()}
             xs, ys, zs = path[f"{run.name}/{controller}/path"].get_data_3d()
             np.testing.assert_array_equal(np.c_[xs, ys, zs], lane[["x", "y", "z"]].to_numpy())

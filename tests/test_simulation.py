@@ -177,3 +177,30 @@ def test_summary_is_independent_of_its_lane_blocks(monkeypatch):
     whole = simulation.summarize(sim, records)
     assert_frames_match(blocked, whole, 1e-12)
     assert blocked["z_rmse"].notna().all()
+
+
+def test_input_range_columns_cover_the_decimation_windows():
+    """``<input>_min``/``_max`` of a decimated table are the extremes of the full-rate inputs
+    over [k, k + decimation), checked against an undecimated run of the same scenario
+    (identical arithmetic, so the values are equal exactly). FOSMC's sgn switching makes the
+    range visibly wider than the sampled value says."""
+    decimation = 10
+    coarse = simulate(make_scenario(controllers=["fosmc_paper"], output={"decimation": 10}))
+    fine = simulate(make_scenario(controllers=["fosmc_paper"], output={"decimation": 1}))
+    full = fine.timeseries.sort_values("step")
+    window = full["step"].to_numpy() // decimation
+    table = coarse.timeseries.sort_values("step").reset_index(drop=True)
+    assert (table["step"].to_numpy() == np.arange(0, 1001, decimation)).all()
+    for name in ("u1", "u_phi", "u_theta", "u_psi"):
+        expected_low = full.groupby(window)[name].min().to_numpy()
+        expected_high = full.groupby(window)[name].max().to_numpy()
+        np.testing.assert_array_equal(table[f"{name}_min"], expected_low)
+        np.testing.assert_array_equal(table[f"{name}_max"], expected_high)
+        assert (table[f"{name}_min"] <= table[name]).all()
+        assert (table[name] <= table[f"{name}_max"]).all()
+    # undecimated, the range is the sample itself
+    np.testing.assert_array_equal(full["u_psi_min"], full["u_psi"])
+    # the pitch torque switches between samples (this step is in x): its range is far wider
+    # than the change from one kept sample to the next (measured: 1.68 vs 0.042 N m)
+    spread = (table["u_theta_max"] - table["u_theta_min"]).to_numpy()
+    assert np.median(spread) > 10 * np.median(np.abs(np.diff(table["u_theta"].to_numpy())))

@@ -146,7 +146,13 @@ class OutputSpec(StrictModel):
 
     timeseries: bool = Field(True, description="write the time series at all")
     decimation: int = Field(
-        10, ge=1, le=1_000_000, description="keep every n-th control step [-], >= 1"
+        10,
+        ge=1,
+        le=1_000_000,
+        description=(
+            "keep every n-th control step [-], >= 1; the inputs also get their min and max "
+            "over the n steps each kept one stands for"
+        ),
     )
     signals: list[Literal["state", "reference", "error", "input", "wind", "diagnostics"]] = Field(
         list(SIGNAL_GROUPS), description=f"signal groups to write, any of {list(SIGNAL_GROUPS)}"
