@@ -419,15 +419,14 @@ if numba is not None:
                 state[gl, i] = y[i]
             # Component-major records (component, lane, sample): each component of a lane is
             # one contiguous run of samples, written here as a whole chunk at a time.
-            n_done = min(k1, n_steps + 1) - k0
             for i in range(12):
-                for kk in range(n_done):
+                for kk in range(k1 - k0):
                     rec_states[i, gl, k0 + kk] = chunk_rec[kk, i]
             for c in range(4):
-                for kk in range(n_done):
+                for kk in range(k1 - k0):
                     rec_inputs[c, gl, k0 + kk] = chunk_rec[kk, 12 + c]
             for c in range(rec_diag.shape[0]):
-                for kk in range(n_done):
+                for kk in range(k1 - k0):
                     rec_diag[c, gl, k0 + kk] = chunk_rec[kk, 16 + c]
 
     # nogil: disjoint lane ranges run in concurrent Python threads (see run_compiled).
@@ -588,8 +587,8 @@ def run_compiled(
     n_lanes, n_samples, n_steps = len(sim.lanes), sim.n_steps + 1, sim.n_steps
     # Component-major memory (component, lane, sample). The kernel advances one lane through a
     # chunk of samples at a time; in the time-major layout of the numpy loop each sample of a
-    # lane landed on another page (a stride of L rows), and those scattered writes cost about a
-    # third of the kernel's time at 4096 lanes. Here a lane's chunk of each component is one
+    # lane landed on another page (a stride of L rows), and those scattered writes took about a
+    # quarter of the loop's time at 4096 lanes. Here a lane's chunk of each component is one
     # contiguous run, and every signal the metrics read, (sample, lane) for one component, is
     # a Fortran-ordered view they use without a copy. The records are returned as
     # (sample, lane, ...) views of these arrays, indexed like the numpy loop's.
