@@ -327,7 +327,7 @@ class BatchSimulation:
         Every record is indexed (sample, lane, ...): ``states`` (N+1, L, 12), ``inputs``
         (N+1, L, 4), one (N+1, L) array per diagnostic, and ``diverged_at`` (L,), the first
         sample outside the envelope or -1. The memory layout is the backend's (the compiled
-        one returns views of lane-major arrays), so index them rather than rely on strides.
+        one returns views of component-major arrays), so index them, don't rely on strides.
         """
         tune_allocator()  # mid-sized temporaries from reused memory, not fresh pages
         if self.backend == "numba":
@@ -487,7 +487,7 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
     # Metrics are per lane, so they are computed a block of lanes at a time: each block's
     # temporaries (a few per metric, N x block doubles each) stay in cache and are recycled by
     # the allocator, where whole-batch temporaries of hundreds of MB are fresh pages at every
-    # operation (at 4096 lanes x 2000 steps, blocks took summarize from 2.6 s to 1.7 s).
+    # operation (at 4096 lanes x 2000 steps, blocks took summarize from 2.6 s to 1.7-1.9 s).
     block = max(8, _SUMMARY_BLOCK_VALUES // t.size)
     blocks = []
     for u_traj in range(len(sim.trajectories)):
