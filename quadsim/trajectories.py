@@ -32,7 +32,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicSpline, make_interp_spline
 
 __all__ = [
     "Reference",
@@ -587,8 +586,14 @@ class Waypoints(Trajectory):
         if interpolation == "linear":
             self._slopes = np.diff(knots, axis=0) / np.diff(self.times)[:, None]
         elif interpolation == "cubic":
+            # Imported here: scipy.interpolate is a quarter of a second of every command's
+            # start-up, and only waypoint trajectories need it.
+            from scipy.interpolate import CubicSpline
+
             self._spline = CubicSpline(self.times, knots, axis=0, bc_type="clamped")
         elif interpolation == "quintic":
+            from scipy.interpolate import make_interp_spline
+
             at_rest = [(1, np.zeros(4)), (2, np.zeros(4))]
             self._spline = make_interp_spline(self.times, knots, k=5, bc_type=(at_rest, at_rest))
         else:
