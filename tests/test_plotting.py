@@ -75,9 +75,7 @@ def test_position_lines_equal_parquet_data(two_runs):
                 np.testing.assert_array_equal(line.get_xdata(), lane["t"].to_numpy())
                 np.testing.assert_array_equal(line.get_ydata(), lane[axis].to_numpy())
             inputs = {ln.get_gid(): ln for ax in figures["inputs"].axes for ln in ax.get_lines()}
-            bands = {
-                c.get_gid(): c for ax in figures["inputs"].axes for c in ax.collections
-            }
+            bands = {c.get_gid(): c for ax in figures["inputs"].axes for c in ax.collections}
             for signal in ("u1", "u_phi", "u_theta", "u_psi"):
                 np.testing.assert_array_equal(
                     inputs[f"{run.name}/{controller}/{signal}"].get_ydata(), lane[signal]
