@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor, wait
 from typing import TYPE_CHECKING
@@ -536,8 +537,9 @@ def set_threads(n: int | None) -> None:
     ----------
     n : int or None
         At least 1; 1 runs everything in the calling thread. The default is the environment
-        variable ``QUADSIM_NUM_THREADS`` if set, else the number of usable cores. Process-pool
-        sweep workers get their share of the cores (``quadsim.sweeps``).
+        variable ``QUADSIM_NUM_THREADS`` if set, else 1 inside a Dask worker, else the number
+        of usable cores. Process-pool sweep workers get their share of the cores
+        (``quadsim.sweeps``).
     """
     global _threads
     if n is not None and n < 1:
@@ -552,7 +554,24 @@ def threads() -> int:
     env = os.environ.get("QUADSIM_NUM_THREADS")
     if env:
         return max(1, int(env))
+    if _on_dask_worker():
+        # Dask runs a task on each of its worker threads (workers x threads = cores); kernel
+        # threads of a task's own would oversubscribe the cores (a 1000-point sweep on two
+        # workers: 46.4 s with them, 27.0 s without).
+        return 1
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def _on_dask_worker() -> bool:
+    """Whether this runs inside a Dask worker (never imports dask itself)."""
+    distributed = sys.modules.get("distributed")
+    if distributed is None:
+        return False
+    try:
+        distributed.get_worker()
+    except ValueError:  # "No worker found"
+        return False
+    return True
 
 
 def _executor(workers: int) -> ThreadPoolExecutor:

@@ -33,9 +33,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import os
 import re
-import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
@@ -402,28 +400,12 @@ def run_chunk(
     Takes and returns plain data so it can run in another process or on a Dask worker.
     """
     start = time.perf_counter()
-    if _on_dask_worker() and not os.environ.get("QUADSIM_NUM_THREADS"):
-        # Dask gives each task one of its worker threads (workers x threads = cores); kernel
-        # threads of their own would oversubscribe the cores, as the process pool's share does.
-        set_threads(1)
     batch = [Scenario.model_validate(s) for s in scenarios]
     sim = BatchSimulation(batch)
     records = sim.run(progress)
     summary = summarize(sim, records)
     series = None if decimation is None else _timeseries(sim, records, decimation)
     return summary, series, time.perf_counter() - start
-
-
-def _on_dask_worker() -> bool:
-    """Whether this runs inside a Dask worker (never imports dask itself)."""
-    distributed = sys.modules.get("distributed")
-    if distributed is None:
-        return False
-    try:
-        distributed.get_worker()
-    except ValueError:  # "No worker found"
-        return False
-    return True
 
 
 def _timeseries(sim: BatchSimulation, records: dict, decimation: int) -> pd.DataFrame:
