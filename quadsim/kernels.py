@@ -22,10 +22,11 @@ numba's ``prange``: with numba's default (OpenMP) threading layer a process that
 parallel region aborts, and sweeps fork process pools. :func:`set_threads` (or
 ``QUADSIM_NUM_THREADS``) sets the number of threads; the default is the usable cores.
 
-Covered: controllers ``fbl``, ``smc`` and ``fosmc`` (fractional method ``partitioned``, the
-default), constant wind, turbulence/gust series, step and sinusoid disturbances, divergence
-handling and every record of the numpy loop. Anything else (other controllers, other fractional
-methods, rotor and sensor models) runs on the numpy backend; :func:`unsupported_reason` says why.
+Covered: controllers ``fbl``, ``smc``, ``fosmc`` (fractional method ``partitioned``, the
+default) and ``pid``, constant wind, turbulence/gust series, step and sinusoid disturbances,
+divergence handling and every record of the numpy loop. Anything else (the robust and adaptive
+FOSMC, other fractional methods, rotor and sensor models) runs on the numpy backend;
+:func:`unsupported_reason` says why.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ if TYPE_CHECKING:
     from .simulation import BatchSimulation
 
 #: Controller types the kernels implement, with their code in the kernel.
-KERNEL_CONTROLLERS = {"fbl": 0, "smc": 1, "fosmc": 2}
+KERNEL_CONTROLLERS = {"fbl": 0, "smc": 1, "fosmc": 2, "pid": 3}
 _SWITCH_CODES = {"sign": 0, "sat": 1, "tanh": 2}
 #: Order of the per-sample diagnostics the kernel writes (as simulation.DIAGNOSTIC_NAMES).
 _DIAGNOSTICS = ("phi_d", "theta_d", "guard", "s_z", "s_phi", "s_theta", "s_psi")
@@ -73,6 +74,7 @@ def unsupported_reason(sim: BatchSimulation) -> str | None:
             "FeedbackLinearization",
             "SlidingMode",
             "FractionalSlidingMode",
+            "PID",
         ):
             return f"controller type {controller.kind!r} has no compiled kernel"
         if controller.kind == "fosmc":
@@ -206,7 +208,7 @@ if numba is not None:
         d_mass, d_inertia, d_drag, d_rot_drag, d_gravity,
         kp_xy, kd_xy, tilt_limit, cos_guard,
         f_w2, f_w2x, f_phi, f_gamma, f_value, f_rate, command,
-        kp, kd, ki, integral, lam, eta, k_sw, boundary,
+        kp, kd, ki, integral, lam, eta, k_sw, boundary, i_limit,
         hd, fd, wd, wrd, sd, hi, fi, wi, wri, si,
         rec_states, rec_inputs, rec_diag, j0, j1,
     ):  # fmt: skip
@@ -301,6 +303,20 @@ if numba is not None:
                     u[1] = ix * (od0 - drift0)
                     u[2] = iy * (od1 - drift1)
                     u[3] = iz * (od2 - drift2)
+                elif kind == 3:  # PID.channel_inputs
+                    for c in range(4):
+                        scaled = ki[j, c] * integral[j, c]
+                        corr[c] = (kp[j, c] * err[c] + kd[j, c] * erate[c]) + _clip(
+                            scaled, -i_limit[j, c], i_limit[j, c]
+                        )
+                        # conditional integration (clamping anti-windup)
+                        at_limit = abs(scaled) >= i_limit[j, c]
+                        if not at_limit or _sign(err[c]) != _sign(integral[j, c]):
+                            integral[j, c] += err[c] * dt
+                    u[0] = m_hat * (g_hat + corr[0]) / cos_tilt
+                    u[1] = ix * corr[1]
+                    u[2] = iy * corr[2]
+                    u[3] = iz * corr[3]
                 else:  # _SlidingMode.channel_inputs
                     if kind == 2:
                         # The four channels' operator steps together (see _gl_step4); each
@@ -352,7 +368,7 @@ if numba is not None:
                 chunk_rec[k - k0, 17] = f_value[j, 1]
                 chunk_rec[k - k0, 18] = 1.0 if guard else 0.0
                 for c in range(4):
-                    chunk_rec[k - k0, 19 + c] = surf[c] if kind != 0 else np.nan
+                    chunk_rec[k - k0, 19 + c] = surf[c] if kind == 1 or kind == 2 else np.nan
                 # CommandFilter.update
                 for c in range(2):
                     v_old, r_old = f_value[j, c], f_rate[j, c]
@@ -473,11 +489,16 @@ class _Group:
         zeros4 = np.zeros((n, 4))
         if self.kind == 0:
             self.switch = 0
-            self.gains = (c.kp, c.kd, c.ki, c._integral, zeros4, zeros4, zeros4, np.ones(n))
+            self.gains = (c.kp, c.kd, c.ki, c._integral, zeros4, zeros4, zeros4, np.ones(n),
+                          zeros4)  # fmt: skip
+        elif self.kind == 3:
+            self.switch = 0
+            self.gains = (c.kp, c.kd, c.ki, c._integral, zeros4, zeros4, zeros4, np.ones(n),
+                          c.limit)  # fmt: skip
         else:
             self.switch = _SWITCH_CODES[c._switch_kind]
             self.gains = (zeros4, zeros4, zeros4, zeros4.copy(), c.lam, c.eta, c.k,
-                          np.ascontiguousarray(c.boundary[:, 0]))  # fmt: skip
+                          np.ascontiguousarray(c.boundary[:, 0]), zeros4)  # fmt: skip
         self.gains = tuple(np.ascontiguousarray(g, dtype=float) for g in self.gains)
         self.operators = []
         if self.kind == 2:

@@ -63,6 +63,17 @@ CASES = {
         {"preset": "fosmc_paper", "beta": 0.3, "lambda": 4.0},
         {"preset": "fosmc_paper", "beta": {"z": 0.7, "roll": 0.2, "pitch": 0.4, "yaw": 0.6}},
     ],
+    "pid": [
+        {"type": "pid", "kp": 100.0, "kd": 20.0, "ki": 5.0},
+        # a tight clamp that the integral reaches: the anti-windup branches both run
+        {"type": "pid", "kp": 80.0, "kd": 15.0, "ki": 400.0, "integral_limit": 0.05},
+        {
+            "type": "pid",
+            "kp": {"z": 60.0, "roll": 150.0, "pitch": 120.0, "yaw": 40.0},
+            "kd": 12.0,
+            "ki": 0.0,
+        },
+    ],
     "fosmc_tanh": [
         {"preset": "fosmc_paper", "switching": "tanh", "boundary_layer": 0.05},
         {"preset": "fosmc_paper", "switching": "tanh", "beta": 0.8, "k": 2.0},
@@ -164,11 +175,14 @@ def test_numba_equals_numpy_when_a_lane_diverges():
 def test_auto_backend_selection_and_errors():
     fosmc = _batch([{"preset": "fosmc_paper"}], "auto")
     assert BatchSimulation(fosmc).backend == "numba"
-    pid_spec = {"type": "pid", "name": "pid", "kp": 10.0, "kd": 5.0, "ki": 0.0}
-    pid = scenario_from_dict({**fosmc[0].model_dump(by_alias=True), "controllers": [pid_spec]})
-    assert BatchSimulation([pid]).backend == "numpy"
+    adaptive_spec = {"type": "adaptive_fosmc", "beta": 0.5, "lambda": 5.0, "eta": 10.0,
+                     "k": 1.0, "gamma": 50.0}  # fmt: skip
+    adaptive = scenario_from_dict(
+        {**fosmc[0].model_dump(by_alias=True), "controllers": [adaptive_spec]}
+    )
+    assert BatchSimulation([adaptive]).backend == "numpy"
     with pytest.raises(ScenarioError, match="numba cannot run this scenario"):
-        BatchSimulation([pid.model_copy(update={"backend": "numba"})])
+        BatchSimulation([adaptive.model_copy(update={"backend": "numba"})])
     direct = scenario_from_dict(
         {**fosmc[0].model_dump(by_alias=True), "fractional": {"method": "direct"}}
     )
