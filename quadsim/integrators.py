@@ -3,6 +3,9 @@ r"""Fixed-step explicit Runge–Kutta integrators for batched states.
 The controller runs at a fixed sample time and holds its output (zero-order hold), so the plant
 is integrated between samples with a fixed step; adaptive step control would only add cost.
 :class:`ExplicitRungeKutta` does the bookkeeping of a Butcher tableau; a method is one tableau.
+The stage arithmetic is written once, as compiled scalar loops (:func:`stage_state`,
+:func:`combine`): the closed-loop simulation steps the plant with them, and
+:meth:`ExplicitRungeKutta.step` applies them to any Python right-hand side.
 """
 
 from __future__ import annotations
@@ -10,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+
+from .jit import jit
 
 Derivative = Callable[[float, np.ndarray], np.ndarray]
 
@@ -39,23 +44,49 @@ class ExplicitRungeKutta:
         n = len(self.b)
         if self.A.shape != (n, n) or np.any(np.triu(self.A) != 0):
             raise ValueError("A must be strictly lower triangular with the size of b")
-        # Zero coefficients are skipped: the classical RK4 tableau is mostly zeros and each
-        # skipped term saves a full (B, 12) array operation per stage.
-        self._stage_terms = [
-            [(j, float(self.A[i, j])) for j in range(i) if self.A[i, j] != 0.0] for i in range(n)
-        ]
-        self._weights = [(i, float(w)) for i, w in enumerate(self.b) if w != 0.0]
 
     def step(self, fun: Derivative, t: float, y: np.ndarray, h: float) -> np.ndarray:
-        """Advance ``y`` from ``t`` to ``t + h``; ``fun(t, y)`` returns dy/dt of y's shape."""
-        k: list[np.ndarray] = []
-        for i, terms in enumerate(self._stage_terms):
-            y_stage = y
-            for j, a in terms:
-                y_stage = y_stage + (h * a) * k[j]
-            k.append(fun(t + float(self.c[i]) * h, y_stage))
-        increment = sum((w * k[i] for i, w in self._weights), np.zeros_like(y))
-        return y + h * increment
+        """Advance ``y`` from ``t`` to ``t + h``; ``fun(t, y)`` returns dy/dt of y's shape.
+
+        The arithmetic is that of the compiled loop (:func:`stage_state`, :func:`combine`).
+        """
+        flat = np.ascontiguousarray(y, dtype=float).reshape(-1)
+        k = np.empty((len(self.b), flat.size))
+        y_stage = np.empty_like(flat)
+        for i in range(len(self.b)):
+            stage_state(flat, k, i, h, self.A, y_stage)
+            k[i] = np.reshape(fun(t + float(self.c[i]) * h, y_stage.reshape(y.shape)), -1)
+        out = np.empty_like(flat)
+        combine(flat, k, h, self.b, out)
+        return out.reshape(y.shape)
+
+
+@jit(inline="always")
+def stage_state(y, k, stage, h, a, out):
+    """The state of one stage, ``out = y + sum_{j < stage} (h a[stage, j]) k[j]``.
+
+    Zero coefficients are skipped (the classical RK4 tableau is mostly zeros); the terms are
+    added in order of j, so any caller gets the same rounding.
+    """
+    for i in range(y.shape[0]):
+        out[i] = y[i]
+    for j in range(stage):
+        coefficient = a[stage, j]
+        if coefficient != 0.0:
+            scaled = h * coefficient
+            for i in range(y.shape[0]):
+                out[i] = out[i] + scaled * k[j, i]
+
+
+@jit(inline="always")
+def combine(y, k, h, b, out):
+    """The step's result, ``out = y + h sum_i b_i k[i]`` (zero weights skipped, in order)."""
+    for i in range(y.shape[0]):
+        increment = 0.0
+        for j in range(b.shape[0]):
+            if b[j] != 0.0:
+                increment += b[j] * k[j, i]
+        out[i] = y[i] + h * increment
 
 
 class RK4(ExplicitRungeKutta):

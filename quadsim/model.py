@@ -24,9 +24,12 @@ A state array has shape ``(B, 12)`` with columns :data:`STATE_NAMES`; inputs ``(
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
+
+from .jit import jit
 
 STATE_NAMES: tuple[str, ...] = (
     "x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r",
@@ -135,24 +138,69 @@ class Exogenous:
         )
 
 
-def euler_rates(state: np.ndarray) -> np.ndarray:
-    r"""Euler angle rates :math:`\dot\eta = W(\phi,\theta)\,\omega`, shape (B, 3) [rad/s]."""
-    phi, theta = state[:, PHI], state[:, THETA]
-    p, q, r = state[:, P], state[:, Q], state[:, R]
-    s_phi, c_phi = np.sin(phi), np.cos(phi)
-    c_theta = np.cos(theta)
+@jit(inline="always")
+def plant_derivative(y, u, m, inertia, drag, rot_drag, g, jr_omega, wind, force, torque, dx):
+    """Time derivative of one vehicle's 12-state (the equations of this module's docstring).
+
+    Parameters
+    ----------
+    y : ndarray, shape (12,)
+        ``x, y, z`` [m], ``vx, vy, vz`` [m/s], ``phi, theta, psi`` [rad], ``p, q, r`` [rad/s].
+    u : ndarray, shape (4,)
+        Total thrust u1 [N] and body torques (u_phi, u_theta, u_psi) [N m].
+    m : float
+        Mass [kg].
+    inertia, drag, rot_drag : ndarray, shape (3,)
+        (Ix, Iy, Iz) [kg m^2], Kt [N s/m], Kr [N m s/rad].
+    g : float
+        Gravitational acceleration [m/s^2].
+    jr_omega : float
+        Rotor inertia times residual rotor speed, Jr Omega [kg m^2/s] (0 without rotors).
+    wind, force, torque : ndarray, shape (3,)
+        Wind velocity [m/s] (inertial), force disturbance [N] (inertial), torque disturbance
+        [N m] (body).
+    dx : ndarray, shape (12,)
+        Written with dy/dt.
+    """
+    phi, theta, psi = y[6], y[7], y[8]
+    p, q, r = y[9], y[10], y[11]
+    ix, iy, iz = inertia[0], inertia[1], inertia[2]
+    s_phi, c_phi = math.sin(phi), math.cos(phi)
+    s_theta, c_theta = math.sin(theta), math.cos(theta)
+    s_psi, c_psi = math.sin(psi), math.cos(psi)
+    dx[0] = y[3]
+    dx[1] = y[4]
+    dx[2] = y[5]
+    thrust_over_m = u[0] / m
+    dx[3] = thrust_over_m * (c_phi * s_theta * c_psi + s_phi * s_psi)
+    dx[4] = thrust_over_m * (c_phi * s_theta * s_psi - s_phi * c_psi)
+    dx[5] = thrust_over_m * (c_phi * c_theta) - g
+    for i in range(3):
+        v_rel = y[3 + i] - wind[i]
+        dx[3 + i] += (force[i] - drag[i] * v_rel) / m
     qs_rc = q * s_phi + r * c_phi
-    out = np.empty((state.shape[0], 3))
-    out[:, 0] = p + qs_rc * np.tan(theta)
-    out[:, 1] = q * c_phi - r * s_phi
-    out[:, 2] = qs_rc / c_theta
-    return out
+    dx[6] = p + qs_rc * s_theta / c_theta
+    dx[7] = q * c_phi - r * s_phi
+    dx[8] = qs_rc / c_theta
+    dx[9] = ((iy - iz) * q * r - rot_drag[0] * p - jr_omega * q + u[1] + torque[0]) / ix
+    dx[10] = ((iz - ix) * p * r - rot_drag[1] * q + jr_omega * p + u[2] + torque[1]) / iy
+    dx[11] = ((ix - iy) * p * q - rot_drag[2] * r + u[3] + torque[2]) / iz
+
+
+@jit
+def _derivative_batch(state, inputs, mass, inertia, drag, rot_drag, gravity, jr_omega, exo, out):
+    wind, force, torque = exo
+    for i in range(state.shape[0]):
+        plant_derivative(
+            state[i], inputs[i], mass[i], inertia[i], drag[i], rot_drag[i], gravity[i],
+            jr_omega[i], wind[i], force[i], torque[i], out[i],
+        )  # fmt: skip
 
 
 def state_derivative(
     state: np.ndarray, inputs: np.ndarray, params: VehicleParams, exo: Exogenous
 ) -> np.ndarray:
-    """Time derivative of the 12-state model.
+    """Time derivative of the 12-state model for a batch: :func:`plant_derivative` per row.
 
     Parameters
     ----------
@@ -169,39 +217,17 @@ def state_derivative(
     -------
     ndarray, shape (B, 12)
     """
-    phi, theta, psi = state[:, PHI], state[:, THETA], state[:, PSI]
-    p, q, r = state[:, P], state[:, Q], state[:, R]
-    s_phi, c_phi = np.sin(phi), np.cos(phi)
-    s_theta, c_theta = np.sin(theta), np.cos(theta)
-    s_psi, c_psi = np.sin(psi), np.cos(psi)
-    m = params.mass
-    ix, iy, iz = params.inertia[:, 0], params.inertia[:, 1], params.inertia[:, 2]
-    jr_omega = params.rotor_inertia * exo.rotor_residual
-    u1 = inputs[:, 0]
 
-    dx = np.empty_like(state)
-    dx[:, X : Z + 1] = state[:, VX : VZ + 1]
-    v_rel = state[:, VX : VZ + 1] - exo.wind
-    thrust_over_m = u1 / m
-    dx[:, VX] = thrust_over_m * (c_phi * s_theta * c_psi + s_phi * s_psi)
-    dx[:, VY] = thrust_over_m * (c_phi * s_theta * s_psi - s_phi * c_psi)
-    dx[:, VZ] = thrust_over_m * (c_phi * c_theta) - params.gravity
-    dx[:, VX : VZ + 1] += (exo.force - params.drag * v_rel) / m[:, None]
+    def c(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=float)
 
-    qs_rc = q * s_phi + r * c_phi
-    dx[:, PHI] = p + qs_rc * s_theta / c_theta
-    dx[:, THETA] = q * c_phi - r * s_phi
-    dx[:, PSI] = qs_rc / c_theta
-
-    kr = params.rot_drag
-    dx[:, P] = (
-        (iy - iz) * q * r - kr[:, 0] * p - jr_omega * q + inputs[:, 1] + exo.torque[:, 0]
-    ) / ix
-    dx[:, Q] = (
-        (iz - ix) * p * r - kr[:, 1] * q + jr_omega * p + inputs[:, 2] + exo.torque[:, 1]
-    ) / iy
-    dx[:, R] = ((ix - iy) * p * q - kr[:, 2] * r + inputs[:, 3] + exo.torque[:, 2]) / iz
-    return dx
+    out = np.empty((state.shape[0], 12))
+    _derivative_batch(
+        c(state), c(inputs), c(params.mass), c(params.inertia), c(params.drag),
+        c(params.rot_drag), c(params.gravity), c(params.rotor_inertia * exo.rotor_residual),
+        (c(exo.wind), c(exo.force), c(exo.torque)), out,
+    )  # fmt: skip
+    return out
 
 
 def hover_thrust(params: VehicleParams) -> np.ndarray:

@@ -53,15 +53,102 @@ follow their command instantly and the inputs are held over the step. The actual
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["RotorModel", "mix", "residual_speed", "unmix"]
+from .jit import jit
+
+__all__ = [
+    "mix",
+    "mix_one",
+    "residual_speed",
+    "rotor_command",
+    "rotor_speed_at",
+    "unmix",
+    "unmix_one",
+]
+
+
+@jit(inline="always")
+def unmix_one(u, b, d, arm, out):
+    """Squared rotor speeds :math:`M^{-1} u` [rad^2/s^2] of one vehicle (unclipped)."""
+    collective = u[0] / (4.0 * b)
+    roll = u[1] / (2.0 * arm * b)
+    pitch = u[2] / (2.0 * arm * b)
+    yaw = u[3] / (4.0 * d)
+    out[0] = collective - pitch + yaw
+    out[1] = collective - roll - yaw
+    out[2] = collective + pitch + yaw
+    out[3] = collective + roll - yaw
+
+
+@jit(inline="always")
+def mix_one(speed_sq, b, d, arm, out):
+    r"""Inputs :math:`M\omega^2` [N, N m] of one vehicle from its squared rotor speeds."""
+    w1, w2, w3, w4 = speed_sq[0], speed_sq[1], speed_sq[2], speed_sq[3]
+    lb = arm * b
+    out[0] = b * (w1 + w2 + w3 + w4)
+    out[1] = lb * (w4 - w2)
+    out[2] = lb * (w3 - w1)
+    out[3] = d * (w1 - w2 + w3 - w4)
+
+
+@jit(inline="always")
+def rotor_command(u, b, d, arm, max_sq, command, work):
+    """Allocate, clip to [0, w_max^2] and take the root: the held speed command (into
+    ``command``) of the commanded inputs ``u``. Returns whether any rotor was clipped."""
+    unmix_one(u, b, d, arm, work)
+    saturated = False
+    for i in range(4):
+        wanted = work[i]
+        clipped = wanted
+        if clipped != clipped:
+            pass
+        elif clipped < 0.0:
+            clipped = 0.0
+        elif clipped > max_sq:
+            clipped = max_sq
+        if clipped != wanted:
+            saturated = True
+        command[i] = math.sqrt(clipped)
+    return saturated
+
+
+@jit(inline="always")
+def rotor_speed_at(command, speed, rate, s, out):
+    r"""Rotor speeds :math:`\omega(t_k + s)` [rad/s] under a held command (closed form of the
+    first-order lag; ``rate`` = 1/tau, 0 for no lag: the command itself)."""
+    decay = math.exp(-rate * s) if rate > 0.0 else 0.0
+    for i in range(4):
+        out[i] = command[i] + (speed[i] - command[i]) * decay
+
+
+@jit
+def _mix_rows(values, b, d, arm, out):
+    for i in range(values.shape[0]):
+        mix_one(values[i], b[i], d[i], arm[i], out[i])
+
+
+@jit
+def _unmix_rows(values, b, d, arm, out):
+    for i in range(values.shape[0]):
+        unmix_one(values[i], b[i], d[i], arm[i], out[i])
+
+
+def _batch(rows, values, thrust_coeff, torque_coeff, arm) -> np.ndarray:
+    values = np.ascontiguousarray(values, dtype=float)
+    out = np.empty_like(values)
+    columns = [np.ascontiguousarray(np.broadcast_to(a, values.shape[:1]), dtype=float)
+               for a in (thrust_coeff, torque_coeff, arm)]  # fmt: skip
+    rows(values, *columns, out)
+    return out
 
 
 def mix(
     speed_sq: np.ndarray, thrust_coeff: np.ndarray, torque_coeff: np.ndarray, arm: np.ndarray
 ) -> np.ndarray:
-    r"""Inputs :math:`M\omega^2` from squared rotor speeds.
+    r"""Inputs :math:`M\omega^2` from squared rotor speeds, for a batch (:func:`mix_one`).
 
     Parameters
     ----------
@@ -75,20 +162,14 @@ def mix(
     ndarray, shape (B, 4)
         ``(u1, u_phi, u_theta, u_psi)`` [N, N m, N m, N m].
     """
-    w1, w2, w3, w4 = (speed_sq[:, i] for i in range(4))
-    lb = arm * thrust_coeff
-    out = np.empty_like(speed_sq, dtype=float)
-    out[:, 0] = thrust_coeff * (w1 + w2 + w3 + w4)
-    out[:, 1] = lb * (w4 - w2)
-    out[:, 2] = lb * (w3 - w1)
-    out[:, 3] = torque_coeff * (w1 - w2 + w3 - w4)
-    return out
+    return _batch(_mix_rows, speed_sq, thrust_coeff, torque_coeff, arm)
 
 
 def unmix(
     inputs: np.ndarray, thrust_coeff: np.ndarray, torque_coeff: np.ndarray, arm: np.ndarray
 ) -> np.ndarray:
-    r"""Squared rotor speeds :math:`M^{-1} u` that produce the given inputs (unclipped).
+    r"""Squared rotor speeds :math:`M^{-1} u` that produce the given inputs (unclipped), for a
+    batch (:func:`unmix_one`).
 
     Parameters
     ----------
@@ -102,16 +183,7 @@ def unmix(
     ndarray, shape (B, 4)
         :math:`\omega_i^2` [rad²/s²]; may be negative or above any limit.
     """
-    collective = inputs[:, 0] / (4.0 * thrust_coeff)
-    roll = inputs[:, 1] / (2.0 * arm * thrust_coeff)
-    pitch = inputs[:, 2] / (2.0 * arm * thrust_coeff)
-    yaw = inputs[:, 3] / (4.0 * torque_coeff)
-    out = np.empty_like(inputs, dtype=float)
-    out[:, 0] = collective - pitch + yaw
-    out[:, 1] = collective - roll - yaw
-    out[:, 2] = collective + pitch + yaw
-    out[:, 3] = collective + roll - yaw
-    return out
+    return _batch(_unmix_rows, inputs, thrust_coeff, torque_coeff, arm)
 
 
 def residual_speed(speed: np.ndarray) -> np.ndarray:
@@ -120,91 +192,3 @@ def residual_speed(speed: np.ndarray) -> np.ndarray:
     ``speed`` has shape (B, 4) [rad/s]; returns shape (B,).
     """
     return speed[:, 0] - speed[:, 1] + speed[:, 2] - speed[:, 3]
-
-
-class RotorModel:
-    r"""Rotors of a batch of B vehicles: allocation, clipping and first-order lag.
-
-    Parameters
-    ----------
-    thrust_coeff, torque_coeff, arm_length : array_like, shape (B,)
-        b [N s²], d [N m s²], l [m], all > 0.
-    max_speed : array_like, shape (B,)
-        Top rotor speed :math:`\omega_{max}` [rad/s]; ``inf`` for no upper limit.
-    time_constant : array_like, shape (B,)
-        Motor time constant :math:`\tau_m` [s], >= 0 (0: no lag).
-
-    Attributes
-    ----------
-    speed : ndarray, shape (B, 4)
-        Rotor speeds at the start of the current step, :math:`\omega(t_k)` [rad/s].
-    command : ndarray, shape (B, 4)
-        Clipped speed command :math:`\omega_c` held over the current step [rad/s].
-    saturated : ndarray of bool, shape (B,)
-        Whether any rotor's command was clipped at the last :meth:`set_command`.
-    """
-
-    def __init__(
-        self,
-        thrust_coeff: np.ndarray,
-        torque_coeff: np.ndarray,
-        arm_length: np.ndarray,
-        max_speed: np.ndarray,
-        time_constant: np.ndarray,
-    ):
-        self.b = np.atleast_1d(np.asarray(thrust_coeff, dtype=float))
-        self.d = np.atleast_1d(np.asarray(torque_coeff, dtype=float))
-        self.l = np.atleast_1d(np.asarray(arm_length, dtype=float))
-        self.max_speed = np.atleast_1d(np.asarray(max_speed, dtype=float))
-        self.tau = np.atleast_1d(np.asarray(time_constant, dtype=float))
-        n = self.b.shape[0]
-        for name in ("d", "l", "max_speed", "tau"):
-            if getattr(self, name).shape != (n,):
-                raise ValueError(f"{name} needs one entry per vehicle ({n})")
-        if np.any(self.b <= 0) or np.any(self.d <= 0) or np.any(self.l <= 0):
-            raise ValueError("thrust_coeff, torque_coeff and arm_length must be positive")
-        if np.any(self.max_speed <= 0) or np.any(self.tau < 0):
-            raise ValueError("need max_speed > 0 and time_constant >= 0")
-        self._max_sq = self.max_speed**2
-        self._lagged = self.tau > 0.0
-        # 1/tau with a harmless placeholder where there is no lag (those lanes never use it).
-        self._rate = np.where(self._lagged, 1.0 / np.where(self._lagged, self.tau, 1.0), 0.0)
-        self.speed = np.zeros((n, 4))
-        self.command = np.zeros((n, 4))
-        self.saturated = np.zeros(n, dtype=bool)
-        self._started = False
-
-    @property
-    def has_lag(self) -> bool:
-        """Whether any vehicle has a motor lag (inputs then vary within a step)."""
-        return bool(self._lagged.any())
-
-    def set_command(self, inputs: np.ndarray) -> None:
-        """Take the commanded inputs (B, 4) of this sample: allocate, clip and hold.
-
-        The first call of a run also sets the rotor speeds to the command (trimmed start).
-        """
-        wanted = unmix(inputs, self.b, self.d, self.l)
-        clipped = np.clip(wanted, 0.0, self._max_sq[:, None])
-        self.saturated = np.any(clipped != wanted, axis=1)
-        self.command = np.sqrt(clipped)
-        if not self._started:
-            self.speed = self.command.copy()
-            self._started = True
-
-    def speed_at(self, s: float) -> np.ndarray:
-        r"""Rotor speeds :math:`\omega(t_k + s)` within the current step [rad/s], (B, 4).
-
-        Without lag this is the command for every :math:`s \ge 0`.
-        """
-        decay = np.where(self._lagged, np.exp(-self._rate * s), 0.0)[:, None]
-        return self.command + (self.speed - self.command) * decay
-
-    def inputs_at(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Actual inputs (B, 4) and residual speed Omega (B,) at ``t_k + s``."""
-        speed = self.speed_at(s)
-        return mix(speed * speed, self.b, self.d, self.l), residual_speed(speed)
-
-    def advance(self, dt: float) -> None:
-        """End the step: the speeds become :math:`\\omega(t_k + \\Delta t)`."""
-        self.speed = self.speed_at(dt)

@@ -30,9 +30,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .jit import jit
 from .streams import RunNormals, run_seed_sequence
 
-__all__ = ["STATE_GROUPS", "STREAM_SENSORS", "SensorModel", "sensor_seed_sequence"]
+__all__ = [
+    "STATE_GROUPS",
+    "STREAM_SENSORS",
+    "SensorNoise",
+    "sensor_measure",
+    "sensor_seed_sequence",
+]
 
 #: Stream tag of the sensor noise in :func:`quadsim.streams.run_seed_sequence` (0 is turbulence).
 STREAM_SENSORS = 1
@@ -50,63 +57,50 @@ def sensor_seed_sequence(scenario) -> np.random.SeedSequence:
     return run_seed_sequence(scenario.seed, scenario.fingerprint(), STREAM_SENSORS)
 
 
-class SensorModel:
-    r"""Measurements of L lanes belonging to R runs (noise is drawn per run).
+@jit(inline="always")
+def sensor_measure(y, k, bias, noise_std, normals, delay, ring, out):
+    r"""The measurement of one lane at control sample ``k`` (into ``out``).
 
     Parameters
     ----------
-    noise_std : array_like, shape (L, 12)
-        Standard deviation of each state component's noise [m, m/s, rad, rad/s], >= 0.
-    bias : array_like, shape (L, 12)
-        Constant bias of each component [same units].
-    delay_samples : array_like of int, shape (L,)
-        Delay n >= 0 in control samples.
-    run_of_lane : array_like of int, shape (L,)
-        Index (into ``seeds``) of the run each lane belongs to.
+    y : ndarray, shape (12,)
+        True state :math:`x_k`.
+    k : int
+        Sample index; called once per sample, in order.
+    bias, noise_std : ndarray, shape (12,)
+        Constant bias and noise standard deviation [m, m/s, rad, rad/s].
+    normals : ndarray, shape (12,)
+        This sample's standard normals of the lane's run, :math:`\varepsilon_k`.
+    delay : int
+        Delay n >= 0 in samples.
+    ring : ndarray, shape (S, 12)
+        The lane's last S >= n + 1 noisy samples, slot ``j % S`` holding sample j.
+    out : ndarray, shape (12,)
+        Written with :math:`x_{\max(k-n, 0)} + b + \sigma \odot \varepsilon_{\max(k-n, 0)}`.
+    """
+    size = ring.shape[0]
+    slot = k % size
+    for i in range(12):
+        ring[slot, i] = (y[i] + bias[i]) + noise_std[i] * normals[i]
+    source = k - delay
+    if source < 0:
+        source = 0
+    for i in range(12):
+        out[i] = ring[source % size, i]
+
+
+class SensorNoise:
+    """Standard normals of the sensor noise, 12 per sample and run, a block of samples at a time.
+
+    Parameters
+    ----------
     seeds : sequence of numpy.random.SeedSequence, length R
-        One stream per run.
-    chunk : int
-        Samples of normals drawn per run at a time; the draws do not depend on it.
+        One stream per run (:func:`sensor_seed_sequence`).
     """
 
-    def __init__(
-        self,
-        noise_std: np.ndarray,
-        bias: np.ndarray,
-        delay_samples: np.ndarray,
-        run_of_lane: np.ndarray,
-        seeds: Sequence[np.random.SeedSequence],
-        chunk: int = 1024,
-    ):
-        self.noise_std = np.asarray(noise_std, dtype=float)
-        self.bias = np.asarray(bias, dtype=float)
-        self.delay = np.asarray(delay_samples, dtype=np.int64)
-        self.run_of_lane = np.asarray(run_of_lane, dtype=np.int64)
-        n_lanes = self.run_of_lane.shape[0]
-        if self.noise_std.shape != (n_lanes, 12) or self.bias.shape != (n_lanes, 12):
-            raise ValueError("noise_std and bias must have shape (L, 12)")
-        if self.delay.shape != (n_lanes,) or np.any(self.delay < 0):
-            raise ValueError("delay_samples needs one non-negative entry per lane")
-        if np.any(self.noise_std < 0):
-            raise ValueError("noise_std must be non-negative")
-        self._normals = RunNormals(seeds, 12, chunk)
-        # Ring buffer of the last n_max + 1 noisy samples: slot j % size holds sample j.
-        self._size = int(self.delay.max(initial=0)) + 1
-        self._history = np.zeros((self._size, n_lanes, 12))
-        self._k = 0
-        self._lanes = np.arange(n_lanes)
+    def __init__(self, seeds: Sequence[np.random.SeedSequence]):
+        self._normals = RunNormals(seeds, 12)
 
-    def measure(self, state: np.ndarray) -> np.ndarray:
-        """The measurement (L, 12) the controllers see at this sample; call once per sample.
-
-        Parameters
-        ----------
-        state : ndarray, shape (L, 12)
-            True state of the current sample :math:`x_k`.
-        """
-        k = self._k
-        sampled = state + self.bias + self.noise_std * self._normals.next()[self.run_of_lane]
-        self._history[k % self._size] = sampled
-        source = np.maximum(k - self.delay, 0)
-        self._k += 1
-        return self._history[source % self._size, self._lanes]
+    def block(self, n_samples: int) -> np.ndarray:
+        """The normals of the next ``n_samples`` samples, shape (n_samples, R, 12)."""
+        return np.ascontiguousarray(np.stack([self._normals.next() for _ in range(n_samples)]))

@@ -1,26 +1,31 @@
 r"""The batched closed-loop simulation: many runs and controllers as one set of array lanes.
 
-Every (run, controller) pair of the scenarios given to :func:`simulate` is one *lane* of a
-state array of shape (L, 12). Lanes of the same controller type share one controller object
-whose gains are arrays over its lanes, so a sweep of any size is a single time loop. At each
-control sample t_k = k dt the controllers compute their inputs, which are held (zero-order
-hold) while the plant is integrated by fixed-step RK4 to t_{k+1}. Wind and disturbances are
-sampled at t_k and held likewise.
+Every (run, controller) pair of the scenarios given to :func:`simulate` is one *lane*. Lanes of
+the same controller type form one group with per-lane parameter rows, so a sweep of any size is
+a single compiled time loop (:mod:`quadsim.loop`). At each control sample t_k = k dt the
+controllers compute their inputs, which are held (zero-order hold) while the plant is
+integrated by fixed-step RK4 to t_{k+1}. Wind and disturbances are sampled at t_k and held
+likewise.
 
 A lane whose state leaves the sanity envelope or becomes non-finite is *diverged*: its state
 is frozen at the last good value, its inputs are zeroed, its recorded signals after that time
-are NaN and its metrics are NaN; the other lanes are unaffected, because every operation of
-the loop is elementwise over lanes.
+are NaN and its metrics are NaN; the other lanes are unaffected, because every lane runs its
+own arithmetic.
 
-Two optional hardware models sit in the loop only when a scenario asks for them: sensors
+Optional blocks sit in the loop only for the lanes whose scenarios ask for them: sensors
 (:mod:`quadsim.sensors`) between the plant state and the controllers, which then see a noisy,
-biased, delayed measurement; and rotors (:mod:`quadsim.rotors`) between the controllers and the
+biased, delayed measurement; rotors (:mod:`quadsim.rotors`) between the controllers and the
 plant, which then gets the thrust and torques of the clipped, lagged rotor speeds and their
-residual speed Omega for the gyroscopic term.
+residual speed Omega for the gyroscopic term; and a thrust limit ``thrust_limit``.
+
+The numpy reference loop this compiled loop replaced lives on as the test suite's oracle
+(``tests/oracle``): every controller, fractional method and hardware block is checked against
+it to 1e-12 (``tests/test_backend_consistency.py``).
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -28,35 +33,29 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from . import loop
 from . import metrics as metric_fns
 from .allocator import tune_allocator
-from .controllers import CONTROLLER_TYPES, CascadedController, ReferenceSample
+from .controllers import registry
+from .controllers.base import N_CASCADE_STATE, cascade_params
 from .errors import FieldProblem, ScenarioError
+from .fractional import make_online_operator
+from .fractional.factory import bytes_per_sample
 from .integrators import RK4
-from .model import (
-    INPUT_NAMES,
-    PHI,
-    PSI,
-    STATE_NAMES,
-    THETA,
-    Exogenous,
-    VehicleParams,
-    state_derivative,
-)
-from .rotors import RotorModel
+from .model import INPUT_NAMES, PHI, PSI, STATE_NAMES, THETA, VehicleParams
 from .schema import Scenario, VehicleSpec
 from .schema.scenario import SinusoidDisturbance, StepDisturbance
-from .sensors import STATE_GROUPS, SensorModel, sensor_seed_sequence
+from .sensors import STATE_GROUPS, SensorNoise, sensor_seed_sequence
 from .wind import scenario_wind_series
 
 ProgressCallback = Callable[[int, int], None]
-#: Controller types whose constructors take the scenario's fractional method.
-FRACTIONAL_CONTROLLER_TYPES = ("fosmc", "robust_fosmc", "adaptive_fosmc")
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-DIAGNOSTIC_NAMES = ("phi_d", "theta_d", "guard", "s_z", "s_phi", "s_theta", "s_psi")
-#: Diagnostics recorded only when a controller of the batch produces them (switching gain k and
-#: equivalent control u_eq of the robust/adaptive sliding-mode laws).
-EXTRA_DIAGNOSTIC_PREFIXES = ("k_", "ueq_")
+#: Per sample and lane, the doubles every lane holds: 12 states, 4 inputs, the cascade's
+#: diagnostics (phi_d, theta_d, guard), and about 8 of the summary's temporaries (tilt, guard,
+#: broadcast references, error signals of a block).
+RECORD_DOUBLES = 12 + 4 + len(loop.STANDARD_DIAGNOSTICS) + 8
+#: What one run may hold in memory at most, as a share of the memory available when it starts.
+MEMORY_SHARE = 0.8
 #: Samples x lanes of one block of :func:`summarize` (2**19 doubles, 4 MiB: an L2 cache).
 _SUMMARY_BLOCK_VALUES = 2**19
 
@@ -103,15 +102,24 @@ class SimulationResult:
     timeseries: pd.DataFrame
     wall_time: float
     lanes: list[Lane] = field(default_factory=list)
-    #: The backend that ran the time loop, ``numpy`` or ``numba``.
-    backend: str = "numpy"
+    #: The implementation that ran the time loop (the compiled loop: ``numba``).
+    backend: str = "numba"
 
 
 class BatchSimulation:
-    """Build the lanes of a batch of scenarios and run them in one time loop.
+    """Build the lanes of a batch of scenarios and run them in one compiled time loop.
 
     All scenarios of a batch must share ``duration``, ``dt``, ``substeps`` and the fractional
     method (they define the time grid and the operators); everything else may differ per run.
+
+    Attributes
+    ----------
+    lanes : list of Lane
+    controllers : list of (type of Controller, ndarray of lane ids)
+        One group per controller type present.
+    diagnostic_names : tuple of str
+        Every per-sample diagnostic recorded: the cascade's, then the laws' (NaN on the lanes
+        of a type that does not produce it).
     """
 
     def __init__(self, scenarios: Sequence[Scenario]):
@@ -119,7 +127,7 @@ class BatchSimulation:
             raise ValueError("nothing to simulate: the batch is empty")
         first = scenarios[0]
         for s in scenarios[1:]:
-            for key in ("duration", "dt", "substeps", "backend"):
+            for key in ("duration", "dt", "substeps"):
                 if getattr(s, key) != getattr(first, key):
                     raise ValueError(f"runs of one batch must share {key}")
             if s.fractional != first.fractional:
@@ -135,6 +143,8 @@ class BatchSimulation:
         n_lanes = len(self.lanes)
         run_of_lane = np.array([lane.run for lane in self.lanes])
         self.run_of_lane = run_of_lane
+        self.backend = "numba"
+        _check_memory(self.scenarios)
 
         self.design = vehicle_params([self.scenarios[lane.run].vehicle for lane in self.lanes])
         plants = [s.plant_vehicle for s in self.scenarios]
@@ -153,7 +163,6 @@ class BatchSimulation:
         bounds[:, 8] = np.inf  # yaw is not wrapped and may grow on a circle
         bounds[:, 9:12] = np.array([e.rate for e in env])[:, None]
         self.envelope = bounds
-        self.backend = self._select_backend(first.backend)
 
     # -- construction -------------------------------------------------------------------------
 
@@ -178,27 +187,6 @@ class BatchSimulation:
         self.ref_yaw_rate = np.stack([r.yaw_rate for r in refs], axis=1)
         self.ref_yaw_acc = np.stack([r.yaw_acc for r in refs], axis=1)
 
-    def reference(self, k: int) -> ReferenceSample:
-        idx = self.traj_of_lane
-        return ReferenceSample(
-            pos=self.ref_pos[k, idx],
-            vel=self.ref_vel[k, idx],
-            acc=self.ref_acc[k, idx],
-            yaw=self.ref_yaw[k, idx],
-            yaw_rate=self.ref_yaw_rate[k, idx],
-            yaw_acc=self.ref_yaw_acc[k, idx],
-        )
-
-    def _reference_rows(self, k: int, rows: slice | np.ndarray) -> ReferenceSample:
-        return ReferenceSample(
-            self.ref_pos[k, rows],
-            self.ref_vel[k, rows],
-            self.ref_acc[k, rows],
-            self.ref_yaw[k, rows],
-            self.ref_yaw_rate[k, rows],
-            self.ref_yaw_acc[k, rows],
-        )
-
     def _build_exogenous(self, run_of_lane: np.ndarray) -> None:
         n_lanes = len(run_of_lane)
         self.wind = np.array([self.scenarios[r].wind.constant for r in run_of_lane], dtype=float)
@@ -213,227 +201,317 @@ class BatchSimulation:
                     index[key] = len(self.disturbances)
                     self.disturbances.append((d, np.zeros(n_lanes, dtype=bool)))
                 self.disturbances[index[key]][1][lanes_of_run] = True
-        self._exo = Exogenous.zeros(n_lanes)
-        self._exo.wind[...] = self.wind
         # Turbulence and gusts: the whole wind history per run, (N+1, R, 3), or None (calm).
         altitudes = self.ref_pos[:, self.traj_of_run, 2].mean(axis=0)
         self.wind_series = scenario_wind_series(self.scenarios, self.t, altitudes)
-
-    def exogenous(self, t: float) -> Exogenous:
-        exo = self._exo
-        if self.wind_series is not None:
-            exo.wind[...] = self.wind_series[round(t / self.dt), self.run_of_lane]
-        if self.disturbances:
-            exo.force[...] = 0.0
-            exo.torque[...] = 0.0
-            for d, mask in self.disturbances:
-                value = disturbance_value(d, t)
-                if value != 0.0:
-                    target = exo.force if d.target == "force" else exo.torque
-                    target[mask, AXIS_INDEX[d.axis]] += value
-        return exo
 
     def _build_controllers(self) -> None:
         groups: dict[str, list[int]] = {}
         for i, lane in enumerate(self.lanes):
             spec = self.scenarios[lane.run].controllers[lane.controller]
-            key = spec.type + (f":{spec.switching}" if hasattr(spec, "switching") else "")
-            groups.setdefault(key, []).append(i)
+            groups.setdefault(spec.type, []).append(i)
         fractional = self.scenarios[0].fractional
-        self.controllers: list[tuple[CascadedController, np.ndarray]] = []
-        for lane_ids in groups.values():
+        self.controllers: list[tuple[type, np.ndarray]] = []
+        self._groups = []
+        names = list(loop.STANDARD_DIAGNOSTICS)
+        for type_name, lane_ids in groups.items():
+            cls = registry.get(type_name)
             ids = np.array(lane_ids)
             specs = [
                 self.scenarios[self.lanes[i].run].controllers[self.lanes[i].controller]
                 for i in lane_ids
             ]
-            cls = CONTROLLER_TYPES[specs[0].type]
             design = self.design.take(ids)
-            options = {}
-            if specs[0].type in FRACTIONAL_CONTROLLER_TYPES:
-                options = {"fractional_method": fractional.method, **fractional.options}
-            controller = cls(specs, design, self.dt, self.n_steps + 1, **options)
-            self.controllers.append((controller, ids))
+            params = np.ascontiguousarray(cls.params(specs, design, self.dt), dtype=float)
+            orders = cls.fractional_orders(params)
+            if len(orders) != cls.n_fractional:
+                raise RuntimeError(
+                    f"controller {type_name!r} declares {cls.n_fractional} fractional "
+                    f"operator(s) but fractional_orders gave {len(orders)}"
+                )
+            operators = tuple(
+                make_online_operator(
+                    fractional.method, order, self.dt, (len(ids), 4), self.n_steps + 1,
+                    **fractional.options,
+                )
+                for order in orders
+            )  # fmt: skip
+            for name in cls.diagnostics:
+                if name not in names:
+                    names.append(name)
+            self.controllers.append((cls, ids))
+            self._groups.append((cls, ids, specs, params, operators))
+        self.diagnostic_names = tuple(names)
 
     def _build_hardware(self) -> None:
-        """Rotor and sensor models of the lanes whose runs ask for them (None if none does)."""
+        """Per-lane arrays of the thrust limit, rotor and sensor models (inert where off)."""
         runs = [self.scenarios[lane.run] for lane in self.lanes]
+        n_lanes = len(runs)
+        thrust_max = np.array(
+            [np.nan if s.thrust_limit is None else s.thrust_limit for s in runs], dtype=float
+        )
         self.rotor_lanes = np.array([i for i, s in enumerate(runs) if s.rotors.enabled], dtype=int)
-        self.rotors: RotorModel | None = None
-        if self.rotor_lanes.size:
+        rotor_on = np.zeros(n_lanes, dtype=np.bool_)
+        rotor_on[self.rotor_lanes] = True
+        coeffs = np.ones((3, n_lanes))
+        max_sq = np.full(n_lanes, np.inf)
+        rate = np.zeros(n_lanes)
+        for i in self.rotor_lanes:
             # The allocation uses the plant's rotor coefficients (an ideal mixer); the plant
             # schema has no rotor-coefficient deviations, so they equal the design's.
-            plants = [runs[i].plant_vehicle for i in self.rotor_lanes]
-            self.rotors = RotorModel(
-                [v.thrust_coeff for v in plants],
-                [v.torque_coeff for v in plants],
-                [v.arm_length for v in plants],
-                [runs[i].rotors.max_speed or np.inf for i in self.rotor_lanes],
-                [runs[i].rotors.time_constant for i in self.rotor_lanes],
-            )
+            vehicle = runs[i].plant_vehicle
+            coeffs[:, i] = (vehicle.thrust_coeff, vehicle.torque_coeff, vehicle.arm_length)
+            if runs[i].rotors.max_speed is not None:
+                max_sq[i] = runs[i].rotors.max_speed ** 2
+            tau = runs[i].rotors.time_constant
+            rate[i] = 1.0 / tau if tau > 0 else 0.0
         sensor_runs = [r for r, s in enumerate(self.scenarios) if s.sensors is not None]
         self.sensor_lanes = np.flatnonzero(np.isin(self.run_of_lane, sensor_runs))
-        self.sensors: SensorModel | None = None
-        if self.sensor_lanes.size:
-            specs = [runs[i].sensors for i in self.sensor_lanes]
-            position = {r: j for j, r in enumerate(sensor_runs)}
-            self.sensors = SensorModel(
-                np.array([_per_state(s.noise_std) for s in specs]),
-                np.array([_per_state(s.bias) for s in specs]),
-                np.array([round(s.delay / self.dt) for s in specs]),
-                np.array([position[self.run_of_lane[i]] for i in self.sensor_lanes]),
-                [sensor_seed_sequence(self.scenarios[r]) for r in sensor_runs],
-            )
+        sensor_on = np.zeros(n_lanes, dtype=np.bool_)
+        sensor_on[self.sensor_lanes] = True
+        bias, std = np.zeros((n_lanes, 12)), np.zeros((n_lanes, 12))
+        delay = np.zeros(n_lanes, dtype=np.int64)
+        sensor_run = np.zeros(n_lanes, dtype=np.int64)
+        position = {r: j for j, r in enumerate(sensor_runs)}
+        for i in self.sensor_lanes:
+            spec = runs[i].sensors
+            bias[i], std[i] = _per_state(spec.bias), _per_state(spec.noise_std)
+            delay[i] = round(spec.delay / self.dt)
+            sensor_run[i] = position[self.run_of_lane[i]]
+        ring = int(delay.max(initial=0)) + 1
+        self._sensor_noise = (
+            SensorNoise([sensor_seed_sequence(self.scenarios[r]) for r in sensor_runs])
+            if sensor_runs
+            else None
+        )
+        self.hardware = loop.Hardware(
+            thrust_max=thrust_max,
+            rotor_on=rotor_on,
+            rotor_b=np.ascontiguousarray(coeffs[0]),
+            rotor_d=np.ascontiguousarray(coeffs[1]),
+            rotor_arm=np.ascontiguousarray(coeffs[2]),
+            rotor_max_sq=max_sq,
+            rotor_rate=rate,
+            rotor_command=np.zeros((n_lanes, 4)),
+            rotor_speed=np.zeros((n_lanes, 4)),
+            sensor_on=sensor_on,
+            sensor_bias=bias,
+            sensor_std=std,
+            sensor_delay=delay,
+            sensor_run=sensor_run,
+            sensor_ring=np.zeros((n_lanes if sensor_runs else 1, ring, 12)),
+            sensor_normals=np.zeros((1, 1, 12)),
+        )
 
     def _initial_state(self) -> np.ndarray:
         state = np.zeros((len(self.lanes), 12))
-        ref0 = self.reference(0)
+        idx = self.traj_of_lane
         for i, lane in enumerate(self.lanes):
             init = self.scenarios[lane.run].initial
-            state[i, 0:3] = init.position if init.position is not None else ref0.pos[i]
+            state[i, 0:3] = init.position if init.position is not None else self.ref_pos[0, idx[i]]
             state[i, 3:6] = init.velocity
             if init.attitude_deg is not None:
                 state[i, 6:9] = np.deg2rad(init.attitude_deg)
             else:
-                state[i, 8] = ref0.yaw[i]
+                state[i, 8] = self.ref_yaw[0, idx[i]]
             state[i, 9:12] = init.rates
         return state
 
     # -- the loop -----------------------------------------------------------------------------
 
-    def _select_backend(self, requested: str) -> str:
-        """``numpy`` or ``numba``: the one that runs the loop (see ``Scenario.backend``)."""
-        if requested == "numpy":
-            return "numpy"
-        from . import kernels
-
-        reason = kernels.unsupported_reason(self)
-        if reason is None:
-            return "numba"
-        if requested == "numba":
-            raise ScenarioError(
-                self.scenarios[0].name,
-                [
-                    FieldProblem(
-                        "backend", f"numba cannot run this scenario: {reason}", "auto, numpy"
-                    )
-                ],
-            )
-        return "numpy"
-
     def run(self, progress: ProgressCallback | None = None) -> dict[str, np.ndarray]:
         """Integrate every lane over the whole time grid; returns the full-rate records.
 
         Every record is indexed (sample, lane, ...): ``states`` (N+1, L, 12), ``inputs``
-        (N+1, L, 4), one (N+1, L) array per diagnostic, and ``diverged_at`` (L,), the first
-        sample outside the envelope or -1. The memory layout is the backend's (the compiled
-        one returns views of component-major arrays), so index them, don't rely on strides.
+        (N+1, L, 4), one (N+1, L) array per diagnostic (:attr:`diagnostic_names`),
+        ``diverged_at`` (L,), the first sample outside the envelope or -1, and with rotors
+        ``rotor_speed`` (N+1, L, 4) and ``rotor_saturated``, with sensors ``measured``
+        (N+1, L, 12). They are views of component-major arrays, so index them, don't rely on
+        strides.
         """
         tune_allocator()  # mid-sized temporaries from reused memory, not fresh pages
-        if self.backend == "numba":
-            from .kernels import run_compiled
-
-            return run_compiled(self, progress)
         n_lanes, n_samples = len(self.lanes), self.n_steps + 1
-        states = np.empty((n_samples, n_lanes, 12))
-        inputs = np.empty((n_samples, n_lanes, 4))
-        diagnostics = {name: np.full((n_samples, n_lanes), np.nan) for name in DIAGNOSTIC_NAMES}
-        diverged_at = np.full(n_lanes, -1, dtype=np.int64)
-        alive = np.ones(n_lanes, dtype=bool)
-        # Hardware records, full-lane so that divergence handling indexes them like the states.
-        hardware: dict[str, np.ndarray] = {}
-        rotors, rotor_lanes = self.rotors, self.rotor_lanes
-        lagged = rotors is not None and rotors.has_lag
-        if rotors is not None:
-            hardware["rotor_speed"] = np.full((n_samples, n_lanes, 4), np.nan)
-            hardware["rotor_saturated"] = np.full((n_samples, n_lanes), np.nan)
-        if self.sensors is not None:
-            hardware["measured"] = np.full((n_samples, n_lanes, 12), np.nan)
+        rotors, sensors = self.rotor_lanes.size > 0, self.sensor_lanes.size > 0
+        names = self.diagnostic_names
+        records = loop.Records(
+            states=np.empty((12, n_lanes, n_samples)),
+            inputs=np.empty((4, n_lanes, n_samples)),
+            diag=np.empty((len(names), n_lanes, n_samples)),
+            rotor_speed=np.full((4, n_lanes, n_samples), np.nan) if rotors else _EMPTY[4],
+            rotor_saturated=np.full((1, n_lanes, n_samples), np.nan) if rotors else _EMPTY[1],
+            measured=np.full((12, n_lanes, n_samples), np.nan) if sensors else _EMPTY[12],
+        )
+        status = loop.Status(
+            state=np.ascontiguousarray(self.initial_state, dtype=float).copy(),
+            alive=np.ones(n_lanes, dtype=np.bool_),
+            diverged_at=np.full(n_lanes, -1, dtype=np.int64),
+            envelope=np.ascontiguousarray(self.envelope, dtype=float),
+        )
+        runs = []
+        for cls, ids, specs, params, operators in self._groups:
+            slots = np.array([names.index(n) for n in cls.diagnostics], dtype=np.int64)
+            missing = [i for i in range(len(loop.STANDARD_DIAGNOSTICS), len(names))
+                       if i not in slots]  # fmt: skip
+            if missing:
+                records.diag[np.ix_(missing, ids)] = np.nan
+            for op in operators:
+                op.reset()
+            start = status.state[ids]
+            cascade_state = np.zeros((len(ids), N_CASCADE_STATE))
+            # The command filter rests at the initial attitude, its rate zero.
+            cascade_state[:, 0:2] = start[:, PHI : THETA + 1]
+            cascade_state[:, 4:6] = start[:, PHI : THETA + 1]
+            design = self.design.take(ids)
+            group = loop.Group(
+                lanes=np.ascontiguousarray(ids, dtype=np.int64),
+                params=params,
+                state=np.ascontiguousarray(cls.init(params), dtype=float).reshape(len(ids), -1),
+                cascade_params=cascade_params(specs, self.dt),
+                cascade_state=cascade_state,
+                design=np.ascontiguousarray(
+                    np.column_stack([design.mass, design.gravity, design.inertia, design.drag,
+                                     design.rot_drag])  # fmt: skip
+                ),
+                diag_slot=slots,
+            )
+            banks = tuple(op.compiled_bank() for op in operators)
+            runs.append(loop.GroupRun(loop.compiled_loop(cls), group, operators, banks))
 
-        state = self.initial_state.copy()
-        for controller, ids in self.controllers:
-            controller.reset(state[ids])
-        rk4 = RK4()
-        plant = self.plant
-        h = self.dt / self.substeps
-        u = np.zeros((n_lanes, 4))
-        report_every = max(1, self.n_steps // 200)
-        # Per controller: its lanes as a slice when contiguous (views, no gathers) and the
-        # trajectory rows of its reference (a length-1 slice that broadcasts when all its lanes
-        # fly one trajectory), so that a sample's reference is a few views, not copies.
-        groups = [
-            (controller, _lane_selector(ids), _lane_selector(self.traj_of_lane[ids], shared=True))
-            for controller, ids in self.controllers
-        ]
+        chunks = {op.chunk_length for _, _, _, _, ops in self._groups for op in ops}
+        chunks.discard(None)
+        chunk = min(chunks) if chunks else 256
+        if any(c % chunk for c in chunks):
+            raise RuntimeError("fractional operators of one batch must share near_field")
+        rk = RK4()
+        grid = loop.Grid(self.dt, self.dt / self.substeps, self.substeps, self.n_steps,
+                         np.ascontiguousarray(rk.A, dtype=float),
+                         np.ascontiguousarray(rk.b, dtype=float),
+                         np.ascontiguousarray(rk.c, dtype=float))  # fmt: skip
+        shared = (grid, self._refs(), self._plant(), self._exo(n_samples), self.hardware,
+                  records, status)  # fmt: skip
+        noise = self._sensor_noise
 
-        for k in range(n_samples):
-            seen = state  # what the controllers measure
-            if self.sensors is not None:
-                seen = state.copy()
-                seen[self.sensor_lanes] = self.sensors.measure(state[self.sensor_lanes])
-                hardware["measured"][k, self.sensor_lanes] = seen[self.sensor_lanes]
-            for controller, ids, traj in groups:
-                u[ids] = controller.compute(seen[ids], self._reference_rows(k, traj))
-                for name, values in controller.diagnostics.items():
-                    if name not in diagnostics:  # a controller's own diagnostic, e.g. robust k
-                        diagnostics[name] = np.full((n_samples, n_lanes), np.nan)
-                    diagnostics[name][k, ids] = values
-            u[~alive] = 0.0
-            if rotors is not None:
-                # The commands become rotor speeds; the plant gets what those speeds produce.
-                rotors.set_command(u[rotor_lanes])
-                u[rotor_lanes], omega = rotors.inputs_at(0.0)
-                u[~alive] = 0.0
-                hardware["rotor_speed"][k, rotor_lanes] = rotors.speed_at(0.0)
-                hardware["rotor_saturated"][k, rotor_lanes] = rotors.saturated
-            states[k] = state
-            inputs[k] = u
-            if k == self.n_steps:
-                break
-            exo = self.exogenous(k * self.dt)
-            if rotors is not None:
-                exo.rotor_residual[rotor_lanes] = omega
+        def before_chunk(k0: int, k1: int) -> loop.Hardware:
+            return self.hardware._replace(sensor_normals=noise.block(k1 - k0))
 
-            def derivative(
-                _t: float, y: np.ndarray, _u=u, _exo=exo, _t0=k * self.dt, _alive=alive
-            ) -> np.ndarray:
-                if lagged:
-                    # Lagged rotor speeds vary within the step: evaluate them at the stage time.
-                    _u = _u.copy()
-                    _u[rotor_lanes], _exo.rotor_residual[rotor_lanes] = rotors.inputs_at(_t - _t0)
-                    _u[~_alive] = 0.0
-                return state_derivative(y, _u, plant, _exo)
+        loop.run_chunks(runs, n_samples, chunk, shared,
+                        before_chunk if noise is not None else None, progress)  # fmt: skip
 
-            new_state = state
-            for sub in range(self.substeps):
-                new_state = rk4.step(derivative, k * self.dt + sub * h, new_state, h)
-            if rotors is not None:
-                rotors.advance(self.dt)
-            # NaN fails the comparison, so non-finite states count as outside the envelope.
-            inside = np.all(np.abs(new_state) <= self.envelope, axis=1)
-            newly = alive & ~inside
-            if newly.any():
-                diverged_at[newly] = k + 1
-                alive &= inside
-                new_state[newly] = state[newly]
-            state = new_state
-            if progress is not None and (k % report_every == 0):
-                progress(k, self.n_steps)
-        if progress is not None:
-            progress(self.n_steps, self.n_steps)
-
+        diverged_at = status.diverged_at
+        states = records.states.transpose(2, 1, 0)
+        inputs = records.inputs.transpose(2, 1, 0)
+        diag = records.diag.transpose(0, 2, 1)
+        out = {"states": states, "inputs": inputs, "diverged_at": diverged_at}
+        out.update({name: diag[i] for i, name in enumerate(names)})
+        if rotors:
+            out["rotor_speed"] = records.rotor_speed.transpose(2, 1, 0)
+            out["rotor_saturated"] = records.rotor_saturated[0].T
+        if sensors:
+            out["measured"] = records.measured.transpose(2, 1, 0)
         for i in np.flatnonzero(diverged_at >= 0):
-            states[diverged_at[i] :, i] = np.nan
-            inputs[diverged_at[i] :, i] = np.nan
-            for values in (*diagnostics.values(), *hardware.values()):
-                values[diverged_at[i] :, i] = np.nan
-        return {
-            "states": states,
-            "inputs": inputs,
-            "diverged_at": diverged_at,
-            **diagnostics,
-            **hardware,
-        }
+            for values in out.values():
+                if values is not diverged_at:
+                    values[diverged_at[i] :, i] = np.nan
+        return out
+
+    def _refs(self) -> loop.Refs:
+        def c(a: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(a, dtype=float)
+
+        return loop.Refs(
+            np.ascontiguousarray(self.traj_of_lane, dtype=np.int64), c(self.ref_pos),
+            c(self.ref_vel), c(self.ref_acc), c(self.ref_yaw), c(self.ref_yaw_rate),
+            c(self.ref_yaw_acc),
+        )  # fmt: skip
+
+    def _plant(self) -> loop.Plant:
+        p = self.plant
+        return loop.Plant(*(np.ascontiguousarray(a, dtype=float) for a in (
+            p.mass, p.inertia, p.drag, p.rot_drag, p.rotor_inertia, p.gravity)))  # fmt: skip
+
+    def _exo(self, n_samples: int) -> loop.Exo:
+        n_lanes, n_dist = len(self.lanes), len(self.disturbances)
+        dist_values = np.zeros((n_dist, n_samples))
+        dist_target = np.zeros(n_dist, dtype=np.int64)
+        dist_axis = np.zeros(n_dist, dtype=np.int64)
+        dist_mask = np.zeros((n_dist, n_lanes), dtype=np.bool_)
+        for i, (d, mask) in enumerate(self.disturbances):
+            dist_values[i] = [disturbance_value(d, k * self.dt) for k in range(n_samples)]
+            dist_target[i] = 0 if d.target == "force" else 1
+            dist_axis[i] = AXIS_INDEX[d.axis]
+            dist_mask[i] = mask
+        series = self.wind_series
+        return loop.Exo(
+            wind=np.ascontiguousarray(self.wind, dtype=float),
+            wind_series=(
+                np.zeros((1, 1, 3)) if series is None else np.ascontiguousarray(series, dtype=float)
+            ),
+            use_series=series is not None,
+            run_of_lane=np.ascontiguousarray(self.run_of_lane, dtype=np.int64),
+            dist_values=dist_values,
+            dist_target=dist_target,
+            dist_axis=dist_axis,
+            dist_mask=dist_mask,
+        )
+
+
+#: Placeholder records of absent hardware (same rank and dtype, never written).
+_EMPTY = {n: np.zeros((n, 1, 1)) for n in (1, 4, 12)}
+
+
+def bytes_per_lane(scenario: Scenario, controller_type: str) -> int:
+    """Estimated peak bytes of one lane: full-rate records plus fractional operator state.
+
+    Derived from the controller's declaration: its diagnostics (recorded per sample) and its
+    fractional operators (four channels each, at the scenario's method's cost).
+    """
+    cls = registry.get(controller_type)
+    samples = scenario.n_steps + 1
+    doubles = RECORD_DOUBLES + len(cls.diagnostics)
+    if scenario.rotors.enabled:
+        doubles += 5
+    if scenario.sensors is not None:
+        doubles += 12
+    total = 8 * samples * doubles
+    per_channel = bytes_per_sample(scenario.fractional.method, samples, scenario.fractional.options)
+    return total + cls.n_fractional * 4 * per_channel
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (MemAvailable), None if unknown."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_memory(scenarios: Sequence[Scenario]) -> None:
+    """Refuse, before allocating anything, a batch whose records cannot fit in memory."""
+    need = sum(bytes_per_lane(s, c.type) for s in scenarios for c in s.controllers)
+    available = _available_memory()
+    if available is None or need <= MEMORY_SHARE * available:
+        return
+    first = scenarios[0]
+    raise ScenarioError(
+        first.name,
+        [
+            FieldProblem(
+                "duration",
+                f"the run needs about {need / 2**30:.1f} GiB for its full-rate records "
+                f"({first.n_steps + 1} samples of {len(scenarios)} run(s)), more than "
+                f"{MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB available",
+                "a shorter duration, a larger dt, fewer controllers, or a sweep "
+                "(quadsim sweep --max-memory) that runs the points in chunks",
+            )
+        ],
+    )
 
 
 def _per_state(groups) -> np.ndarray:
@@ -616,8 +694,7 @@ def timeseries_frame(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd
                     else sim.wind_series[keep, lane.run, j]
                 )
         if "diagnostics" in groups:
-            extra = [n for n in records if n.startswith(EXTRA_DIAGNOSTIC_PREFIXES)]
-            for name in (*DIAGNOSTIC_NAMES, *extra):
+            for name in sim.diagnostic_names:
                 cols[name] = records[name][keep, i]
         frames.append(pd.DataFrame(cols))
     if not frames:

@@ -48,13 +48,13 @@ from pydantic import Field, ValidationError
 
 from .errors import FieldProblem, ScenarioError
 from .io import provenance, write_json, write_parquet
-from .kernels import set_threads
-from .kernels import threads as kernel_threads
+from .loop import set_threads
+from .loop import threads as kernel_threads
 from .model import INPUT_NAMES, STATE_NAMES
 from .schema import Scenario, load_scenario, scenario_from_dict
 from .schema.common import StrictModel
 from .schema.loading import problems_from_validation
-from .simulation import BatchSimulation, summarize
+from .simulation import BatchSimulation, bytes_per_lane, summarize
 from .sweep_grammar import Distribution, GrammarError, Scalar, parse_values
 from .sweep_targets import Target, TargetError, resolve_target, set_path
 
@@ -73,15 +73,6 @@ __all__ = [
 
 DEFAULT_MAX_MEMORY = 2 * 1024**3  # bytes; leaves room for two chunks in flight on 8 GiB
 
-#: Float64 values recorded or held per lane and sample by the simulation and its metrics:
-#: states (12), inputs (4), diagnostics (7) and the temporaries of the summary (tilt, guard,
-#: broadcast references), rounded up.
-RECORD_DOUBLES = 30
-
-#: Float64 values per FOSMC lane and sample held by the two fractional operators (4 channels
-#: each): history (and accumulator) plus weights or spectra, assuming every lane has its own
-#: order (the worst case of a beta sweep). From the memory notes of each method's docstring.
-FRACTIONAL_DOUBLES = {"direct": 16, "partitioned": 48}
 
 
 class SweepSpec(StrictModel):
@@ -347,14 +338,6 @@ def parse_memory(text: str | int | float) -> int:
     number, unit, binary = float(match.group(1)), match.group(2).upper(), match.group(3)
     base = 1024 if (binary or unit) else 1
     return int(number * base ** " KMGT".index(unit or " "))
-
-
-def bytes_per_lane(scenario: Scenario, controller_type: str) -> int:
-    """Estimated peak bytes of one lane: full-rate records plus fractional operator state."""
-    doubles = RECORD_DOUBLES
-    if controller_type == "fosmc":
-        doubles += FRACTIONAL_DOUBLES.get(scenario.fractional.method, 16)
-    return 8 * (scenario.n_steps + 1) * doubles
 
 
 def plan_chunks(

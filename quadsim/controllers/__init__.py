@@ -1,32 +1,53 @@
-"""Control laws. Every controller maps a batch of states and references to (u1, u_phi, u_theta,
-u_psi); :data:`CONTROLLER_TYPES` maps a scenario's ``type`` to its class."""
+"""Control laws, each declared once (:class:`Controller`) and found through the registry.
 
-from .base import CHANNEL_NAMES, CascadedController, CommandFilter, ReferenceSample, wrap_angle
-from .fbl import FeedbackLinearization
-from .pid import PID
-from .robust import AdaptiveFractionalSlidingMode, RobustFractionalSlidingMode
-from .sliding_mode import FractionalSlidingMode, SlidingMode
+``controller_types()`` maps a scenario's ``type`` to its declaration: the built-ins below and
+every plugin of the entry-point group ``quadsim.controllers``. See :mod:`.base` for the rules
+of writing one and ``docs/controllers.md`` for a worked example.
+"""
 
-CONTROLLER_TYPES: dict[str, type[CascadedController]] = {
-    "fbl": FeedbackLinearization,
-    "fosmc": FractionalSlidingMode,
-    "smc": SlidingMode,
-    "robust_fosmc": RobustFractionalSlidingMode,
-    "adaptive_fosmc": AdaptiveFractionalSlidingMode,
-    "pid": PID,
-}
+from . import fbl, pid, robust, sliding_mode  # noqa: F401  (built-ins register on import)
+from .base import (
+    CHANNEL_NAMES,
+    Controller,
+    ControllerSpecBase,
+    OuterLoopSpec,
+    ParamLayout,
+)
+from .fbl import FBLSpec, FeedbackLinearization
+from .pid import PID, PIDSpec
+from .registry import ENTRY_POINT_GROUP, controller_types, get, register, spec_union, sweep_names
+from .robust import (
+    AdaptiveFOSMCSpec,
+    AdaptiveFractionalSlidingMode,
+    RobustFOSMCSpec,
+    RobustFractionalSlidingMode,
+    UncertaintyBoundsSpec,
+)
+from .sliding_mode import FOSMCSpec, FractionalSlidingMode, SlidingMode, SMCSpec
 
 __all__ = [
-    "PID",
-    "AdaptiveFractionalSlidingMode",
-    "RobustFractionalSlidingMode",
     "CHANNEL_NAMES",
-    "CONTROLLER_TYPES",
-    "CascadedController",
-    "CommandFilter",
+    "ENTRY_POINT_GROUP",
+    "PID",
+    "AdaptiveFOSMCSpec",
+    "AdaptiveFractionalSlidingMode",
+    "Controller",
+    "ControllerSpecBase",
+    "FBLSpec",
+    "FOSMCSpec",
     "FeedbackLinearization",
     "FractionalSlidingMode",
-    "ReferenceSample",
+    "OuterLoopSpec",
+    "PIDSpec",
+    "ParamLayout",
+    "RobustFOSMCSpec",
+    "RobustFractionalSlidingMode",
+    "SMCSpec",
     "SlidingMode",
-    "wrap_angle",
+    "UncertaintyBoundsSpec",
+    "controller_types",
+    "get",
+    "register",
+    "spec_union",
+    "sweep_names",
 ]

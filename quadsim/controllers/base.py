@@ -1,234 +1,455 @@
-r"""The cascaded structure shared by every attitude-based controller.
+r"""What every controller shares: the cascade, the signals a law sees, and the declaration.
 
-A controller sees a batch of L *lanes* (one simulated vehicle each) and returns the four inputs
-``(u1, u_phi, u_theta, u_psi)`` for every lane at every control sample. The cascade is
+The cascade
+-----------
+Every controller is a *channel law* inside one cascade, run per lane (one simulated vehicle)
+and per control sample by the compiled loop (:mod:`quadsim.loop`):
 
 1. the desired roll/pitch of this sample are the *state* of a critically damped command filter
    (zero-order hold: the raw command of sample k affects the filter from sample k+1 on), so all
-   four channel errors are known before any channel law runs;
-2. the channel law (FBL, SMC, FOSMC, ...) of :meth:`CascadedController.channel_inputs` turns
-   the errors of z, phi, theta, psi into thrust and torques;
+   four channel errors are known before the law runs (:func:`cascade_signals`);
+2. the channel law turns the errors of z, phi, theta, psi into thrust and torques;
 3. the position loop turns x/y errors and this sample's thrust into the raw roll/pitch command
-   (the paper's small-angle inversion), clamped to the tilt limit, which feeds the filter.
+   (the paper's small-angle inversion), clamped to the tilt limit, which feeds the filter
+   (:func:`attitude_command`, :func:`filter_update`).
 
-Step 1 is a deliberate ordering: it lets a channel law evaluate its fractional operators for all
-four channels in one call per sample, and it is exactly the exact (ZOH) discretisation of the
-filter, not an approximation.
+Step 1 is a deliberate ordering: it lets a law evaluate its fractional operators for all four
+channels at once, and it is the exact (ZOH) discretisation of the filter, not an approximation.
+
+Writing a controller
+--------------------
+A controller type is one subclass of :class:`Controller` in one module, registered with
+:func:`quadsim.controllers.register` (built-ins) or the entry-point group
+``quadsim.controllers`` (plugins). ``docs/controllers.md`` walks through an example; the rules:
+
+1. Declare ``type`` (the YAML ``type:`` tag) and ``spec``, a pydantic model derived from
+   :class:`ControllerSpecBase` with ``type: Literal["<type>"]`` and every gain with its unit and
+   range in its description.
+2. Implement :meth:`Controller.params`: the specs of a batch of lanes and their design model ->
+   one row of floats per lane (gains, switching codes, anything derived once per run). Name
+   the offsets of the row as module constants; the law reads them as compile-time constants.
+3. Declare ``state_size`` and, if the state does not start at zero, implement
+   :meth:`Controller.init` (params -> initial state rows). The loop owns the state; the law
+   receives its lane's row and writes the new state into it. There is no other hidden state.
+4. Declare ``n_fractional`` and implement :meth:`Controller.fractional_orders` if the law uses
+   fractional operators (each acts on the four channels; orders in [-1, 1]). The scenario's
+   ``fractional.method`` realises them; the law calls
+   :func:`quadsim.fractional.compiled.step4` on ``ops[i]``.
+5. Write the law, ``law(params, state, signals, ops, lane, k, u, diag, work)``, as a scalar
+   function decorated with :func:`quadsim.jit.jit`: read the sample's signals at the offsets
+   below (``signals[E + c]`` ...), write the thrust and torques into ``u[0:4]`` [N, N m] and
+   the declared ``diagnostics`` into ``diag``. ``work`` is scratch of :data:`N_WORK` floats
+   (contents undefined on entry; take views such as ``work[0:4]`` instead of allocating, the
+   law runs once per lane and sample). ``lane`` and ``k`` (sample index) are what
+   :func:`~quadsim.fractional.compiled.step4` needs. Only nopython-compilable code: scalars,
+   arrays, ``math``, and other ``@jit`` functions (:func:`rotational_drift`, :func:`switch`).
+6. Declare ``diagnostics`` (names of per-sample signals recorded in the time series, e.g.
+   ``s_z``) and ``sweep_names`` (short sweep names -> spec fields, e.g. ``{"beta": "beta"}``).
+7. Test it: against a closed form or an independent implementation (the built-ins are checked
+   against the numpy oracle of ``tests/oracle`` to 1e-12), and with
+   ``tests/test_registry.py``, which checks that every registered type is complete.
+
+Signals of one sample (``signals`` argument of a law)
+-----------------------------------------------------
+====================  =====================================================================
+offset                content
+====================  =====================================================================
+``E + c``             tracking error e = reference - measured, channel c = z, phi, theta,
+                      psi [m, rad] (yaw wrapped to (-pi, pi])
+``E_DOT + c``         its rate [m/s, rad/s] (reference derivative - measured rate)
+``ACC_D + c``         the reference's second derivative [m/s^2, rad/s^2]
+``COS_TILT``          cos(phi) cos(theta), floored by the singularity guard [-]
+``ETA_DOT + i``       Euler angle rates of the measured state, i = phi, theta, psi [rad/s]
+``Y + i``             the measured 12-state (``quadsim.model`` order and units)
+``MASS``, ``GRAVITY``  design mass [kg] and gravity [m/s^2]
+``INERTIA + i``       design inertia (Ix, Iy, Iz) [kg m^2]
+``DRAG + i``          design translational drag (Kt x, y, z) [N s/m]
+``ROT_DRAG + i``      design rotational drag (Kr) [N m s/rad]
+``DT``, ``TIME``      sample time [s] and the time of this sample [s]
+====================  =====================================================================
 """
 
 from __future__ import annotations
 
-import abc
-from dataclasses import dataclass
+import math
+from typing import Any, ClassVar
 
 import numpy as np
+from pydantic import Field
 
-from ..model import PHI, PSI, THETA, VX, VY, VZ, P, Q, R, VehicleParams, X, Z, euler_rates
+from ..jit import LazyFunction, jit
+from ..model import VehicleParams
+from ..schema.common import StrictModel
 
-#: Channel order of every (L, 4) array: altitude, roll, pitch, yaw.
+__all__ = [
+    "ACC_D",
+    "CHANNEL_NAMES",
+    "COS_TILT",
+    "DRAG",
+    "DT",
+    "E",
+    "ETA_DOT",
+    "E_DOT",
+    "GRAVITY",
+    "INERTIA",
+    "MASS",
+    "N_CASCADE_PARAMS",
+    "N_CASCADE_STATE",
+    "N_SIGNALS",
+    "N_WORK",
+    "NAME_MAX_LENGTH",
+    "NAME_PATTERN",
+    "ROT_DRAG",
+    "SWITCH_CODES",
+    "TIME",
+    "Y",
+    "Controller",
+    "ControllerSpecBase",
+    "OuterLoopSpec",
+    "ParamLayout",
+    "attitude_command",
+    "cascade_params",
+    "cascade_signals",
+    "clip",
+    "filter_update",
+    "rotational_drift",
+    "sign",
+    "switch",
+    "wrap_angle",
+]
+
+#: Channel order of every four-channel quantity: altitude, roll, pitch, yaw.
 CHANNEL_NAMES = ("z", "phi", "theta", "psi")
 
+# -- the signals of one sample ----------------------------------------------------------------
+E, E_DOT, ACC_D, COS_TILT, ETA_DOT, Y = 0, 4, 8, 12, 13, 16
+MASS, GRAVITY, INERTIA, DRAG, ROT_DRAG = 28, 29, 30, 33, 36
+DT, TIME = 39, 40
+N_SIGNALS = 41
+#: Floats of scratch a law gets (``work``).
+N_WORK = 32
 
-@dataclass(frozen=True)
-class ReferenceSample:
-    """The reference of one sample for every lane (shapes (L, 3) and (L,))."""
+#: Controller names label tables and folders: letters, digits, _ and -, at most this long.
+NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_\-]*$"
+NAME_MAX_LENGTH = 64
 
-    pos: np.ndarray
-    vel: np.ndarray
-    acc: np.ndarray
-    yaw: np.ndarray
-    yaw_rate: np.ndarray
-    yaw_acc: np.ndarray
-
-
-def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """Wrap to (-pi, pi]: a yaw error of 2 pi is no error."""
-    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+#: Codes of the switching functions in a law's parameter row.
+SWITCH_CODES = {"sign": 0, "sat": 1, "tanh": 2}
 
 
-class CommandFilter:
-    r"""Critically damped second-order filter, discretised exactly for a held input.
+# -- schema -----------------------------------------------------------------------------------
 
-    .. math:: \ddot x_f = \omega^2 (r - x_f) - 2\omega\,\dot x_f
 
-    gives the desired angle and its first two derivatives without differencing. With
-    :math:`a = \omega h`, the ZOH transition over one step h is
-    :math:`\Phi = e^{-a}\begin{pmatrix}1+a & h\\ -\omega a & 1-a\end{pmatrix}`,
-    :math:`\Gamma = (1 - e^{-a}(1+a),\; \omega a e^{-a})^T`.
+class OuterLoopSpec(StrictModel):
+    """Position loop shared by every attitude-based controller (x/y errors -> roll/pitch)."""
 
-    Parameters
-    ----------
-    bandwidth : ndarray, shape (L,)
-        Natural frequency omega [rad/s].
-    dt : float
-        Sample time h [s].
-    n_signals : int
-        Number of filtered signals per lane (2: roll and pitch).
+    kp: float = Field(
+        1.0, gt=0, description="x/y position gain Kp [1/s^2], > 0 (natural frequency^2)"
+    )
+    kd: float = Field(2.0, gt=0, description="x/y velocity gain Kd [1/s], > 0")
+    tilt_limit_deg: float = Field(
+        30.0, gt=0, lt=85, description="clamp of the commanded |roll|, |pitch| [deg], in (0, 85)"
+    )
+    filter_bandwidth: float = Field(
+        40.0,
+        gt=0,
+        description=(
+            "natural frequency of the critically damped command filter that produces the desired "
+            "roll/pitch and their first two derivatives [rad/s], > 0"
+        ),
+    )
+
+
+class ControllerSpecBase(StrictModel):
+    """Fields every controller has; a controller's spec derives from this (rule 1)."""
+
+    name: str = Field(
+        description="label of this controller in tables and files; letters, digits, _ and -",
+        pattern=NAME_PATTERN,
+        max_length=NAME_MAX_LENGTH,
+    )
+    outer: OuterLoopSpec = Field(default_factory=OuterLoopSpec, description="position loop")
+    singularity_limit_deg: float = Field(
+        85.0,
+        gt=0,
+        lt=90,
+        description=(
+            "thrust singularity guard: cos(phi)cos(theta) is floored at cos of this angle [deg], "
+            "in (0, 90)"
+        ),
+    )
+
+
+def label_field(default: str) -> Any:
+    """The ``name`` field of a controller spec with its default label."""
+    return Field(
+        default,
+        description="label in tables and files",
+        pattern=NAME_PATTERN,
+        max_length=NAME_MAX_LENGTH,
+    )
+
+
+# -- the declaration --------------------------------------------------------------------------
+
+
+class ParamLayout:
+    """Named slices of a law's parameter row: ``ParamLayout(kp=4, kd=4, mass_hat=1)``.
+
+    ``layout.kp`` is the offset of ``kp`` (use it as a module constant in the law) and
+    :meth:`pack` fills rows from named arrays.
     """
 
-    def __init__(self, bandwidth: np.ndarray, dt: float, n_signals: int):
-        w = np.asarray(bandwidth, dtype=float)[:, None]
-        a = w * dt
-        decay = np.exp(-a)
-        self._w2 = w * w
-        self._w2x = 2.0 * w
-        self._phi = (decay * (1 + a), decay * dt, -decay * w * a, decay * (1 - a))
-        self._gamma = (1.0 - decay * (1 + a), w * a * decay)
-        self.value = np.zeros((w.shape[0], n_signals))
-        self.rate = np.zeros_like(self.value)
+    def __init__(self, **sizes: int):
+        self.sizes = dict(sizes)
+        self.offsets: dict[str, int] = {}
+        offset = 0
+        for name, size in sizes.items():
+            self.offsets[name] = offset
+            offset += size
+        self.size = offset
 
-    def reset(self, value: np.ndarray) -> None:
-        self.value[...] = value
-        self.rate[...] = 0.0
+    def __getattr__(self, name: str) -> int:
+        try:
+            return self.__dict__["offsets"][name]
+        except KeyError:
+            raise AttributeError(name) from None
 
-    def acceleration(self, command: np.ndarray) -> np.ndarray:
-        """Second derivative of the filter output while ``command`` is held."""
-        return self._w2 * (command - self.value) - self._w2x * self.rate
+    def pack(self, n_lanes: int, **values: Any) -> np.ndarray:
+        """Rows (n_lanes, size) from one value per field: a scalar, (L,) or (L, size)."""
+        if set(values) != set(self.sizes):
+            missing = sorted(set(self.sizes) - set(values))
+            extra = sorted(set(values) - set(self.sizes))
+            raise ValueError(f"parameter row: missing {missing}, unknown {extra}")
+        out = np.empty((n_lanes, self.size))
+        for name, size in self.sizes.items():
+            block = np.asarray(values[name], dtype=float)
+            if block.ndim == 1:
+                block = block[:, None]  # one value per lane
+            out[:, self.offsets[name] : self.offsets[name] + size] = np.broadcast_to(
+                block, (n_lanes, size)
+            )
+        return out
 
-    def update(self, command: np.ndarray) -> None:
-        """Advance one step with ``command`` held over it."""
-        p11, p12, p21, p22 = self._phi
-        g1, g2 = self._gamma
-        value = p11 * self.value + p12 * self.rate + g1 * command
-        self.rate = p21 * self.value + p22 * self.rate + g2 * command
-        self.value = value
 
+class Controller:
+    """Declaration of one controller type: everything the rest of quadsim derives from it.
 
-class CascadedController(abc.ABC):
-    """Outer position loop + command filter + a channel law for z, roll, pitch, yaw.
+    Subclasses set the class attributes and implement :meth:`params` (and, where needed,
+    :meth:`init` and :meth:`fractional_orders`); see the numbered rules of this module.
 
-    Subclasses implement :meth:`channel_inputs`; this class does the bookkeeping.
-
-    Parameters
+    Attributes
     ----------
-    specs : list of controller specs
-        One spec per lane (all of this controller's type).
-    design : VehicleParams
-        Design model per lane (the hats of the control laws).
-    dt : float
-        Sample time [s].
-    n_steps : int
-        Number of samples of the run (fractional operators preallocate for it).
+    type : str
+        The YAML ``type:`` tag.
+    spec : type of ControllerSpecBase
+        The pydantic spec of one controller of this type.
+    law : LazyFunction
+        ``law(params, state, signals, ops, lane, k, u, diag, work)``, compiled (``@jit``).
+    state_size : int
+        Floats of controller state per lane.
+    n_fractional : int
+        Fractional operators (four channels each) the law uses.
+    diagnostics : tuple of str
+        Per-sample diagnostics the law writes into ``diag``, in order.
+    sweep_names : dict
+        Short sweep names -> spec field (by alias), e.g. ``{"lambda": "lambda"}``.
+    preset : str or None
+        Name of a shipped preset of this type (``configs/controllers``), if any.
     """
 
-    kind: str = ""
+    type: ClassVar[str]
+    spec: ClassVar[type[ControllerSpecBase]]
+    law: ClassVar[LazyFunction]
+    state_size: ClassVar[int] = 0
+    n_fractional: ClassVar[int] = 0
+    diagnostics: ClassVar[tuple[str, ...]] = ()
+    sweep_names: ClassVar[dict[str, str]] = {}
+    preset: ClassVar[str | None] = None
 
-    def __init__(self, specs: list, design: VehicleParams, dt: float, n_steps: int, **options):
-        self.n_lanes = len(specs)
-        self.design = design
-        self.dt = dt
-        self.n_steps = n_steps
-        outer = [s.outer for s in specs]
-        self.kp_xy = np.array([o.kp for o in outer])
-        self.kd_xy = np.array([o.kd for o in outer])
-        self.tilt_limit = np.deg2rad([o.tilt_limit_deg for o in outer])
-        self.cos_guard = np.cos(np.deg2rad([s.singularity_limit_deg for s in specs]))
-        self.filter = CommandFilter(np.array([o.filter_bandwidth for o in outer]), dt, 2)
-        self._command = np.zeros((self.n_lanes, 2))
-        #: Per-sample diagnostics of the last :meth:`compute`, each shape (L,).
-        self.diagnostics: dict[str, np.ndarray] = {}
+    @classmethod
+    def params(cls, specs: list, design: VehicleParams, dt: float) -> np.ndarray:
+        """Parameter rows, shape (L, P), of lanes with these specs and design models."""
+        raise NotImplementedError
+
+    @classmethod
+    def init(cls, params: np.ndarray) -> np.ndarray:
+        """Initial controller state, shape (L, state_size); zeros by default."""
+        return np.zeros((params.shape[0], cls.state_size))
+
+    @classmethod
+    def fractional_orders(cls, params: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Orders of the law's fractional operators, one (L, 4) array each."""
+        return ()
 
     @staticmethod
     def per_channel(specs: list, field: str) -> np.ndarray:
         """Gains of one per-channel field as an (L, 4) array."""
         return np.array([getattr(s, field).as_tuple() for s in specs], dtype=float)
 
-    def reset(self, state: np.ndarray) -> None:
-        """Start a run: the filter rests at the initial attitude."""
-        self._command[...] = state[:, PHI : THETA + 1]
-        self.filter.reset(self._command)
-
-    @abc.abstractmethod
-    def channel_inputs(
-        self,
-        error: np.ndarray,
-        error_rate: np.ndarray,
-        desired_acc: np.ndarray,
-        state: np.ndarray,
-        attitude_rates: np.ndarray,
-        cos_tilt: np.ndarray,
-    ) -> np.ndarray:
-        """Thrust and torques, shape (L, 4), from the channel errors.
-
-        Parameters
-        ----------
-        error, error_rate, desired_acc : ndarray, shape (L, 4)
-            e = reference - measured, its rate and the reference's second derivative for the
-            channels (z, phi, theta, psi) [m, m/s, m/s^2; rad, rad/s, rad/s^2].
-        state : ndarray, shape (L, 12)
-        attitude_rates : ndarray, shape (L, 3)
-            Euler angle rates of the measured state [rad/s].
-        cos_tilt : ndarray, shape (L,)
-            cos(phi) cos(theta), already floored by the singularity guard.
-        """
-
-    def compute(self, state: np.ndarray, ref: ReferenceSample) -> np.ndarray:
-        """Inputs (L, 4) for this sample; advances the controller's internal state."""
-        filt = self.filter
-        desired_att_acc = filt.acceleration(self._command)
-        eta_rates = euler_rates(state)
-
-        error = np.empty((self.n_lanes, 4))
-        error_rate = np.empty_like(error)
-        desired_acc = np.empty_like(error)
-        error[:, 0] = ref.pos[:, 2] - state[:, Z]
-        error_rate[:, 0] = ref.vel[:, 2] - state[:, VZ]
-        desired_acc[:, 0] = ref.acc[:, 2]
-        error[:, 1:3] = filt.value - state[:, PHI : THETA + 1]
-        error_rate[:, 1:3] = filt.rate - eta_rates[:, 0:2]
-        desired_acc[:, 1:3] = desired_att_acc
-        error[:, 3] = wrap_angle(ref.yaw - state[:, PSI])
-        error_rate[:, 3] = ref.yaw_rate - eta_rates[:, 2]
-        desired_acc[:, 3] = ref.yaw_acc
-
-        cos_tilt_raw = np.cos(state[:, PHI]) * np.cos(state[:, THETA])
-        guard = cos_tilt_raw < self.cos_guard
-        cos_tilt = np.where(guard, self.cos_guard, cos_tilt_raw)
-
-        inputs = self.channel_inputs(error, error_rate, desired_acc, state, eta_rates, cos_tilt)
-
-        # Position loop: desired horizontal acceleration -> roll/pitch for this thrust.
-        m_hat = self.design.mass
-        drag_over_m = self.design.drag[:, :2] / m_hat[:, None]
-        pos_err = ref.pos[:, :2] - state[:, X : X + 2]
-        vel_err = ref.vel[:, :2] - state[:, VX : VY + 1]
-        accel = (
-            ref.acc[:, :2]
-            + drag_over_m * state[:, VX : VY + 1]
-            + self.kp_xy[:, None] * pos_err
-            + self.kd_xy[:, None] * vel_err
-        )
-        # A vanishing or negative thrust cannot tilt the vehicle usefully; floor it so the
-        # inversion stays finite (the tilt clamp then bounds the command).
-        thrust = np.maximum(inputs[:, 0], 1e-3 * m_hat * self.design.gravity)
-        c_psi, s_psi = np.cos(state[:, PSI]), np.sin(state[:, PSI])
-        scale = m_hat / thrust
-        theta_cmd = scale * (accel[:, 0] * c_psi + accel[:, 1] * s_psi)
-        phi_cmd = scale * (accel[:, 0] * s_psi - accel[:, 1] * c_psi)
-        limit = self.tilt_limit
-        self._command[:, 0] = np.clip(phi_cmd, -limit, limit)
-        self._command[:, 1] = np.clip(theta_cmd, -limit, limit)
-
-        self.diagnostics = {
-            "phi_d": filt.value[:, 0].copy(),
-            "theta_d": filt.value[:, 1].copy(),
-            "guard": guard,
-        }
-        filt.update(self._command)
-        return inputs
+    @staticmethod
+    def switch_codes(specs: list) -> np.ndarray:
+        """The ``switching`` field of sliding-mode specs as codes (:data:`SWITCH_CODES`)."""
+        return np.array([SWITCH_CODES[s.switching] for s in specs], dtype=float)
 
 
-def rotational_drift(state: np.ndarray, design: VehicleParams) -> np.ndarray:
-    r"""Design-model body angular acceleration without torques, :math:`\hat f(\omega)`, (L, 3).
+# -- the cascade (compiled, per lane) ----------------------------------------------------------
 
-    ``(I_y - I_z) q r - K_r p`` over ``I_x`` and its cyclic counterparts (no rotor term: the
-    design model has no rotor speed measurement).
+#: Per-lane cascade parameters: kp_xy, kd_xy, tilt limit, cos guard, filter w^2, 2w,
+#: transition Phi (4), input Gamma (2).
+N_CASCADE_PARAMS = 12
+#: Per-lane cascade state: filter value (2), filter rate (2), held raw command (2).
+N_CASCADE_STATE = 6
+
+
+def cascade_params(specs: list, dt: float) -> np.ndarray:
+    r"""Cascade parameter rows (L, :data:`N_CASCADE_PARAMS`) from controller specs.
+
+    The command filter :math:`\ddot x_f = \omega^2 (r - x_f) - 2\omega\,\dot x_f` is
+    discretised exactly for a held input: with :math:`a = \omega h`,
+    :math:`\Phi = e^{-a}\begin{pmatrix}1+a & h\\ -\omega a & 1-a\end{pmatrix}`,
+    :math:`\Gamma = (1 - e^{-a}(1+a),\; \omega a e^{-a})^T`.
     """
-    p, q, r = state[:, P], state[:, Q], state[:, R]
-    ix, iy, iz = design.inertia[:, 0], design.inertia[:, 1], design.inertia[:, 2]
-    kr = design.rot_drag
-    out = np.empty((state.shape[0], 3))
-    out[:, 0] = ((iy - iz) * q * r - kr[:, 0] * p) / ix
-    out[:, 1] = ((iz - ix) * p * r - kr[:, 1] * q) / iy
-    out[:, 2] = ((ix - iy) * p * q - kr[:, 2] * r) / iz
+    outer = [s.outer for s in specs]
+    w = np.array([o.filter_bandwidth for o in outer], dtype=float)
+    a = w * dt
+    decay = np.exp(-a)
+    out = np.empty((len(specs), N_CASCADE_PARAMS))
+    out[:, 0] = [o.kp for o in outer]
+    out[:, 1] = [o.kd for o in outer]
+    out[:, 2] = np.deg2rad([o.tilt_limit_deg for o in outer])
+    out[:, 3] = np.cos(np.deg2rad([s.singularity_limit_deg for s in specs]))
+    out[:, 4] = w * w
+    out[:, 5] = 2.0 * w
+    out[:, 6] = decay * (1 + a)
+    out[:, 7] = decay * dt
+    out[:, 8] = -decay * w * a
+    out[:, 9] = decay * (1 - a)
+    out[:, 10] = 1.0 - decay * (1 + a)
+    out[:, 11] = w * a * decay
     return out
+
+
+@jit(inline="always")
+def clip(x, lo, hi):
+    """np.clip for scalars (NaN propagates)."""
+    if x != x:
+        return x
+    if x < lo:
+        return lo
+    if x > hi:
+        return hi
+    return x
+
+
+@jit(inline="always")
+def sign(x):
+    """np.sign for scalars (0 and NaN map to themselves)."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return x
+
+
+@jit(inline="always")
+def wrap_angle(angle):
+    """Wrap to (-pi, pi]: a yaw error of 2 pi is no error."""
+    # np.pi - np.mod(np.pi - angle, 2 pi); numba's float % is Python's (= np.mod)
+    return np.pi - (np.pi - angle) % (2.0 * np.pi)
+
+
+@jit(inline="always")
+def switch(code, surface, boundary):
+    """Switching function of a sliding mode law: sgn(S) (code 0), sat(S/eps) (1), tanh(S/eps)."""
+    if code == 0:
+        return sign(surface)
+    if code == 1:
+        return clip(surface / boundary, -1.0, 1.0)
+    return math.tanh(surface / boundary)
+
+
+@jit(inline="always")
+def rotational_drift(signals, ix, iy, iz, axis):
+    r"""Body angular acceleration without torques of a model with inertia (ix, iy, iz),
+    :math:`\hat f(\omega)` on ``axis`` 0, 1, 2: ``((I_y - I_z) q r - K_r p) / I_x`` and its
+    cyclic counterparts, with the design rotational drag (no rotor term: the design model has
+    no rotor speed measurement)."""
+    p, q, r = signals[Y + 9], signals[Y + 10], signals[Y + 11]
+    if axis == 0:
+        return ((iy - iz) * q * r - signals[ROT_DRAG] * p) / ix
+    if axis == 1:
+        return ((iz - ix) * p * r - signals[ROT_DRAG + 1] * q) / iy
+    return ((ix - iy) * p * q - signals[ROT_DRAG + 2] * r) / iz
+
+
+@jit(inline="always")
+def cascade_signals(y, ref_pos, ref_vel, ref_acc, ref_yaw, ref_yaw_rate, ref_yaw_acc, cp, cs, sig):
+    """Fill the per-sample part of ``sig`` (errors, rates, desired accelerations, tilt, the
+    measured state) from the measurement ``y``, the reference and the command filter.
+
+    Returns whether the singularity guard is active (cos tilt floored).
+    """
+    phi, theta, psi = y[6], y[7], y[8]
+    p, q, r = y[9], y[10], y[11]
+    s_phi, c_phi = math.sin(phi), math.cos(phi)
+    c_theta = math.cos(theta)
+    qs_rc = q * s_phi + r * c_phi
+    er0 = p + qs_rc * math.tan(theta)
+    er1 = q * c_phi - r * s_phi
+    er2 = qs_rc / c_theta
+    sig[E] = ref_pos[2] - y[2]
+    sig[E_DOT] = ref_vel[2] - y[5]
+    sig[ACC_D] = ref_acc[2]
+    for c in range(2):
+        # the filter's acceleration while the raw command of the last sample is held
+        sig[ACC_D + 1 + c] = cp[4] * (cs[4 + c] - cs[c]) - cp[5] * cs[2 + c]
+        sig[E + 1 + c] = cs[c] - y[6 + c]
+    sig[E_DOT + 1] = cs[2] - er0
+    sig[E_DOT + 2] = cs[3] - er1
+    sig[E + 3] = wrap_angle(ref_yaw - psi)
+    sig[E_DOT + 3] = ref_yaw_rate - er2
+    sig[ACC_D + 3] = ref_yaw_acc
+    sig[ETA_DOT] = er0
+    sig[ETA_DOT + 1] = er1
+    sig[ETA_DOT + 2] = er2
+    for i in range(12):
+        sig[Y + i] = y[i]
+    cos_tilt = math.cos(phi) * math.cos(theta)
+    guard = cos_tilt < cp[3]
+    sig[COS_TILT] = cp[3] if guard else cos_tilt
+    return guard
+
+
+@jit(inline="always")
+def attitude_command(y, thrust_cmd, ref_pos, ref_vel, ref_acc, cp, cs, sig):
+    """Position loop: the raw roll/pitch command (into ``cs[4:6]``) for this sample's thrust."""
+    m_hat = sig[MASS]
+    ax = (
+        ref_acc[0] + sig[DRAG] / m_hat * y[3]
+        + cp[0] * (ref_pos[0] - y[0]) + cp[1] * (ref_vel[0] - y[3])
+    )  # fmt: skip
+    ay = (
+        ref_acc[1] + sig[DRAG + 1] / m_hat * y[4]
+        + cp[0] * (ref_pos[1] - y[1]) + cp[1] * (ref_vel[1] - y[4])
+    )  # fmt: skip
+    # A vanishing or negative thrust cannot tilt the vehicle usefully; floor it so the
+    # inversion stays finite (the tilt clamp then bounds the command).
+    floor = 1e-3 * m_hat * sig[GRAVITY]
+    thrust = thrust_cmd if (thrust_cmd >= floor or thrust_cmd != thrust_cmd) else floor
+    c_psi, s_psi = math.cos(y[8]), math.sin(y[8])
+    scale = m_hat / thrust
+    theta_cmd = scale * (ax * c_psi + ay * s_psi)
+    phi_cmd = scale * (ax * s_psi - ay * c_psi)
+    lim = cp[2]
+    cs[4] = clip(phi_cmd, -lim, lim)
+    cs[5] = clip(theta_cmd, -lim, lim)
+
+
+@jit(inline="always")
+def filter_update(cp, cs):
+    """Advance the command filter one step with the raw command ``cs[4:6]`` held."""
+    for c in range(2):
+        v_old, r_old = cs[c], cs[2 + c]
+        cs[c] = cp[6] * v_old + cp[7] * r_old + cp[10] * cs[4 + c]
+        cs[2 + c] = cp[8] * v_old + cp[9] * r_old + cp[11] * cs[4 + c]

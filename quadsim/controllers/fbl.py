@@ -10,58 +10,114 @@ Attitude: with :math:`\eta = (\phi,\theta,\psi)`, :math:`\dot\eta = W\omega` and
 :math:`U = (F h)^{-1}(-F f + \ddot Y_d - \lambda_d \dot e - \lambda_p e)` without its garbled
 matrices. With a PD law (:math:`K_i = 0`) and a plant mass m against a design mass
 :math:`\hat m`, the altitude settles with the error :math:`g (m/\hat m - 1)/K_p`.
+
+State: the integral of the four channel errors (rectangle rule, updated after use).
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
+from typing import Literal
 
-from ..model import PHI, THETA, VZ, Q, R
-from .base import CascadedController, rotational_drift
+from pydantic import Field
+
+from ..jit import jit
+from ..schema.common import NonNegativePerChannel, PositivePerChannel
+from .base import (
+    ACC_D,
+    COS_TILT,
+    DRAG,
+    DT,
+    E,
+    E_DOT,
+    ETA_DOT,
+    GRAVITY,
+    INERTIA,
+    MASS,
+    Y,
+    Controller,
+    ControllerSpecBase,
+    ParamLayout,
+    label_field,
+    rotational_drift,
+)
+from .registry import register
 
 
-class FeedbackLinearization(CascadedController):
-    kind = "fbl"
+class FBLSpec(ControllerSpecBase):
+    """Feedback linearization with PD(+I) virtual inputs (the paper's baseline)."""
 
-    def __init__(self, specs, design, dt, n_steps, **options):
-        super().__init__(specs, design, dt, n_steps, **options)
-        self.kp = self.per_channel(specs, "kp")
-        self.kd = self.per_channel(specs, "kd")
-        self.ki = self.per_channel(specs, "ki")
-        self._integral = np.zeros((self.n_lanes, 4))
+    type: Literal["fbl"] = Field(description="controller type")
+    name: str = label_field("fbl")
+    kp: PositivePerChannel = Field(
+        description="proportional gains Kp per channel (z, roll, pitch, yaw) [1/s^2], > 0"
+    )
+    kd: PositivePerChannel = Field(description="derivative gains Kd per channel [1/s], > 0")
+    ki: NonNegativePerChannel = Field(
+        0.0, description="integral gains Ki per channel [1/s^3], >= 0 (paper: 0)"
+    )
 
-    def reset(self, state):
-        super().reset(state)
-        self._integral[...] = 0.0
 
-    def channel_inputs(self, error, error_rate, desired_acc, state, attitude_rates, cos_tilt):
-        design = self.design
-        virtual = desired_acc + self.kd * error_rate + self.kp * error + self.ki * self._integral
-        self._integral += error * self.dt
+LAYOUT = ParamLayout(kp=4, kd=4, ki=4)
+KP, KD, KI = LAYOUT.kp, LAYOUT.kd, LAYOUT.ki
 
-        out = np.empty((self.n_lanes, 4))
-        out[:, 0] = (
-            design.mass * (virtual[:, 0] + design.gravity) + design.drag[:, 2] * state[:, VZ]
-        ) / cos_tilt
 
-        phi, theta = state[:, PHI], state[:, THETA]
-        s_phi, c_phi = np.sin(phi), np.cos(phi)
-        s_theta, c_theta = np.sin(theta), np.cos(theta)
-        q, r = state[:, Q], state[:, R]
-        phi_dot, theta_dot = attitude_rates[:, 0], attitude_rates[:, 1]
-        a = q * c_phi - r * s_phi
-        b = q * s_phi + r * c_phi
-        # W_dot(eta, eta_dot) omega: the part of eta_ddot that does not depend on omega_dot.
-        wdot_omega_0 = a * phi_dot * s_theta / c_theta + b * theta_dot / c_theta**2
-        wdot_omega_1 = -b * phi_dot
-        wdot_omega_2 = a * phi_dot / c_theta + b * s_theta * theta_dot / c_theta**2
-        v0 = virtual[:, 1] - wdot_omega_0
-        v1 = virtual[:, 2] - wdot_omega_1
-        v2 = virtual[:, 3] - wdot_omega_2
-        # omega_dot = W^{-1} v
-        omega_dot = np.empty((self.n_lanes, 3))
-        omega_dot[:, 0] = v0 - s_theta * v2
-        omega_dot[:, 1] = c_phi * v1 + s_phi * c_theta * v2
-        omega_dot[:, 2] = -s_phi * v1 + c_phi * c_theta * v2
-        out[:, 1:] = design.inertia * (omega_dot - rotational_drift(state, design))
-        return out
+@jit
+def fbl_law(params, state, signals, ops, lane, k, u, diag, work):
+    """FBL for one lane and sample (see the module docstring); state = error integrals."""
+    virtual0 = virtual1 = virtual2 = virtual3 = 0.0
+    for c in range(4):
+        v = (
+            signals[ACC_D + c] + params[KD + c] * signals[E_DOT + c]
+            + params[KP + c] * signals[E + c] + params[KI + c] * state[c]
+        )  # fmt: skip
+        state[c] += signals[E + c] * signals[DT]
+        if c == 0:
+            virtual0 = v
+        elif c == 1:
+            virtual1 = v
+        elif c == 2:
+            virtual2 = v
+        else:
+            virtual3 = v
+    u[0] = (
+        signals[MASS] * (virtual0 + signals[GRAVITY]) + signals[DRAG + 2] * signals[Y + 5]
+    ) / signals[COS_TILT]
+    phi, theta = signals[Y + 6], signals[Y + 7]
+    q, r = signals[Y + 10], signals[Y + 11]
+    s_phi, c_phi = math.sin(phi), math.cos(phi)
+    s_theta, c_theta = math.sin(theta), math.cos(theta)
+    phi_dot, theta_dot = signals[ETA_DOT], signals[ETA_DOT + 1]
+    a = q * c_phi - r * s_phi
+    b = q * s_phi + r * c_phi
+    c2 = c_theta**2
+    # W_dot(eta, eta_dot) omega: the part of eta_ddot that does not depend on omega_dot.
+    wdot_omega_0 = a * phi_dot * s_theta / c_theta + b * theta_dot / c2
+    wdot_omega_1 = -b * phi_dot
+    wdot_omega_2 = a * phi_dot / c_theta + b * s_theta * theta_dot / c2
+    v0 = virtual1 - wdot_omega_0
+    v1 = virtual2 - wdot_omega_1
+    v2 = virtual3 - wdot_omega_2
+    # omega_dot = W^{-1} v
+    od0 = v0 - s_theta * v2
+    od1 = c_phi * v1 + s_phi * c_theta * v2
+    od2 = -s_phi * v1 + c_phi * c_theta * v2
+    ix, iy, iz = signals[INERTIA], signals[INERTIA + 1], signals[INERTIA + 2]
+    u[1] = ix * (od0 - rotational_drift(signals, ix, iy, iz, 0))
+    u[2] = iy * (od1 - rotational_drift(signals, ix, iy, iz, 1))
+    u[3] = iz * (od2 - rotational_drift(signals, ix, iy, iz, 2))
+
+
+@register
+class FeedbackLinearization(Controller):
+    type = "fbl"
+    spec = FBLSpec
+    law = fbl_law
+    state_size = 4
+    sweep_names = {"kp": "kp", "kd": "kd", "ki": "ki"}
+    preset = "fbl_paper"
+
+    @classmethod
+    def params(cls, specs, design, dt):
+        kp, kd, ki = (cls.per_channel(specs, f) for f in ("kp", "kd", "ki"))
+        return LAYOUT.pack(len(specs), kp=kp, kd=kd, ki=ki)

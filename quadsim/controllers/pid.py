@@ -13,40 +13,89 @@ only the hover thrust :math:`\hat m g` and the tilt factor are model-based, as i
 stacks. Anti-windup by clamping: the integral state stops growing once
 :math:`|K_i \int e|` reaches :math:`I_{max}` (conditional integration), so a long saturation or a
 large initial error does not leave a wound-up integrator behind.
+
+State: the integral of the four channel errors.
 """
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Literal
 
-from .base import CascadedController
+from pydantic import Field
+
+from ..jit import jit
+from ..schema.common import NonNegativePerChannel, PositivePerChannel
+from .base import (
+    COS_TILT,
+    DT,
+    E,
+    E_DOT,
+    GRAVITY,
+    INERTIA,
+    MASS,
+    Controller,
+    ControllerSpecBase,
+    ParamLayout,
+    clip,
+    label_field,
+    sign,
+)
+from .registry import register
 
 
-class PID(CascadedController):
-    kind = "pid"
+class PIDSpec(ControllerSpecBase):
+    """Cascaded PID with gravity and tilt compensation and clamping anti-windup."""
 
-    def __init__(self, specs, design, dt, n_steps, **options):
-        super().__init__(specs, design, dt, n_steps, **options)
-        self.kp = self.per_channel(specs, "kp")
-        self.kd = self.per_channel(specs, "kd")
-        self.ki = self.per_channel(specs, "ki")
-        self.limit = self.per_channel(specs, "integral_limit")
-        self._integral = np.zeros((self.n_lanes, 4))
+    type: Literal["pid"] = Field(description="controller type")
+    name: str = label_field("pid")
+    kp: PositivePerChannel = Field(description="proportional gains per channel [1/s^2], > 0")
+    kd: PositivePerChannel = Field(description="derivative gains per channel [1/s], > 0")
+    ki: NonNegativePerChannel = Field(description="integral gains per channel [1/s^3], >= 0")
+    integral_limit: PositivePerChannel = Field(
+        1.0, description="clamp of |ki * integral| per channel [m/s^2 or rad/s^2], > 0"
+    )
 
-    def reset(self, state):
-        super().reset(state)
-        self._integral[...] = 0.0
 
-    def channel_inputs(self, error, error_rate, desired_acc, state, attitude_rates, cos_tilt):
-        integral_term = np.clip(self.ki * self._integral, -self.limit, self.limit)
-        virtual = self.kp * error + self.kd * error_rate + integral_term
+LAYOUT = ParamLayout(kp=4, kd=4, ki=4, limit=4)
+KP, KD, KI, LIMIT = LAYOUT.kp, LAYOUT.kd, LAYOUT.ki, LAYOUT.limit
+
+
+@jit
+def pid_law(params, state, signals, ops, lane, k, u, diag, work):
+    """PID for one lane and sample; state = error integrals."""
+    virtual = work[0:4]
+    for c in range(4):
+        error = signals[E + c]
+        scaled = params[KI + c] * state[c]
+        limit = params[LIMIT + c]
+        virtual[c] = (params[KP + c] * error + params[KD + c] * signals[E_DOT + c]) + clip(
+            scaled, -limit, limit
+        )
         # Conditional integration: integrate only while the clamp is not active, or when the
         # error drives the integral back towards the inside.
-        at_limit = np.abs(self.ki * self._integral) >= self.limit
-        unwinding = np.sign(error) != np.sign(self._integral)
-        self._integral += np.where(~at_limit | unwinding, error * self.dt, 0.0)
-        design = self.design
-        out = np.empty((self.n_lanes, 4))
-        out[:, 0] = design.mass * (design.gravity + virtual[:, 0]) / cos_tilt
-        out[:, 1:] = design.inertia * virtual[:, 1:]
-        return out
+        if not abs(scaled) >= limit or sign(error) != sign(state[c]):
+            state[c] += error * signals[DT]
+    u[0] = signals[MASS] * (signals[GRAVITY] + virtual[0]) / signals[COS_TILT]
+    u[1] = signals[INERTIA] * virtual[1]
+    u[2] = signals[INERTIA + 1] * virtual[2]
+    u[3] = signals[INERTIA + 2] * virtual[3]
+
+
+@register
+class PID(Controller):
+    type = "pid"
+    spec = PIDSpec
+    law = pid_law
+    state_size = 4
+    sweep_names = {"kp": "kp", "kd": "kd", "ki": "ki", "integral_limit": "integral_limit"}
+    preset = "pid"
+
+    @classmethod
+    def params(cls, specs, design, dt):
+        return LAYOUT.pack(
+            len(specs),
+            kp=cls.per_channel(specs, "kp"),
+            kd=cls.per_channel(specs, "kd"),
+            ki=cls.per_channel(specs, "ki"),
+            limit=cls.per_channel(specs, "integral_limit"),
+        )

@@ -23,106 +23,186 @@ FOSMC
 
 SMC
     :math:`S = \dot e + \lambda e` and the bracket without the fractional integral; FOSMC at
-    beta = 0 reduces to it exactly, which the tests check against this separate code.
+    beta = 0 reduces to it exactly, which the tests check against this separate law.
 """
 
 from __future__ import annotations
 
-import abc
+from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
-from ..fractional import make_online_operator
-from ..model import VZ
-from .base import CascadedController, rotational_drift
+from ..fractional.compiled import step4
+from ..jit import jit
+from ..schema.common import NonNegativePerChannel, OrderPerChannel, PositivePerChannel
+from .base import (
+    ACC_D,
+    COS_TILT,
+    DRAG,
+    E,
+    E_DOT,
+    GRAVITY,
+    INERTIA,
+    MASS,
+    Y,
+    Controller,
+    ControllerSpecBase,
+    ParamLayout,
+    label_field,
+    rotational_drift,
+    switch,
+)
+from .registry import register
 
 
-class _SlidingMode(CascadedController):
-    def __init__(self, specs, design, dt, n_steps, **options):
-        super().__init__(specs, design, dt, n_steps, **options)
-        self.lam = self.per_channel(specs, "lam")
-        self.eta = self.per_channel(specs, "eta")
-        self.k = self.per_channel(specs, "k")
-        self.switching = np.array([s.switching for s in specs])
-        self.boundary = np.array([s.boundary_layer for s in specs])[:, None]
-        if len(set(self.switching)) > 1:
-            raise ValueError("lanes of one sliding-mode controller must share the switching law")
-        self._switch_kind = str(self.switching[0])
+class SlidingModeSpecBase(ControllerSpecBase):
+    """Fields of every sliding-mode controller: surface slope, reaching and switching gains."""
 
-    def switch(self, surface: np.ndarray) -> np.ndarray:
-        """sgn(S), sat(S/eps) or tanh(S/eps)."""
-        if self._switch_kind == "sign":
-            return np.sign(surface)
-        if self._switch_kind == "sat":
-            return np.clip(surface / self.boundary, -1.0, 1.0)
-        return np.tanh(surface / self.boundary)
-
-    @abc.abstractmethod
-    def surface(self, error: np.ndarray, error_rate: np.ndarray) -> np.ndarray:
-        """Sliding variable S of every channel, shape (L, 4)."""
-
-    @abc.abstractmethod
-    def reaching(self, bracket: np.ndarray) -> np.ndarray:
-        """The correction added to the desired acceleration: the bracket, or D^-beta of it."""
-
-    def channel_inputs(self, error, error_rate, desired_acc, state, attitude_rates, cos_tilt):
-        surface = self.surface(error, error_rate)
-        bracket = self.lam * error_rate + self.eta * surface + self.k * self.switch(surface)
-        correction = self.reaching(bracket)
-        design = self.design
-        out = np.empty((self.n_lanes, 4))
-        out[:, 0] = (
-            design.mass * (desired_acc[:, 0] + design.gravity + correction[:, 0])
-            + design.drag[:, 2] * state[:, VZ]
-        ) / cos_tilt
-        out[:, 1:] = design.inertia * (
-            desired_acc[:, 1:] - rotational_drift(state, design) + correction[:, 1:]
+    lam: PositivePerChannel = Field(
+        alias="lambda",
+        description="sliding surface slope lambda per channel [1/s], > 0",
+    )
+    eta: NonNegativePerChannel = Field(
+        description="proportional reaching gain eta per channel [1/s], >= 0"
+    )
+    k: NonNegativePerChannel = Field(
+        description=(
+            "switching gain k per channel [m/s^2 for z, rad/s^2 for angles, times s^-beta], >= 0"
         )
-        self.diagnostics_surface = surface
-        return out
-
-    def compute(self, state, ref):
-        inputs = super().compute(state, ref)
-        for i, name in enumerate(("s_z", "s_phi", "s_theta", "s_psi")):
-            self.diagnostics[name] = self.diagnostics_surface[:, i].copy()
-        return inputs
-
-
-class FractionalSlidingMode(_SlidingMode):
-    """FOSMC with per-lane, per-channel fractional order beta (0 <= beta < 1)."""
-
-    kind = "fosmc"
-
-    def __init__(self, specs, design, dt, n_steps, fractional_method="direct", **options):
-        super().__init__(specs, design, dt, n_steps)
-        self.beta = self.per_channel(specs, "beta")
-        shape = (self.n_lanes, 4)
-        self._derivative = make_online_operator(
-            fractional_method, self.beta, dt, shape, n_steps, **options
-        )
-        self._integral = make_online_operator(
-            fractional_method, -self.beta, dt, shape, n_steps, **options
-        )
-
-    def reset(self, state):
-        super().reset(state)
-        self._derivative.reset()
-        self._integral.reset()
-
-    def surface(self, error, error_rate):
-        return self._derivative.step(error_rate) + self.lam * error
-
-    def reaching(self, bracket):
-        return self._integral.step(bracket)
+    )
+    switching: Literal["sign", "sat", "tanh"] = Field(
+        "sign", description="switching function: sign (paper), sat(S/eps) or tanh(S/eps)"
+    )
+    boundary_layer: float = Field(
+        0.05, gt=0, description="eps of the sat/tanh boundary layer [units of S], > 0"
+    )
 
 
-class SlidingMode(_SlidingMode):
+class FOSMCSpec(SlidingModeSpecBase):
+    """Fractional-order sliding mode control, S = D^beta e_dot + lambda e (the paper's law)."""
+
+    type: Literal["fosmc"] = Field(description="controller type")
+    name: str = label_field("fosmc")
+    beta: OrderPerChannel = Field(
+        description="fractional order beta per channel, 0 <= beta < 1 (beta = 0 is classical SMC)"
+    )
+
+
+class SMCSpec(SlidingModeSpecBase):
+    """Classical (integer-order) sliding mode control, S = e_dot + lambda e."""
+
+    type: Literal["smc"] = Field(description="controller type")
+    name: str = label_field("smc")
+
+
+#: Short sweep names of every sliding-mode type.
+SLIDING_SWEEP_NAMES = {
+    "lambda": "lambda",
+    "lam": "lambda",
+    "eta": "eta",
+    "k": "k",
+    "switching": "switching",
+    "boundary_layer": "boundary_layer",
+}
+SURFACE_DIAGNOSTICS = ("s_z", "s_phi", "s_theta", "s_psi")
+
+LAYOUT = ParamLayout(lam=4, eta=4, k=4, switch=1, boundary=1, beta=4)
+LAM, ETA, K, SWITCH, BOUNDARY = LAYOUT.lam, LAYOUT.eta, LAYOUT.k, LAYOUT.switch, LAYOUT.boundary
+
+
+@jit(inline="always")
+def sliding_mode_inputs(signals, correction, u):
+    """Thrust and torques of the sliding-mode laws from the correction of each channel."""
+    u[0] = (
+        signals[MASS] * (signals[ACC_D] + signals[GRAVITY] + correction[0])
+        + signals[DRAG + 2] * signals[Y + 5]
+    ) / signals[COS_TILT]
+    ix, iy, iz = signals[INERTIA], signals[INERTIA + 1], signals[INERTIA + 2]
+    u[1] = ix * (signals[ACC_D + 1] - rotational_drift(signals, ix, iy, iz, 0) + correction[1])
+    u[2] = iy * (signals[ACC_D + 2] - rotational_drift(signals, ix, iy, iz, 1) + correction[2])
+    u[3] = iz * (signals[ACC_D + 3] - rotational_drift(signals, ix, iy, iz, 2) + correction[3])
+
+
+@jit
+def smc_law(params, state, signals, ops, lane, k, u, diag, work):
+    """Classical SMC for one lane and sample; diag = the sliding variables S."""
+    correction = work[0:4]
+    for c in range(4):
+        surface = signals[E_DOT + c] + params[LAM + c] * signals[E + c]
+        diag[c] = surface
+        correction[c] = (
+            params[LAM + c] * signals[E_DOT + c] + params[ETA + c] * surface
+            + params[K + c] * switch(params[SWITCH], surface, params[BOUNDARY])
+        )  # fmt: skip
+    sliding_mode_inputs(signals, correction, u)
+
+
+@jit
+def fosmc_law(params, state, signals, ops, lane, k, u, diag, work):
+    """FOSMC for one lane and sample: ops[0] = D^beta, ops[1] = D^-beta; diag = S."""
+    rates, fractional = work[0:4], work[4:8]
+    bracket, correction = work[8:12], work[12:16]
+    for c in range(4):
+        rates[c] = signals[E_DOT + c]
+    step4(ops[0], lane, k, rates, fractional)
+    for c in range(4):
+        surface = fractional[c] + params[LAM + c] * signals[E + c]
+        diag[c] = surface
+        bracket[c] = (
+            params[LAM + c] * signals[E_DOT + c] + params[ETA + c] * surface
+            + params[K + c] * switch(params[SWITCH], surface, params[BOUNDARY])
+        )  # fmt: skip
+    step4(ops[1], lane, k, bracket, correction)
+    sliding_mode_inputs(signals, correction, u)
+
+
+def sliding_mode_params(cls: type[Controller], specs: list, beta: bool) -> np.ndarray:
+    """The parameter row shared by the sliding-mode laws (beta 0 where there is none)."""
+    return LAYOUT.pack(
+        len(specs),
+        lam=cls.per_channel(specs, "lam"),
+        eta=cls.per_channel(specs, "eta"),
+        k=cls.per_channel(specs, "k"),
+        switch=cls.switch_codes(specs),
+        boundary=[s.boundary_layer for s in specs],
+        beta=cls.per_channel(specs, "beta") if beta else 0.0,
+    )
+
+
+@register
+class SlidingMode(Controller):
     """Classical integer-order SMC: S = e_dot + lambda e."""
 
-    kind = "smc"
+    type = "smc"
+    spec = SMCSpec
+    law = smc_law
+    diagnostics = SURFACE_DIAGNOSTICS
+    sweep_names = SLIDING_SWEEP_NAMES
+    preset = "smc_classical"
 
-    def surface(self, error, error_rate):
-        return error_rate + self.lam * error
+    @classmethod
+    def params(cls, specs, design, dt):
+        return sliding_mode_params(cls, specs, beta=False)
 
-    def reaching(self, bracket):
-        return bracket
+
+@register
+class FractionalSlidingMode(Controller):
+    """FOSMC with per-lane, per-channel fractional order beta (0 <= beta < 1)."""
+
+    type = "fosmc"
+    spec = FOSMCSpec
+    law = fosmc_law
+    n_fractional = 2
+    diagnostics = SURFACE_DIAGNOSTICS
+    sweep_names = {**SLIDING_SWEEP_NAMES, "beta": "beta"}
+    preset = "fosmc_paper"
+
+    @classmethod
+    def params(cls, specs, design, dt):
+        return sliding_mode_params(cls, specs, beta=True)
+
+    @classmethod
+    def fractional_orders(cls, params):
+        beta = params[:, LAYOUT.beta : LAYOUT.beta + 4]
+        return (beta, -beta)

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from quadsim.fractional.compiled import DIRECT, Bank, empty_bank_fields
 from quadsim.fractional.online import OnlineFractionalOperator
 from quadsim.fractional.weights import gl_weights
 
@@ -54,6 +55,17 @@ class DirectOperator(OnlineFractionalOperator):
             self._group_slices = [slice(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
             self._sum_buffer = np.empty(n_lanes)
         self._history = np.zeros((n_lanes, n_steps))
+
+    def compiled_bank(self) -> Bank:
+        # Rows in lane order (the numpy step's permutation is for its BLAS products only).
+        fields = empty_bank_fields()
+        fields.update(
+            history=self._history,
+            weights=self._reversed_weights,
+            wrow=self._lane_group.astype(np.int64),
+            scale=np.ascontiguousarray(self._lane_scale),
+        )
+        return Bank(DIRECT, **fields)
 
     def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         n, n_steps = self.n, self.n_steps

@@ -50,3 +50,27 @@ def make_online_operator(
             f"unknown online fractional method {method!r}; choose one of {ONLINE_METHODS}"
         ) from None
     return cls(order, dt, shape, n_steps, **options)
+
+
+def bytes_per_sample(method: str, n_samples: int, options: dict[str, Any] | None = None) -> float:
+    """Memory one channel of an operator holds, per sample of a run of ``n_samples`` [bytes].
+
+    The buffers that grow with the run: history and far-field accumulator of ``partitioned``
+    plus its weight-segment spectra when every channel has its own order (the worst case of a
+    beta sweep; about N complex numbers per distinct order), 32 bytes per sample; the history
+    and the weights of ``direct`` (16). ``window`` and ``soe`` hold a fixed
+    number of doubles per channel (their ring buffers and modes), expressed per sample here so
+    that every estimate is ``samples x bytes_per_sample``.
+    """
+    options = options or {}
+    if method == "partitioned":
+        return 32.0
+    if method == "direct":
+        return 16.0
+    if method == "window":
+        length = int(options.get("length") or n_samples)
+        return 8.0 * 3 * min(length, n_samples) / n_samples
+    if method == "soe":
+        fixed = 3 * int(options.get("n_exact", 16)) + 5 * 100  # ring buffers, <= ~100 modes
+        return 8.0 * fixed / n_samples
+    return 32.0  # unknown methods: assume the exact method's cost

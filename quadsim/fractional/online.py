@@ -146,6 +146,29 @@ class OnlineFractionalOperator(abc.ABC):
         self.n = 0
         self._reset_impl()
 
+    # -- the compiled loop's view (quadsim.fractional.compiled) ---------------------------------
+
+    #: Samples the compiled loop may advance before :meth:`after_chunk` must run (None: any).
+    chunk_length: int | None = None
+
+    def compiled_bank(self):
+        """The operator's buffers as a :class:`~quadsim.fractional.compiled.Bank`.
+
+        The compiled loop then owns the stepping: call :meth:`reset` before using
+        :meth:`step` again. Methods without a compiled step raise ``NotImplementedError``
+        naming the method.
+        """
+        raise NotImplementedError(f"the {self.method!r} method has no compiled step")
+
+    def after_chunk(self, samples_done: int, rows: tuple[int, int] | None = None) -> None:
+        """Work due once the compiled loop has pushed samples ``< samples_done``, for the flat
+        rows ``start <= row < stop`` (all rows by default). Disjoint row ranges may run
+        concurrently. Default: nothing."""
+
+    def advance_to(self, samples_done: int) -> None:
+        """Set the step counter after the compiled loop pushed samples ``< samples_done``."""
+        self.n = samples_done
+
     @abc.abstractmethod
     def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Store the flat sample ``x`` (shape ``(L,)``) as :math:`x_n`, ``n = self.n``, and

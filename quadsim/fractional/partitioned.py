@@ -9,6 +9,7 @@ import numpy as np
 import scipy.fft
 from numpy.typing import ArrayLike, NDArray
 
+from quadsim.fractional.compiled import PARTITIONED, Bank, empty_bank_fields
 from quadsim.fractional.online import OnlineFractionalOperator
 from quadsim.fractional.weights import gl_weights
 
@@ -105,6 +106,36 @@ class PartitionedOperator(OnlineFractionalOperator):
         self._history = np.zeros((n_lanes, n_steps))
         self._far_field = np.zeros((n_lanes, n_steps))
 
+    @property
+    def chunk_length(self) -> int:  # type: ignore[override]
+        # The far field of sample n is complete once the block holding n - b is: b samples.
+        return self.near_field
+
+    def compiled_bank(self) -> Bank:
+        weights = self._near_weights
+        if weights.ndim == 1:
+            weights, wrow = weights[None, :], np.zeros(self._n_lanes, dtype=np.int64)
+        else:
+            wrow = np.arange(self._n_lanes, dtype=np.int64)
+        fields = empty_bank_fields()
+        fields.update(
+            history=self._history,
+            far=self._far_field,
+            weights=np.ascontiguousarray(weights),
+            wrow=wrow,
+            scale=np.ascontiguousarray(self._lane_scale),
+        )
+        return Bank(PARTITIONED, **fields)
+
+    def after_chunk(self, samples_done: int, rows: tuple[int, int] | None = None) -> None:
+        # As _step_impl after the sample that completes a block: every segment size dividing
+        # samples_done (the chunk length b divides every block boundary).
+        if samples_done < self.n_steps:
+            for segment, size in enumerate(self._segment_sizes):
+                if samples_done % size:
+                    break
+                self._add_far_field(segment, size, samples_done, rows)
+
     def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         n, near_field = self.n, self.near_field
         self._history[:, n] = x
@@ -141,7 +172,7 @@ class PartitionedOperator(OnlineFractionalOperator):
             One past the last sample of the input block.
         rows : (int, int), optional
             Only the flat lanes ``start <= row < stop`` (default: all). Lanes are independent,
-            so disjoint row ranges may be updated concurrently (``quadsim.kernels`` does).
+            so disjoint row ranges may be updated concurrently (``quadsim.loop`` does).
         """
         start, stop_row = (0, self._n_lanes) if rows is None else rows
         kernel = self._segment_spectra[segment]

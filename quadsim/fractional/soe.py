@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.special import roots_jacobi, roots_legendre
 
 from quadsim.fractional._recent import RecentWeightedSum
+from quadsim.fractional.compiled import SOE, Bank, empty_bank_fields
 from quadsim.fractional.online import OnlineFractionalOperator
 from quadsim.fractional.weights import gl_weights
 
@@ -180,6 +181,7 @@ class SOEOperator(OnlineFractionalOperator):
         n_exact = operator.index(n_exact)
         self.tol, self.n_exact = float(tol), n_exact
         modes = [soe_tail_modes(a, n_exact, self.n_steps, tol) for a in self._group_orders]
+        self._group_modes = modes
         self.n_modes = max(len(rates) for rates, _ in modes)
         # Pad every order to the same number of modes with inert ones (c = 0, e^-s = 0).
         decrements = np.ones((self.n_modes, self.n_groups))
@@ -203,6 +205,27 @@ class SOEOperator(OnlineFractionalOperator):
     @property
     def nbytes(self) -> int:
         return super().nbytes + self._head.buffer.nbytes + self._head.reversed_weights.nbytes
+
+    def compiled_bank(self) -> Bank:
+        # Per distinct order: decrements 1 - e^{-s} and amplitudes c e^{-s K}, padded with
+        # inert modes as in __init__.
+        decay = np.zeros((self.n_groups, 1, self.n_modes))
+        gain = np.zeros((self.n_groups, self.n_modes))
+        for group, (rates, amplitudes) in enumerate(self._group_modes):
+            decay[group, 0, :] = 1.0
+            decay[group, 0, : len(rates)] = -np.expm1(-rates)
+            gain[group, : len(rates)] = amplitudes * np.exp(-rates * self.n_exact)
+        fields = empty_bank_fields()
+        fields.update(
+            history=np.zeros((self._n_lanes, self.n_exact)),
+            weights=gl_weights(self._group_orders, self.n_exact),
+            wrow=self._lane_group.astype(np.int64),
+            scale=np.ascontiguousarray(self._lane_scale),
+            modes=np.zeros((self._n_lanes, self.n_modes)),
+            decay=decay,
+            gain=gain,
+        )
+        return Bank(SOE, **fields)
 
     def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         value = self._head.push(x, evicted=self._delayed)

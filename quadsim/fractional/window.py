@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from quadsim.fractional._recent import RecentWeightedSum
+from quadsim.fractional.compiled import WINDOW, Bank, empty_bank_fields
 from quadsim.fractional.online import OnlineFractionalOperator
 from quadsim.fractional.weights import gl_weights
 
@@ -76,6 +77,17 @@ class WindowOperator(OnlineFractionalOperator):
     @property
     def nbytes(self) -> int:
         return super().nbytes + self._window.buffer.nbytes + self._window.reversed_weights.nbytes
+
+    def compiled_bank(self) -> Bank:
+        kept = self._window.length
+        fields = empty_bank_fields()
+        fields.update(
+            history=np.zeros((self._n_lanes, kept)),
+            weights=gl_weights(self._group_orders, kept),
+            wrow=self._lane_group.astype(np.int64),
+            scale=np.ascontiguousarray(self._lane_scale),
+        )
+        return Bank(WINDOW, **fields)
 
     def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         return self._window.push(x)

@@ -10,6 +10,8 @@ from pydantic import Field, field_validator, model_serializer, model_validator
 
 from .. import presets
 from .common import FieldValueError, NonNegative3, Positive3, StrictModel, Vector3
+from ..controllers import registry as controller_registry
+from ..controllers import spec_union
 from .controllers import ControllerSpec
 from .hardware import RotorSpec, SensorSpec
 from .trajectory import TrajectorySpec
@@ -238,17 +240,25 @@ class Scenario(StrictModel):
     fractional: FractionalSpec = Field(
         default_factory=FractionalSpec, description="fractional operator method"
     )
-    backend: Literal["auto", "numpy", "numba"] = Field(
+    backend: Literal["auto", "numba"] = Field(
         "auto",
         description=(
-            "time-loop implementation: numpy (the reference), numba (compiled kernels; "
-            "pip install 'quadsim[fast]'), auto (numba if installed and every controller and "
-            "feature of the batch has a kernel, else numpy); results agree to round-off"
+            "time-loop implementation: the compiled (numba) loop; auto and numba are the same "
+            "(the numpy reference loop is the test suite's oracle, tests/oracle)"
         ),
     )
     metrics: MetricsSpec = Field(default_factory=MetricsSpec, description="metric settings")
     output: OutputSpec = Field(default_factory=OutputSpec, description="time-series output")
     envelope: EnvelopeSpec = Field(default_factory=EnvelopeSpec, description="divergence bounds")
+    thrust_limit: float | None = Field(
+        None,
+        gt=0,
+        description=(
+            "opt-in actuator limit: the plant receives u1 clipped to [0, thrust_limit] [N], > 0 "
+            "(none: any thrust, negative included, as in the paper's model; the rotor model "
+            "clips per rotor instead)"
+        ),
+    )
     rotors: RotorSpec = Field(
         default_factory=RotorSpec,
         description="rotor model: mixer, speed saturation, motor lag (off by default)",
@@ -267,6 +277,8 @@ class Scenario(StrictModel):
                 data.pop("rotors", None)
             if self.sensors is None:
                 data.pop("sensors", None)
+            if self.thrust_limit is None:
+                data.pop("thrust_limit", None)
         return data
 
     @field_validator("vehicle", mode="before")
@@ -390,3 +402,13 @@ def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, An
         else:
             merged[key] = value
     return merged
+
+
+def _rebuild_controller_union() -> None:
+    # A controller type registered after this module was imported (in-process registration,
+    # e.g. a notebook or a test) joins the union the scenario validates against.
+    Scenario.model_fields["controllers"].annotation = list[spec_union()]
+    Scenario.model_rebuild(force=True)
+
+
+controller_registry.on_register(_rebuild_controller_union)

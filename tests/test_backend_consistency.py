@@ -1,20 +1,26 @@
-"""The compiled (numba) backend equals the numpy reference loop to round-off."""
+"""The compiled loop equals the numpy oracle (tests/oracle) for every registered controller,
+fractional method and hardware block: 1e-12 relative on records, 1e-9 on metrics.
+
+The oracle is quadsim's former numpy loop, an independent implementation (vectorised over
+lanes, one class per controller); only the two sums of a fractional operator and the
+near-hover divisions are ordered differently, so agreement is round-off, not bitwise.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracle.loop import ORACLE_CONTROLLERS, oracle_records
 
-from quadsim import ScenarioError, simulate
+from quadsim import loop, simulate
+from quadsim.controllers import controller_types
 from quadsim.schema import scenario_from_dict
 from quadsim.simulation import BatchSimulation, summarize
-
-pytest.importorskip("numba")
 
 DURATION = 0.6  # 600 samples: near field (64) plus far-field segments 64, 128, 256
 
 
-def _scenario(i: int, controller: dict, backend: str, **extra) -> object:
+def _scenario(i: int, controller: dict, backend: str = "auto", **extra) -> object:
     data = {
         "name": f"k{i}",
         "duration": DURATION,
@@ -28,16 +34,15 @@ def _scenario(i: int, controller: dict, backend: str, **extra) -> object:
         },
         "controllers": [controller],
         "output": {"timeseries": False},
-        "backend": backend,
         **extra,
     }
     return scenario_from_dict(data)
 
 
-def _batch(controllers: list[dict], backend: str, extras: list[dict] | None = None) -> list:
+def _batch(controllers: list[dict], extras: list[dict] | None = None, **common) -> list:
     extras = extras or [{} for _ in controllers]
     return [
-        _scenario(i, c, backend, **e)
+        _scenario(i, c, **{**common, **e})
         for i, (c, e) in enumerate(zip(controllers, extras, strict=True))
     ]
 
@@ -78,18 +83,33 @@ CASES = {
         {"preset": "fosmc_paper", "switching": "tanh", "boundary_layer": 0.05},
         {"preset": "fosmc_paper", "switching": "tanh", "beta": 0.8, "k": 2.0},
     ],
+    "robust_fosmc": [
+        {"preset": "robust_fosmc"},
+        {"preset": "robust_fosmc", "beta": 0.3, "eta0": 1.0,
+         "bounds": {"mass": [1.0, 6.0], "drag": [0.0, 0.05], "force": 2.0, "torque": 0.1}},
+        {"preset": "robust_fosmc", "switching": "sat", "boundary_layer": 0.1,
+         "beta": {"z": 0.7, "roll": 0.2, "pitch": 0.4, "yaw": 0.6}},
+    ],  # fmt: skip
+    "adaptive_fosmc": [
+        {"preset": "adaptive_fosmc"},
+        # a low k_max that the adaptation reaches: the projection runs
+        {"preset": "adaptive_fosmc", "beta": 0.3, "gamma": 400.0, "k_max": 2.0},
+        {"preset": "adaptive_fosmc", "switching": "tanh", "dead_zone": 0.0, "k": 0.0},
+    ],
+    # mixed switching laws in one group: each lane has its own code
+    "smc_mixed": [
+        {"preset": "smc_classical"},
+        {"preset": "smc_classical", "switching": "sat", "boundary_layer": 0.1},
+        {"preset": "smc_classical", "switching": "tanh", "boundary_layer": 0.02},
+    ],
 }
 
 
-def _records(scenarios: list) -> tuple[BatchSimulation, dict]:
+def _assert_same(scenarios: list, oracles: dict | None = None) -> dict:
+    """Run the batch compiled and in the oracle; compare records and metrics."""
     sim = BatchSimulation(scenarios)
-    return sim, sim.run()
-
-
-def _assert_same(scenarios_np: list, scenarios_nb: list) -> None:
-    sim_np, ref = _records(scenarios_np)
-    sim_nb, out = _records(scenarios_nb)
-    assert (sim_np.backend, sim_nb.backend) == ("numpy", "numba")
+    out = sim.run()
+    ref = oracle_records(BatchSimulation(scenarios), oracles)
     assert set(ref) == set(out)
     np.testing.assert_array_equal(ref["diverged_at"], out["diverged_at"])
     for key in ref:
@@ -101,18 +121,62 @@ def _assert_same(scenarios_np: list, scenarios_nb: list) -> None:
             scale = np.nanmax(np.abs(a), axis=0, initial=0.0) + 1e-300
         rel = np.nanmax(np.abs(a - b) / scale, initial=0.0)
         assert rel <= 1e-12, f"{key}: relative difference {rel:.2e}"
-    s_np, s_nb = summarize(sim_np, ref), summarize(sim_nb, out)
-    numeric = s_np.select_dtypes("number").columns
+    s_ref, s_out = summarize(sim, ref), summarize(sim, out)
+    numeric = s_ref.select_dtypes("number").columns
     np.testing.assert_allclose(
-        s_nb[numeric].to_numpy(float), s_np[numeric].to_numpy(float), rtol=1e-9, atol=1e-9
+        s_out[numeric].to_numpy(float), s_ref[numeric].to_numpy(float), rtol=1e-9, atol=1e-9
     )
-    assert s_np.drop(columns=numeric).equals(s_nb.drop(columns=numeric))
+    assert s_ref.drop(columns=numeric).equals(s_out.drop(columns=numeric))
+    return out
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_numba_equals_numpy_per_lane_parameters(case):
-    controllers = CASES[case]
-    _assert_same(_batch(controllers, "numpy"), _batch(controllers, "numba"))
+def test_compiled_equals_oracle_per_lane_parameters(case):
+    _assert_same(_batch(CASES[case]))
+
+
+def test_every_builtin_controller_is_covered():
+    # A new built-in controller needs an oracle and a case here; plugins test their own.
+    builtin = {t for t, cls in controller_types().items() if cls.__module__.startswith("quadsim.")}
+    assert builtin == set(ORACLE_CONTROLLERS)
+    assert builtin <= set(CASES)
+
+
+METHODS = {
+    "direct": {"method": "direct"},
+    "partitioned_32": {"method": "partitioned", "options": {"near_field": 32}},
+    "soe": {"method": "soe"},
+    "window": {"method": "window", "options": {"length": 100}},
+}
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+@pytest.mark.parametrize("case", ["fosmc", "robust_fosmc", "adaptive_fosmc"])
+def test_compiled_equals_oracle_for_every_fractional_method(method, case):
+    _assert_same(_batch(CASES[case], fractional=METHODS[method]))
+
+
+HARDWARE = {
+    # saturating rotors with a motor lag (the OS4 airframe carries rotor data)
+    "rotors_lag": {"vehicle": "os4", "rotors": {"enabled": True, "max_speed": 330.0,
+                                                 "time_constant": 0.02}},
+    "rotors_instant": {"vehicle": "os4", "rotors": {"enabled": True}},
+    "sensors": {"sensors": {"noise_std": {"position": 0.01, "rates": 0.02},
+                            "bias": {"attitude": 0.002}, "delay": 0.003}, "seed": 3},
+    "thrust_limit": {"thrust_limit": 21.0},
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("block", sorted(HARDWARE))
+@pytest.mark.parametrize("case", ["fbl", "fosmc", "robust_fosmc"])
+def test_compiled_equals_oracle_with_hardware(block, case):
+    # Only the first two lanes get the block: lanes with and without it share one group.
+    extras = [HARDWARE[block], HARDWARE[block], {}]
+    if block.startswith("rotors"):
+        extras[2] = {"vehicle": "os4"}
+    out = _assert_same(_batch(CASES[case], extras))
+    if block == "thrust_limit":
+        assert np.nanmax(out["inputs"][:, :2, 0]) <= 21.0
 
 
 def test_numba_equals_numpy_with_wind_disturbances_and_mixed_controllers():
@@ -159,74 +223,50 @@ def test_numba_equals_numpy_with_wind_disturbances_and_mixed_controllers():
             ),
         ]  # fmt: skip
 
-    _assert_same(batch("numpy"), batch("numba"))
+    _assert_same(batch("auto"))
 
 
-def test_numba_equals_numpy_when_a_lane_diverges():
+def test_compiled_equals_oracle_when_a_lane_diverges():
     # A tight velocity envelope makes the third lane leave it during the step.
-    controllers = CASES["fosmc"]
     extras = [{}, {}, {"envelope": {"velocity": 0.3}}]
-    scen_np, scen_nb = _batch(controllers, "numpy", extras), _batch(controllers, "numba", extras)
-    _assert_same(scen_np, scen_nb)
-    sim = BatchSimulation(scen_nb)
-    assert sim.run()["diverged_at"][2] > 0
+    out = _assert_same(_batch(CASES["fosmc"], extras))
+    assert out["diverged_at"][2] > 0
 
 
-def test_auto_backend_selection_and_errors():
-    fosmc = _batch([{"preset": "fosmc_paper"}], "auto")
-    assert BatchSimulation(fosmc).backend == "numba"
-    adaptive_spec = {"type": "adaptive_fosmc", "beta": 0.5, "lambda": 5.0, "eta": 10.0,
-                     "k": 1.0, "gamma": 50.0}  # fmt: skip
-    adaptive = scenario_from_dict(
-        {**fosmc[0].model_dump(by_alias=True), "controllers": [adaptive_spec]}
-    )
-    assert BatchSimulation([adaptive]).backend == "numpy"
-    with pytest.raises(ScenarioError, match="numba cannot run this scenario"):
-        BatchSimulation([adaptive.model_copy(update={"backend": "numba"})])
-    direct = scenario_from_dict(
-        {**fosmc[0].model_dump(by_alias=True), "fractional": {"method": "direct"}}
-    )
-    assert BatchSimulation([direct]).backend == "numpy"
-    # The backend is not part of what is computed: same fingerprint, and simulate reports it.
-    assert fosmc[0].fingerprint() == fosmc[0].model_copy(update={"backend": "numpy"}).fingerprint()
+def test_backend_is_recorded_and_not_fingerprinted():
+    fosmc = _batch([{"preset": "fosmc_paper"}])
+    assert fosmc[0].fingerprint() == fosmc[0].model_copy(update={"backend": "numba"}).fingerprint()
     assert simulate(fosmc).backend == "numba"
 
 
 @pytest.fixture
 def lane_threads(monkeypatch):
-    """The kernels split even these few lanes over two threads."""
-    from quadsim import kernels
-
-    monkeypatch.setattr(kernels, "MIN_LANES_PER_THREAD", 1)
-    kernels.set_threads(2)
+    """The loop splits even these few lanes over two threads."""
+    monkeypatch.setattr(loop, "MIN_LANES_PER_THREAD", 1)
+    loop.set_threads(2)
     yield
-    kernels.set_threads(None)
+    loop.set_threads(None)
 
 
 @pytest.mark.parametrize("case", ["fosmc", "smc_sat"])
-def test_threaded_lane_ranges_equal_numpy(lane_threads, case):
+def test_threaded_lane_ranges_equal_oracle(lane_threads, case):
     # Lane ranges of 1 and 2 lanes run in two threads, each with its own far-field rows.
-    controllers = CASES[case]
-    _assert_same(_batch(controllers, "numpy"), _batch(controllers, "numba"))
+    _assert_same(_batch(CASES[case]))
 
 
 def test_threaded_records_equal_serial_exactly(lane_threads):
     # Splitting lanes changes no arithmetic: the records are bitwise those of one thread,
     # here with two controller groups (each split in two) and a diverging lane.
-    from quadsim import kernels
-
     controllers = [*CASES["fosmc"], *CASES["fbl"]]
     extras = [{}, {}, {"envelope": {"velocity": 0.3}}, {}, {}, {}]
-    threaded = BatchSimulation(_batch(controllers, "numba", extras)).run()
-    kernels.set_threads(1)
-    serial = BatchSimulation(_batch(controllers, "numba", extras)).run()
+    threaded = BatchSimulation(_batch(controllers, extras)).run()
+    loop.set_threads(1)
+    serial = BatchSimulation(_batch(controllers, extras)).run()
     assert set(threaded) == set(serial)
     for key in serial:
         np.testing.assert_array_equal(threaded[key], serial[key], err_msg=key)
 
 
 def test_set_threads_rejects_zero():
-    from quadsim import kernels
-
     with pytest.raises(ValueError, match="at least one thread"):
-        kernels.set_threads(0)
+        loop.set_threads(0)

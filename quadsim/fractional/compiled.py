@@ -1,0 +1,234 @@
+r"""The online operators' per-sample step for the compiled loop.
+
+Every online method (:mod:`quadsim.fractional`) can hand its buffers to the compiled time loop
+as a :class:`Bank` (:meth:`OnlineFractionalOperator.compiled_bank`); the loop then advances it
+one lane's four channels at a time with :func:`step4`, the same sum
+
+.. math:: y_n = \Delta t^{-a} \sum_{j=0}^{n} w_j x_{n-j}
+
+as the numpy ``step`` of the method (the operations of a sum may be ordered differently, a
+round-off difference, see ``tests/test_backend_consistency.py``). Work that is not per sample,
+the far-field FFT blocks of the partitioned method, stays in numpy and runs between chunks of
+samples (:meth:`OnlineFractionalOperator.after_chunk`). Once a bank has been stepped by the
+compiled loop, the operator's own ``step`` must not be used on it again without ``reset``.
+
+A bank holds the rows ``r = 4 j + c`` (lane j, channel c). Fields a method does not use are
+1 x 1 placeholders, so every bank has the same numba type and one compiled loop serves every
+method (the method is a run-time branch).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from quadsim.jit import jit
+
+__all__ = [
+    "DIRECT",
+    "PARTITIONED",
+    "SOE",
+    "STATE_SPACE",
+    "WINDOW",
+    "Bank",
+    "empty_bank_fields",
+    "step4",
+]
+
+#: Method codes of :attr:`Bank.method`.
+PARTITIONED, DIRECT, WINDOW, SOE, STATE_SPACE = 0, 1, 2, 3, 4
+
+
+class Bank(NamedTuple):
+    r"""Buffers of one online operator over R rows, in the compiled loop's layout.
+
+    Attributes
+    ----------
+    method : int
+        :data:`PARTITIONED`, :data:`DIRECT`, :data:`WINDOW`, :data:`SOE` or :data:`STATE_SPACE`.
+    history : ndarray, shape (R, H)
+        Past inputs: the whole history (partitioned, direct) or a ring of the last H samples
+        (window, soe), slot ``n % H`` holding :math:`x_n`.
+    far : ndarray, shape (R, N)
+        Far-field accumulator of the partitioned method.
+    weights : ndarray, shape (G, W)
+        GL weights: time-reversed near-field weights (partitioned, direct), or
+        :math:`w_0 \dots w_{H-1}` (window, soe head); the state-space method keeps its output
+        row ``C`` here.
+    wrow : ndarray of int64, shape (R,)
+        Row of ``weights`` (and of ``decay``/``gain``) each row uses.
+    scale : ndarray, shape (R,)
+        :math:`\Delta t^{-a}` per row (1 for the state-space method).
+    modes : ndarray, shape (R, M)
+        Recursion states: sum-of-exponentials modes, or the filter state (state space).
+    decay : ndarray, shape (G, 1, M) or (G, M, M)
+        SOE: :math:`1 - e^{-s_i}`; state space: the discrete transition matrix ``A``.
+    gain : ndarray, shape (G, M)
+        SOE: amplitudes :math:`c_i e^{-s_i K}`; state space: the input column ``B``.
+    feedthrough : ndarray, shape (G,)
+        State space: the direct term ``D``.
+    """
+
+    method: int
+    history: np.ndarray
+    far: np.ndarray
+    weights: np.ndarray
+    wrow: np.ndarray
+    scale: np.ndarray
+    modes: np.ndarray
+    decay: np.ndarray
+    gain: np.ndarray
+    feedthrough: np.ndarray
+
+
+def empty_bank_fields() -> dict[str, np.ndarray]:
+    """Placeholders for the fields a method does not use (same dtypes and ranks)."""
+    return {
+        "history": np.zeros((1, 1)),
+        "far": np.zeros((1, 1)),
+        "weights": np.zeros((1, 1)),
+        "wrow": np.zeros(1, dtype=np.int64),
+        "scale": np.ones(1),
+        "modes": np.zeros((1, 1)),
+        "decay": np.zeros((1, 1, 1)),
+        "gain": np.zeros((1, 1)),
+        "feedthrough": np.zeros(1),
+    }
+
+
+@jit(inline="always")
+def _near4(bank, row0, n, first, out):
+    """Reversed-weight dot products of rows row0..row0+3 over lags first..n (sample n stored).
+
+    Each channel's sum is four interleaved partial sums, oldest first, and the four channels
+    run interleaved too: sixteen independent chains the CPU overlaps (one channel with one
+    running sum was about half of the loop's time). Each channel's operations and their order
+    are those of that channel alone.
+    """
+    history, weights, wrow = bank.history, bank.weights, bank.wrow
+    b = weights.shape[1]
+    offset = b - (n + 1 - first) - first
+    h0, h1, h2, h3 = history[row0], history[row0 + 1], history[row0 + 2], history[row0 + 3]
+    w0, w1 = weights[wrow[row0]], weights[wrow[row0 + 1]]
+    w2, w3 = weights[wrow[row0 + 2]], weights[wrow[row0 + 3]]
+    a00 = a01 = a02 = a03 = 0.0
+    a10 = a11 = a12 = a13 = 0.0
+    a20 = a21 = a22 = a23 = 0.0
+    a30 = a31 = a32 = a33 = 0.0
+    i = first
+    while i + 3 <= n:
+        o = offset + i
+        a00 += w0[o] * h0[i]
+        a01 += w0[o + 1] * h0[i + 1]
+        a02 += w0[o + 2] * h0[i + 2]
+        a03 += w0[o + 3] * h0[i + 3]
+        a10 += w1[o] * h1[i]
+        a11 += w1[o + 1] * h1[i + 1]
+        a12 += w1[o + 2] * h1[i + 2]
+        a13 += w1[o + 3] * h1[i + 3]
+        a20 += w2[o] * h2[i]
+        a21 += w2[o + 1] * h2[i + 1]
+        a22 += w2[o + 2] * h2[i + 2]
+        a23 += w2[o + 3] * h2[i + 3]
+        a30 += w3[o] * h3[i]
+        a31 += w3[o + 1] * h3[i + 1]
+        a32 += w3[o + 2] * h3[i + 2]
+        a33 += w3[o + 3] * h3[i + 3]
+        i += 4
+    while i <= n:
+        o = offset + i
+        a00 += w0[o] * h0[i]
+        a10 += w1[o] * h1[i]
+        a20 += w2[o] * h2[i]
+        a30 += w3[o] * h3[i]
+        i += 1
+    out[0] = (a00 + a01) + (a02 + a03)
+    out[1] = (a10 + a11) + (a12 + a13)
+    out[2] = (a20 + a21) + (a22 + a23)
+    out[3] = (a30 + a31) + (a32 + a33)
+
+
+@jit(inline="always")
+def _ring_sum(history, weights, r, g, n):
+    """sum_{i <= min(n, H-1)} w_i x_{n-i} over the ring of row r (sample n stored)."""
+    size = history.shape[1]
+    last = n if n < size - 1 else size - 1
+    total = 0.0
+    for i in range(last + 1):
+        total += weights[g, i] * history[r, (n - i) % size]
+    return total
+
+
+@jit
+def step4(bank, lane, n, x, out):
+    """Push sample n of the four channels of ``lane`` (inputs ``x[0:4]``); ``out`` <- D^a x.
+
+    Parameters
+    ----------
+    bank : Bank
+        The operator (rows ``4 lane .. 4 lane + 3``).
+    lane : int
+        Lane index within the operator's rows.
+    n : int
+        Sample index, 0 at t = 0; samples must arrive in order, n = 0, 1, 2, ...
+    x : ndarray, shape (4,)
+        The inputs :math:`x_n` of the channels z, phi, theta, psi.
+    out : ndarray, shape (4,)
+        Written with :math:`D^a x(t_n)` per channel.
+    """
+    row0 = 4 * lane
+    method = bank.method
+    if method == PARTITIONED or method == DIRECT:
+        for c in range(4):
+            bank.history[row0 + c, n] = x[c]
+        b = bank.weights.shape[1]
+        first = n - b + 1
+        if first < 0:
+            first = 0
+        _near4(bank, row0, n, first, out)
+        if method == PARTITIONED:
+            for c in range(4):
+                out[c] = (out[c] + bank.far[row0 + c, n]) * bank.scale[row0 + c]
+        else:
+            for c in range(4):
+                out[c] = out[c] * bank.scale[row0 + c]
+    elif method == WINDOW:
+        size = bank.history.shape[1]
+        for c in range(4):
+            r = row0 + c
+            bank.history[r, n % size] = x[c]
+            out[c] = _ring_sum(bank.history, bank.weights, r, bank.wrow[r], n) * bank.scale[r]
+    elif method == SOE:
+        size = bank.history.shape[1]
+        n_modes = bank.modes.shape[1]
+        for c in range(4):
+            r = row0 + c
+            g = bank.wrow[r]
+            evicted = bank.history[r, n % size]  # x_{n-K}, zero before K samples
+            bank.history[r, n % size] = x[c]
+            value = _ring_sum(bank.history, bank.weights, r, g, n)
+            tail = 0.0
+            for m in range(n_modes):
+                u = bank.modes[r, m]
+                u = (u - bank.decay[g, 0, m] * u) + evicted
+                bank.modes[r, m] = u
+                tail += bank.gain[g, m] * u
+            out[c] = (value + tail) * bank.scale[r]
+    else:  # STATE_SPACE: x_{n+1} = A x_n + B u_n, y_n = C x_n + D u_n
+        n_states = bank.modes.shape[1]
+        for c in range(4):
+            r = row0 + c
+            g = bank.wrow[r]
+            y = bank.feedthrough[g] * x[c]
+            for m in range(n_states):
+                y += bank.weights[g, m] * bank.modes[r, m]
+            # the state update needs the old state: keep it in the ring row of this channel
+            for m in range(n_states):
+                bank.history[r, m] = bank.modes[r, m]
+            for m in range(n_states):
+                acc = bank.gain[g, m] * x[c]
+                for i in range(n_states):
+                    acc += bank.decay[g, m, i] * bank.history[r, i]
+                bank.modes[r, m] = acc
+            out[c] = y

@@ -1,0 +1,593 @@
+r"""The compiled closed-loop time loop.
+
+At each control sample :math:`t_k = k\,\Delta t` of each lane (one simulated vehicle): the
+sensors turn the true state into the measurement (optional), the cascade
+(:mod:`quadsim.controllers.base`) forms the channel errors, the lane's control law
+(its :class:`~quadsim.controllers.Controller`'s ``law``) returns thrust and torques, the
+position loop and command filter prepare the next attitude command, the rotors turn the
+command into what the plant receives (optional), and RK4 integrates the plant
+(:func:`quadsim.model.plant_derivative`) to :math:`t_{k+1}` with the inputs, wind and
+disturbances held. Every equation lives in its own module as an ``@jit`` function; this module
+only sequences them and moves data.
+
+One compiled loop per controller type
+    :func:`compiled_loop` builds, for each registered controller type, a copy of the loop
+    template :func:`_advance` whose global ``controller_step`` is that type's law, and
+    compiles it with numba (cached on disk under a name that carries a hash of the sources
+    involved, so editing a law recompiles it). Plugins get the same treatment as built-ins.
+
+Chunks, threads and the far field
+    Lanes are independent except through the far-field FFT blocks of the partitioned
+    fractional operators, which run in numpy between *chunks* of samples (the near-field
+    length, 64 by default). So the loop advances each lane through a whole chunk before the
+    next lane (the lane's operator history stays in cache), and disjoint lane ranges run a
+    chunk (kernel, then their own far-field rows) in concurrent Python threads; the kernel
+    releases the GIL. Plain threads rather than numba's ``prange``: with numba's default
+    (OpenMP) threading layer a process that forks after a parallel region aborts, and sweeps
+    fork process pools. :func:`set_threads` (or ``QUADSIM_NUM_THREADS``) sets the number.
+
+Records are written component-major, (component, lane, sample): a lane's chunk of each
+component is one contiguous run, and every signal the metrics read, (sample, lane) of one
+component, is a Fortran-ordered view they use without a copy.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import sys
+import types
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor, wait
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from .controllers.base import (
+    DT,
+    MASS,
+    N_SIGNALS,
+    N_WORK,
+    TIME,
+    attitude_command,
+    cascade_signals,
+    filter_update,
+)
+from .fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
+from .integrators import combine, stage_state
+from .jit import compiled, numba_module
+from .model import plant_derivative
+from .rotors import mix_one, rotor_command, rotor_speed_at
+from .sensors import sensor_measure
+
+__all__ = [
+    "MIN_LANES_PER_THREAD",
+    "STANDARD_DIAGNOSTICS",
+    "Exo",
+    "Grid",
+    "Group",
+    "Hardware",
+    "Plant",
+    "Records",
+    "Refs",
+    "Status",
+    "compiled_loop",
+    "set_threads",
+    "threads",
+]
+
+#: Diagnostics the cascade records for every lane: desired roll and pitch (the command
+#: filter's output) and whether the singularity guard floored cos(phi) cos(theta).
+STANDARD_DIAGNOSTICS = ("phi_d", "theta_d", "guard")
+
+
+class Grid(NamedTuple):
+    """The time grid and the integrator: dt [s], RK step h = dt / substeps [s], the tableau."""
+
+    dt: float
+    h: float
+    substeps: int
+    n_steps: int
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+
+class Refs(NamedTuple):
+    """References, time-major (N+1, U, ...), and the trajectory row of each lane."""
+
+    traj_of_lane: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    yaw: np.ndarray
+    yaw_rate: np.ndarray
+    yaw_acc: np.ndarray
+
+
+class Plant(NamedTuple):
+    """The simulated plant of every lane (``quadsim.model.VehicleParams`` fields)."""
+
+    mass: np.ndarray
+    inertia: np.ndarray
+    drag: np.ndarray
+    rot_drag: np.ndarray
+    rotor_inertia: np.ndarray
+    gravity: np.ndarray
+
+
+class Exo(NamedTuple):
+    """Wind and disturbances: constant wind (L, 3) or a series (N+1, R, 3); disturbance values
+    (D, N+1) with their target (0 force, 1 torque), axis and lanes (D, L)."""
+
+    wind: np.ndarray
+    wind_series: np.ndarray
+    use_series: bool
+    run_of_lane: np.ndarray
+    dist_values: np.ndarray
+    dist_target: np.ndarray
+    dist_axis: np.ndarray
+    dist_mask: np.ndarray
+
+
+class Hardware(NamedTuple):
+    """Optional blocks per lane: thrust limit, rotors (mixer, saturation, lag), sensors."""
+
+    thrust_max: np.ndarray
+    rotor_on: np.ndarray
+    rotor_b: np.ndarray
+    rotor_d: np.ndarray
+    rotor_arm: np.ndarray
+    rotor_max_sq: np.ndarray
+    rotor_rate: np.ndarray
+    rotor_command: np.ndarray
+    rotor_speed: np.ndarray
+    sensor_on: np.ndarray
+    sensor_bias: np.ndarray
+    sensor_std: np.ndarray
+    sensor_delay: np.ndarray
+    sensor_run: np.ndarray
+    sensor_ring: np.ndarray
+    sensor_normals: np.ndarray
+
+
+class Group(NamedTuple):
+    """The lanes of one controller type: their ids, law parameters and state, the cascade's
+    parameters and state, the design model (mass, g, inertia, drag, rotational drag) and where
+    the law's diagnostics go among the recorded ones."""
+
+    lanes: np.ndarray
+    params: np.ndarray
+    state: np.ndarray
+    cascade_params: np.ndarray
+    cascade_state: np.ndarray
+    design: np.ndarray
+    diag_slot: np.ndarray
+
+
+class Records(NamedTuple):
+    """Component-major records (component, lane, sample)."""
+
+    states: np.ndarray
+    inputs: np.ndarray
+    diag: np.ndarray
+    rotor_speed: np.ndarray
+    rotor_saturated: np.ndarray
+    measured: np.ndarray
+
+
+class Status(NamedTuple):
+    """Lane state between chunks: the plant state, alive flags, divergence sample, envelope."""
+
+    state: np.ndarray
+    alive: np.ndarray
+    diverged_at: np.ndarray
+    envelope: np.ndarray
+
+
+def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1):  # noqa: C901
+    """Advance lanes j0 <= j < j1 of one controller group over samples k0 <= k < k1.
+
+    A template: :func:`compiled_loop` binds ``controller_step`` to a controller's law.
+    """
+    n_steps, dt, h = grid.n_steps, grid.dt, grid.h
+    n_stages = grid.b.shape[0]
+    n_dist = exo.dist_values.shape[0]
+    n_diag = group.diag_slot.shape[0]
+    # Scratch of one lane, allocated once per call: the step loop is the hot path.
+    y = np.empty(12)
+    y_old = np.empty(12)
+    seen = np.empty(12)
+    u = np.empty(4)
+    u_stage = np.empty(4)
+    sig = np.zeros(N_SIGNALS)
+    work = np.empty(N_WORK)
+    diag = np.empty(max(n_diag, 1))
+    w_l = np.empty(3)
+    f_l = np.empty(3)
+    t_l = np.empty(3)
+    ks = np.empty((n_stages, 12))
+    ys = np.empty(12)
+    speed = np.empty(4)
+    speed_sq = np.empty(4)
+    rotor_work = np.empty(4)
+    # One lane's records of this chunk, sample-major, copied out a component at a time.
+    n_std = 3
+    n_rec = 16 + n_std + n_diag + 5 + 12
+    chunk_rec = np.empty((k1 - k0, n_rec))
+    for j in range(j0, j1):
+        gl = group.lanes[j]
+        for i in range(12):
+            y[i] = status.state[gl, i]
+        m_p, g_p = plant.mass[gl], plant.gravity[gl]
+        inertia_p, drag_p, kr_p = plant.inertia[gl], plant.drag[gl], plant.rot_drag[gl]
+        jr = plant.rotor_inertia[gl]
+        for i in range(11):
+            sig[MASS + i] = group.design[j, i]
+        sig[DT] = dt
+        cp, cs = group.cascade_params[j], group.cascade_state[j]
+        params, cstate = group.params[j], group.state[j]
+        tr = refs.traj_of_lane[gl]
+        rotor = hw.rotor_on[gl]
+        sensor = hw.sensor_on[gl]
+        for k in range(k0, k1):
+            row = k - k0
+            # --- measurement ---
+            if sensor:
+                sensor_measure(
+                    y, k, hw.sensor_bias[gl], hw.sensor_std[gl],
+                    hw.sensor_normals[row, hw.sensor_run[gl]], hw.sensor_delay[gl],
+                    hw.sensor_ring[gl], seen,
+                )  # fmt: skip
+            else:
+                for i in range(12):
+                    seen[i] = y[i]
+            # --- cascade and law ---
+            guard = cascade_signals(
+                seen, refs.pos[k, tr], refs.vel[k, tr], refs.acc[k, tr], refs.yaw[k, tr],
+                refs.yaw_rate[k, tr], refs.yaw_acc[k, tr], cp, cs, sig,
+            )  # fmt: skip
+            sig[TIME] = k * dt
+            controller_step(params, cstate, sig, ops, j, k, u, diag, work)  # noqa: F821
+            attitude_command(seen, u[0], refs.pos[k, tr], refs.vel[k, tr], refs.acc[k, tr],
+                             cp, cs, sig)  # fmt: skip
+            chunk_rec[row, 16] = cs[0]
+            chunk_rec[row, 17] = cs[1]
+            chunk_rec[row, 18] = 1.0 if guard else 0.0
+            for c in range(n_diag):
+                chunk_rec[row, 19 + c] = diag[c]
+            filter_update(cp, cs)
+
+            # --- what the plant receives ---
+            alive = status.alive[gl]
+            if not alive:
+                for c in range(4):
+                    u[c] = 0.0
+            limit = hw.thrust_max[gl]
+            if limit == limit:  # opt-in thrust limit: u1 in [0, limit] (NaN: none)
+                u[0] = min(max(u[0], 0.0), limit)
+            residual = 0.0
+            if rotor:
+                b_r, d_r, l_r = hw.rotor_b[gl], hw.rotor_d[gl], hw.rotor_arm[gl]
+                command = hw.rotor_command[gl]
+                saturated = rotor_command(u, b_r, d_r, l_r, hw.rotor_max_sq[gl], command,
+                                          rotor_work)  # fmt: skip
+                if k == 0:  # trimmed start: the rotors rest at their first command
+                    for i in range(4):
+                        hw.rotor_speed[gl, i] = command[i]
+                rotor_speed_at(command, hw.rotor_speed[gl], hw.rotor_rate[gl], 0.0, speed)
+                for i in range(4):
+                    speed_sq[i] = speed[i] * speed[i]
+                mix_one(speed_sq, b_r, d_r, l_r, u)
+                residual = speed[0] - speed[1] + speed[2] - speed[3]
+                if not alive:
+                    for c in range(4):
+                        u[c] = 0.0
+                for i in range(4):
+                    chunk_rec[row, 19 + n_diag + i] = speed[i]
+                chunk_rec[row, 23 + n_diag] = 1.0 if saturated else 0.0
+            if sensor:
+                for i in range(12):
+                    chunk_rec[row, 24 + n_diag + i] = seen[i]
+            for i in range(12):
+                chunk_rec[row, i] = y[i]
+            for c in range(4):
+                chunk_rec[row, 12 + c] = u[c]
+            if k == n_steps:
+                break
+
+            # --- exogenous inputs of sample k ---
+            for i in range(3):
+                w_l[i] = exo.wind_series[k, exo.run_of_lane[gl], i] if exo.use_series else (
+                    exo.wind[gl, i]
+                )
+                f_l[i] = 0.0
+                t_l[i] = 0.0
+            for d in range(n_dist):
+                value = exo.dist_values[d, k]
+                if value != 0.0 and exo.dist_mask[d, gl]:
+                    if exo.dist_target[d] == 0:
+                        f_l[exo.dist_axis[d]] += value
+                    else:
+                        t_l[exo.dist_axis[d]] += value
+
+            # --- plant: RK substeps with the inputs held (lagged rotors: exact at each stage) ---
+            lagged = rotor and hw.rotor_rate[gl] > 0.0
+            for i in range(12):
+                y_old[i] = y[i]
+            t0 = k * dt
+            for sub in range(grid.substeps):
+                for s in range(n_stages):
+                    stage_state(y, ks, s, h, grid.a, ys)
+                    if lagged:
+                        offset = ((t0 + sub * h) + grid.c[s] * h) - t0
+                        rotor_speed_at(hw.rotor_command[gl], hw.rotor_speed[gl],
+                                       hw.rotor_rate[gl], offset, speed)  # fmt: skip
+                        for i in range(4):
+                            speed_sq[i] = speed[i] * speed[i]
+                        mix_one(speed_sq, hw.rotor_b[gl], hw.rotor_d[gl], hw.rotor_arm[gl],
+                                u_stage)  # fmt: skip
+                        if not alive:
+                            for c in range(4):
+                                u_stage[c] = 0.0
+                        residual = speed[0] - speed[1] + speed[2] - speed[3]
+                    else:
+                        for c in range(4):
+                            u_stage[c] = u[c]
+                    plant_derivative(ys, u_stage, m_p, inertia_p, drag_p, kr_p, g_p,
+                                     jr * residual, w_l, f_l, t_l, ks[s])  # fmt: skip
+                combine(y, ks, h, grid.b, ys)
+                for i in range(12):
+                    y[i] = ys[i]
+            if rotor:
+                rotor_speed_at(hw.rotor_command[gl], hw.rotor_speed[gl], hw.rotor_rate[gl], dt,
+                               speed)  # fmt: skip
+                for i in range(4):
+                    hw.rotor_speed[gl, i] = speed[i]
+            # NaN fails the comparison, so non-finite states count as outside the envelope.
+            inside = True
+            for i in range(12):
+                if not (abs(y[i]) <= status.envelope[gl, i]):
+                    inside = False
+            if alive and not inside:
+                status.diverged_at[gl] = k + 1
+                status.alive[gl] = False
+                for i in range(12):
+                    y[i] = y_old[i]
+        for i in range(12):
+            status.state[gl, i] = y[i]
+        n_done = k1 - k0
+        for i in range(12):
+            for kk in range(n_done):
+                rec.states[i, gl, k0 + kk] = chunk_rec[kk, i]
+        for c in range(4):
+            for kk in range(n_done):
+                rec.inputs[c, gl, k0 + kk] = chunk_rec[kk, 12 + c]
+        for c in range(n_std):
+            for kk in range(n_done):
+                rec.diag[c, gl, k0 + kk] = chunk_rec[kk, 16 + c]
+        for c in range(n_diag):
+            slot = group.diag_slot[c]
+            for kk in range(n_done):
+                rec.diag[slot, gl, k0 + kk] = chunk_rec[kk, 19 + c]
+        if rotor:  # rotor records are full-lane arrays whenever any lane has rotors
+            for i in range(4):
+                for kk in range(n_done):
+                    rec.rotor_speed[i, gl, k0 + kk] = chunk_rec[kk, 19 + n_diag + i]
+            for kk in range(n_done):
+                rec.rotor_saturated[0, gl, k0 + kk] = chunk_rec[kk, 23 + n_diag]
+        if sensor:
+            for i in range(12):
+                for kk in range(n_done):
+                    rec.measured[i, gl, k0 + kk] = chunk_rec[kk, 24 + n_diag + i]
+
+
+# -- one compiled loop per controller type ------------------------------------------------------
+
+_SOURCES = (
+    "loop.py",
+    "model.py",
+    "integrators.py",
+    "rotors.py",
+    "sensors.py",
+    "jit.py",
+    "controllers/base.py",
+    "fractional/compiled.py",
+)
+_loops: dict[str, Any] = {}
+
+
+def _source_key(controller: type) -> str:
+    """Hash of the sources a controller's compiled loop is made of.
+
+    numba checks a cached function only against its own file; the loop's code also comes
+    from the law's module and the shared modules, so their bytes name the cache entry.
+    """
+    digest = hashlib.sha256()
+    here = Path(__file__).parent
+    files = [here / name for name in _SOURCES]
+    module = sys.modules.get(controller.__module__)
+    if module is not None and getattr(module, "__file__", None):
+        files.append(Path(module.__file__))
+    law_module = sys.modules.get(controller.law.py_func.__module__)
+    if law_module is not None and getattr(law_module, "__file__", None):
+        files.append(Path(law_module.__file__))
+    for path in files:
+        try:
+            digest.update(path.read_bytes())
+        except OSError:
+            digest.update(str(path).encode())
+    return digest.hexdigest()[:12]
+
+
+def compiled_loop(controller: type) -> Any:
+    """The compiled loop of one controller type (built and compiled once per process).
+
+    Parameters
+    ----------
+    controller : type of quadsim.controllers.Controller
+        The declaration; its ``law`` is bound as the loop's ``controller_step``.
+    """
+    key = f"{controller.__module__}.{controller.__qualname__}"
+    if key in _loops:
+        return _loops[key]
+    numba = numba_module()
+    from .jit import cache_dir
+
+    name = "_advance__" + re.sub(r"\W", "_", controller.type) + "__" + _source_key(controller)
+    namespace = dict(_advance.__globals__)
+    namespace["controller_step"] = compiled(controller.law)
+    code = _advance.__code__.replace(co_name=name, co_qualname=name)
+    function = types.FunctionType(code, namespace, name, _advance.__defaults__)
+    function.__qualname__ = name
+    function.__module__ = __name__
+    function.__doc__ = _advance.__doc__
+    dispatcher = numba.njit(cache=cache_dir() is not None, nogil=True)(function)
+    _loops[key] = dispatcher
+    return dispatcher
+
+
+# -- threads ----------------------------------------------------------------------------------
+
+#: Fewest lanes worth a thread of their own: below this the hand-off costs more than it saves.
+#: A chunk of 64 samples takes about 1 us per lane and sample, a join some tens of us; two
+#: threads measured 1.2x faster than one at 40 lanes and 1.56x at 100 (FOSMC), no gain at 12.
+MIN_LANES_PER_THREAD = 16
+_threads: int | None = None  # set_threads(); None: QUADSIM_NUM_THREADS or the usable cores
+_pool: ThreadPoolExecutor | None = None
+_pool_owner = (0, 0)  # (pid, workers) of _pool
+
+
+def set_threads(n: int | None) -> None:
+    """Set how many threads the compiled loop may use (None: the default).
+
+    Parameters
+    ----------
+    n : int or None
+        At least 1; 1 runs everything in the calling thread. The default is the environment
+        variable ``QUADSIM_NUM_THREADS`` if set, else 1 inside a Dask worker, else the number
+        of usable cores. Process-pool sweep workers get their share of the cores
+        (``quadsim.sweeps``).
+    """
+    global _threads
+    if n is not None and n < 1:
+        raise ValueError(f"need at least one thread, got {n}")
+    _threads = n
+
+
+def threads() -> int:
+    """The number of threads the compiled loop may use (see :func:`set_threads`)."""
+    if _threads is not None:
+        return _threads
+    env = os.environ.get("QUADSIM_NUM_THREADS")
+    if env:
+        return max(1, int(env))
+    if _on_dask_worker():
+        # Dask runs a task on each of its worker threads (workers x threads = cores); kernel
+        # threads of a task's own would oversubscribe the cores (a 1000-point sweep on two
+        # workers: 46.4 s with them, 27.0 s without).
+        return 1
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def _on_dask_worker() -> bool:
+    """Whether this runs inside a Dask worker (never imports dask itself)."""
+    distributed = sys.modules.get("distributed")
+    if distributed is None:
+        return False
+    try:
+        distributed.get_worker()
+    except ValueError:  # "No worker found"
+        return False
+    return True
+
+
+def _executor(workers: int) -> ThreadPoolExecutor:
+    """A thread pool of this process. A forked child inherits the pool object without its
+    threads, so the pool is remembered with the pid that made it and remade in a child."""
+    global _pool, _pool_owner
+    if _pool is None or _pool_owner != (os.getpid(), workers):
+        _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="quadsim-kernel")
+        _pool_owner = (os.getpid(), workers)
+    return _pool
+
+
+def lane_ranges(n: int, parts: int) -> list[tuple[int, int]]:
+    """``parts`` contiguous, nearly equal ranges covering 0 <= j < n."""
+    edges = [n * p // parts for p in range(parts + 1)]
+    return list(zip(edges[:-1], edges[1:], strict=True))
+
+
+class GroupRun(NamedTuple):
+    """One controller group as the driver runs it: its compiled loop, arrays and operators."""
+
+    loop: Any
+    group: Group
+    operators: tuple
+    banks: tuple
+
+
+def run_chunks(
+    groups: list[GroupRun],
+    n_samples: int,
+    chunk: int,
+    shared: tuple,
+    before_chunk: Callable[[int, int], tuple] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> None:
+    """Run every group over samples 0 <= k < n_samples, a chunk at a time.
+
+    Parameters
+    ----------
+    groups : list of GroupRun
+    n_samples : int
+        N + 1.
+    chunk : int
+        Samples per chunk; must be a multiple-compatible length for every operator's
+        ``chunk_length``.
+    shared : tuple
+        ``(grid, refs, plant, exo, hardware, records, status)``.
+    before_chunk : callable, optional
+        ``before_chunk(k0, k1) -> hardware``: per-chunk inputs drawn in Python (sensor noise).
+    progress : callable, optional
+        ``progress(step, n_steps)``, about 200 times per run.
+    """
+    grid, refs, plant, exo, hardware, records, status = shared
+    n_steps = n_samples - 1
+    n_lanes = status.state.shape[0]
+    n_threads = max(1, min(threads(), n_lanes // MIN_LANES_PER_THREAD))
+    ranges = [lane_ranges(g.group.lanes.shape[0], n_threads) for g in groups]
+    report_every = max(1, n_steps // 200)
+
+    def advance(part: int, k0: int, k1: int, hw: Hardware) -> None:
+        for g, lane_range in zip(groups, ranges, strict=True):
+            j0, j1 = lane_range[part]
+            if j0 == j1:
+                continue
+            g.loop(k0, k1, grid, refs, plant, exo, hw, g.group, g.banks, records, status, j0, j1)
+            for op in g.operators:
+                op.after_chunk(k1, (4 * j0, 4 * j1))
+
+    pool = _executor(n_threads) if n_threads > 1 else None
+    k0 = 0
+    while k0 < n_samples:
+        k1 = min(n_samples, k0 + chunk)
+        hw = before_chunk(k0, k1) if before_chunk is not None else hardware
+        if pool is None:
+            advance(0, k0, k1, hw)
+        else:
+            futures = [pool.submit(advance, p, k0, k1, hw) for p in range(n_threads)]
+            wait(futures)  # all of them, even if one failed, before raising its error
+            for future in futures:
+                future.result()
+        for g in groups:
+            for op in g.operators:
+                op.advance_to(k1)
+        if progress is not None and (k0 // report_every != (k1 - 1) // report_every or k0 == 0):
+            progress(min(k1 - 1, n_steps), n_steps)
+        k0 = k1
+    if progress is not None:
+        progress(n_steps, n_steps)
+

@@ -1,0 +1,56 @@
+"""The compiled per-sample step of every online method equals the method's numpy step."""
+
+import numpy as np
+import pytest
+
+from quadsim.fractional import make_online_operator
+from quadsim.fractional.compiled import step4
+from quadsim.jit import compiled, jit
+
+
+@jit
+def _drive(bank, inputs, k0, k1, out):
+    """Push samples k0 <= n < k1 of inputs (N, L, 4), lane by lane, as the compiled loop does."""
+    x = np.empty(4)
+    y = np.empty(4)
+    for n in range(k0, k1):
+        for lane in range(inputs.shape[1]):
+            for c in range(4):
+                x[c] = inputs[n, lane, c]
+            step4(bank, lane, n, x, y)
+            for c in range(4):
+                out[n, lane, c] = y[c]
+
+
+CASES = [
+    ("partitioned", {}),
+    ("partitioned", {"near_field": 16}),
+    ("direct", {}),
+    ("window", {"length": 37}),
+    ("soe", {}),
+    ("soe", {"n_exact": 5, "tol": 1e-8}),
+]
+
+
+@pytest.mark.parametrize("method,options", CASES)
+@pytest.mark.parametrize("orders", ["shared", "per_lane"])
+def test_compiled_step_equals_numpy_step(method, options, orders):
+    rng = np.random.default_rng(3)
+    n_steps, lanes = 300, 5
+    order = 0.35 if orders == "shared" else rng.uniform(-0.9, 0.9, size=(lanes, 4))
+    # a smooth part plus a sign-switching part: both kinds of input the controllers feed
+    t = np.arange(n_steps) * 1e-3
+    inputs = np.sin(7 * t)[:, None, None] + np.sign(rng.standard_normal((n_steps, lanes, 4)))
+    reference = make_online_operator(method, order, 1e-3, (lanes, 4), n_steps, **options)
+    expected = np.array([reference.step(inputs[n]) for n in range(n_steps)])
+
+    op = make_online_operator(method, order, 1e-3, (lanes, 4), n_steps, **options)
+    bank = op.compiled_bank()
+    out = np.empty_like(inputs)
+    chunk = op.chunk_length or n_steps
+    for k0 in range(0, n_steps, chunk):
+        k1 = min(n_steps, k0 + chunk)
+        compiled(_drive)(bank, inputs, k0, k1, out)
+        op.after_chunk(k1)
+    # Round-off only: the sums are reordered. Scale: sum_j |w_j| max|x| dt^-a <= ~1e3 here.
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-11 * np.abs(expected).max())
