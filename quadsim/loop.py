@@ -300,8 +300,10 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
 
             # --- exogenous inputs of sample k ---
             for i in range(3):
-                w_l[i] = exo.wind_series[k, exo.run_of_lane[gl], i] if exo.use_series else (
-                    exo.wind[gl, i]
+                w_l[i] = (
+                    exo.wind_series[k, exo.run_of_lane[gl], i]
+                    if exo.use_series
+                    else (exo.wind[gl, i])
                 )
                 f_l[i] = 0.0
                 t_l[i] = 0.0
@@ -590,4 +592,3 @@ def run_chunks(
         k0 = k1
     if progress is not None:
         progress(n_steps, n_steps)
-

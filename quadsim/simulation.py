@@ -369,8 +369,9 @@ class BatchSimulation:
                 cascade_params=cascade_params(specs, self.dt),
                 cascade_state=cascade_state,
                 design=np.ascontiguousarray(
-                    np.column_stack([design.mass, design.gravity, design.inertia, design.drag,
-                                     design.rot_drag])  # fmt: skip
+                    np.column_stack(
+                        [design.mass, design.gravity, design.inertia, design.drag, design.rot_drag]
+                    )  # fmt: skip
                 ),
                 diag_slot=slots,
             )
@@ -474,7 +475,7 @@ def bytes_per_lane(scenario: Scenario, controller_type: str) -> int:
         doubles += 12
     total = 8 * samples * doubles
     per_channel = bytes_per_sample(scenario.fractional.method, samples, scenario.fractional.options)
-    return total + cls.n_fractional * 4 * per_channel
+    return int(total + cls.n_fractional * 4 * per_channel * samples)
 
 
 def _available_memory() -> int | None:

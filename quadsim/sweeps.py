@@ -74,7 +74,6 @@ __all__ = [
 DEFAULT_MAX_MEMORY = 2 * 1024**3  # bytes; leaves room for two chunks in flight on 8 GiB
 
 
-
 class SweepSpec(StrictModel):
     """A sweep as written in a ``sweep:`` block (or assembled from the command line)."""
 

@@ -85,10 +85,18 @@ CASES = {
     ],
     "robust_fosmc": [
         {"preset": "robust_fosmc"},
-        {"preset": "robust_fosmc", "beta": 0.3, "eta0": 1.0,
-         "bounds": {"mass": [1.0, 6.0], "drag": [0.0, 0.05], "force": 2.0, "torque": 0.1}},
-        {"preset": "robust_fosmc", "switching": "sat", "boundary_layer": 0.1,
-         "beta": {"z": 0.7, "roll": 0.2, "pitch": 0.4, "yaw": 0.6}},
+        {
+            "preset": "robust_fosmc",
+            "beta": 0.3,
+            "eta0": 1.0,
+            "bounds": {"mass": [1.0, 6.0], "drag": [0.0, 0.05], "force": 2.0, "torque": 0.1},
+        },
+        {
+            "preset": "robust_fosmc",
+            "switching": "sat",
+            "boundary_layer": 0.1,
+            "beta": {"z": 0.7, "roll": 0.2, "pitch": 0.4, "yaw": 0.6},
+        },
     ],  # fmt: skip
     "adaptive_fosmc": [
         {"preset": "adaptive_fosmc"},

@@ -7,11 +7,12 @@ import pytest
 from conftest import make_scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracle.rotors import RotorModel
 
 from quadsim.errors import ScenarioError
 from quadsim.integrators import RK4
 from quadsim.model import Exogenous, VehicleParams, state_derivative
-from quadsim.rotors import RotorModel, mix, residual_speed, unmix
+from quadsim.rotors import mix, residual_speed, unmix
 from quadsim.schema import load_scenario
 from quadsim.simulation import simulate
 

@@ -6,10 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import make_scenario
+from oracle.sensors import SensorModel
 
 from quadsim.errors import ScenarioError
 from quadsim.model import STATE_NAMES
-from quadsim.sensors import SensorModel
 from quadsim.simulation import simulate
 
 NOISE = {"position": 0.01, "velocity": 0.05, "attitude": 0.002, "rates": [0.01, 0.02, 0.03]}
@@ -117,9 +117,8 @@ def test_noise_does_not_depend_on_batch_order_or_company():
 
 
 def test_sensors_off_changes_nothing():
-    # One backend for both (auto would run the sensor-free one compiled, equal only to round-off).
-    plain = make_scenario(duration=1.0, backend="numpy")
-    zero = make_scenario(duration=1.0, sensors={}, backend="numpy")
+    plain = make_scenario(duration=1.0)
+    zero = make_scenario(duration=1.0, sensors={})
     assert "sensors" not in plain.resolved()
     a, b = simulate(plain).timeseries, simulate(zero).timeseries
     pd.testing.assert_frame_equal(a[list(STATE_NAMES)], b[list(STATE_NAMES)], check_exact=True)

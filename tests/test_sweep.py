@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from quadsim.errors import ScenarioError
+from quadsim.fractional.factory import bytes_per_sample
 from quadsim.schema import scenario_from_dict
 from quadsim.simulation import simulate
 from quadsim.sweep_targets import TargetError, resolve_target
@@ -164,7 +165,12 @@ def test_out_of_range_monte_carlo_draw_names_the_point(base):
 def test_memory_budget_and_grouping_by_time_grid(base):
     plan = _plan(base, {"beta": "linspace(0.1,0.9,9)", "dt": "0.005,0.01"})
     lane = {c.type: bytes_per_lane(plan.scenarios[0], c.type) for c in base.controllers}
-    assert lane["fbl"] == 8 * 301 * 30
+    # From the declarations: records (27 doubles a sample) plus, for FOSMC, its four sliding
+    # variables and two 4-channel partitioned operators at 32 bytes per channel and sample.
+    assert lane["fbl"] == 8 * 301 * 27
+    fractional = plan.scenarios[0].fractional
+    per_channel = bytes_per_sample(fractional.method, 301, fractional.options)
+    assert lane["fosmc"] == 8 * 301 * (27 + 4) + 2 * 4 * per_channel * 301
     per_point = lane["fbl"] + lane["fosmc"]
     chunks = plan_chunks(plan.scenarios, 4 * per_point)
     dt_of = [{plan.scenarios[i].dt for i in c} for c in chunks]

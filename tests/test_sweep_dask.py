@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from test_sweep import BASE
 
-from quadsim import kernels
+from quadsim import loop as kernels
 from quadsim.schema import scenario_from_dict
 from quadsim.sweeps import SweepSpec, expand, run_chunk, run_sweep
 

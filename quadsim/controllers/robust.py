@@ -39,7 +39,6 @@ the guarantee is for the integer-order surface; with :math:`\beta > 0` it is the
 applied to the fractional surface.
 """
 
-
 from __future__ import annotations
 
 from typing import Literal
@@ -55,13 +54,13 @@ from .base import (
     COS_TILT,
     DRAG,
     DT,
-    E,
     E_DOT,
     GRAVITY,
     ROT_DRAG,
-    Y,
     Controller,
+    E,
     ParamLayout,
+    Y,
     clip,
     label_field,
     rotational_drift,
@@ -178,9 +177,9 @@ def robust_fosmc_law(params, state, signals, ops, lane, k, u, diag, work):
         if c == 0:
             bound = params[R_FORCE] + params[R_DRAG_SPREAD] * abs(signals[Y + 5])
         else:
-            bound = params[R_TORQUE + c - 1] + params[
-                R_ROT_DRAG_SPREAD + c - 1
-            ] * signals[ROT_DRAG + c - 1] * abs(signals[Y + 8 + c])
+            bound = params[R_TORQUE + c - 1] + params[R_ROT_DRAG_SPREAD + c - 1] * signals[
+                ROT_DRAG + c - 1
+            ] * abs(signals[Y + 8 + c])
         zeta = params[R_ZETA + c]
         gain = zeta * (bound + params[R_ETA0 + c]) + (zeta - 1) * abs(equivalent[c])
         reaching[c] = params[R_ETA + c] * surface + gain * switch(

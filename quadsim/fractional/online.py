@@ -160,7 +160,9 @@ class OnlineFractionalOperator(abc.ABC):
         """
         raise NotImplementedError(f"the {self.method!r} method has no compiled step")
 
-    def after_chunk(self, samples_done: int, rows: tuple[int, int] | None = None) -> None:
+    def after_chunk(  # noqa: B027  (optional hook: most methods have nothing to do)
+        self, samples_done: int, rows: tuple[int, int] | None = None
+    ) -> None:
         """Work due once the compiled loop has pushed samples ``< samples_done``, for the flat
         rows ``start <= row < stop`` (all rows by default). Disjoint row ranges may run
         concurrently. Default: nothing."""

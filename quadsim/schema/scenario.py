@@ -9,9 +9,9 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, field_validator, model_serializer, model_validator
 
 from .. import presets
-from .common import FieldValueError, NonNegative3, Positive3, StrictModel, Vector3
 from ..controllers import registry as controller_registry
 from ..controllers import spec_union
+from .common import FieldValueError, NonNegative3, Positive3, StrictModel, Vector3
 from .controllers import ControllerSpec
 from .hardware import RotorSpec, SensorSpec
 from .trajectory import TrajectorySpec

@@ -156,11 +156,11 @@ def oracle_records(sim: BatchSimulation, oracles: dict | None = None) -> dict[st
         if rotors is not None:
             exo.rotor_residual[rotor_lanes] = omega
 
-        def derivative(_t, y, _u=u, _t0=t):
+        def derivative(_t, y, _u=u, _t0=t, _alive=alive):
             if lagged:
                 _u = _u.copy()
                 _u[rotor_lanes], exo.rotor_residual[rotor_lanes] = rotors.inputs_at(_t - _t0)
-                _u[~alive] = 0.0
+                _u[~_alive] = 0.0
             return state_derivative(y, _u, plant, exo)
 
         new_state = state

@@ -47,6 +47,7 @@ import numpy as np
 
 from quadsim.fractional import make_online_operator
 from quadsim.model import VZ, P
+
 from .cascade import rotational_drift
 from .sliding_mode import FractionalSlidingMode
 

@@ -34,6 +34,7 @@ import numpy as np
 
 from quadsim.fractional import make_online_operator
 from quadsim.model import VZ
+
 from .cascade import CascadedController, rotational_drift
 
 
