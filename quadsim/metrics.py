@@ -59,6 +59,17 @@ class MetricSettings:
     pct_floor : float
         Units of the signal (m or rad). When the mean :math:`|r|` over the steady-state window
         is below this, ``ss_error_pct`` is NaN: a percentage of (nearly) zero means nothing.
+    settling_dwell : float
+        Fraction of a step segment's length for which the output must be seen inside the
+        settling band, from its last entry to the segment's end, to count as settled; in
+        [0, 1). The default 0.1 is the share of the run that ``ss_window`` already takes as
+        "the end": a response that has only just entered the band may still leave it, and a
+        finite record cannot tell, so it is reported as not settled (NaN).
+    settling_min_dwell : float
+        Floor of that dwell [s], >= 0, for short segments. The default 0.5 s is five time
+        constants of the shipped FBL design's 10 rad/s channels: within it their slowest
+        designed mode decays by e^-5, so a response still inside the band after it is not just
+        passing through.
     """
 
     ss_window: float = 0.1
@@ -66,6 +77,8 @@ class MetricSettings:
     rise_low: float = 0.1
     rise_high: float = 0.9
     pct_floor: float = 1e-6
+    settling_dwell: float = 0.1
+    settling_min_dwell: float = 0.5
 
     def __post_init__(self) -> None:
         if not 0.0 < self.ss_window <= 1.0:
@@ -78,6 +91,16 @@ class MetricSettings:
             )
         if not self.pct_floor >= 0.0:
             raise ValueError(f"pct_floor must be non-negative, got {self.pct_floor}")
+        if not 0.0 <= self.settling_dwell < 1.0:
+            raise ValueError(f"settling_dwell must lie in [0, 1), got {self.settling_dwell}")
+        if not self.settling_min_dwell >= 0.0:
+            raise ValueError(
+                f"settling_min_dwell must be non-negative, got {self.settling_min_dwell}"
+            )
+
+    def required_dwell(self, t_start: float, t_end: float) -> float:
+        """Time [s] the output must stay in the band before ``t_end`` to count as settled."""
+        return max(self.settling_min_dwell, self.settling_dwell * (t_end - t_start))
 
 
 class StepLike(Protocol):
@@ -189,22 +212,27 @@ def _rise_time(t_seg: FloatArray, progress: FloatArray, low: float, high: float)
 
 
 def _settling_time(
-    t_seg: FloatArray, deviation: FloatArray, band: float, t_step: float
+    t_seg: FloatArray, deviation: FloatArray, band: float, t_step: float, min_dwell: float
 ) -> FloatArray:
     """Time after ``t_step`` from which ``deviation`` stays within ``band`` (per run).
 
-    0 if the deviation never leaves the band, NaN if it is still outside at the segment's last
-    sample.
+    0 if the deviation never leaves the band. NaN ("not settled") if it is still outside at the
+    segment's last sample, or if it entered the band for good less than ``min_dwell`` [s]
+    before that sample: a response seen inside the band only briefly at the end of the record
+    cannot be judged settled.
     """
     n = t_seg.size
     outside = deviation > band
     ever_outside = outside.any(axis=0)
     last_out = n - 1 - np.argmax(outside[::-1], axis=0)
-    settled = last_out < n - 1
     # The band is entered for good between last_out and the next sample; reuse the first-
     # crossing interpolation on the negated deviation, which rises through -band there.
     k_in = np.minimum(last_out + 1, n - 1)
     t_in = _crossing_time(t_seg, -deviation, -band, k_in)
+    # Slack far below one step, so a dwell that equals min_dwell on the grid is not lost to
+    # the rounding of the interpolated entry time.
+    dwell_ok = t_seg[-1] - t_in >= min_dwell - _time_tolerance(t_seg)
+    settled = (last_out < n - 1) & dwell_ok
     return np.where(ever_outside, np.where(settled, t_in - t_step, np.nan), 0.0)
 
 
@@ -256,9 +284,14 @@ def tracking_metrics(
             crossings of ``rise_low`` and ``rise_high`` of :math:`(y - y_i)/\Delta` [s]; NaN if
             the upper level is never reached.
         ``settling_time``
-            Max over segments of the time after ``t_start`` from which
+            Max over segments of the time :math:`t_s` after ``t_start`` from which
             :math:`|y - y_f| \le` ``settling_band`` :math:`|\Delta|` holds up to ``t_end`` [s];
-            0 if the output never leaves the band, NaN if it has not settled by ``t_end``.
+            0 if the output never leaves the band. NaN ("not settled") if it is outside at
+            ``t_end``, or if it has been inside for less than the dwell
+            :math:`\max(` ``settling_min_dwell``, ``settling_dwell``
+            :math:`(t_{end} - t_{start}))` before ``t_end`` (0.5 s and 10 % by default): an
+            entry into the band in the last moments of a segment does not show that the
+            response stays there.
 
         The three step metrics are NaN when no segment applies. Every metric is NaN for a run
         whose ``output`` or ``reference`` contains a non-finite sample.
@@ -322,6 +355,7 @@ def tracking_metrics(
                     np.abs(y_seg - segment.final),
                     settings.settling_band * abs(step),
                     float(segment.t_start),
+                    settings.required_dwell(float(segment.t_start), float(segment.t_end)),
                 )
             )
             if rise_time is None:

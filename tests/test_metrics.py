@@ -326,6 +326,56 @@ def test_settling_never_and_always():
     assert m["rise_time"][1] == 0.0  # past both levels at the first sample
 
 
+@pytest.mark.parametrize(
+    "tau, t_end, settled",
+    [
+        # Band entry t* = tau ln 50 (1.956 s for tau = 0.5, 7.824 s for tau = 2).
+        (0.5, 2.3, False),  # in the band for 0.344 s < the 0.5 s floor
+        (0.5, 2.5, True),  # 0.544 s >= max(0.5, 0.25)
+        (2.0, 8.5, False),  # 0.676 s: above the floor but < 10 % of the 8.5 s segment
+        (2.0, 9.0, True),  # 1.176 s >= max(0.5, 0.9)
+        (0.5, 10.0, True),
+    ],
+)
+def test_settling_needs_a_dwell_in_the_band(tau, t_end, settled):
+    r"""y = 1 - e^{-t/tau} enters the 2 % band at t* = tau ln 50 and stays; it counts as settled
+    only if the record shows it there for max(0.5 s, 10 % of the segment)."""
+    t = grid(t_end, DT_FIRST)
+    y = column(1.0 - np.exp(-t / tau))
+    segment = StepSegment(axis=2, t_start=0.0, t_end=t_end, initial=0.0, final=1.0)
+    m = tracking_metrics(t, y, np.ones_like(y), [segment])
+    t_star = tau * np.log(50.0)
+    dwell = t_end - t_star
+    assert (dwell >= MetricSettings().required_dwell(0.0, t_end)) == settled  # the case holds
+    if settled:
+        tol = interpolation_time_error(DT_FIRST, 1.0 / tau**2, 1.0 / tau)
+        assert m["settling_time"][0] == pytest.approx(t_star, abs=tol)
+    else:
+        assert np.isnan(m["settling_time"][0])
+
+
+def test_entering_the_band_in_the_final_samples_is_not_settled():
+    """The issue's case: an oscillation of +-0.19 about the final value up to 9.92 s of a 10 s
+    run (a 1 m step, 2 % band = 0.02 m) was reported as settled at 7.92 s after a 2 s step."""
+    t = grid(10.0, 0.01)
+    y = np.where(t <= 9.92, 1.0 + 0.19 * np.cos(2 * np.pi * t), 1.0)
+    segment = StepSegment(axis=2, t_start=2.0, t_end=10.0, initial=0.0, final=1.0)
+    m = tracking_metrics(t, column(y), np.ones((t.size, 1)), [segment])
+    assert np.isnan(m["settling_time"][0])
+    # With the dwell requirement off, the old reading comes back: entry just after 9.92 s.
+    lax = MetricSettings(settling_dwell=0.0, settling_min_dwell=0.0)
+    m0 = tracking_metrics(t, column(y), np.ones((t.size, 1)), [segment], lax)
+    assert 7.92 <= m0["settling_time"][0] <= 7.93
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"settling_dwell": 1.0}, {"settling_dwell": -0.1}, {"settling_min_dwell": -1.0}]
+)
+def test_dwell_settings_are_checked(kwargs):
+    with pytest.raises(ValueError, match="settling_"):
+        MetricSettings(**kwargs)
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     offset=st.floats(-100.0, 100.0),
