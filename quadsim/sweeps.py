@@ -10,7 +10,8 @@ values written in the grammar of :mod:`quadsim.sweep_grammar`. :func:`expand` tu
 - ``samples = N``: parameters given as distributions are drawn N times, by plain Monte Carlo
   from ``numpy.random.default_rng(seed)`` or, with ``lhs``, by a Latin hypercube
   (:class:`scipy.stats.qmc.LatinHypercube`); parameters given as lists are crossed with the
-  draws.
+  draws in ``grid`` mode, and paired with them in ``zip`` mode (draw i with the i-th value of
+  every list, so each list must hold N values: e.g. one noise seed per Monte Carlo draw).
 
 :func:`run_sweep` groups the points into chunks that fit a memory budget and simulates each
 chunk as one :class:`~quadsim.simulation.BatchSimulation`. Every lane of a batch evolves by
@@ -266,6 +267,21 @@ def _point_values(spec: SweepSpec, parameters: list[Parameter]) -> list[dict[str
                 "sweep",
                 [FieldProblem("--mode zip", f"parameters have unequal lengths ({text})")],
             )
+        if dists and spec.samples not in lengths.values():
+            # zip pairs draw i with value i of each list; crossing them instead (as grid does)
+            # would silently multiply the point count, so unequal counts are refused.
+            text = ", ".join(f"{n}: {k}" for n, k in lengths.items())
+            raise ScenarioError(
+                "sweep",
+                [
+                    FieldProblem(
+                        "--mode zip",
+                        f"--samples {spec.samples} draws are paired with the list values, "
+                        f"which have another length ({text})",
+                        "--samples equal to the lists' length, or --mode grid to cross them",
+                    )
+                ],
+            )
         combos = list(zip(*(p.values for p in lists), strict=True))  # type: ignore[misc]
     else:
         combos = list(itertools.product(*(p.values for p in lists)))  # type: ignore[misc]
@@ -274,6 +290,11 @@ def _point_values(spec: SweepSpec, parameters: list[Parameter]) -> list[dict[str
         return grid
     u = _draws(spec, dists)
     draws = np.column_stack([p.values.transform(u[:, j]) for j, p in enumerate(dists)])  # type: ignore[union-attr]
+    if spec.mode == "zip" and lists:
+        return [
+            {**g, **{p.name: float(row[j]) for j, p in enumerate(dists)}}
+            for g, row in zip(grid, draws, strict=True)
+        ]
     return [
         {**g, **{p.name: float(row[j]) for j, p in enumerate(dists)}} for g in grid for row in draws
     ]

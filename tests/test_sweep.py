@@ -118,6 +118,21 @@ def test_zip_pairs_values_and_rejects_unequal_lengths(base):
         _plan(base, {"beta": "0.2,0.4", "mass": "2,3,4"}, mode="zip")
 
 
+def test_zip_pairs_each_draw_with_one_list_value(base):
+    # Issue 11: zip with --samples crossed the 4 seeds with the 4 draws (16 points).
+    zipped = _plan(base, {"seed": "range(0,4,1)", "mass": "uniform(3,5)"}, mode="zip", samples=4)
+    crossed = _plan(base, {"seed": "range(0,4,1)", "mass": "uniform(3,5)"}, samples=4)
+    assert zipped.n_points == 4 and crossed.n_points == 16
+    assert zipped.points["param_seed"].tolist() == [0, 1, 2, 3]
+    # The same draws as a plain Monte Carlo sweep of mass alone (same seed), in order.
+    alone = _plan(base, {"mass": "uniform(3,5)"}, samples=4)
+    assert zipped.points["param_mass"].tolist() == alone.points["param_mass"].tolist()
+    assert [s.seed for s in zipped.scenarios] == [0, 1, 2, 3]
+    assert [s.plant.mass for s in zipped.scenarios] == alone.points["param_mass"].tolist()
+    with pytest.raises(ScenarioError, match=r"(?s)--mode zip.*--samples 5.*seed: 4"):
+        _plan(base, {"seed": "range(0,4,1)", "mass": "uniform(3,5)"}, mode="zip", samples=5)
+
+
 def test_monte_carlo_is_seeded_and_lhs_is_stratified(base):
     a = _plan(base, {"mass": "uniform(1,6)"}, samples=20, seed=3)
     b = _plan(base, {"mass": "uniform(1,6)"}, samples=20, seed=3)

@@ -37,6 +37,7 @@ def base_file(tmp_path):
         (["-p", "beta"], "NAME=VALUES"),
         (["-p", "mass=2", "--max-memory", "lots"], "memory size"),
         (["-p", "mass=2", "--mode", "spiral"], "mode"),
+        (["-p", "seed=0,1", "-p", "mass=uniform(3,5)", "--mode", "zip", "--samples", "3"], "zip"),
     ],
 )
 def test_bad_specs_exit_2_naming_the_problem(base_file, tmp_path, args, fragment):
