@@ -128,11 +128,41 @@ def metrics_table(summary, title: str) -> Table:
     return table
 
 
+#: At most this many diverged lanes are listed one by one.
+MAX_DIVERGED_LISTED = 20
+
+FAIL_ON_DIVERGENCE = typer.Option(
+    "--fail-on-divergence", help="Exit 1 if any run diverged (results are written first)."
+)
+
+
+def report_divergence(summary, label, fail: bool) -> None:
+    """List the diverged lanes with their divergence times; exit 1 if ``fail`` and any did.
+
+    ``label(row)`` names a row of ``summary`` (a dict: scenario or sweep point, controller).
+    """
+    rows = summary[summary["diverged"].astype(bool)]
+    if rows.empty:
+        return
+    console.print(f"[bold red]diverged[/]: {len(rows)} of {len(summary)} run(s)")
+    for row in rows.head(MAX_DIVERGED_LISTED).to_dict("records"):
+        t = _format(float(row.get("t_diverged", math.nan)))
+        console.print(f"  {label(row)} at t = {t} s", markup=False)
+    if len(rows) > MAX_DIVERGED_LISTED:
+        console.print(
+            f"  ... and {len(rows) - MAX_DIVERGED_LISTED} more (summary.parquet: diverged, "
+            "t_diverged)"
+        )
+    if fail:
+        raise typer.Exit(code=1)
+
+
 @app.command()
 def run(
     scenario: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("results"),
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    fail_on_divergence: Annotated[bool, FAIL_ON_DIVERGENCE] = False,
 ) -> None:
     """Simulate every controller of SCENARIO and write Parquet results to OUT."""
     from .io import write_run
@@ -150,6 +180,9 @@ def run(
         metrics_table(result.summary, f"{spec.name}  ({result.wall_time:.2f} s, {result.backend})")
     )
     console.print(f"results: {folder}")
+    report_divergence(
+        result.summary, lambda row: f"{spec.name} / {row['controller']}", fail_on_divergence
+    )
 
 
 @app.command()
@@ -348,6 +381,7 @@ def sweep(
         bool, typer.Option("--dry-run", help="Print the expanded points; write nothing.")
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    fail_on_divergence: Annotated[bool, FAIL_ON_DIVERGENCE] = False,
 ) -> None:
     """Run SOURCE over a grid, zip or random sample of parameter values, resumably."""
     import pandas as pd
@@ -379,8 +413,8 @@ def sweep(
     if executor not in ("local", "dask"):
         err_console.print(f"error: unknown --executor {executor!r}; choose local or dask")
         raise typer.Exit(code=2)
-    line = chunk_plan_summary(plan, budget // max(1, workers), chunk_points)
     if dry_run:
+        line = chunk_plan_summary(plan, budget // max(1, workers), chunk_points)
         table = Table(title=f"{spec.name}: {plan.n_points} points")
         for column in plan.points.columns:
             table.add_column(column, justify="right")
@@ -401,7 +435,6 @@ def sweep(
             rate = steps / elapsed if elapsed > 0 else 0.0
             return Text(f"{rate:,.0f} vehicle-steps/s")
 
-    err_console.print(line)
     with progress_bar(
         TextColumn("{task.completed:.0f}/{task.total:.0f} points"), StepsPerSecond(), quiet=quiet
     ) as bar:
@@ -426,6 +459,8 @@ def sweep(
                 timeseries=timeseries,
                 decimation=decimation,
                 progress=progress,
+                # the plan that runs, which on resume is the manifest's done chunks + the rest
+                announce=lambda text: err_console.print(text, markup=False, highlight=False),
             )
         except ScenarioError as exc:
             _fail(exc)
@@ -443,6 +478,13 @@ def sweep(
         f"{result.chunks_run} chunk(s) run, {result.chunks_reused} reused; "
         f"{diverged} diverged run(s); results: {result.folder}"
     )
+    params = [c for c in result.summary.columns if c.startswith("param_")]
+
+    def label(row: dict) -> str:
+        values = ", ".join(f"{c.removeprefix('param_')}={_format(row[c])}" for c in params)
+        return f"point {row['point']} ({values}) / {row['controller']}"
+
+    report_divergence(result.summary, label, fail_on_divergence)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -34,6 +34,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import os
 import re
 import time
 from collections.abc import Callable, Sequence
@@ -48,7 +49,14 @@ import yaml
 from pydantic import Field, ValidationError
 
 from .errors import FieldProblem, ScenarioError
-from .io import provenance, write_json, write_parquet
+from .io import (
+    FolderLock,
+    FolderLockedError,
+    provenance,
+    remove_abandoned_temps,
+    write_json,
+    write_parquet,
+)
 from .kernels import set_threads
 from .kernels import threads as kernel_threads
 from .model import INPUT_NAMES, STATE_NAMES
@@ -58,6 +66,7 @@ from .schema.loading import problems_from_validation
 from .simulation import BatchSimulation, summarize
 from .sweep_grammar import Distribution, GrammarError, Scalar, parse_values
 from .sweep_targets import Target, TargetError, resolve_target, set_path
+from .workers import tie_to_parent
 
 __all__ = [
     "DEFAULT_MAX_MEMORY",
@@ -476,45 +485,137 @@ def _completed(folder: Path, index: int, points: list[int]) -> pd.DataFrame | No
     return frame
 
 
-def _open_folder(plan: SweepPlan, out: Path, chunks: list[list[int]]) -> tuple[Path, dict]:
-    folder = Path(out) / plan.folder_name()
+class SweepFolderError(ScenarioError):
+    """A sweep folder that this sweep cannot be run into (the CLI exits 2 on it)."""
+
+    heading = "cannot run this sweep into its folder"
+
+
+#: Lock file of a sweep folder (held by the one process running or resuming the sweep).
+LOCK_FILE = ".quadsim-sweep.lock"
+
+#: Files written with atomic_write in a sweep folder, whose temporaries a kill leaves behind.
+_WRITTEN = r"chunk-\d{5}\.parquet|summary\.parquet|manifest\.json"
+
+
+def _output_options(timeseries: bool, every: int | None) -> dict[str, Any]:
+    """The run options that change what a sweep writes (recorded, and checked on resume)."""
+    return {"timeseries": bool(timeseries), "decimation": every if timeseries else None}
+
+
+def _check_options(folder: Path, manifest: dict, options: dict[str, Any]) -> None:
+    stored = manifest.get("options")
+    if stored is None:  # written before options were recorded: check what the files show
+        stored = {"timeseries": (folder / "timeseries").is_dir()}
+    problems = []
+    for key, now in options.items():
+        if key not in stored or stored[key] == now:
+            continue
+        before = stored[key]
+        if key == "timeseries":
+            text = f"started {'with' if before else 'without'} --timeseries, now "
+            text += "with it" if now else "without it"
+        else:
+            text = f"started with --decimation {before}, now {now}"
+        problems.append(
+            FieldProblem(
+                f"--{key}",
+                f"this sweep was {text}; resuming would mix outputs of both",
+                f"the first run's value ({before}), or another --out or --name for a new sweep",
+            )
+        )
+    if problems:
+        raise SweepFolderError(str(folder), problems)
+
+
+def _open_folder(plan: SweepPlan, folder: Path, options: dict[str, Any]) -> dict | None:
+    """The manifest of an existing sweep folder (checked against ``plan``), or None."""
     manifest_path = folder / "manifest.json"
     fingerprint = plan.fingerprint()
-    if manifest_path.exists():
-        manifest = json.loads(manifest_path.read_text())
-        if manifest.get("fingerprint") != fingerprint:
-            raise ScenarioError(
-                str(folder),
-                [
-                    FieldProblem(
-                        "fingerprint",
-                        f"this folder holds a sweep with fingerprint {manifest.get('fingerprint')}"
-                        f", but the spec now expands to {fingerprint}: the base scenario or a "
-                        "preset changed since it was started. Refusing to mix results; remove "
-                        "the folder or choose another --out",
-                    )
-                ],
-            )
-        return folder, manifest
-    manifest = {
+    if not manifest_path.exists():
+        return None
+    manifest = json.loads(manifest_path.read_text())
+    if manifest.get("fingerprint") != fingerprint:
+        raise SweepFolderError(
+            str(folder),
+            [
+                FieldProblem(
+                    "fingerprint",
+                    f"this folder holds a sweep with fingerprint {manifest.get('fingerprint')}"
+                    f", but the spec now expands to {fingerprint}: the base scenario or a "
+                    "preset changed since it was started. Refusing to mix results; remove "
+                    "the folder or choose another --out",
+                )
+            ],
+        )
+    _check_options(folder, manifest, options)
+    return manifest
+
+
+def _new_manifest(plan: SweepPlan, options: dict[str, Any]) -> dict:
+    return {
         "kind": "sweep",
         "name": plan.spec.name,
         "spec": plan.spec.model_dump(mode="json"),
         "definition": plan.definition(),
-        "fingerprint": fingerprint,
+        "fingerprint": plan.fingerprint(),
         "base_scenario": plan.base.resolved(),
         "base_fingerprint": plan.base.fingerprint(),
         "n_points": plan.n_points,
         "n_lanes": plan.n_lanes,
         "n_steps": sorted({s.n_steps for s in plan.scenarios}),
-        "chunks": [
-            {"index": i, "points": pts, "status": "pending"} for i, pts in enumerate(chunks)
-        ],
+        "options": options,
+        "chunks": [],
         "provenance": provenance(),
         "status": "running",
     }
-    write_json(manifest, manifest_path)
-    return folder, manifest
+
+
+def _lock(folder: Path) -> FolderLock:
+    lock = FolderLock(folder, LOCK_FILE)
+    try:
+        return lock.__enter__()
+    except FolderLockedError as exc:
+        raise SweepFolderError(
+            str(folder),
+            [
+                FieldProblem(
+                    "lock",
+                    f"another process is running this sweep now ({exc.holder}); two at once "
+                    "would both compute every chunk",
+                    "wait for it to finish (re-running then resumes: nothing is lost), or "
+                    "use another --out",
+                )
+            ],
+        ) from None
+
+
+def _chunk_bytes(plan: SweepPlan, points: Sequence[int]) -> int:
+    return sum(
+        bytes_per_lane(plan.scenarios[i], c.type)
+        for i in points
+        for c in plan.scenarios[i].controllers
+    )
+
+
+def _chunk_line(plan: SweepPlan, chunks: dict[int, list[int]], done: set[int], budget: int) -> str:
+    """The plan that runs: points, runs, chunks (done / to run) and the largest chunk."""
+    biggest = max(
+        (_chunk_bytes(plan, pts) for i, pts in chunks.items() if i not in done), default=0
+    )
+    state = f", {len(done)} done, {len(chunks) - len(done)} to run" if done else ""
+    return (
+        f"{plan.n_points} points x controllers = {plan.n_lanes} runs in {len(chunks)} "
+        f"chunk(s){state}, largest ~{biggest / 2**20:.0f} MiB (budget {budget / 2**20:.0f} MiB)"
+    )
+
+
+def _discard_chunk_files(folder: Path, index: int) -> None:
+    """Remove what an unfinished chunk may have left (time-series parts are written first)."""
+    name = f"chunk-{index:05d}.parquet"
+    for part in folder.glob(f"timeseries/controller=*/{name}"):
+        part.unlink(missing_ok=True)
+    _chunk_path(folder, index).unlink(missing_ok=True)
 
 
 def run_sweep(
@@ -530,6 +631,7 @@ def run_sweep(
     timeseries: bool = False,
     decimation: int | None = None,
     progress: SweepProgress | None = None,
+    announce: Callable[[str], None] | None = None,
 ) -> SweepResult:
     """Run (or resume) an expanded sweep and write its results.
 
@@ -540,43 +642,128 @@ def run_sweep(
     out : path
         Parent folder; results go to ``out/<name>-<hash>/``.
     max_memory : int
-        Memory budget of one chunk in flight [bytes] (divided among local workers).
+        Memory budget of the chunks in flight [bytes] (divided among local workers).
     max_points : int, optional
         Upper bound on points per chunk (on top of the memory budget).
     executor : {"local", "dask"}
-        ``local`` runs chunks in this process (``workers = 1``) or in a process pool;
-        ``dask`` submits them to a Dask distributed cluster at ``scheduler`` (address) or
-        ``scheduler_file``. Only this process writes files.
+        ``local`` runs chunks in this process (``workers = 1``) or in a process pool whose
+        workers end when this process ends, however it ends; ``dask`` submits them to a Dask
+        distributed cluster at ``scheduler`` (address) or ``scheduler_file``. Only this process
+        writes files.
     timeseries : bool
         Also write decimated time series (every ``decimation`` steps; default the base
         scenario's ``output.decimation``) as a dataset partitioned by controller.
     progress : callable, optional
         Called as ``progress(points_done, vehicle_steps_done)``.
+    announce : callable, optional
+        Called once, before any chunk runs, with a line describing the chunk plan that runs
+        (and what was cleaned up from a killed run).
 
     Returns
     -------
     SweepResult
+
+    Raises
+    ------
+    SweepFolderError
+        If the folder holds a sweep of another fingerprint, was started with another
+        ``timeseries`` or ``decimation``, or another process is running this sweep now.
+
+    Notes
+    -----
+    Resuming keeps the completed chunks and plans the remaining points afresh under this call's
+    ``max_memory``, ``max_points`` and ``workers``, so a sweep killed for want of memory can be
+    resumed with a smaller budget. That is safe because a point's results do not depend on the
+    chunk it ran in: lanes of a batch evolve independently, and the same sweep run as 1, 4 or
+    18 points per chunk agreed to 2e-15 relative in every metric (round-off of the BLAS sums).
+    ``timeseries`` and ``decimation`` change what is written, so a resume with other values is
+    refused. One process at a time runs a sweep: a second one is refused (not queued), since
+    once the first finishes, running it again resumes with nothing lost.
     """
     start = time.perf_counter()
     budget = max_memory // max(1, workers if executor == "local" else 1)
-    # On resume the chunk plan of the manifest is kept: results do not depend on it, but the
-    # chunk files do.
-    chunks = plan_chunks(plan.scenarios, budget, max_points)
-    folder, manifest = _open_folder(plan, Path(out), chunks)
-    chunks = [c["points"] for c in manifest["chunks"]]
     every = (decimation or plan.base.output.decimation) if timeseries else None
-    resolved = [s.resolved() for s in plan.scenarios]
-    steps_of = [s.n_steps * len(s.controllers) for s in plan.scenarios]
+    options = _output_options(timeseries, every)
+    folder = Path(out) / plan.folder_name()
+    folder.mkdir(parents=True, exist_ok=True)
+    lock = _lock(folder)
+    try:
+        return _run_locked(
+            plan, folder, options, budget, max_points, executor, workers, scheduler,
+            scheduler_file, every, progress, announce, start,
+        )  # fmt: skip
+    finally:
+        lock.__exit__(None, None, None)
+
+
+def _run_locked(
+    plan: SweepPlan,
+    folder: Path,
+    options: dict[str, Any],
+    budget: int,
+    max_points: int | None,
+    executor: str,
+    workers: int,
+    scheduler: str | None,
+    scheduler_file: str | None,
+    every: int | None,
+    progress: SweepProgress | None,
+    announce: Callable[[str], None] | None,
+    start: float,
+) -> SweepResult:
+    manifest = _open_folder(plan, folder, options)
+    # This process holds the lock, so every temporary file of ours in the folder is one that
+    # a killed run left.
+    freed = remove_abandoned_temps(folder, _WRITTEN, ["chunks", "timeseries/controller=*"])
+    if manifest is None:
+        manifest = _new_manifest(plan, options)
+    stored = {int(c["index"]): list(c["points"]) for c in manifest["chunks"]}
 
     frames: dict[int, pd.DataFrame] = {}
-    todo = []
-    for i, pts in enumerate(chunks):
+    for i, pts in stored.items():
         frame = _completed(folder, i, pts)
-        if frame is None:
-            todo.append(i)
-        else:
+        if frame is not None:
             frames[i] = frame
-            manifest["chunks"][i]["status"] = "done"
+    # The points still to run are planned under this call's budget; the plan of the manifest
+    # is kept where it is the same, so an unchanged resume writes the chunks of an
+    # uninterrupted run.
+    done_points = {p for i in frames for p in stored[i]}
+    pending = [p for p in range(plan.n_points) if p not in done_points]
+    fresh = [
+        [pending[k] for k in chunk]
+        for chunk in plan_chunks([plan.scenarios[p] for p in pending], budget, max_points)
+    ]
+    unfinished = {i: pts for i, pts in stored.items() if i not in frames}
+    if sorted(unfinished.values()) == sorted(fresh):
+        chunks = dict(stored)
+    else:
+        next_index = max(stored, default=-1) + 1
+        chunks = {i: stored[i] for i in sorted(frames)}
+        chunks.update({next_index + k: pts for k, pts in enumerate(fresh)})
+    for i in [*unfinished, *(i for i in chunks if i not in frames)]:
+        _discard_chunk_files(folder, i)
+    manifest["chunks"] = [
+        {"index": i, "points": pts, "status": "done" if i in frames else "pending"}
+        for i, pts in sorted(chunks.items())
+    ]
+    manifest["chunking"] = {
+        "max_memory_per_chunk": budget,
+        "max_points": max_points,
+        "executor": executor,
+        "workers": workers,
+    }
+    manifest["status"] = "running"
+    write_json(manifest, folder / "manifest.json")
+    entry = {c["index"]: c for c in manifest["chunks"]}
+    if announce is not None:
+        line = _chunk_line(plan, chunks, set(frames), budget)
+        if freed:
+            line += f"; removed {freed / 2**20:.1f} MiB of temporary files a killed run left"
+        announce(line)
+
+    resolved = [s.resolved() for s in plan.scenarios]
+    steps_of = [s.n_steps * len(s.controllers) for s in plan.scenarios]
+    todo = [i for i in sorted(chunks) if i not in frames]
     reused = len(frames)
     points_done = float(sum(len(chunks[i]) for i in frames))
     steps_done = sum(steps_of[p] for i in frames for p in chunks[i])
@@ -596,7 +783,7 @@ def run_sweep(
                 write_parquet(part.drop(columns="controller"), path)
         write_parquet(frame, _chunk_path(folder, i))  # last: marks the chunk complete
         frames[i] = frame
-        manifest["chunks"][i].update(status="done", wall_time_s=round(seconds, 3), lanes=len(frame))
+        entry[i].update(status="done", wall_time_s=round(seconds, 3), lanes=len(frame))
         write_json(manifest, folder / "manifest.json")
 
     ran = 0
@@ -633,14 +820,17 @@ def run_sweep(
             if client is not None:
                 client.close()
 
-    summary = pd.concat([frames[i] for i in range(len(chunks))], ignore_index=True)
+    summary = pd.concat([frames[i] for i in sorted(chunks)], ignore_index=True)
     summary = summary.sort_values(["point", "controller_index"], kind="stable")
     summary = summary.drop(columns="controller_index").reset_index(drop=True)
     write_parquet(summary, folder / "summary.parquet")
     wall = time.perf_counter() - start
     manifest.update(status="complete", files=_files(folder))
     write_json(manifest, folder / "manifest.json")
-    return SweepResult(folder, summary, manifest, wall, ran, reused, vehicle_steps=steps_done)
+    return SweepResult(
+        folder, summary, manifest, wall, ran, reused, vehicle_steps=steps_done,
+        extra={"temp_bytes_removed": freed},
+    )  # fmt: skip
 
 
 def _files(folder: Path) -> list[str]:
@@ -669,6 +859,12 @@ def _decorate(plan: SweepPlan, points: list[int], summary: pd.DataFrame, chunk: 
     return pd.concat([front, params, rest], axis=1).assign(status=status)
 
 
+def _init_worker(threads: int, creator: int) -> None:
+    """Initializer of a local pool worker: its kernel threads, and its end with the parent."""
+    tie_to_parent(creator)
+    set_threads(threads)
+
+
 def _executor(
     kind: str, workers: int, scheduler: str | None, scheduler_file: str | None
 ) -> tuple[Executor, bool, Any]:
@@ -676,7 +872,9 @@ def _executor(
         # Each worker process gets its share of the cores for the compiled kernels' threads:
         # `workers` processes of all-core thread pools would oversubscribe the machine.
         share = max(1, kernel_threads() // max(1, workers))
-        pool = ProcessPoolExecutor(max_workers=workers, initializer=set_threads, initargs=(share,))
+        pool = ProcessPoolExecutor(
+            max_workers=workers, initializer=_init_worker, initargs=(share, os.getpid())
+        )
         return pool, True, None
     if kind != "dask":
         raise ValueError(f"unknown executor {kind!r}; choose local or dask")

@@ -239,12 +239,13 @@ def test_outputs_and_resume_and_refusal(base, tmp_path):
     assert len(series) == 8 * (300 // 30 + 1)
     assert series["step"].max() == 300
 
-    again = run_sweep(plan, tmp_path, max_points=2)
+    same = {"timeseries": True, "decimation": 30}  # another value is refused on resume
+    again = run_sweep(plan, tmp_path, max_points=2, **same)
     assert again.chunks_run == 0 and again.chunks_reused == 2
     pd.testing.assert_frame_equal(again.summary, first.summary)
 
     (folder / "chunks" / "chunk-00001.parquet").unlink()  # as if killed before chunk 1
-    resumed = run_sweep(plan, tmp_path, max_points=2)
+    resumed = run_sweep(plan, tmp_path, max_points=2, **same)
     assert resumed.chunks_run == 1
     pd.testing.assert_frame_equal(resumed.summary, first.summary)
 
