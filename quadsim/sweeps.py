@@ -26,7 +26,10 @@ scenario (to round-off of the BLAS sums in the fractional operators). Results go
 
 A chunk file is the proof that its chunk is complete, so re-running the same sweep skips the
 chunks that exist; the manifest's fingerprint of the expanded points guards against resuming
-into a sweep whose base scenario or presets have changed since.
+into a sweep whose base scenario or presets have changed since, and its ``options`` against a
+resume that would write other outputs (``timeseries``, ``decimation``). The remaining points are
+planned under the resuming call's memory budget. One process at a time holds the folder's lock
+(``.quadsim-sweep.lock``); it removes the temporary files a killed run left there.
 """
 
 from __future__ import annotations
@@ -717,6 +720,7 @@ def _run_locked(
     freed = remove_abandoned_temps(folder, _WRITTEN, ["chunks", "timeseries/controller=*"])
     if manifest is None:
         manifest = _new_manifest(plan, options)
+    manifest.setdefault("options", options)  # a manifest from before options were recorded
     stored = {int(c["index"]): list(c["points"]) for c in manifest["chunks"]}
 
     frames: dict[int, pd.DataFrame] = {}
