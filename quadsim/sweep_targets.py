@@ -3,10 +3,12 @@
 A parameter is named either by a *short name* for a common target or by a *dotted path* into
 the fully resolved scenario (:meth:`quadsim.schema.Scenario.resolved`):
 
-- ``beta`` is the fractional order of every FOSMC controller on all four channels;
-  ``beta.z`` only its altitude channel. Likewise ``lambda``, ``eta``, ``k``, ``switching`` and
-  ``boundary_layer`` for every sliding-mode controller (FOSMC and SMC), and ``kp``, ``kd``,
-  ``ki`` for every FBL controller.
+- Controller short names come from the registry: each controller type declares its own
+  (:attr:`quadsim.controllers.Controller.sweep_names`), and a short name applies to every
+  controller of every type that declares it. ``beta`` is the fractional order of every
+  FOSMC, robust and adaptive FOSMC on all four channels, ``beta.z`` only its altitude
+  channel; ``lambda``, ``eta``, ``switching``, ``boundary_layer`` reach every sliding-mode
+  type, ``kp``, ``kd``, ``ki`` FBL and PID. :func:`short_names` lists them all.
 - ``mass`` is the plant mass (``plant.mass``), ``design_mass`` the design model's
   (``vehicle.mass``); ``mass_scale``, ``inertia_scale``, ``drag_scale`` the plant factors;
   ``altitude`` the trajectory's altitude.
@@ -24,23 +26,11 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["SHORT_NAMES", "Target", "TargetError", "resolve_target", "set_path"]
+from .controllers import sweep_names
+
+__all__ = ["Target", "TargetError", "resolve_target", "set_path", "short_names"]
 
 Address = tuple[str | int, ...]
-
-#: Short names of controller fields: the controller types they apply to and the field.
-_CONTROLLER_FIELDS: dict[str, tuple[tuple[str, ...], str]] = {
-    "beta": (("fosmc",), "beta"),
-    "lambda": (("fosmc", "smc"), "lambda"),
-    "lam": (("fosmc", "smc"), "lambda"),
-    "eta": (("fosmc", "smc"), "eta"),
-    "k": (("fosmc", "smc"), "k"),
-    "switching": (("fosmc", "smc"), "switching"),
-    "boundary_layer": (("fosmc", "smc"), "boundary_layer"),
-    "kp": (("fbl",), "kp"),
-    "kd": (("fbl",), "kd"),
-    "ki": (("fbl",), "ki"),
-}
 
 #: Short names of single scenario fields.
 _FIELD_ALIASES: dict[str, str] = {
@@ -52,14 +42,22 @@ _FIELD_ALIASES: dict[str, str] = {
     "altitude": "trajectory.altitude",
 }
 
-#: Every short name, with what it addresses (for help texts and error messages).
-SHORT_NAMES: dict[str, str] = {
-    **{
-        name: f"{field} of every {'/'.join(t.upper() for t in types)} controller"
-        for name, (types, field) in _CONTROLLER_FIELDS.items()
-    },
-    **_FIELD_ALIASES,
-}
+
+
+def _controller_fields() -> dict[str, tuple[tuple[str, ...], str]]:
+    """Short names of controller fields: the controller types they apply to and the field."""
+    return sweep_names()
+
+
+def short_names() -> dict[str, str]:
+    """Every short name, with what it addresses (for help texts and error messages)."""
+    return {
+        **{
+            name: f"{field} of every {'/'.join(types)} controller"
+            for name, (types, field) in _controller_fields().items()
+        },
+        **_FIELD_ALIASES,
+    }
 
 
 class TargetError(ValueError):
@@ -108,7 +106,7 @@ def _walk(data: Any, parts: list[str | int], name: str) -> Address:
                 raise TargetError(
                     f"unknown parameter {name!r}: {where} has no field {part!r} "
                     f"(valid there: {', '.join(sorted(node))}); "
-                    f"short names: {', '.join(sorted(SHORT_NAMES))}"
+                    f"short names: {', '.join(sorted(short_names()))}"
                 )
             address.append(part)
             node = node[part]
@@ -156,8 +154,9 @@ def resolve_target(name: str, scenario: dict[str, Any]) -> Target:
     """
     parts = _split(name)
     head, rest = parts[0], parts[1:]
-    if head in _CONTROLLER_FIELDS:
-        types, field = _CONTROLLER_FIELDS[str(head)]
+    fields = _controller_fields()
+    if head in fields:
+        types, field = fields[str(head)]
         controllers = scenario.get("controllers", [])
         matches = [i for i, c in enumerate(controllers) if c.get("type") in types]
         if not matches:
