@@ -2,11 +2,15 @@
 
 Usage::
 
-    python benchmarks/bench_closed_loop.py [--batches 1,100,1000,4096] [--steps 2000]
-        [--controller fosmc_paper] [--method partitioned] [--backend numpy|numba|auto]
-        [--batch-repeats 3] [--threads N]
+    python benchmarks/bench_closed_loop.py            # the issue-10 figures (below)
+    python benchmarks/bench_closed_loop.py --batches 1,100,1000,4096 --steps 2000
+        [--controller fosmc_paper] [--method partitioned] [--batch-repeats 3] [--threads N]
     python benchmarks/bench_closed_loop.py --paper   # wall time of scenarios/paper_square.yaml
     python benchmarks/bench_closed_loop.py --phases --batches 4096 --steps 2000  # time split
+
+Without arguments it prints the figures docs/benchmarks.md records: FOSMC and robust FOSMC at
+4096 lanes x 500 steps, paper_square with all six built-in controllers against FBL and FOSMC
+alone (same run), and the OS4 rotors + sensors scenario.
 
 Every lane flies the same short hover step with its own plant mass, so the batch is a real
 sweep (per-lane parameters), not B copies of one array element. Prints one row per batch size:
@@ -28,14 +32,15 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from quadsim import kernels, load_scenario, simulate  # noqa: E402
+from quadsim import load_scenario, simulate  # noqa: E402
+from quadsim import loop as kernels  # noqa: E402
 from quadsim.schema import scenario_from_dict  # noqa: E402
 from quadsim.simulation import BatchSimulation  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _batch(n: int, steps: int, controller: str, method: str, backend: str = "auto") -> list:
+def _batch(n: int, steps: int, controller: str, method: str) -> list:
     dt = 0.001
     return [
         scenario_from_dict(
@@ -53,16 +58,13 @@ def _batch(n: int, steps: int, controller: str, method: str, backend: str = "aut
                 "controllers": [controller],
                 "fractional": {"method": method},
                 "output": {"timeseries": False},
-                "backend": backend,
             }
         )
         for m in np.linspace(1.5, 5.0, n)
     ]
 
 
-def throughput(
-    batches: list[int], steps: int, controller: str, method: str, backend: str, repeats: int
-) -> None:
+def throughput(batches: list[int], steps: int, controller: str, method: str, repeats: int) -> None:
     """Print, per batch size, the throughput of the whole ``simulate()`` and of the loop alone.
 
     ``simulate`` is construction + time loop + summary metrics (+ the empty time-series
@@ -71,22 +73,20 @@ def throughput(
     fresh memory pages; see ``min``/``max``).
     """
     print(
-        f"controller={controller} method={method} steps={steps} backend={backend} "
-        f"kernel threads={kernels.threads()}"
+        f"controller={controller} method={method} steps={steps} kernel threads={kernels.threads()}"
     )
     print(
         f"{'batch':>6} {'simulate [s]':>12} {'(min-max)':>13} {'vehicle-steps/s':>16} "
-        f"{'loop [s]':>9} {'(min-max)':>13} {'loop vehicle-steps/s':>21}  backend"
+        f"{'loop [s]':>9} {'(min-max)':>13} {'loop vehicle-steps/s':>21}"
     )
-    simulate(_batch(1, 100, controller, method, backend))  # warm-up: imports, JIT cache load
+    simulate(_batch(1, 100, controller, method))  # warm-up: imports, JIT cache load
     for n in batches:
-        scenarios = _batch(n, steps, controller, method, backend)
+        scenarios = _batch(n, steps, controller, method)
         whole, loop = [], []
         for _ in range(repeats):
             start = time.perf_counter()
             result = simulate(scenarios)
             whole.append(time.perf_counter() - start)
-            used = result.backend
             del result
             sim = BatchSimulation(scenarios)
             start = time.perf_counter()
@@ -97,7 +97,7 @@ def throughput(
         print(
             f"{n:>6} {w:>12.3f} {f'({min(whole):.2f}-{max(whole):.2f})':>13} "
             f"{n * steps / w:>16.3g} {lp:>9.3f} {f'({min(loop):.2f}-{max(loop):.2f})':>13} "
-            f"{n * steps / lp:>21.3g}  {used}"
+            f"{n * steps / lp:>21.3g}"
         )
 
 
@@ -108,19 +108,19 @@ def phases(batch: int, steps: int, controller: str, method: str, repeats: int) -
     far-field FFT blocks take, summed over the kernel threads), ``summarize`` (of it, the
     scenario fingerprints, timed once more on their own) and the time-series table.
     """
-    from quadsim import kernels as kernel_module
+    from quadsim.fractional import PartitionedOperator
     from quadsim.simulation import summarize, timeseries_frame
 
     far_field = [0.0]
-    group = kernel_module._Group
-    original = group.far_field
+    group = PartitionedOperator
+    original = group.after_chunk
 
     def timed_far_field(self, *args):
         start = time.perf_counter()
         original(self, *args)
         far_field[0] += time.perf_counter() - start
 
-    group.far_field = timed_far_field
+    group.after_chunk = timed_far_field
     simulate(_batch(1, 100, controller, method))  # warm-up
     scenarios = _batch(batch, steps, controller, method)
     print(f"batch={batch} steps={steps} controller={controller} threads={kernels.threads()}")
@@ -147,12 +147,11 @@ def phases(batch: int, steps: int, controller: str, method: str, repeats: int) -
             f"{fingerprints:>14.2f} {t4 - t0:>9.2f} {batch * steps / (t4 - t0):>16.3g}"
         )
         del records, sim
-    group.far_field = original
+    group.after_chunk = original
 
 
-def paper(repeats: int, backend: str = "auto") -> None:
+def paper(repeats: int) -> None:
     scenario = load_scenario(ROOT / "scenarios" / "paper_square.yaml")
-    scenario = scenario.model_copy(update={"backend": backend})
     simulate(scenario)  # warm-up: imports, FFT plans, JIT cache load
     walls = []
     for _ in range(repeats):
@@ -160,18 +159,55 @@ def paper(repeats: int, backend: str = "auto") -> None:
         simulate(scenario)
         walls.append(time.perf_counter() - start)
     print(
-        f"paper_square ({backend}): median {statistics.median(walls):.2f} s over {repeats} runs "
+        f"paper_square: median {statistics.median(walls):.2f} s over {repeats} runs "
         f"(min {min(walls):.2f}, max {max(walls):.2f})"
     )
 
 
+def _median_wall(scenarios, repeats: int) -> float:
+    simulate(scenarios)  # warm-up (compilation or cache load)
+    walls = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        simulate(scenarios)
+        walls.append(time.perf_counter() - start)
+    return statistics.median(walls)
+
+
+def figures(repeats: int) -> None:
+    """The figures of issue 10, in one run (ratios measured side by side)."""
+    print(f"kernel threads={kernels.threads()}, median of {repeats} runs after a warm-up")
+    for controller in ("fosmc_paper", "robust_fosmc"):
+        scenarios = _batch(4096, 500, controller, "partitioned")
+        wall = _median_wall(scenarios, repeats)
+        print(f"{controller:>14} 4096 lanes x 500 steps: simulate {wall:.2f} s, "
+              f"{4096 * 500 / wall:.3g} vehicle-steps/s")  # fmt: skip
+    base = load_scenario(ROOT / "scenarios" / "paper_square.yaml")
+    two = _median_wall(base, repeats)
+    data = base.resolved()
+    data["controllers"] = [
+        *data["controllers"],
+        *({"preset": p} for p in ("smc_classical", "pid", "robust_fosmc", "adaptive_fosmc")),
+    ]
+    six = _median_wall(scenario_from_dict(data), repeats)
+    print(f"paper_square FBL + FOSMC {two:.2f} s, all six built-ins {six:.2f} s: "
+          f"ratio {six / two:.2f}")  # fmt: skip
+    os4 = load_scenario(ROOT / "scenarios" / "os4_rotors_sensors.yaml")
+    from quadsim.simulation import BatchSimulation as Batch
+
+    sim = Batch([os4])
+    hardware = "rotors" if sim.rotor_lanes.size else "no rotors"
+    hardware += " + sensors" if sim.sensor_lanes.size else ", no sensors"
+    wall = _median_wall(os4, repeats)
+    print(f"{os4.name} ({hardware}, compiled loop): simulate {wall:.2f} s")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--batches", default="1,100,1000,4096")
+    parser.add_argument("--batches", default=None)
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--controller", default="fosmc_paper")
     parser.add_argument("--method", default="partitioned")
-    parser.add_argument("--backend", default="auto", choices=["auto", "numpy", "numba"])
     parser.add_argument("--paper", action="store_true")
     parser.add_argument(
         "--phases", action="store_true", help="time each phase of simulate() (first batch)"
@@ -184,15 +220,15 @@ def main() -> None:
     args = parser.parse_args()
     kernels.set_threads(args.threads)
     if args.paper:
-        paper(args.repeats, args.backend)
+        paper(args.repeats)
     elif args.phases:
-        batch = int(args.batches.split(",")[0])
+        batch = int((args.batches or "4096").split(",")[0])
         phases(batch, args.steps, args.controller, args.method, max(3, args.batch_repeats))
+    elif args.batches is None:
+        figures(max(3, args.batch_repeats))
     else:
         batches = [int(b) for b in args.batches.split(",")]
-        throughput(
-            batches, args.steps, args.controller, args.method, args.backend, args.batch_repeats
-        )
+        throughput(batches, args.steps, args.controller, args.method, args.batch_repeats)
 
 
 if __name__ == "__main__":
