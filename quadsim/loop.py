@@ -57,7 +57,7 @@ from .controllers.base import (
 )
 from .fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
 from .integrators import combine, stage_state
-from .jit import compiled, numba_module
+from .jit import numba_module
 from .model import plant_derivative
 from .rotors import mix_one, rotor_command, rotor_speed_at
 from .sensors import sensor_measure
@@ -187,72 +187,140 @@ class Status(NamedTuple):
     envelope: np.ndarray
 
 
-def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1):  # noqa: C901
+class Scratch(NamedTuple):
+    """Working memory of one call of the loop (one thread's lane range): allocated by the
+    driver, so the compiled loop allocates nothing and counts no references."""
+
+    flat: np.ndarray
+    ks: np.ndarray
+    chunk_rec: np.ndarray
+
+
+#: Floats of :attr:`Scratch.flat`.
+SCRATCH_SIZE = 12 * 4 + 4 * 7 + N_SIGNALS + N_WORK + 3 * 3 + 64
+
+
+def make_scratch(n_stages: int, chunk: int, n_diag: int) -> Scratch:
+    """Scratch for a loop call over ``chunk`` samples with ``n_diag`` law diagnostics."""
+    return Scratch(
+        np.zeros(SCRATCH_SIZE + n_diag), np.zeros((n_stages, 12)), np.zeros((chunk, 36 + n_diag))
+    )
+
+
+def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1, scratch):  # noqa: C901
     """Advance lanes j0 <= j < j1 of one controller group over samples k0 <= k < k1.
 
     A template: :func:`compiled_loop` binds ``controller_step`` to a controller's law.
+    Compiled without numba's reference counting (``_nrt=False``): it allocates nothing (its
+    working memory is ``scratch``), so no array needs counting, and a count on an array that
+    every thread reads is an atomic operation on a shared cache line, once per view per step
+    (the loop ran no faster on two threads than on one with them).
     """
-    n_steps, dt, h = grid.n_steps, grid.dt, grid.h
-    n_stages = grid.b.shape[0]
-    n_dist = exo.dist_values.shape[0]
-    n_diag = group.diag_slot.shape[0]
-    # Scratch of one lane, allocated once per call: the step loop is the hot path.
-    y = np.empty(12)
-    y_old = np.empty(12)
-    seen = np.empty(12)
-    u = np.empty(4)
-    u_stage = np.empty(4)
-    sig = np.zeros(N_SIGNALS)
-    work = np.empty(N_WORK)
-    diag = np.empty(max(n_diag, 1))
-    w_l = np.empty(3)
-    f_l = np.empty(3)
-    t_l = np.empty(3)
-    ks = np.empty((n_stages, 12))
-    ys = np.empty(12)
-    speed = np.empty(4)
-    speed_sq = np.empty(4)
-    rotor_work = np.empty(4)
+    # Every field is unpacked once: reading an array out of a tuple inside the step loop
+    # costs a reference count on an array all threads share (atomic, contended).
+    n_steps, dt, h, substeps = grid.n_steps, grid.dt, grid.h, grid.substeps
+    rk_a, rk_b, rk_c = grid.a, grid.b, grid.c
+    traj_of_lane, ref_pos, ref_vel, ref_acc = refs.traj_of_lane, refs.pos, refs.vel, refs.acc
+    ref_yaw, ref_yaw_rate, ref_yaw_acc = refs.yaw, refs.yaw_rate, refs.yaw_acc
+    wind, wind_series, use_series, run_of_lane = (
+        exo.wind,
+        exo.wind_series,
+        exo.use_series,
+        exo.run_of_lane,
+    )
+    dist_values, dist_target, dist_axis, dist_mask = (
+        exo.dist_values,
+        exo.dist_target,
+        exo.dist_axis,
+        exo.dist_mask,
+    )
+    thrust_max, rotor_on, rotor_b, rotor_d = hw.thrust_max, hw.rotor_on, hw.rotor_b, hw.rotor_d
+    rotor_arm, rotor_max_sq, rotor_rate = hw.rotor_arm, hw.rotor_max_sq, hw.rotor_rate
+    rotor_cmd, rotor_spd = hw.rotor_command, hw.rotor_speed
+    sensor_on, sensor_bias, sensor_std = hw.sensor_on, hw.sensor_bias, hw.sensor_std
+    sensor_delay, sensor_run, sensor_ring, sensor_normals = (
+        hw.sensor_delay,
+        hw.sensor_run,
+        hw.sensor_ring,
+        hw.sensor_normals,
+    )
+    lanes, g_params, g_state, g_cp, g_cs = (
+        group.lanes,
+        group.params,
+        group.state,
+        group.cascade_params,
+        group.cascade_state,
+    )
+    g_design, diag_slot = group.design, group.diag_slot
+    rec_states, rec_inputs, rec_diag = rec.states, rec.inputs, rec.diag
+    rec_rotor_speed, rec_rotor_saturated, rec_measured = (
+        rec.rotor_speed,
+        rec.rotor_saturated,
+        rec.measured,
+    )
+    lane_state, lane_alive, diverged_at, envelope = (
+        status.state,
+        status.alive,
+        status.diverged_at,
+        status.envelope,
+    )
+    n_stages = rk_b.shape[0]
+    n_dist = dist_values.shape[0]
+    n_diag = diag_slot.shape[0]
+    # Views of the scratch: one lane's working arrays.
+    flat = scratch.flat
+    y, y_old, seen, ys = flat[0:12], flat[12:24], flat[24:36], flat[36:48]
+    u, u_stage, speed, speed_sq = flat[48:52], flat[52:56], flat[56:60], flat[60:64]
+    rotor_work, command, held = flat[64:68], flat[68:72], flat[72:76]
+    sig = flat[76 : 76 + N_SIGNALS]
+    work = flat[76 + N_SIGNALS : 76 + N_SIGNALS + N_WORK]
+    at = 76 + N_SIGNALS + N_WORK
+    w_l, f_l, t_l = flat[at : at + 3], flat[at + 3 : at + 6], flat[at + 6 : at + 9]
+    diag = flat[SCRATCH_SIZE : SCRATCH_SIZE + n_diag]
+    ks = scratch.ks
     # One lane's records of this chunk, sample-major, copied out a component at a time.
     n_std = 3
-    n_rec = 16 + n_std + n_diag + 5 + 12
-    chunk_rec = np.empty((k1 - k0, n_rec))
+    chunk_rec = scratch.chunk_rec
     for j in range(j0, j1):
-        gl = group.lanes[j]
+        gl = lanes[j]
         for i in range(12):
-            y[i] = status.state[gl, i]
+            y[i] = lane_state[gl, i]
         m_p, g_p = plant.mass[gl], plant.gravity[gl]
         inertia_p, drag_p, kr_p = plant.inertia[gl], plant.drag[gl], plant.rot_drag[gl]
         jr = plant.rotor_inertia[gl]
         for i in range(11):
-            sig[MASS + i] = group.design[j, i]
+            sig[MASS + i] = g_design[j, i]
         sig[DT] = dt
-        cp, cs = group.cascade_params[j], group.cascade_state[j]
-        params, cstate = group.params[j], group.state[j]
-        tr = refs.traj_of_lane[gl]
-        rotor = hw.rotor_on[gl]
-        sensor = hw.sensor_on[gl]
+        cp, cs = g_cp[j], g_cs[j]
+        params, cstate = g_params[j], g_state[j]
+        tr = traj_of_lane[gl]
+        rotor = rotor_on[gl]
+        sensor = sensor_on[gl]
+        limit = thrust_max[gl]
+        b_r, d_r, l_r = rotor_b[gl], rotor_d[gl], rotor_arm[gl]
+        max_sq, rate = rotor_max_sq[gl], rotor_rate[gl]
+        lagged = rotor and rate > 0.0
+        bias, noise_std = sensor_bias[gl], sensor_std[gl]
+        delay, ring = sensor_delay[gl], sensor_ring[gl if sensor else 0]
+        srun = sensor_run[gl]
+        for i in range(4):
+            command[i] = rotor_cmd[gl, i]
+            held[i] = rotor_spd[gl, i]
         for k in range(k0, k1):
             row = k - k0
             # --- measurement ---
             if sensor:
-                sensor_measure(
-                    y, k, hw.sensor_bias[gl], hw.sensor_std[gl],
-                    hw.sensor_normals[row, hw.sensor_run[gl]], hw.sensor_delay[gl],
-                    hw.sensor_ring[gl], seen,
-                )  # fmt: skip
+                sensor_measure(y, k, bias, noise_std, sensor_normals[row, srun], delay, ring,
+                               seen)  # fmt: skip
             else:
                 for i in range(12):
                     seen[i] = y[i]
             # --- cascade and law ---
-            guard = cascade_signals(
-                seen, refs.pos[k, tr], refs.vel[k, tr], refs.acc[k, tr], refs.yaw[k, tr],
-                refs.yaw_rate[k, tr], refs.yaw_acc[k, tr], cp, cs, sig,
-            )  # fmt: skip
+            guard = cascade_signals(seen, ref_pos, ref_vel, ref_acc, ref_yaw, ref_yaw_rate,
+                                    ref_yaw_acc, k, tr, cp, cs, sig)  # fmt: skip
             sig[TIME] = k * dt
             controller_step(params, cstate, sig, ops, j, k, u, diag, work)  # noqa: F821
-            attitude_command(seen, u[0], refs.pos[k, tr], refs.vel[k, tr], refs.acc[k, tr],
-                             cp, cs, sig)  # fmt: skip
+            attitude_command(seen, u[0], ref_pos, ref_vel, ref_acc, k, tr, cp, cs, sig)
             chunk_rec[row, 16] = cs[0]
             chunk_rec[row, 17] = cs[1]
             chunk_rec[row, 18] = 1.0 if guard else 0.0
@@ -261,23 +329,19 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
             filter_update(cp, cs)
 
             # --- what the plant receives ---
-            alive = status.alive[gl]
+            alive = lane_alive[gl]
             if not alive:
                 for c in range(4):
                     u[c] = 0.0
-            limit = hw.thrust_max[gl]
             if limit == limit:  # opt-in thrust limit: u1 in [0, limit] (NaN: none)
                 u[0] = min(max(u[0], 0.0), limit)
             residual = 0.0
             if rotor:
-                b_r, d_r, l_r = hw.rotor_b[gl], hw.rotor_d[gl], hw.rotor_arm[gl]
-                command = hw.rotor_command[gl]
-                saturated = rotor_command(u, b_r, d_r, l_r, hw.rotor_max_sq[gl], command,
-                                          rotor_work)  # fmt: skip
+                saturated = rotor_command(u, b_r, d_r, l_r, max_sq, command, rotor_work)
                 if k == 0:  # trimmed start: the rotors rest at their first command
                     for i in range(4):
-                        hw.rotor_speed[gl, i] = command[i]
-                rotor_speed_at(command, hw.rotor_speed[gl], hw.rotor_rate[gl], 0.0, speed)
+                        held[i] = command[i]
+                rotor_speed_at(command, held, rate, 0.0, speed)
                 for i in range(4):
                     speed_sq[i] = speed[i] * speed[i]
                 mix_one(speed_sq, b_r, d_r, l_r, u)
@@ -300,37 +364,30 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
 
             # --- exogenous inputs of sample k ---
             for i in range(3):
-                w_l[i] = (
-                    exo.wind_series[k, exo.run_of_lane[gl], i]
-                    if exo.use_series
-                    else (exo.wind[gl, i])
-                )
+                w_l[i] = wind_series[k, run_of_lane[gl], i] if use_series else wind[gl, i]
                 f_l[i] = 0.0
                 t_l[i] = 0.0
             for d in range(n_dist):
-                value = exo.dist_values[d, k]
-                if value != 0.0 and exo.dist_mask[d, gl]:
-                    if exo.dist_target[d] == 0:
-                        f_l[exo.dist_axis[d]] += value
+                value = dist_values[d, k]
+                if value != 0.0 and dist_mask[d, gl]:
+                    if dist_target[d] == 0:
+                        f_l[dist_axis[d]] += value
                     else:
-                        t_l[exo.dist_axis[d]] += value
+                        t_l[dist_axis[d]] += value
 
             # --- plant: RK substeps with the inputs held (lagged rotors: exact at each stage) ---
-            lagged = rotor and hw.rotor_rate[gl] > 0.0
             for i in range(12):
                 y_old[i] = y[i]
             t0 = k * dt
-            for sub in range(grid.substeps):
+            for sub in range(substeps):
                 for s in range(n_stages):
-                    stage_state(y, ks, s, h, grid.a, ys)
+                    stage_state(y, ks, s, h, rk_a, ys)
                     if lagged:
-                        offset = ((t0 + sub * h) + grid.c[s] * h) - t0
-                        rotor_speed_at(hw.rotor_command[gl], hw.rotor_speed[gl],
-                                       hw.rotor_rate[gl], offset, speed)  # fmt: skip
+                        offset = ((t0 + sub * h) + rk_c[s] * h) - t0
+                        rotor_speed_at(command, held, rate, offset, speed)
                         for i in range(4):
                             speed_sq[i] = speed[i] * speed[i]
-                        mix_one(speed_sq, hw.rotor_b[gl], hw.rotor_d[gl], hw.rotor_arm[gl],
-                                u_stage)  # fmt: skip
+                        mix_one(speed_sq, b_r, d_r, l_r, u_stage)
                         if not alive:
                             for c in range(4):
                                 u_stage[c] = 0.0
@@ -340,50 +397,52 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
                             u_stage[c] = u[c]
                     plant_derivative(ys, u_stage, m_p, inertia_p, drag_p, kr_p, g_p,
                                      jr * residual, w_l, f_l, t_l, ks[s])  # fmt: skip
-                combine(y, ks, h, grid.b, ys)
+                combine(y, ks, h, rk_b, ys)
                 for i in range(12):
                     y[i] = ys[i]
             if rotor:
-                rotor_speed_at(hw.rotor_command[gl], hw.rotor_speed[gl], hw.rotor_rate[gl], dt,
-                               speed)  # fmt: skip
+                rotor_speed_at(command, held, rate, dt, speed)
                 for i in range(4):
-                    hw.rotor_speed[gl, i] = speed[i]
+                    held[i] = speed[i]
             # NaN fails the comparison, so non-finite states count as outside the envelope.
             inside = True
             for i in range(12):
-                if not (abs(y[i]) <= status.envelope[gl, i]):
+                if not (abs(y[i]) <= envelope[gl, i]):
                     inside = False
             if alive and not inside:
-                status.diverged_at[gl] = k + 1
-                status.alive[gl] = False
+                diverged_at[gl] = k + 1
+                lane_alive[gl] = False
                 for i in range(12):
                     y[i] = y_old[i]
         for i in range(12):
-            status.state[gl, i] = y[i]
+            lane_state[gl, i] = y[i]
+        for i in range(4):
+            rotor_cmd[gl, i] = command[i]
+            rotor_spd[gl, i] = held[i]
         n_done = k1 - k0
         for i in range(12):
             for kk in range(n_done):
-                rec.states[i, gl, k0 + kk] = chunk_rec[kk, i]
+                rec_states[i, gl, k0 + kk] = chunk_rec[kk, i]
         for c in range(4):
             for kk in range(n_done):
-                rec.inputs[c, gl, k0 + kk] = chunk_rec[kk, 12 + c]
+                rec_inputs[c, gl, k0 + kk] = chunk_rec[kk, 12 + c]
         for c in range(n_std):
             for kk in range(n_done):
-                rec.diag[c, gl, k0 + kk] = chunk_rec[kk, 16 + c]
+                rec_diag[c, gl, k0 + kk] = chunk_rec[kk, 16 + c]
         for c in range(n_diag):
-            slot = group.diag_slot[c]
+            slot = diag_slot[c]
             for kk in range(n_done):
-                rec.diag[slot, gl, k0 + kk] = chunk_rec[kk, 19 + c]
+                rec_diag[slot, gl, k0 + kk] = chunk_rec[kk, 19 + c]
         if rotor:  # rotor records are full-lane arrays whenever any lane has rotors
             for i in range(4):
                 for kk in range(n_done):
-                    rec.rotor_speed[i, gl, k0 + kk] = chunk_rec[kk, 19 + n_diag + i]
+                    rec_rotor_speed[i, gl, k0 + kk] = chunk_rec[kk, 19 + n_diag + i]
             for kk in range(n_done):
-                rec.rotor_saturated[0, gl, k0 + kk] = chunk_rec[kk, 23 + n_diag]
+                rec_rotor_saturated[0, gl, k0 + kk] = chunk_rec[kk, 23 + n_diag]
         if sensor:
             for i in range(12):
                 for kk in range(n_done):
-                    rec.measured[i, gl, k0 + kk] = chunk_rec[kk, 24 + n_diag + i]
+                    rec_measured[i, gl, k0 + kk] = chunk_rec[kk, 24 + n_diag + i]
 
 
 # -- one compiled loop per controller type ------------------------------------------------------
@@ -440,13 +499,19 @@ def compiled_loop(controller: type) -> Any:
 
     name = "_advance__" + re.sub(r"\W", "_", controller.type) + "__" + _source_key(controller)
     namespace = dict(_advance.__globals__)
-    namespace["controller_step"] = compiled(controller.law)
+    # The law is inlined into the loop (numba IR inlining): a call per lane and sample would
+    # pass the operator banks by value and count references to every array in them, atomic
+    # operations on cache lines that all threads share (measured 10x slower, and slower on
+    # two threads than on one).
+    law = controller.law
+    py_law = law.py_func if hasattr(law, "py_func") else law
+    namespace["controller_step"] = numba.njit(inline="always")(py_law)
     code = _advance.__code__.replace(co_name=name, co_qualname=name)
     function = types.FunctionType(code, namespace, name, _advance.__defaults__)
     function.__qualname__ = name
     function.__module__ = __name__
     function.__doc__ = _advance.__doc__
-    dispatcher = numba.njit(cache=cache_dir() is not None, nogil=True)(function)
+    dispatcher = numba.njit(cache=cache_dir() is not None, nogil=True, _nrt=False)(function)
     _loops[key] = dispatcher
     return dispatcher
 
@@ -529,6 +594,7 @@ class GroupRun(NamedTuple):
     group: Group
     operators: tuple
     banks: tuple
+    n_diag: int
 
 
 def run_chunks(
@@ -562,13 +628,16 @@ def run_chunks(
     n_threads = max(1, min(threads(), n_lanes // MIN_LANES_PER_THREAD))
     ranges = [lane_ranges(g.group.lanes.shape[0], n_threads) for g in groups]
     report_every = max(1, n_steps // 200)
+    n_stages = grid.b.shape[0]
+    scratch = [[make_scratch(n_stages, chunk, g.n_diag) for _ in range(n_threads)] for g in groups]
 
     def advance(part: int, k0: int, k1: int, hw: Hardware) -> None:
-        for g, lane_range in zip(groups, ranges, strict=True):
+        for g, lane_range, own in zip(groups, ranges, scratch, strict=True):
             j0, j1 = lane_range[part]
             if j0 == j1:
                 continue
-            g.loop(k0, k1, grid, refs, plant, exo, hw, g.group, g.banks, records, status, j0, j1)
+            g.loop(k0, k1, grid, refs, plant, exo, hw, g.group, g.banks, records, status, j0,
+                   j1, own[part])  # fmt: skip
             for op in g.operators:
                 op.after_chunk(k1, (4 * j0, 4 * j1))
 

@@ -376,7 +376,7 @@ class BatchSimulation:
                 diag_slot=slots,
             )
             banks = tuple(op.compiled_bank() for op in operators)
-            runs.append(loop.GroupRun(loop.compiled_loop(cls), group, operators, banks))
+            runs.append(loop.GroupRun(loop.compiled_loop(cls), group, operators, banks, len(slots)))
 
         chunks = {op.chunk_length for _, _, _, _, ops in self._groups for op in ops}
         chunks.discard(None)

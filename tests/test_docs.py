@@ -33,12 +33,15 @@ def test_quickstart_is_two_commands_install_run_and_install_test():
     assert "pip install" in test and "[test]" in test and "pytest" in test
 
 
-def test_ci_runs_the_readme_test_command_verbatim():
-    test_command = _quickstart_commands()[1]
+def test_ci_runs_both_readme_commands_verbatim_and_in_order():
+    run_command, test_command = _quickstart_commands()
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
-    marker = ci.index("# quickstart-test:")
-    assert ci[marker + 1].strip() == test_command
+    run_at, test_at = ci.index("# quickstart-run:"), ci.index("# quickstart-test:")
+    assert run_at < test_at
+    assert ci[run_at + 1].strip() == run_command
+    assert ci[test_at + 1].strip() == test_command
     assert any(line.startswith("ruff check") for line in ci)
+    assert any("quadsim --version" in line and "cd /tmp" in line for line in ci)
 
 
 def test_scenario_reference_is_generated_from_the_schema():

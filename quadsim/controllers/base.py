@@ -384,9 +384,12 @@ def rotational_drift(signals, ix, iy, iz, axis):
 
 
 @jit(inline="always")
-def cascade_signals(y, ref_pos, ref_vel, ref_acc, ref_yaw, ref_yaw_rate, ref_yaw_acc, cp, cs, sig):
+def cascade_signals(
+    y, ref_pos, ref_vel, ref_acc, ref_yaw, ref_yaw_rate, ref_yaw_acc, k, tr, cp, cs, sig
+):
     """Fill the per-sample part of ``sig`` (errors, rates, desired accelerations, tilt, the
-    measured state) from the measurement ``y``, the reference and the command filter.
+    measured state) from the measurement ``y``, the reference (sample k of trajectory tr of
+    the time-major reference arrays) and the command filter.
 
     Returns whether the singularity guard is active (cos tilt floored).
     """
@@ -398,18 +401,18 @@ def cascade_signals(y, ref_pos, ref_vel, ref_acc, ref_yaw, ref_yaw_rate, ref_yaw
     er0 = p + qs_rc * math.tan(theta)
     er1 = q * c_phi - r * s_phi
     er2 = qs_rc / c_theta
-    sig[E] = ref_pos[2] - y[2]
-    sig[E_DOT] = ref_vel[2] - y[5]
-    sig[ACC_D] = ref_acc[2]
+    sig[E] = ref_pos[k, tr, 2] - y[2]
+    sig[E_DOT] = ref_vel[k, tr, 2] - y[5]
+    sig[ACC_D] = ref_acc[k, tr, 2]
     for c in range(2):
         # the filter's acceleration while the raw command of the last sample is held
         sig[ACC_D + 1 + c] = cp[4] * (cs[4 + c] - cs[c]) - cp[5] * cs[2 + c]
         sig[E + 1 + c] = cs[c] - y[6 + c]
     sig[E_DOT + 1] = cs[2] - er0
     sig[E_DOT + 2] = cs[3] - er1
-    sig[E + 3] = wrap_angle(ref_yaw - psi)
-    sig[E_DOT + 3] = ref_yaw_rate - er2
-    sig[ACC_D + 3] = ref_yaw_acc
+    sig[E + 3] = wrap_angle(ref_yaw[k, tr] - psi)
+    sig[E_DOT + 3] = ref_yaw_rate[k, tr] - er2
+    sig[ACC_D + 3] = ref_yaw_acc[k, tr]
     sig[ETA_DOT] = er0
     sig[ETA_DOT + 1] = er1
     sig[ETA_DOT + 2] = er2
@@ -422,16 +425,16 @@ def cascade_signals(y, ref_pos, ref_vel, ref_acc, ref_yaw, ref_yaw_rate, ref_yaw
 
 
 @jit(inline="always")
-def attitude_command(y, thrust_cmd, ref_pos, ref_vel, ref_acc, cp, cs, sig):
+def attitude_command(y, thrust_cmd, ref_pos, ref_vel, ref_acc, k, tr, cp, cs, sig):
     """Position loop: the raw roll/pitch command (into ``cs[4:6]``) for this sample's thrust."""
     m_hat = sig[MASS]
     ax = (
-        ref_acc[0] + sig[DRAG] / m_hat * y[3]
-        + cp[0] * (ref_pos[0] - y[0]) + cp[1] * (ref_vel[0] - y[3])
+        ref_acc[k, tr, 0] + sig[DRAG] / m_hat * y[3]
+        + cp[0] * (ref_pos[k, tr, 0] - y[0]) + cp[1] * (ref_vel[k, tr, 0] - y[3])
     )  # fmt: skip
     ay = (
-        ref_acc[1] + sig[DRAG + 1] / m_hat * y[4]
-        + cp[0] * (ref_pos[1] - y[1]) + cp[1] * (ref_vel[1] - y[4])
+        ref_acc[k, tr, 1] + sig[DRAG + 1] / m_hat * y[4]
+        + cp[0] * (ref_pos[k, tr, 1] - y[1]) + cp[1] * (ref_vel[k, tr, 1] - y[4])
     )  # fmt: skip
     # A vanishing or negative thrust cannot tilt the vehicle usefully; floor it so the
     # inversion stays finite (the tilt clamp then bounds the command).

@@ -160,7 +160,7 @@ def _ring_sum(history, weights, r, g, n):
     return total
 
 
-@jit
+@jit(inline="always")
 def step4(bank, lane, n, x, out):
     """Push sample n of the four channels of ``lane`` (inputs ``x[0:4]``); ``out`` <- D^a x.
 

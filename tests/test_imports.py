@@ -1,0 +1,101 @@
+"""Module structure: imports point one way, and start-up imports only what a command needs."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "quadsim"
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """Static import graph of quadsim's modules (deferred imports count too)."""
+    modules: dict[str, set[str]] = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = list(path.relative_to(ROOT).with_suffix("").parts)
+        is_package = parts[-1] == "__init__"
+        if is_package:
+            parts = parts[:-1]
+        here = parts if is_package else parts[:-1]
+        deps: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = here[: len(here) - (node.level - 1)]
+                    target = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    target = node.module or ""
+                deps.add(target)
+                deps.update(f"{target}.{alias.name}" for alias in node.names)
+            elif isinstance(node, ast.Import):
+                deps.update(alias.name for alias in node.names)
+        modules[".".join(parts)] = deps
+    # A package's __init__ re-exporting its own submodules is not a dependency cycle.
+    return {
+        m: {d for d in deps if d in modules and d != m and not d.startswith(m + ".") and d != "quadsim"}
+        for m, deps in modules.items()
+    }
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    found, state, stack = [], {}, []
+
+    def visit(module: str) -> None:
+        state[module] = 1
+        stack.append(module)
+        for dep in sorted(graph[module]):
+            if state.get(dep) == 1:
+                found.append([*stack[stack.index(dep) :], dep])
+            elif dep not in state:
+                visit(dep)
+        stack.pop()
+        state[module] = 2
+
+    for module in sorted(graph):
+        if module not in state:
+            visit(module)
+    return found
+
+
+def test_no_import_cycle_among_quadsim_modules():
+    assert _cycles(_import_graph()) == []
+
+
+def test_layers_point_one_way():
+    # model -> integrators -> fractional -> controllers -> loop/simulation -> sweeps -> cli
+    graph = _import_graph()
+    lower = {
+        "quadsim.model": ("integrators", "fractional", "controllers", "simulation", "sweeps"),
+        "quadsim.fractional": ("controllers", "simulation", "loop", "sweeps", "cli"),
+        "quadsim.controllers": ("simulation", "loop", "sweeps", "cli"),
+        "quadsim.loop": ("simulation", "sweeps", "cli"),
+        "quadsim.simulation": ("sweeps", "cli"),
+    }
+    for prefix, above in lower.items():
+        for module, deps in graph.items():
+            if module == prefix or module.startswith(prefix + "."):
+                bad = [d for d in deps if any(d.startswith(f"quadsim.{a}") for a in above)]
+                assert not bad, f"{module} imports from a layer above it: {bad}"
+
+
+def _imported_after(args: list[str]) -> set[str]:
+    code = (
+        "import sys\n"
+        f"sys.argv = ['quadsim', *{args!r}]\n"
+        "from quadsim.cli import app\n"
+        "try:\n    app()\nexcept SystemExit:\n    pass\n"
+        "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    return set(done.stdout.strip().splitlines()[-1].split())
+
+
+def test_version_help_and_validate_import_neither_numba_nor_pandas_nor_matplotlib():
+    heavy = {"numba", "pandas", "matplotlib", "pyarrow"}
+    for args in (["--version"], ["--help"], ["validate", "scenarios/paper_square.yaml"]):
+        assert not heavy & _imported_after(args), args
