@@ -33,11 +33,12 @@ def _import_graph() -> dict[str, set[str]]:
             elif isinstance(node, ast.Import):
                 deps.update(alias.name for alias in node.names)
         modules[".".join(parts)] = deps
+
     # A package's __init__ re-exporting its own submodules is not a dependency cycle.
-    return {
-        m: {d for d in deps if d in modules and d != m and not d.startswith(m + ".") and d != "quadsim"}
-        for m, deps in modules.items()
-    }
+    def own(m: str, d: str) -> bool:
+        return d in modules and d != m and not d.startswith(m + ".") and d != "quadsim"
+
+    return {m: {d for d in deps if own(m, d)} for m, deps in modules.items()}
 
 
 def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:

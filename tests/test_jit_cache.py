@@ -38,12 +38,18 @@ def test_unwritable_home_falls_back_to_the_temporary_folder(fresh_cache_choice, 
     assert folder is not None and folder.is_relative_to(tmp_path) and "a_file" not in str(folder)
 
 
+def test_no_writable_candidate_means_no_disk_cache_and_says_so(fresh_cache_choice, capsys):
+    fresh_cache_choice.setattr(jit, "_writable", lambda folder: False)
+    assert jit.cache_dir() is None
+    assert "compiling without a disk cache" in capsys.readouterr().err
+
+
 def test_empty_quadsim_cache_dir_disables_the_disk_cache(fresh_cache_choice):
     fresh_cache_choice.setenv("QUADSIM_CACHE_DIR", "")
     assert jit.cache_dir() is None
 
 
-def test_runs_with_no_writable_cache_folder_and_writes_nothing_into_the_package(tmp_path):
+def test_runs_with_unwritable_home_and_writes_nothing_into_the_package(tmp_path):
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
@@ -59,6 +65,5 @@ def test_runs_with_no_writable_cache_folder_and_writes_nothing_into_the_package(
                           text=True, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().endswith("2")
-    assert "compiling without a disk cache" in done.stderr
     after = {p for p in (ROOT / "quadsim").rglob("*") if p.suffix in (".nbi", ".nbc")}
     assert after == before == set()
