@@ -66,6 +66,8 @@ offset                content
 ``DRAG + i``          design translational drag (Kt x, y, z) [N s/m]
 ``ROT_DRAG + i``      design rotational drag (Kr) [N m s/rad]
 ``DT``, ``TIME``      sample time [s] and the time of this sample [s]
+``SIN_PHI`` ...       sin and cos of the measured roll and pitch (``SIN_PHI``, ``COS_PHI``,
+                      ``SIN_THETA``, ``COS_THETA``), computed once per sample
 ====================  =====================================================================
 """
 
@@ -84,6 +86,8 @@ from ..schema.common import StrictModel
 __all__ = [
     "ACC_D",
     "CHANNEL_NAMES",
+    "COS_PHI",
+    "COS_THETA",
     "COS_TILT",
     "DRAG",
     "DT",
@@ -100,6 +104,8 @@ __all__ = [
     "NAME_MAX_LENGTH",
     "NAME_PATTERN",
     "ROT_DRAG",
+    "SIN_PHI",
+    "SIN_THETA",
     "SWITCH_CODES",
     "TIME",
     "Y",
@@ -125,7 +131,8 @@ CHANNEL_NAMES = ("z", "phi", "theta", "psi")
 E, E_DOT, ACC_D, COS_TILT, ETA_DOT, Y = 0, 4, 8, 12, 13, 16
 MASS, GRAVITY, INERTIA, DRAG, ROT_DRAG = 28, 29, 30, 33, 36
 DT, TIME = 39, 40
-N_SIGNALS = 41
+SIN_PHI, COS_PHI, SIN_THETA, COS_THETA = 41, 42, 43, 44
+N_SIGNALS = 45
 #: Floats of scratch a law gets (``work``).
 N_WORK = 32
 
@@ -396,7 +403,11 @@ def cascade_signals(
     phi, theta, psi = y[6], y[7], y[8]
     p, q, r = y[9], y[10], y[11]
     s_phi, c_phi = math.sin(phi), math.cos(phi)
-    c_theta = math.cos(theta)
+    s_theta, c_theta = math.sin(theta), math.cos(theta)
+    sig[SIN_PHI] = s_phi
+    sig[COS_PHI] = c_phi
+    sig[SIN_THETA] = s_theta
+    sig[COS_THETA] = c_theta
     qs_rc = q * s_phi + r * c_phi
     er0 = p + qs_rc * math.tan(theta)
     er1 = q * c_phi - r * s_phi
@@ -418,7 +429,7 @@ def cascade_signals(
     sig[ETA_DOT + 2] = er2
     for i in range(12):
         sig[Y + i] = y[i]
-    cos_tilt = math.cos(phi) * math.cos(theta)
+    cos_tilt = c_phi * c_theta
     guard = cos_tilt < cp[3]
     sig[COS_TILT] = cp[3] if guard else cos_tilt
     return guard

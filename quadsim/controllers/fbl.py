@@ -16,7 +16,6 @@ State: the integral of the four channel errors (rectangle rule, updated after us
 
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 from pydantic import Field
@@ -25,6 +24,8 @@ from ..jit import jit
 from ..schema.common import NonNegativePerChannel, PositivePerChannel
 from .base import (
     ACC_D,
+    COS_PHI,
+    COS_THETA,
     COS_TILT,
     DRAG,
     DT,
@@ -33,6 +34,8 @@ from .base import (
     GRAVITY,
     INERTIA,
     MASS,
+    SIN_PHI,
+    SIN_THETA,
     Controller,
     ControllerSpecBase,
     E,
@@ -83,10 +86,9 @@ def fbl_law(params, state, signals, ops, lane, k, u, diag, work):
     u[0] = (
         signals[MASS] * (virtual0 + signals[GRAVITY]) + signals[DRAG + 2] * signals[Y + 5]
     ) / signals[COS_TILT]
-    phi, theta = signals[Y + 6], signals[Y + 7]
     q, r = signals[Y + 10], signals[Y + 11]
-    s_phi, c_phi = math.sin(phi), math.cos(phi)
-    s_theta, c_theta = math.sin(theta), math.cos(theta)
+    s_phi, c_phi = signals[SIN_PHI], signals[COS_PHI]
+    s_theta, c_theta = signals[SIN_THETA], signals[COS_THETA]
     phi_dot, theta_dot = signals[ETA_DOT], signals[ETA_DOT + 1]
     a = q * c_phi - r * s_phi
     b = q * s_phi + r * c_phi

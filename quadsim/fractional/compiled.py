@@ -108,7 +108,11 @@ def _near4(bank, row0, n, first, out):
     """
     history, weights, wrow = bank.history, bank.weights, bank.wrow
     b = weights.shape[1]
-    offset = b - (n + 1 - first) - first
+    length = n + 1 - first
+    # Unsigned indices: numba then emits no negative-index wrap-around per access, which kept
+    # this loop from being scheduled tightly (w[b - length + m] pairs with x[first + m]).
+    w_start = np.uint64(b - length)
+    x_start = np.uint64(first)
     h0, h1, h2, h3 = history[row0], history[row0 + 1], history[row0 + 2], history[row0 + 3]
     w0, w1 = weights[wrow[row0]], weights[wrow[row0 + 1]]
     w2, w3 = weights[wrow[row0 + 2]], weights[wrow[row0 + 3]]
@@ -116,33 +120,36 @@ def _near4(bank, row0, n, first, out):
     a10 = a11 = a12 = a13 = 0.0
     a20 = a21 = a22 = a23 = 0.0
     a30 = a31 = a32 = a33 = 0.0
-    i = first
-    while i + 3 <= n:
-        o = offset + i
+    m = np.uint64(0)
+    n_len = np.uint64(length)
+    while m + np.uint64(4) <= n_len:
+        o = w_start + m
+        i = x_start + m
         a00 += w0[o] * h0[i]
-        a01 += w0[o + 1] * h0[i + 1]
-        a02 += w0[o + 2] * h0[i + 2]
-        a03 += w0[o + 3] * h0[i + 3]
+        a01 += w0[o + np.uint64(1)] * h0[i + np.uint64(1)]
+        a02 += w0[o + np.uint64(2)] * h0[i + np.uint64(2)]
+        a03 += w0[o + np.uint64(3)] * h0[i + np.uint64(3)]
         a10 += w1[o] * h1[i]
-        a11 += w1[o + 1] * h1[i + 1]
-        a12 += w1[o + 2] * h1[i + 2]
-        a13 += w1[o + 3] * h1[i + 3]
+        a11 += w1[o + np.uint64(1)] * h1[i + np.uint64(1)]
+        a12 += w1[o + np.uint64(2)] * h1[i + np.uint64(2)]
+        a13 += w1[o + np.uint64(3)] * h1[i + np.uint64(3)]
         a20 += w2[o] * h2[i]
-        a21 += w2[o + 1] * h2[i + 1]
-        a22 += w2[o + 2] * h2[i + 2]
-        a23 += w2[o + 3] * h2[i + 3]
+        a21 += w2[o + np.uint64(1)] * h2[i + np.uint64(1)]
+        a22 += w2[o + np.uint64(2)] * h2[i + np.uint64(2)]
+        a23 += w2[o + np.uint64(3)] * h2[i + np.uint64(3)]
         a30 += w3[o] * h3[i]
-        a31 += w3[o + 1] * h3[i + 1]
-        a32 += w3[o + 2] * h3[i + 2]
-        a33 += w3[o + 3] * h3[i + 3]
-        i += 4
-    while i <= n:
-        o = offset + i
+        a31 += w3[o + np.uint64(1)] * h3[i + np.uint64(1)]
+        a32 += w3[o + np.uint64(2)] * h3[i + np.uint64(2)]
+        a33 += w3[o + np.uint64(3)] * h3[i + np.uint64(3)]
+        m += np.uint64(4)
+    while m < n_len:
+        o = w_start + m
+        i = x_start + m
         a00 += w0[o] * h0[i]
         a10 += w1[o] * h1[i]
         a20 += w2[o] * h2[i]
         a30 += w3[o] * h3[i]
-        i += 1
+        m += np.uint64(1)
     out[0] = (a00 + a01) + (a02 + a03)
     out[1] = (a10 + a11) + (a12 + a13)
     out[2] = (a20 + a21) + (a22 + a23)
