@@ -30,7 +30,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .streams import RunNormals, run_seed_sequence
+from .streams import SENSORS, RunNormals, stream_seed_sequence
 
 __all__ = ["STATE_GROUPS", "STREAM_SENSORS", "SensorModel", "sensor_seed_sequence"]
 
@@ -46,8 +46,14 @@ STATE_GROUPS: dict[str, slice] = {
 
 
 def sensor_seed_sequence(scenario) -> np.random.SeedSequence:
-    """The sensor-noise stream of one run (a :class:`quadsim.schema.Scenario`)."""
-    return run_seed_sequence(scenario.seed, scenario.fingerprint(), STREAM_SENSORS)
+    """The sensor-noise stream of one run (a :class:`quadsim.schema.Scenario`).
+
+    Keyed by the scenario's ``seed`` and the stream name ``"sensors"`` only
+    (:func:`quadsim.streams.stream_seed_sequence`), never by the scenario's fingerprint: runs
+    with the same seed get the same noise sequence whatever their mass, gains or sensor levels
+    (common random numbers; see ``docs/random_streams.md``).
+    """
+    return stream_seed_sequence(scenario.seed, SENSORS)
 
 
 class SensorModel:

@@ -1,19 +1,67 @@
-"""Seeded random streams: one per run and random source, independent of batch composition."""
+"""Named random streams keyed by an explicit seed: common random numbers across runs.
+
+Every random source of quadsim draws from one stream identified by two things only:
+
+* an explicit integer ``seed`` (a scenario's ``seed`` field, or a sweep's ``seed`` for its
+  Monte Carlo draws), and
+* a stream *name* (:data:`TURBULENCE`, :data:`SENSORS`, ``"sweep.draws.<parameter>"``, ...).
+
+The stream is ``SeedSequence(entropy=seed, spawn_key=(stream_key(name),))``. Nothing else
+enters it: not the rest of the scenario, not the run's position in a batch, not the chunk it
+runs in. So two runs that differ only in plant mass or controller gains see the *same* wind
+and sensor noise when their seed is the same (common random numbers, CRN), and a difference
+between them is the effect of the parameter, not of a different gust. Before this module keyed
+streams by the scenario's fingerprint, every parameter change also changed the noise, which
+confounds a parameter study with its wind and inflates the variance of every difference.
+
+Different names give statistically independent streams of the same seed (``SeedSequence``
+hashes its entropy and spawn key together); different seeds give independent realisations.
+See ``docs/random_streams.md``.
+"""
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 
 import numpy as np
 
+__all__ = ["SENSORS", "TURBULENCE", "RunNormals", "stream_key", "stream_seed_sequence"]
 
-def run_seed_sequence(seed: int, fingerprint: str, stream: int) -> np.random.SeedSequence:
-    """The SeedSequence of one random source (``stream``) of one run.
+#: Stream name of the Dryden turbulence of a run (:mod:`quadsim.wind`).
+TURBULENCE = "turbulence"
+#: Stream name of the sensor noise of a run (:mod:`quadsim.sensors`).
+SENSORS = "sensors"
 
-    Keyed by the scenario seed and the run's fingerprint (a hex digest of its resolved
-    scenario), never by the run's position in a batch.
+
+def stream_key(name: str) -> int:
+    """A stable 64-bit integer for a stream name (first 8 bytes of its SHA-256).
+
+    Python's ``hash()`` is salted per process, so it cannot name a stream reproducibly.
     """
-    return np.random.SeedSequence(entropy=seed, spawn_key=(int(fingerprint, 16), stream))
+    if not name:
+        raise ValueError("a random stream needs a non-empty name")
+    return int.from_bytes(hashlib.sha256(name.encode("utf-8")).digest()[:8], "big")
+
+
+def stream_seed_sequence(seed: int, name: str) -> np.random.SeedSequence:
+    """The SeedSequence of random stream ``name`` under ``seed``.
+
+    Parameters
+    ----------
+    seed : int
+        Explicit non-negative seed (e.g. ``Scenario.seed``).
+    name : str
+        Stream name, e.g. :data:`TURBULENCE`.
+
+    Returns
+    -------
+    numpy.random.SeedSequence
+        Depends on ``seed`` and ``name`` only.
+    """
+    if seed < 0:
+        raise ValueError(f"seeds are non-negative integers, got {seed}")
+    return np.random.SeedSequence(entropy=int(seed), spawn_key=(stream_key(name),))
 
 
 class RunNormals:

@@ -8,9 +8,19 @@ values written in the grammar of :mod:`quadsim.sweep_grammar`. :func:`expand` tu
   varying fastest;
 - ``zip``: the i-th values of every parameter together (all lists of one length);
 - ``samples = N``: parameters given as distributions are drawn N times, by plain Monte Carlo
-  from ``numpy.random.default_rng(seed)`` or, with ``lhs``, by a Latin hypercube
-  (:class:`scipy.stats.qmc.LatinHypercube`); parameters given as lists are crossed with the
-  draws.
+  (each parameter from its own stream ``sweep.draws.<name>`` of the sweep's ``seed``, so adding
+  a parameter does not change the others' draws) or, with ``lhs``, by a Latin hypercube
+  (:class:`scipy.stats.qmc.LatinHypercube`, stream ``sweep.lhs``); parameters given as lists
+  are crossed with the draws.
+
+Random streams of the points (wind, sensor noise) are keyed by the scenario ``seed`` alone
+(:mod:`quadsim.streams`), so every point with the same seed sees the same realisation (common
+random numbers). ``replicates = N`` runs every point with the seeds ``s0, ..., s0 + N - 1``
+(``s0`` the base scenario's seed; a ``param_seed`` column): every point then sees the same N
+realisations. ``sample_seeds`` (Monte Carlo) runs draw i with the seed ``s0 + i`` instead, so
+the draws are independent in their wind too and every grid point sees the same (draw, wind)
+pairs. :mod:`quadsim.statistics` summarises the repeats into ``statistics.parquet`` (grouped by
+the list parameters) and ``paired.parquet`` (controller differences on the same points).
 
 :func:`run_sweep` groups the points into chunks that fit a memory budget and simulates each
 chunk as one :class:`~quadsim.simulation.BatchSimulation`. Every lane of a batch evolves by
@@ -22,6 +32,8 @@ scenario (to round-off of the BLAS sums in the fractional operators). Results go
     chunks/chunk-00000.parquet    summary rows of one chunk (written atomically, last)
     timeseries/controller=NAME/chunk-00000.parquet   decimated series (opt-in)
     summary.parquet               all chunks, in point order
+    statistics.parquet            per group of non-random parameters and controller, per metric
+    paired.parquet                paired controller differences per group and metric
 
 A chunk file is the proof that its chunk is complete, so re-running the same sweep skips the
 chunks that exist; the manifest's fingerprint of the expanded points guards against resuming
@@ -44,7 +56,7 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 import yaml
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, model_serializer
 
 from .errors import FieldProblem, ScenarioError
 from .io import provenance, write_json, write_parquet
@@ -55,6 +67,7 @@ from .schema import Scenario, load_scenario, scenario_from_dict
 from .schema.common import StrictModel
 from .schema.loading import problems_from_validation
 from .simulation import BatchSimulation, summarize
+from .streams import stream_seed_sequence
 from .sweep_grammar import Distribution, GrammarError, Scalar, parse_values
 from .sweep_targets import Target, TargetError, resolve_target, set_path
 
@@ -100,6 +113,33 @@ class SweepSpec(StrictModel):
     samples: int | None = Field(None, ge=1, le=10_000_000, description="Monte Carlo draws")
     seed: int = Field(0, ge=0, description="seed of the draws")
     lhs: bool = Field(False, description="Latin hypercube instead of plain Monte Carlo draws")
+    replicates: int | None = Field(
+        None,
+        ge=1,
+        le=1_000_000,
+        description="seeds per point: every point runs with scenario seeds s0 .. s0+N-1 (the "
+        "same N wind and noise realisations at every point)",
+    )
+    sample_seeds: bool = Field(
+        False,
+        description="Monte Carlo: draw i runs with scenario seed s0 + i (its own wind and "
+        "noise, shared by its controllers and by every grid point)",
+    )
+    paired: list[str] | None = Field(
+        None,
+        description="controller comparisons 'A-B' for paired.parquet (default: every "
+        "controller minus the first); does not change the simulated points",
+    )
+
+    @model_serializer(mode="wrap")
+    def _omit_unset(self, handler: Any) -> dict[str, Any]:
+        # Options that are off are left out, so that sweeps written before they existed keep
+        # their folder names and fingerprints (and resume).
+        data = handler(self)
+        for key, off in (("replicates", None), ("sample_seeds", False), ("paired", None)):
+            if data.get(key, off) == off:
+                data.pop(key, None)
+        return data
 
 
 @dataclass
@@ -137,7 +177,21 @@ class SweepPlan:
         """What names the sweep's folder: the spec as written, with the base by name."""
         spec = self.spec.model_dump(mode="json")
         spec["base"] = self.base.name
+        # Which controllers are compared is analysis, not simulation: not part of the name.
+        spec.pop("paired", None)
         return spec
+
+    def group_columns(self) -> list[str]:
+        """The non-random parameter columns: list parameters other than the seed.
+
+        Points that share them differ only in random draws or seeds; ``statistics.parquet``
+        summarises each such group.
+        """
+        return [
+            p.column
+            for p in self.parameters
+            if not isinstance(p.values, Distribution) and p.name != SEED_PARAMETER
+        ]
 
     def folder_name(self) -> str:
         return f"{self.spec.name}-{_digest(self.definition())}"
@@ -238,13 +292,26 @@ def _parameters(spec: SweepSpec, resolved: dict[str, Any]) -> list[Parameter]:
 
 
 def _draws(spec: SweepSpec, dists: list[Parameter]) -> np.ndarray:
-    """Uniform numbers of shape (samples, n_dists): Monte Carlo or Latin hypercube."""
+    """Uniform numbers of shape (samples, n_dists): Monte Carlo or Latin hypercube.
+
+    Each Monte Carlo parameter has its own named stream of the sweep seed, so its draws do
+    not depend on which other parameters are drawn (common random numbers between studies);
+    a Latin hypercube stratifies all parameters jointly and has one stream.
+    """
     assert spec.samples is not None
     if spec.lhs:
         from scipy.stats import qmc
 
-        return qmc.LatinHypercube(d=len(dists), seed=spec.seed).random(spec.samples)
-    return np.random.default_rng(spec.seed).random((spec.samples, len(dists)))
+        rng = np.random.default_rng(stream_seed_sequence(spec.seed, "sweep.lhs"))
+        return qmc.LatinHypercube(d=len(dists), rng=rng).random(spec.samples)
+    return np.column_stack(
+        [
+            np.random.default_rng(stream_seed_sequence(spec.seed, f"sweep.draws.{p.name}")).random(
+                spec.samples
+            )
+            for p in dists
+        ]
+    )
 
 
 def _point_values(spec: SweepSpec, parameters: list[Parameter]) -> list[dict[str, Scalar]]:
@@ -299,6 +366,15 @@ def expand(spec: SweepSpec, base: Scenario) -> SweepPlan:
     """
     resolved = base.resolved()
     parameters = _parameters(spec, resolved)
+    if spec.paired:
+        from .statistics import StatisticsError, parse_pair
+
+        names = [c.name for c in base.controllers]
+        for text in spec.paired:
+            try:
+                parse_pair(text, names)
+            except StatisticsError as exc:
+                raise ScenarioError("sweep", [FieldProblem("paired", str(exc))]) from None
     # Check each value of each list parameter alone first, so a rejected value is reported
     # against the parameter that carries it rather than against a whole point.
     for p in parameters:
@@ -307,6 +383,7 @@ def expand(spec: SweepSpec, base: Scenario) -> SweepPlan:
         for value in dict.fromkeys(p.values):
             _validate(_apply(resolved, [p], {p.name: value}), f"{p.name}={value}", [p])
     rows = _point_values(spec, parameters)
+    rows = _with_seeds(spec, base, resolved, parameters, rows)
     scenarios = []
     for i, values in enumerate(rows):
         label = ", ".join(
@@ -319,6 +396,53 @@ def expand(spec: SweepSpec, base: Scenario) -> SweepPlan:
         {"point": np.arange(len(rows)), **{p.column: [r[p.name] for r in rows] for p in parameters}}
     )
     return SweepPlan(spec, base, parameters, table, scenarios)
+
+
+#: The parameter name that carries a point's scenario seed (replicates and sample seeds).
+SEED_PARAMETER = "seed"
+
+
+def _with_seeds(
+    spec: SweepSpec,
+    base: Scenario,
+    resolved: dict[str, Any],
+    parameters: list[Parameter],
+    rows: list[dict[str, Scalar]],
+) -> list[dict[str, Scalar]]:
+    """Add the seed of each point for ``replicates`` or ``sample_seeds`` (``parameters`` too).
+
+    Replicates vary fastest, like a last grid parameter: the N seeds of one point are
+    neighbours. With ``sample_seeds``, draw i of every grid point gets seed s0 + i.
+    """
+    if not spec.replicates and not spec.sample_seeds:
+        return rows
+    where = "sweep.replicates" if spec.replicates else "sweep.sample_seeds"
+    if any(p.name == SEED_PARAMETER for p in parameters):
+        raise ScenarioError(
+            "sweep", [FieldProblem(where, "the seed is swept already (params: seed)", "one")]
+        )
+    if spec.sample_seeds and (spec.replicates or 1) > 1:
+        raise ScenarioError(
+            "sweep",
+            [FieldProblem(where, "sample_seeds gives every draw its own seed", "not replicates")],
+        )
+    if spec.sample_seeds and spec.samples is None:
+        raise ScenarioError(
+            "sweep", [FieldProblem(where, "sample_seeds needs Monte Carlo draws", "samples: N")]
+        )
+    s0 = base.seed
+    if spec.sample_seeds:
+        assert spec.samples is not None
+        # _point_values crosses grid x draws with the draws varying fastest.
+        seeds = [s0 + i % spec.samples for i in range(len(rows))]
+        out = [{**row, SEED_PARAMETER: seed} for row, seed in zip(rows, seeds, strict=True)]
+        values: list[Scalar] = list(range(s0, s0 + spec.samples))
+    else:
+        assert spec.replicates is not None
+        values = list(range(s0, s0 + spec.replicates))
+        out = [{**row, SEED_PARAMETER: seed} for row in rows for seed in values]
+    parameters.append(Parameter(SEED_PARAMETER, values, resolve_target(SEED_PARAMETER, resolved)))
+    return out
 
 
 def _validate(data: dict, label: str, parameters: Sequence[Parameter]) -> Scenario:
@@ -429,6 +553,12 @@ def _timeseries(sim: BatchSimulation, records: dict, decimation: int) -> pd.Data
         cols[name] = inputs[:, j]
     for j, name in enumerate(("x_ref", "y_ref", "z_ref")):
         cols[name] = ref[:, j]
+    if sim.wind_series is not None:
+        # The wind each lane flew [m/s]: shows that points with one seed share it (CRN).
+        runs = np.array([lane.run for lane in sim.lanes])
+        wind = sim.wind_series[keep][:, runs].transpose(1, 0, 2).reshape(-1, 3)
+        for j, name in enumerate(("wind_x", "wind_y", "wind_z")):
+            cols[name] = wind[:, j]
     return pd.DataFrame(cols)
 
 
@@ -616,10 +746,30 @@ def run_sweep(
     summary = summary.sort_values(["point", "controller_index"], kind="stable")
     summary = summary.drop(columns="controller_index").reset_index(drop=True)
     write_parquet(summary, folder / "summary.parquet")
+    statistics = write_statistics(plan, summary, folder)
     wall = time.perf_counter() - start
-    manifest.update(status="complete", files=_files(folder))
+    manifest.update(status="complete", statistics=statistics.info(), files=_files(folder))
     write_json(manifest, folder / "manifest.json")
-    return SweepResult(folder, summary, manifest, wall, ran, reused, vehicle_steps=steps_done)
+    return SweepResult(
+        folder,
+        summary,
+        manifest,
+        wall,
+        ran,
+        reused,
+        vehicle_steps=steps_done,
+        extra={"statistics": statistics},
+    )
+
+
+def write_statistics(plan: SweepPlan, summary: pd.DataFrame, folder: Path):
+    """Write ``statistics.parquet`` and ``paired.parquet`` (:mod:`quadsim.statistics`)."""
+    from .statistics import sweep_statistics
+
+    result = sweep_statistics(summary, plan.group_columns(), plan.spec.paired)
+    write_parquet(result.table, folder / "statistics.parquet")
+    write_parquet(result.paired, folder / "paired.parquet")
+    return result
 
 
 def _files(folder: Path) -> list[str]:

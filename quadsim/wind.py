@@ -67,9 +67,11 @@ modelling choice, stated in every run's resolved scenario (``airspeed_floor``).
 
 Random streams
 --------------
-Each run owns one :class:`numpy.random.SeedSequence`, derived from the scenario seed and the
-run's fingerprint (:func:`run_seed_sequence`); its draws do not depend on which other runs
-share the batch or where the run sits in it.
+The turbulence of a run is drawn from the stream named :data:`quadsim.streams.TURBULENCE`
+under the scenario's ``seed`` (:func:`quadsim.streams.stream_seed_sequence`), and from nothing
+else: runs with the same seed see the same white noise whatever their mass, gains, controllers,
+batch or position in it (common random numbers), and the same turbulence wherever their Dryden
+filters agree. Gusts are deterministic. See ``docs/random_streams.md``.
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 
-from .streams import RunNormals, run_seed_sequence
+from .streams import TURBULENCE, RunNormals, stream_seed_sequence
 
 __all__ = [
     "FT",
@@ -92,7 +94,7 @@ __all__ = [
     "dryden_state_space",
     "dryden_transfer_squared",
     "one_minus_cosine_gust",
-    "run_seed_sequence",
+    "scenario_wind_series",
     "van_loan",
 ]
 
@@ -102,8 +104,8 @@ KNOT = 1852.0 / 3600.0  #: metres per second per knot
 W20_KNOTS = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
 #: Validity range of the low-altitude model [ft]; altitudes outside are clamped to it.
 LOW_ALTITUDE_RANGE_FT = (10.0, 1000.0)
-#: Stream tags of :func:`run_seed_sequence`, one per random source of a run.
-STREAM_TURBULENCE = 0
+#: Name of the turbulence stream (:func:`quadsim.streams.stream_seed_sequence`).
+STREAM_TURBULENCE = TURBULENCE
 
 
 def dryden_low_altitude(altitude: float, w20: float) -> tuple[np.ndarray, np.ndarray]:
@@ -218,7 +220,7 @@ class DrydenTurbulence:
     dt : float
         Sample time [s].
     seeds : sequence of numpy.random.SeedSequence, length R
-        One stream per run (:func:`run_seed_sequence`).
+        One stream per run (:func:`quadsim.streams.stream_seed_sequence`).
     heading : array_like, shape (R,), optional
         Direction of the u axis in the horizontal plane [rad from x]; default 0.
     chunk : int
@@ -376,10 +378,8 @@ def scenario_wind_series(
             np.array([p[1] for p in params]),
             np.array([p[2] for p in params]),
             dt,
-            [
-                run_seed_sequence(scenarios[r].seed, scenarios[r].fingerprint(), STREAM_TURBULENCE)
-                for r in turbulent
-            ],
+            # Keyed by the seed alone (common random numbers): never by the scenario's hash.
+            [stream_seed_sequence(scenarios[r].seed, STREAM_TURBULENCE) for r in turbulent],
             heading=np.array([p[3] for p in params]),
         )
         series[:, turbulent] += generator.sample(t.size)

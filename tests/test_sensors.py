@@ -109,11 +109,19 @@ def test_noise_does_not_depend_on_batch_order_or_company():
         pd.testing.assert_frame_equal(mine[alone.columns], alone, check_exact=True)
     # The run without sensors has no measurement columns of its own.
     assert forward.loc[forward["run_id"] == calm.fingerprint(), "x_meas"].isna().all()
-    # Different runs draw independent noise.
-    e1 = forward.loc[forward["run_id"] == one.fingerprint()]
-    e2 = forward.loc[forward["run_id"] == two.fingerprint()]
-    r = np.corrcoef((e1["x_meas"] - e1["x"]).to_numpy(), (e2["x_meas"] - e2["x"]).to_numpy())[0, 1]
-    assert abs(r) < 5 / np.sqrt(len(e1))
+    # Runs with the same seed draw the same noise whatever their mass (common random numbers);
+    # a run with another seed draws independent noise.
+    other = make_scenario(name="other", duration=1.0, sensors=spec, seed=5)
+    mixed = simulate([one, two, other]).timeseries
+
+    def noise(s):
+        rows = mixed[(mixed["run_id"] == s.fingerprint()) & (mixed["controller"] == "fbl")]
+        return (rows["x_meas"] - rows["x"]).to_numpy()
+
+    # x_meas - x loses the last bits of the noise relative to |x| ~ 2 m.
+    np.testing.assert_allclose(noise(one), noise(two), rtol=0, atol=1e-14)
+    r = np.corrcoef(noise(one), noise(other))[0, 1]
+    assert abs(r) < 5 / np.sqrt(len(noise(one)))
 
 
 def test_sensors_off_changes_nothing():

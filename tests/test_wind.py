@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
+from quadsim.streams import TURBULENCE, stream_seed_sequence
 from quadsim.wind import (
     FT,
     KNOT,
@@ -29,7 +30,6 @@ from quadsim.wind import (
     dryden_state_space,
     dryden_transfer_squared,
     one_minus_cosine_gust,
-    run_seed_sequence,
     van_loan,
 )
 
@@ -38,7 +38,7 @@ LENGTH = np.array([20.0, 20.0, 5.0])
 
 
 def make(n_runs: int, airspeed: float, dt: float, seed: int = 7) -> DrydenTurbulence:
-    seeds = [run_seed_sequence(seed, f"{r:010x}", 0) for r in range(n_runs)]
+    seeds = np.random.SeedSequence(seed).spawn(n_runs)  # independent streams
     return DrydenTurbulence(
         np.tile(SIGMA, (n_runs, 1)),
         np.tile(LENGTH, (n_runs, 1)),
@@ -158,7 +158,7 @@ def test_welch_spectrum_matches_transfer_function():
 
 
 def test_same_seed_same_wind_and_batch_order_independence():
-    seeds = [run_seed_sequence(3, fp, 0) for fp in ("00000000aa", "00000000bb")]
+    seeds = [stream_seed_sequence(seed, TURBULENCE) for seed in (3, 5)]
     args = (np.tile(SIGMA, (2, 1)), np.tile(LENGTH, (2, 1)), np.array([5.0, 5.0]), 0.01)
     first = DrydenTurbulence(*args, seeds).sample(500)
     again = DrydenTurbulence(*args, seeds).sample(500)
@@ -167,7 +167,7 @@ def test_same_seed_same_wind_and_batch_order_independence():
     np.testing.assert_array_equal(first[:, 0], swapped[:, 1])
     alone = DrydenTurbulence(*(x[:1] for x in args[:3]), 0.01, seeds[1:], chunk=77).sample(500)
     np.testing.assert_array_equal(first[:, 1], alone[:, 0])
-    other_seed = [run_seed_sequence(4, "00000000aa", 0)]
+    other_seed = [stream_seed_sequence(4, TURBULENCE)]
     different = DrydenTurbulence(*(x[:1] for x in args[:3]), 0.01, other_seed).sample(500)
     assert not np.allclose(first[:, 0], different[:, 0])
 
@@ -233,7 +233,7 @@ def test_simulated_wind_is_each_runs_own_stream_independent_of_batch_order():
     sigma, length = dryden_low_altitude(altitude, W20_KNOTS["moderate"] * KNOT)
     airspeed = max(1.0, sigma[0])  # the constant wind speed, floored at sigma_u
     turbulence = DrydenTurbulence(
-        sigma[None], length[None], [airspeed], a.dt, [run_seed_sequence(1, a.fingerprint(), 0)]
+        sigma[None], length[None], [airspeed], a.dt, [stream_seed_sequence(1, TURBULENCE)]
     ).sample(t.size)[:, 0]
     expected = turbulence + [1.0, 0.0, 0.0]
     expected += one_minus_cosine_gust(t, 0.2, 0.4, np.array([0.0, 3.0, 0.0]), hold=False)

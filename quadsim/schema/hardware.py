@@ -50,7 +50,8 @@ class SensorBiasSpec(StrictModel):
 class SensorSpec(StrictModel):
     """What the controllers measure: true state + bias + noise, delayed (see quadsim.sensors).
 
-    The noise is seeded per run from the scenario seed and the run's fingerprint.
+    The noise of a run is the stream "sensors" of the scenario seed, and of nothing else (common
+    random numbers, see quadsim.streams).
     """
 
     noise_std: SensorNoiseSpec = Field(

@@ -23,7 +23,8 @@ class TurbulenceSpec(StrictModel):
     """Dryden turbulence, MIL-F-8785C low altitude (see :mod:`quadsim.wind`).
 
     Intensity from ``intensity`` (W20 = 15/30/45 kt) or ``w20``; ``sigma`` and ``length_scale``
-    override the altitude formulas. One random stream per run (scenario seed + fingerprint).
+    override the altitude formulas. The noise is the stream "turbulence" of the scenario seed, and
+    of nothing else (common random numbers, see quadsim.streams).
     """
 
     model: Literal["dryden"] = Field("dryden", description="turbulence model")
