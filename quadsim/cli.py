@@ -128,24 +128,48 @@ def metrics_table(summary, title: str) -> Table:
     return table
 
 
+#: ``--set`` of run and validate.
+SetOption = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        "-s",
+        help="PATH=VALUE override in the sweep target grammar, e.g. plant.mass=3.5, "
+        "controllers.fosmc.beta=0.7, beta.z=0.6 (repeatable; validated like the file).",
+    ),
+]
+
+
+def _load_with(path: Path, overrides: list[str] | None):
+    """Load a scenario and apply ``--set`` overrides: (scenario, what was applied)."""
+    from .overrides import apply_overrides
+
+    spec = _load(path)
+    try:
+        return apply_overrides(spec, overrides or [], source=str(path))
+    except ScenarioError as exc:
+        _fail(exc)
+
+
 @app.command()
 def run(
     scenario: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("results"),
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    overrides: SetOption = None,
 ) -> None:
     """Simulate every controller of SCENARIO and write Parquet results to OUT."""
     from .io import write_run
     from .simulation import simulate
 
-    spec = _load(scenario)
+    spec, applied = _load_with(scenario, overrides)
     with progress_bar(TextColumn("{task.percentage:>5.1f}%"), quiet=quiet) as bar:
         task = bar.add_task(f"{spec.name}", total=spec.n_steps)
         try:
             result = simulate(spec, progress=lambda k, n: bar.update(task, completed=k))
         except ScenarioError as exc:  # a combination only the simulation can judge
             _fail(ScenarioError(str(scenario), exc.problems))
-    folder = write_run(result, out)
+    folder = write_run(result, out, overrides=[o.record() for o in applied])
     console.print(
         metrics_table(result.summary, f"{spec.name}  ({result.wall_time:.2f} s, {result.backend})")
     )
@@ -153,9 +177,12 @@ def run(
 
 
 @app.command()
-def validate(scenario: Annotated[Path, typer.Argument(help="Scenario YAML file.")]) -> None:
+def validate(
+    scenario: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
+    overrides: SetOption = None,
+) -> None:
     """Check SCENARIO and print it fully resolved (presets expanded, defaults filled)."""
-    spec = _load(scenario)
+    spec, _ = _load_with(scenario, overrides)
     console.print(yaml.safe_dump(spec.resolved(), sort_keys=False), markup=False, end="")
     console.print(f"# valid: {spec.n_steps} steps, fingerprint {spec.fingerprint()}")
 
@@ -326,6 +353,19 @@ def sweep(
     samples: Annotated[int | None, typer.Option(help="Monte Carlo draws of distributions.")] = None,
     seed: Annotated[int | None, typer.Option(help="Seed of the draws.")] = None,
     lhs: Annotated[bool, typer.Option("--lhs", help="Latin hypercube draws.")] = False,
+    replicates: Annotated[
+        int | None,
+        typer.Option(help="Seeds per point (s0..s0+N-1): every point sees the same N winds."),
+    ] = None,
+    sample_seeds: Annotated[
+        bool, typer.Option("--sample-seeds", help="Monte Carlo: draw i flies seed s0 + i.")
+    ] = False,
+    paired: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--paired", help="Paired comparison A-B, e.g. fosmc-fbl (default: each vs the first)."
+        ),
+    ] = None,
     name: Annotated[str | None, typer.Option(help="Sweep name (output folder).")] = None,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("results"),
     max_memory: Annotated[
@@ -367,7 +407,16 @@ def sweep(
     try:
         params = dict(parse_param_option(p) for p in param or [])
         spec, base = build_spec(
-            source, params, mode=mode, samples=samples, seed=seed, lhs=lhs or None, name=name
+            source,
+            params,
+            mode=mode,
+            samples=samples,
+            seed=seed,
+            lhs=lhs or None,
+            name=name,
+            replicates=replicates,
+            sample_seeds=sample_seeds or None,
+            paired=paired or None,
         )
         plan = expand(spec, base)
         budget = parse_memory(max_memory)
@@ -438,11 +487,70 @@ def sweep(
         for row in rows.drop(columns="controller").itertuples(index=False):
             view.add_row(*(_format(v) for v in row))
         console.print(view)
+    statistics = result.extra.get("statistics")
+    if statistics is not None:
+        _print_statistics(spec.name, statistics, metrics)
     diverged = int(result.summary["diverged"].sum())
     console.print(
         f"{result.chunks_run} chunk(s) run, {result.chunks_reused} reused; "
         f"{diverged} diverged run(s); results: {result.folder}"
     )
+
+
+def _g(value: float) -> str:
+    return "-" if value is None or math.isnan(value) else f"{value:.3g}"
+
+
+def _interval(low: float, high: float) -> str:
+    return "-" if math.isnan(low) else f"[{_g(low)}, {_g(high)}]"
+
+
+def _metric_label(metric: str, unit: str) -> str:
+    return f"{metric} [{unit}]" if unit and unit != "-" else metric
+
+
+def _print_statistics(name: str, statistics, metrics) -> None:
+    """The headline of statistics.parquet and paired.parquet, when points repeat."""
+    from .statistics import headline
+
+    table, pairs = headline(statistics, metrics)
+    if table.empty or table["n_runs"].max() < 2:
+        return  # one run per group: the tables above are the whole story
+    by = [c.removeprefix("param_") for c in statistics.by]
+    view = Table(title=f"{name}: statistics over repeats (statistics.parquet)")
+    columns = (*by, "controller", "metric", "n (div./NaN)", "mean", "95 % t CI", "p5 / p50 / p95")
+    for column in columns:
+        view.add_column(column, justify="right")
+    for d in table.to_dict("records"):
+        view.add_row(
+            *(_format(d[c]) for c in statistics.by),
+            str(d["controller"]),
+            _metric_label(d["metric"], d["unit"]),
+            f"{d['n']} ({d['n_diverged']}/{d['n_missing']})",
+            _g(d["mean"]),
+            _interval(d["ci_low"], d["ci_high"]),
+            " / ".join(_g(d[f"p{q}"]) for q in (5, 50, 95)),
+        )
+    console.print(view)
+    if pairs.empty:
+        return
+    view = Table(title=f"{name}: paired A - B on the same points (paired.parquet)")
+    for column in (*by, "A - B", "metric", "n (excl.)", "mean diff", "95 % t CI"):
+        view.add_column(column, justify="right")
+    for column in ("p t / Wilcoxon", "A < B"):
+        view.add_column(column, justify="right")
+    for d in pairs.to_dict("records"):
+        view.add_row(
+            *(_format(d[c]) for c in statistics.by),
+            f"{d['a']} - {d['b']}",
+            _metric_label(d["metric"], d["unit"]),
+            f"{d['n']} ({d['n_pairs'] - d['n']})",
+            _g(d["mean_diff"]),
+            _interval(d["ci_low"], d["ci_high"]),
+            f"{_g(d['p_ttest'])} / {_g(d['p_wilcoxon'])}",
+            "-" if math.isnan(d["fraction_a_lower"]) else f"{d['fraction_a_lower']:.0%}",
+        )
+    console.print(view)
 
 
 if __name__ == "__main__":  # pragma: no cover

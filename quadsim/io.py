@@ -142,24 +142,34 @@ def publish_folder(final: Path, fill: Callable[[Path], None]) -> Path:
         raise
 
 
-def write_run(result, out_dir: Path) -> Path:
+def write_run(result, out_dir: Path, overrides: list[dict[str, Any]] | None = None) -> Path:
     """Write a :class:`~quadsim.simulation.SimulationResult` of one scenario.
 
     Layout: ``out_dir/<name>-<fingerprint>/`` with ``timeseries.parquet``,
     ``summary.parquet``, ``manifest.json`` and the resolved ``scenario.yaml``.
+
+    ``overrides`` are the ``--set`` items applied to the file (:mod:`quadsim.overrides`); they
+    are recorded in the manifest and as a comment heading ``scenario.yaml`` (whose values
+    already include them).
     """
     scenario = result.scenarios[0]
     final = Path(out_dir) / f"{scenario.name}-{scenario.fingerprint()}"
     resolved = scenario.resolved()
+    header = "".join(
+        f"# --set {o['set']}  ->  {', '.join(o['addresses'])}\n" for o in overrides or []
+    )
+    if header:
+        header = "# Resolved scenario, with these command-line overrides applied:\n" + header
 
     def fill(folder: Path) -> None:
         write_parquet(result.summary, folder / "summary.parquet")
         if scenario.output.timeseries:
             write_parquet(result.timeseries, folder / "timeseries.parquet")
-        write_text(yaml.safe_dump(resolved, sort_keys=False), folder / "scenario.yaml")
+        write_text(header + yaml.safe_dump(resolved, sort_keys=False), folder / "scenario.yaml")
         write_json(
             {
                 "kind": "run",
+                "overrides": list(overrides or []),
                 "scenario_name": scenario.name,
                 "fingerprint": scenario.fingerprint(),
                 "scenario": resolved,

@@ -113,3 +113,60 @@ def test_sigkill_mid_sweep_then_rerun_equals_uninterrupted(base_file, tmp_path):
     assert not resumed.duplicated(["point", "controller"]).any()
     assert len(resumed) == 16
     pd.testing.assert_frame_equal(resumed, reference)
+
+
+def test_replicates_write_statistics_and_print_the_headline(base_file, tmp_path):
+    out = tmp_path / "o"
+    result = CliRunner().invoke(
+        app,
+        [
+            "sweep",
+            str(base_file),
+            "-o",
+            str(out),
+            "-q",
+            "-p",
+            "mass=3,4",
+            "--replicates",
+            "3",
+            "--paired",
+            "fosmc-fbl",
+        ],  # fmt: skip
+        env={"COLUMNS": "200"},
+    )
+    assert result.exit_code == 0, result.output
+    assert "statistics over repeats" in result.output and "paired A - B" in result.output
+    folder = next(out.iterdir())
+    summary = pd.read_parquet(folder / "summary.parquet")
+    stats = pd.read_parquet(folder / "statistics.parquet")
+    pairs = pd.read_parquet(folder / "paired.parquet")
+    assert len(summary) == 2 * 3 * 2  # masses x replicates x controllers
+    assert set(stats["param_mass"]) == {3, 4} and set(stats["n_runs"]) == {3}
+    assert set(pairs["pair"]) == {"fosmc-fbl"}
+    # The table's mean is the mean over the three replicates of the summary.
+    row = stats[
+        (stats.param_mass == 4) & (stats.controller == "fosmc") & (stats.metric == "z_rmse")
+    ]
+    rows = summary[(summary.param_mass == 4) & (summary.controller == "fosmc")]
+    assert row["mean"].item() == pytest.approx(rows["z_rmse"].mean())
+    manifest = yaml.safe_load((folder / "manifest.json").read_text())
+    assert manifest["statistics"]["by"] == ["param_mass"]
+    assert {"statistics.parquet", "paired.parquet"} <= set(manifest["files"])
+
+
+def test_unknown_paired_controller_exits_2(base_file, tmp_path):
+    result = CliRunner().invoke(
+        app,
+        [
+            "sweep",
+            str(base_file),
+            "-o",
+            str(tmp_path / "o"),
+            "-p",
+            "mass=3,4",
+            "--paired",
+            "pid-fbl",
+        ],
+    )
+    assert result.exit_code == 2 and "pid-fbl" in result.output
+    assert not (tmp_path / "o").exists()
