@@ -291,8 +291,22 @@ def plot(
         str, typer.Option("--format", "-f", help="Comma-separated: png, svg, pdf.")
     ] = "png",
     dpi: Annotated[int, typer.Option("--dpi", help="Resolution of raster formats.")] = 100,
+    metrics: Annotated[
+        str | None,
+        typer.Option(
+            "--metrics",
+            "-m",
+            help="Comma-separated metrics of the sweep figures, or 'all' "
+            "(default: z_ss_error_abs, z_rmse, z_settling_time, z_overshoot_pct, x_rmse, "
+            "u1_chattering).",
+        ),
+    ] = None,
+    name: Annotated[
+        str | None,
+        typer.Option("--name", help="Study name that prefixes the run figures' file names."),
+    ] = None,
 ) -> None:
-    """Plot the paper's figures (positions vs reference, paths, inputs; sweeps) from RESULTS."""
+    """Plot publication figures from RESULTS: runs overlaid per controller, sweep statistics."""
     from .compare import CompareError
 
     try:
@@ -301,7 +315,14 @@ def plot(
         err_console.print(f"quadsim plot needs matplotlib: {exc}")
         raise typer.Exit(code=2) from None
     try:
-        files = plot_results(results, out, formats=[f.strip() for f in formats.split(",")], dpi=dpi)
+        files = plot_results(
+            results,
+            out,
+            formats=[f.strip() for f in formats.split(",")],
+            dpi=dpi,
+            metrics=[m.strip() for m in metrics.split(",") if m.strip()] if metrics else None,
+            name=name,
+        )
     except CompareError as exc:
         _fail(exc)
     for f in files:
@@ -314,8 +335,12 @@ def report(
     out: Annotated[
         Path | None, typer.Option("--out", "-o", help="HTML file (default RESULTS/report.html).")
     ] = None,
+    metrics: Annotated[
+        str | None,
+        typer.Option("--metrics", "-m", help="Comma-separated metrics of the sweep figures."),
+    ] = None,
 ) -> None:
-    """Write one self-contained HTML report: scenario, metrics, figures and provenance."""
+    """Write one self-contained HTML report: what ran, metrics, statistics, figures, provenance."""
     from .compare import CompareError
 
     try:
@@ -324,7 +349,8 @@ def report(
         err_console.print(f"quadsim report needs matplotlib: {exc}")
         raise typer.Exit(code=2) from None
     try:
-        path = write_report(results, out)
+        chosen = [m.strip() for m in metrics.split(",") if m.strip()] if metrics else None
+        path = write_report(results, out, chosen)
     except CompareError as exc:
         _fail(exc)
     console.print(f"report: {path}")

@@ -527,7 +527,8 @@ def run_chunk(
     batch = [Scenario.model_validate(s) for s in scenarios]
     sim = BatchSimulation(batch)
     records = sim.run(progress)
-    summary = summarize(sim, records)
+    # Which time loop ran (numpy or numba) goes with the rows, for the manifest and report.
+    summary = summarize(sim, records).assign(backend=sim.backend)
     series = None if decimation is None else _timeseries(sim, records, decimation)
     return summary, series, time.perf_counter() - start
 
@@ -748,7 +749,16 @@ def run_sweep(
     write_parquet(summary, folder / "summary.parquet")
     statistics = write_statistics(plan, summary, folder)
     wall = time.perf_counter() - start
-    manifest.update(status="complete", statistics=statistics.info(), files=_files(folder))
+    backends = summary["backend"].dropna().unique() if "backend" in summary else []
+    manifest.update(
+        status="complete",
+        statistics=statistics.info(),
+        backend=", ".join(sorted(map(str, backends))) or "unknown",
+        # This invocation's wall time, and the compute time of every chunk (resumed ones too).
+        wall_time_s=round(wall, 3),
+        chunk_time_s=round(sum(c.get("wall_time_s", 0.0) for c in manifest["chunks"]), 3),
+        files=_files(folder),
+    )
     write_json(manifest, folder / "manifest.json")
     return SweepResult(
         folder,
