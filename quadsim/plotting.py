@@ -28,11 +28,11 @@ Figures of runs (``timeseries.parquet``)
     :math:`|e_x|, |e_y|, |e_z|` [m] over time, one panel per axis, log scale where the
     controllers' errors differ by decades (e.g. 1e-5 m against 0.1 m).
 ``inputs``
-    :math:`u_1` [N], :math:`u_\phi, u_\theta, u_\psi` [N m]. The line is the kept sample; the
-    light band of the same colour, behind every line, is the input's range over the samples
-    between two kept ones (``<input>_min``/``_max``), so sample-rate chattering shows as a band
-    without hiding any controller's signal. The y range follows the lines (a band of larger
-    chattering is clipped, and the title says so).
+    :math:`u_1` [N], :math:`u_\phi, u_\theta, u_\psi` [N m]. The light band of each
+    controller's colour, behind every line, is the input's range over each decimation window
+    (``<input>_min``/``_max``), so sample-rate chattering shows as a band; the line is the
+    band's centre, the level the switching chatters about (a kept sample alone would alias the
+    switching onto one edge of the band).
 ``path_3d``, ``path_top``
     The flown paths and the reference path.
 
@@ -429,48 +429,44 @@ def path_figure(runs: Sequence[RunData], view: str = "3d") -> Figure:
 def inputs_figure(runs: Sequence[RunData]) -> Figure:
     r"""Control inputs :math:`u_1, u_\phi, u_\theta, u_\psi` over time, controllers overlaid.
 
-    Bands (the range between kept samples) are drawn first and light, lines on top, so no
-    band hides a signal; the y range is that of the lines with a margin.
+    Where the table has the range of each decimation window (``<input>_min``, ``_max``), the
+    light band is that range and the line its centre :math:`(\min + \max)/2`: sample-rate
+    switching aliases the kept samples onto one side of the band (the FOSMC yaw torque's
+    +-0.056 N m shows as a constant +0.056 or -0.056), while the centre stays at the level the
+    switching chatters about. Without a range the line is the kept sample. Bands are drawn
+    first, lines on top, so no band hides a signal; the y range covers both.
     """
     runs = _runs_with_timeseries(runs)
     fig = Figure(figsize=(8.0, 8.0), layout="constrained")
     axes = fig.subplots(len(_INPUTS), 1, sharex=True)
+    centred = False
     for ax, (signal, ylabel) in zip(axes, _INPUTS, strict=True):
-        lines = []
-        clipped = False
         for i, run in enumerate(runs):
             for controller in run.controllers:
                 lane = _lane(run, controller)
                 color = controller_color(controller)
+                y = lane[signal].to_numpy(dtype=float)
+                if f"{signal}_min" in lane:
+                    low, high = lane[f"{signal}_min"], lane[f"{signal}_max"]
+                    band = ax.fill_between(
+                        lane["t"], low, high, color=color, alpha=0.18, lw=0, zorder=1
+                    )
+                    band.set_gid(f"{run.name}/{controller}/{signal}/range")
+                    y = 0.5 * (low.to_numpy(dtype=float) + high.to_numpy(dtype=float))
+                    centred = True
                 (line,) = ax.plot(
                     lane["t"],
-                    lane[signal],
+                    y,
                     color=color,
                     ls=_RUN_STYLES[i % len(_RUN_STYLES)],
                     lw=0.9,
                     zorder=3,
                 )
                 line.set_gid(f"{run.name}/{controller}/{signal}")
-                lines.append(lane[signal].to_numpy(dtype=float))
-                if f"{signal}_min" in lane:
-                    band = ax.fill_between(
-                        lane["t"], lane[f"{signal}_min"], lane[f"{signal}_max"],
-                        color=color, alpha=0.18, lw=0, zorder=1,
-                    )  # fmt: skip
-                    band.set_gid(f"{run.name}/{controller}/{signal}/range")
-                    lines_span = np.nanmax(lane[signal]) - np.nanmin(lane[signal])
-                    band_span = np.nanmax(lane[f"{signal}_max"]) - np.nanmin(lane[f"{signal}_min"])
-                    clipped |= bool(band_span > 1.5 * lines_span + 1e-12)
-        finite = np.concatenate([v[np.isfinite(v)] for v in lines]) if lines else np.array([])
-        if finite.size:
-            low, high = float(finite.min()), float(finite.max())
-            margin = 0.08 * (high - low) if high > low else max(abs(high), 1e-3) * 0.1
-            ax.set_ylim(low - margin, high + margin)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-        if clipped:
-            ax.set_title("range band clipped to the signals' range", fontsize="small", loc="right")
-    axes[0].set_title("Control inputs (line: kept sample; band: range between kept samples)")
+    what = "band: range over each decimation window, line: its centre" if centred else "samples"
+    axes[0].set_title(f"Control inputs ({what})")
     axes[-1].set_xlabel("time t [s]")
     _legend_above(fig, [*_controller_handles(_all_controllers(runs)), *_run_handles(runs)])
     return fig
@@ -760,7 +756,8 @@ def paired_figure(run: RunData, metrics: Sequence[str]) -> Figure:
         ax.set_ylim(-0.7, len(pairs) - 0.3)
         ax.set_xlabel(f"difference A - B of {_with_unit(metric, metric_unit(metric))}")
         ax.grid(alpha=0.3, axis="x")
-    axes[0].set_title(f"{run.name}: paired differences on the same draws (mean, 95 % t interval)")
+    fig.suptitle(f"{run.name}: paired differences A - B on the same draws\n"
+                 "(mean and 95 % t interval; n = pairs used)", fontsize="medium")  # fmt: skip
     return fig
 
 

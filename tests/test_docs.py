@@ -52,6 +52,40 @@ def test_scenario_reference_is_generated_from_the_schema():
 
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").rglob("*.yaml")), ids=str)
 def test_shipped_scenarios_validate(path: Path):
-    if "sweeps" in path.parts or path.parent.name == "ci" and path.name.startswith("baseline"):
+    if {"sweeps", "studies"} & set(path.parts) or (
+        path.parent.name == "ci" and path.name.startswith("baseline")
+    ):
         pytest.skip("sweep and baseline files have their own schema")
     load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted(
+        [
+            *(ROOT / "scenarios" / "sweeps").glob("*.yaml"),
+            *(ROOT / "scenarios" / "studies").glob("*.yaml"),
+        ]
+    ),
+    ids=str,
+)
+def test_shipped_sweeps_and_studies_expand(path: Path):
+    from quadsim.sweeps import expand, load_sweep
+
+    # Expansion validates every point with the schema (and the paired comparisons).
+    plan = expand(*load_sweep(path))
+    assert plan.n_points >= 1 and plan.spec.name == path.stem
+
+
+def test_shipped_studies_are_the_ones_the_readme_describes():
+    from quadsim.sweeps import expand, load_sweep
+
+    mc = expand(*load_sweep(ROOT / "scenarios/studies/monte_carlo_mass_wind.yaml"))
+    assert mc.n_points == 1000 and mc.spec.sample_seeds
+    assert mc.base.vehicle.mass == 2.0 and mc.base.wind.turbulence.model == "dryden"
+    assert [c.name for c in mc.base.controllers] == ["fbl", "fosmc", "robust_fosmc"]
+    masses = mc.points["param_mass"]
+    assert 1.5 <= masses.min() and masses.max() <= 5.0
+    assert mc.points["param_seed"].tolist() == list(range(1000))  # one wind per draw
+    grid = expand(*load_sweep(ROOT / "scenarios/studies/beta_mass_map.yaml"))
+    assert grid.points["param_beta"].nunique() >= 20 and grid.points["param_mass"].nunique() >= 20

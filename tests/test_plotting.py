@@ -89,7 +89,9 @@ def test_run_figures_show_the_parquet_data_with_one_colour_per_controller(two_ru
             bands = _gids(fig("inputs"), "collections")
             for signal in ("u1", "u_phi", "u_theta", "u_psi"):
                 line = inputs[f"{run.name}/{controller}/{signal}"]
-                np.testing.assert_array_equal(line.get_ydata(), lane[signal])
+                # The line is the centre of each window's range, the band the range.
+                centre = 0.5 * (lane[f"{signal}_min"] + lane[f"{signal}_max"])
+                np.testing.assert_array_equal(line.get_ydata(), centre.to_numpy())
                 band = bands[f"{run.name}/{controller}/{signal}/range"]
                 # The band is behind every line, so it hides no signal.
                 assert band.get_zorder() < line.get_zorder()
