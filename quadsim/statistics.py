@@ -31,7 +31,9 @@ neither controller diverged and both values are finite give ``mean_diff`` (with 
 (``ci_low``, ``ci_high``, from :meth:`scipy.stats.ttest_rel`'s ``confidence_interval``), the
 two-sided p-value of the paired t test (``p_ttest``, :func:`scipy.stats.ttest_rel`) and of the
 Wilcoxon signed-rank test (``p_wilcoxon``, :func:`scipy.stats.wilcoxon`, which does not assume
-normal differences), and ``fraction_a_lower``, the share of pairs with :math:`A_i < B_i`.
+normal differences: exact for n <= 50, else normal approximation, and the normal approximation
+whenever zero differences or ties occur), and ``fraction_a_lower``, the share of pairs with
+:math:`A_i < B_i`.
 ``n_diverged_a``, ``n_diverged_b`` and ``n_missing`` say what was left out.
 """
 
@@ -127,6 +129,7 @@ def describe(
         ``p95``, ``ci_low``, ``ci_high``, ``ci_method``; groups in order of appearance.
     """
     metrics = list(metric_columns(summary) if metrics is None else metrics)
+    summary = summary.reset_index(drop=True)  # row labels are repeated below: make them unique
     keys = [*by, "controller"]
     diverged = _diverged(summary)
     long = summary[keys].copy()
@@ -190,20 +193,31 @@ def parse_pair(text: str, controllers: Sequence[str]) -> tuple[str, str]:
     return a, b
 
 
-def _paired_tests(d: np.ndarray, confidence: float) -> tuple[float, float, float, float]:
-    """(ci_low, ci_high, p_ttest, p_wilcoxon) of differences ``d`` (n >= 2)."""
-    if np.all(d == 0):
-        # No difference at all: the interval is [0, 0] and neither test has a statistic.
-        return 0.0, 0.0, np.nan, np.nan
+def _wilcoxon(d: np.ndarray) -> np.ndarray:
+    """Two-sided Wilcoxon signed-rank p-value of each row of ``d`` (NaN = not a pair).
+
+    scipy's default (exact for n <= 50, else the normal approximation) where a row has no
+    zero differences and no ties; the normal approximation (with zero and tie corrections)
+    where it has, because scipy would otherwise fall back to a permutation test that takes
+    seconds per row.
+    """
+    out = np.full(d.shape[0], np.nan)
+    n = np.sum(np.isfinite(d), axis=1)
+    nonzero = np.nansum(np.abs(d), axis=1) > 0
+    rows = np.flatnonzero((n >= 2) & nonzero)
+    if rows.size == 0:
+        return out
+    magnitudes = np.sort(np.abs(d[rows]), axis=1)  # NaN sort last
+    tied = np.any(magnitudes[:, 1:] == magnitudes[:, :-1], axis=1) | np.any(magnitudes == 0, axis=1)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        test = sps.ttest_rel(d, np.zeros_like(d))
-        interval = test.confidence_interval(confidence)
-        try:
-            p_w = float(sps.wilcoxon(d).pvalue)
-        except ValueError:
-            p_w = np.nan
-    return float(interval.low), float(interval.high), float(test.pvalue), p_w
+        warnings.simplefilter("ignore")  # small samples: scipy warns that p is approximate
+        for subset, method in ((rows[~tied], "auto"), (rows[tied], "asymptotic")):
+            if subset.size == 0:
+                continue
+            # One call over every group of a balanced sweep; NaN (excluded pairs) are omitted
+            # row by row.
+            out[subset] = sps.wilcoxon(d[subset], axis=1, nan_policy="omit", method=method).pvalue
+    return out
 
 
 def paired(
@@ -216,6 +230,11 @@ def paired(
     confidence: float = CONFIDENCE,
 ) -> pd.DataFrame:
     """Paired differences A - B of each metric per group (see the module docstring).
+
+    The interval and the t test are those of :func:`scipy.stats.ttest_rel` (the t interval of
+    the mean difference and the two-sided p of t = mean / sem with n - 1 degrees of freedom),
+    evaluated for all groups at once with :data:`scipy.stats.t`; the tests check them against
+    ``ttest_rel``.
 
     Parameters
     ----------
@@ -267,52 +286,73 @@ def paired(
     unpaired = len(sides["a"]) + len(sides["b"]) - 2 * len(joined)
     if unpaired:
         raise StatisticsError(f"{unpaired} row(s) of {a!r} or {b!r} have no partner point")
-    rows = []
-    group_iter = joined.groupby(by, sort=False, dropna=False) if by else [((), joined)]
-    for values, group in group_iter:
-        values = values if isinstance(values, tuple) else (values,)
-        div_a = group["_diverged_a"].to_numpy(dtype=bool)
-        div_b = group["_diverged_b"].to_numpy(dtype=bool)
-        for metric in metrics:
-            xa = group[f"{metric}_a"].to_numpy(dtype=float)
-            xb = group[f"{metric}_b"].to_numpy(dtype=float)
-            usable = ~div_a & ~div_b
-            finite = usable & np.isfinite(xa) & np.isfinite(xb)
-            d = xa[finite] - xb[finite]
-            n = d.size
-            row = dict(zip(by, values, strict=True))
-            row.update(
-                pair=f"{a}-{b}",
-                a=a,
-                b=b,
-                metric=metric,
-                unit=metric_unit(metric),
-                n_pairs=len(group),
-                n_diverged_a=int(div_a.sum()),
-                n_diverged_b=int(div_b.sum()),
-                n_missing=int(usable.sum() - n),
-                n=n,
-                mean_a=float(xa[finite].mean()) if n else np.nan,
-                mean_b=float(xb[finite].mean()) if n else np.nan,
-                mean_diff=float(d.mean()) if n else np.nan,
-                std_diff=float(d.std(ddof=1)) if n >= 2 else np.nan,
-                median_diff=float(np.median(d)) if n else np.nan,
-                fraction_a_lower=float(np.mean(d < 0)) if n else np.nan,
-            )
-            row["sem_diff"] = row["std_diff"] / np.sqrt(n) if n >= 2 else np.nan
-            if n >= 2:
-                row["ci_low"], row["ci_high"], row["p_ttest"], row["p_wilcoxon"] = _paired_tests(
-                    d, confidence
-                )
-            else:
-                row.update(ci_low=np.nan, ci_high=np.nan, p_ttest=np.nan, p_wilcoxon=np.nan)
-            row["ci_method"] = f"paired t {confidence:.0%}"
-            rows.append(row)
-    order = [*by, "pair", "a", "b", "metric", "unit", "n_pairs", "n_diverged_a", "n_diverged_b"]
-    order += ["n_missing", "n", "mean_a", "mean_b", "mean_diff", "std_diff", "sem_diff"]
-    order += ["median_diff", "ci_low", "ci_high", "ci_method", "p_ttest", "p_wilcoxon"]
-    order += ["fraction_a_lower"]
-    return pd.DataFrame(rows, columns=order)
+    joined = joined.reset_index(drop=True)
+    if by:
+        group = joined.groupby(by, sort=False, dropna=False).ngroup().to_numpy()
+        firsts = joined.groupby(by, sort=False, dropna=False).head(1)[by].reset_index(drop=True)
+    else:
+        group = np.zeros(len(joined), dtype=int)
+        firsts = pd.DataFrame(index=[0])
+    n_groups = int(group.max()) + 1 if len(group) else 0
+    # Rows of each group laid out as a (groups, pairs) array, NaN-padded if unbalanced.
+    order = np.argsort(group, kind="stable")
+    sizes = np.bincount(group, minlength=n_groups)
+    slot = np.arange(len(group)) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    width = int(sizes.max()) if n_groups else 0
+
+    def layout(values: np.ndarray) -> np.ndarray:
+        out = np.full((n_groups, width), np.nan)
+        out[group[order], slot] = values[order]
+        return out
+
+    div_a = joined["_diverged_a"].to_numpy(dtype=bool)
+    div_b = joined["_diverged_b"].to_numpy(dtype=bool)
+    usable = ~div_a & ~div_b
+    n_div_a = np.bincount(group, weights=div_a, minlength=n_groups).astype(int)
+    n_div_b = np.bincount(group, weights=div_b, minlength=n_groups).astype(int)
+    n_usable = np.bincount(group, weights=usable, minlength=n_groups).astype(int)
+    frames = []
+    for metric in metrics:
+        xa = joined[f"{metric}_a"].to_numpy(dtype=float)
+        xb = joined[f"{metric}_b"].to_numpy(dtype=float)
+        finite = usable & np.isfinite(xa) & np.isfinite(xb)
+        d = layout(np.where(finite, xa - xb, np.nan))
+        n = np.sum(np.isfinite(d), axis=1)
+        with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)  # empty groups: NaN, said by n = 0
+            mean = np.nanmean(d, axis=1)
+            std = np.where(n >= 2, np.nanstd(d, axis=1, ddof=1), np.nan)
+            median = np.nanmedian(d, axis=1)
+            lower = np.where(n > 0, np.sum(d < 0, axis=1) / np.maximum(n, 1), np.nan)
+            mean_a = np.nanmean(layout(np.where(finite, xa, np.nan)), axis=1)
+            mean_b = np.nanmean(layout(np.where(finite, xb, np.nan)), axis=1)
+            sem = std / np.sqrt(n)
+            low, high = _t_interval(mean, sem, n.astype(float), confidence)
+            dof = np.where(n >= 2, n - 1, np.nan)
+            p_t = np.where(sem > 0, 2.0 * sps.t.sf(np.abs(mean / sem), dof), np.nan)
+        frame = firsts.copy()
+        frame["pair"], frame["a"], frame["b"] = f"{a}-{b}", a, b
+        frame["metric"], frame["unit"] = metric, metric_unit(metric)
+        frame["n_pairs"], frame["n_diverged_a"], frame["n_diverged_b"] = sizes, n_div_a, n_div_b
+        frame["n_missing"], frame["n"] = n_usable - n, n
+        frame["mean_a"], frame["mean_b"] = mean_a, mean_b
+        frame["mean_diff"], frame["std_diff"], frame["sem_diff"] = mean, std, sem
+        frame["median_diff"], frame["ci_low"], frame["ci_high"] = median, low, high
+        frame["ci_method"] = f"paired t {confidence:.0%}"
+        frame["p_ttest"], frame["p_wilcoxon"] = p_t, _wilcoxon(d)
+        frame["fraction_a_lower"] = lower
+        frames.append(frame)
+    columns = [*by, "pair", "a", "b", "metric", "unit", "n_pairs", "n_diverged_a"]
+    columns += ["n_diverged_b", "n_missing", "n", "mean_a", "mean_b", "mean_diff", "std_diff"]
+    columns += ["sem_diff", "median_diff", "ci_low", "ci_high", "ci_method", "p_ttest"]
+    columns += ["p_wilcoxon", "fraction_a_lower"]
+    if not frames:
+        return pd.DataFrame(columns=columns)
+    # Group-major order: every metric of the first group, then the next group.
+    out = pd.concat(frames, ignore_index=True)
+    out["_group"] = np.tile(np.arange(n_groups), len(metrics))
+    out = out.sort_values("_group", kind="stable").drop(columns="_group")
+    return out[columns].reset_index(drop=True)
 
 
 @dataclass

@@ -141,3 +141,40 @@ def test_sweep_statistics_default_pairs_are_against_the_first_controller():
     assert result.pairs == [("fosmc", "fbl"), ("smc", "fbl")]
     assert result.paired["pair"].tolist() == ["fosmc-fbl", "smc-fbl"]
     assert set(result.table["controller"]) == {"fbl", "fosmc", "smc"}
+
+
+def test_paired_groups_match_ttest_rel_and_wilcoxon_group_by_group():
+    rng = np.random.default_rng(3)
+    rows = []
+    for k in (0.5, 1.0, 2.0):
+        n = {0.5: 6, 1.0: 9, 2.0: 4}[k]  # unbalanced groups
+        shared = rng.normal(size=n)
+        for i in range(n):
+            for c, shift in (("fbl", 0.0), ("fosmc", -0.3 * k)):
+                value = shared[i] + shift + rng.normal(0, 0.2)
+                rows.append({"point": len(rows) // 2, "param_k": k, "controller": c,
+                             "z_rmse": value, "diverged": False})  # fmt: skip
+    frame = pd.DataFrame(rows)
+    frame.loc[5, "diverged"] = True  # one fosmc run of the first group
+    table = paired(frame, "fosmc", "fbl", by=["param_k"], metrics=["z_rmse"])
+    assert table["param_k"].tolist() == [0.5, 1.0, 2.0]
+    for _, row in table.iterrows():
+        group = frame[frame.param_k == row["param_k"]]
+        a = group[group.controller == "fosmc"].set_index("point")
+        b = group[group.controller == "fbl"].set_index("point")
+        keep = ~a["diverged"] & ~b["diverged"]
+        xa, xb = a.loc[keep, "z_rmse"].to_numpy(), b.loc[keep, "z_rmse"].to_numpy()
+        test = sps.ttest_rel(xa, xb)
+        interval = test.confidence_interval(0.95)
+        assert row["n"] == keep.sum() and row["n_pairs"] == len(a)
+        assert (row["ci_low"], row["ci_high"]) == pytest.approx((interval.low, interval.high))
+        assert row["p_ttest"] == pytest.approx(test.pvalue)
+        assert row["p_wilcoxon"] == pytest.approx(sps.wilcoxon(xa, xb).pvalue)
+        assert row["median_diff"] == pytest.approx(np.median(xa - xb))
+    assert table["n_diverged_a"].tolist() == [1, 0, 0]
+
+
+def test_describe_accepts_any_row_labels():
+    frame = _frame({"fbl": [1.0, 2.0, 3.0]})
+    doubled = pd.concat([frame, frame.assign(point=frame.point + 3)])  # repeated labels
+    assert describe(doubled, metrics=["z_rmse"]).iloc[0]["n"] == 6
