@@ -127,6 +127,8 @@ _INPUTS = (
     ("u_psi", r"$u_\psi$ [N m]"),
 )
 _RUN_STYLES = ("-", "--", ":", "-.")
+#: The reference: a wide light line under the flown ones (runs differ by line style).
+_REFERENCE_STYLE = {"color": "0.75", "lw": 3.0, "ls": "-", "zorder": 1}
 #: Ratio max/min of the positive data from which an axis or colour scale is logarithmic.
 LOG_RATIO = 100.0
 
@@ -325,7 +327,7 @@ def position_figure(runs: Sequence[RunData], axis: str) -> Figure:
         for controller in run.controllers:
             lane = _lane(run, controller)
             if not reference_drawn:
-                (ref,) = ax.plot(lane["t"], lane[f"{axis}_ref"], color="0.55", lw=1.0, ls="--")
+                (ref,) = ax.plot(lane["t"], lane[f"{axis}_ref"], **_REFERENCE_STYLE)
                 ref.set_gid(f"{run.name}/{controller}/{axis}_ref")
                 reference_drawn = True
             (line,) = ax.plot(
@@ -340,7 +342,7 @@ def position_figure(runs: Sequence[RunData], axis: str) -> Figure:
     ax.set_ylabel(f"{axis} [m]")
     ax.grid(alpha=0.3)
     ax.set_title(f"Position {axis} and reference")
-    reference = Line2D([], [], color="0.55", lw=1.0, ls="--", label="reference")
+    reference = Line2D([], [], **_REFERENCE_STYLE, label="reference")
     _legend_above(
         fig, [reference, *_controller_handles(_all_controllers(runs)), *_run_handles(runs)]
     )
@@ -397,7 +399,7 @@ def path_figure(runs: Sequence[RunData], view: str = "3d") -> Figure:
     first = runs[0]
     lane = _lane(first, first.controllers[0])
     ref_xyz = [lane["x_ref"], lane["y_ref"]] + ([lane["z_ref"]] if view == "3d" else [])
-    (ref,) = ax.plot(*ref_xyz, color="0.55", lw=1.0, ls="--")
+    (ref,) = ax.plot(*ref_xyz, **_REFERENCE_STYLE)
     ref.set_gid(f"{first.name}/reference/path")
     for i, run in enumerate(runs):
         for controller in run.controllers:
@@ -419,7 +421,7 @@ def path_figure(runs: Sequence[RunData], view: str = "3d") -> Figure:
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
         ax.set_title("Flown path, top view (x-y)")
-    reference = Line2D([], [], color="0.55", lw=1.0, ls="--", label="reference")
+    reference = Line2D([], [], **_REFERENCE_STYLE, label="reference")
     _legend_above(
         fig, [reference, *_controller_handles(_all_controllers(runs)), *_run_handles(runs)], 3
     )
