@@ -216,7 +216,11 @@ def _wilcoxon(d: np.ndarray) -> np.ndarray:
                 continue
             # One call over every group of a balanced sweep; NaN (excluded pairs) are omitted
             # row by row.
-            out[subset] = sps.wilcoxon(d[subset], axis=1, nan_policy="omit", method=method).pvalue
+            try:
+                test = sps.wilcoxon(d[subset], axis=1, nan_policy="omit", method=method)
+            except ValueError:  # scipy < 1.13 calls the normal approximation "approx"
+                test = sps.wilcoxon(d[subset], axis=1, nan_policy="omit", method="approx")
+            out[subset] = test.pvalue
     return out
 
 

@@ -303,7 +303,11 @@ def _draws(spec: SweepSpec, dists: list[Parameter]) -> np.ndarray:
         from scipy.stats import qmc
 
         rng = np.random.default_rng(stream_seed_sequence(spec.seed, "sweep.lhs"))
-        return qmc.LatinHypercube(d=len(dists), rng=rng).random(spec.samples)
+        try:
+            sampler = qmc.LatinHypercube(d=len(dists), rng=rng)
+        except TypeError:  # scipy < 1.15 calls it seed
+            sampler = qmc.LatinHypercube(d=len(dists), seed=rng)
+        return sampler.random(spec.samples)
     return np.column_stack(
         [
             np.random.default_rng(stream_seed_sequence(spec.seed, f"sweep.draws.{p.name}")).random(
