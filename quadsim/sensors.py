@@ -15,13 +15,13 @@ standard deviation per sample is :math:`\sigma`, whatever dt.
 
 Random streams
 --------------
-One stream per *run*, from :func:`quadsim.streams.run_seed_sequence` with the tag
-:data:`STREAM_SENSORS`: keyed by the scenario seed and the run's fingerprint, so the same
-scenario gets the same noise in any batch and at any position in it. Every controller of a run
-sees the same noise sequence (common random numbers), so controllers are compared on equal
-terms. The twelve normals of a sample are always drawn, even for components with zero
-standard deviation, so changing one group's level does not reshuffle another's draws (the
-fingerprint, and with it the stream, changes anyway when the sensor spec changes).
+One stream per *run*, :func:`sensor_seed_sequence`: keyed by the scenario's ``seed`` and the
+stream name ``"sensors"`` alone (:func:`quadsim.streams.stream_seed_sequence`), so runs with
+the same seed get the same noise in any batch, at any position in it, and whatever their mass,
+gains or sensor levels (common random numbers, ``docs/random_streams.md``). Every controller of
+a run sees the same noise sequence. The twelve normals of a sample are always drawn, even for
+components with zero standard deviation, so changing one group's level does not reshuffle
+another's draws.
 """
 
 from __future__ import annotations
@@ -31,18 +31,15 @@ from collections.abc import Sequence
 import numpy as np
 
 from .jit import jit
-from .streams import RunNormals, run_seed_sequence
+from .streams import SENSORS, RunNormals, stream_seed_sequence
 
 __all__ = [
     "STATE_GROUPS",
-    "STREAM_SENSORS",
     "SensorNoise",
     "sensor_measure",
     "sensor_seed_sequence",
 ]
 
-#: Stream tag of the sensor noise in :func:`quadsim.streams.run_seed_sequence` (0 is turbulence).
-STREAM_SENSORS = 1
 #: Measurement groups and their columns of the 12-state, with units.
 STATE_GROUPS: dict[str, slice] = {
     "position": slice(0, 3),  # m
@@ -53,8 +50,14 @@ STATE_GROUPS: dict[str, slice] = {
 
 
 def sensor_seed_sequence(scenario) -> np.random.SeedSequence:
-    """The sensor-noise stream of one run (a :class:`quadsim.schema.Scenario`)."""
-    return run_seed_sequence(scenario.seed, scenario.fingerprint(), STREAM_SENSORS)
+    """The sensor-noise stream of one run (a :class:`quadsim.schema.Scenario`).
+
+    Keyed by the scenario's ``seed`` and the stream name ``"sensors"`` only
+    (:func:`quadsim.streams.stream_seed_sequence`), never by the scenario's fingerprint: runs
+    with the same seed get the same noise sequence whatever their mass, gains or sensor levels
+    (common random numbers; see ``docs/random_streams.md``).
+    """
+    return stream_seed_sequence(scenario.seed, SENSORS)
 
 
 @jit(inline="always")
