@@ -80,8 +80,18 @@ def _label(metric: str) -> str:
     return f"{metric} [{unit}]" if unit else metric
 
 
+#: Shown only when some run has them (the rotor model is on).
+OPTIONAL_METRICS = ("rotor_saturation_fraction",)
+
+
 def _metrics(summary: pd.DataFrame) -> list[str]:
-    return [m for m in REPORT_METRICS if m in summary and summary[m].notna().any()]
+    # Every headline metric, "-" where undefined (e.g. a settling time: not settled); only
+    # metrics of absent hardware are left out.
+    return [
+        m
+        for m in REPORT_METRICS
+        if m in summary and (m not in OPTIONAL_METRICS or summary[m].notna().any())
+    ]
 
 
 def _thin(frame: pd.DataFrame, keys: Sequence[str], limit: int = MAX_ROWS) -> pd.DataFrame:

@@ -30,12 +30,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from quadsim.streams import RunNormals, run_seed_sequence
+from quadsim.streams import RunNormals
 
-__all__ = ["STATE_GROUPS", "STREAM_SENSORS", "SensorModel", "sensor_seed_sequence"]
+__all__ = ["STATE_GROUPS", "SensorModel"]
 
-#: Stream tag of the sensor noise in :func:`quadsim.streams.run_seed_sequence` (0 is turbulence).
-STREAM_SENSORS = 1
 #: Measurement groups and their columns of the 12-state, with units.
 STATE_GROUPS: dict[str, slice] = {
     "position": slice(0, 3),  # m
@@ -43,11 +41,6 @@ STATE_GROUPS: dict[str, slice] = {
     "attitude": slice(6, 9),  # rad
     "rates": slice(9, 12),  # rad/s
 }
-
-
-def sensor_seed_sequence(scenario) -> np.random.SeedSequence:
-    """The sensor-noise stream of one run (a :class:`quadsim.schema.Scenario`)."""
-    return run_seed_sequence(scenario.seed, scenario.fingerprint(), STREAM_SENSORS)
 
 
 class SensorModel:
