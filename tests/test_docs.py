@@ -92,3 +92,30 @@ def test_shipped_studies_are_the_ones_the_readme_describes():
     assert mc.points["param_seed"].tolist() == list(range(1000))  # one wind per draw
     grid = expand(*load_sweep(ROOT / "scenarios/studies/beta_mass_map.yaml"))
     assert grid.points["param_beta"].nunique() >= 20 and grid.points["param_mass"].nunique() >= 20
+
+
+def test_readme_sweep_short_names_match_the_registry():
+    from quadsim.controllers import controller_types
+    from quadsim.sweep_targets import _FIELD_ALIASES
+
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("<!-- sweep-short-names", 1)[1].split("<!-- /sweep-short-names -->")[0]
+    listed = {}
+    for row in block.splitlines():
+        match = re.match(r"\| `([^`]+)` \| (.*) \|$", row)
+        if match:
+            listed[match.group(1)] = match.group(2)
+    expected: dict[str, str] = {}
+    types: dict[str, list[str]] = {}
+    for type_name, cls in controller_types().items():
+        if not cls.__module__.startswith("quadsim."):
+            continue  # installed plugins add their own short names
+        for short, field in cls.sweep_names.items():
+            types.setdefault(short, []).append(type_name)
+            expected[short] = field
+    for short, field in expected.items():
+        kinds = ", ".join(f"`{t}`" for t in types[short])
+        assert listed.pop(short) == f"`{field}` of every {kinds} controller", short
+    for short, path in _FIELD_ALIASES.items():
+        assert listed.pop(short) == f"`{path}`", short
+    assert not listed, f"README lists short names the code does not have: {sorted(listed)}"
