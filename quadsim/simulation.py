@@ -614,6 +614,12 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
         guard_fraction[rows] = np.where(
             finite, np.nan_to_num(records["guard"][:, rows]).mean(axis=0), np.nan
         )
+    # The paper's model has no actuator limit: a thrust below zero is what the law commands
+    # and the plant receives unless ``thrust_limit`` (or the rotor model) clips it.
+    u1 = inputs[:, :, 0]
+    with np.errstate(invalid="ignore"):
+        negative = (u1 < 0).mean(axis=0)
+    metric_rows["thrust_negative_fraction"] = np.where(np.isfinite(u1).all(axis=0), negative, np.nan)
     metric_rows["max_tilt_deg"] = max_tilt
     metric_rows["guard_fraction"] = guard_fraction
     if "rotor_saturated" in records:
