@@ -172,11 +172,14 @@ def provenance() -> dict[str, Any]:
     """Versions and environment recorded in every manifest.
 
     ``quadsim`` is always the version; ``git_commit`` the commit where it can be known, and
-    ``git_commit_source`` how (see :func:`source_commit`).
+    ``git_commit_source`` how (see :func:`source_commit`); ``controller_plugins`` the
+    controller types that installed plugins provide, with their distribution and version.
     """
     import pyarrow
     import pydantic
     import scipy
+
+    from .controllers.registry import plugin_sources
 
     commit, how = source_commit()
     return {
@@ -190,6 +193,7 @@ def provenance() -> dict[str, Any]:
         "platform": platform.platform(),
         "git_commit": commit,
         "git_commit_source": how,
+        "controller_plugins": plugin_sources(),
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
     }
 

@@ -24,6 +24,7 @@ __all__ = [
     "get",
     "on_register",
     "plugin_errors",
+    "plugin_sources",
     "register",
     "spec_union",
     "sweep_names",
@@ -35,6 +36,7 @@ ENTRY_POINT_GROUP = "quadsim.controllers"
 _types: dict[str, type[Controller]] = {}
 _plugins_loaded = False
 _plugin_errors: dict[str, str] = {}
+_plugin_sources: dict[str, str] = {}
 
 _REQUIRED = ("type", "spec", "law")
 _listeners: list = []
@@ -85,12 +87,20 @@ def _load_plugins() -> None:
         return
     _plugins_loaded = True
     for entry in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        before = set(_types)
         try:
             loaded = entry.load()
             if isinstance(loaded, type) and issubclass(loaded, Controller):
                 register(loaded)
         except Exception as error:  # a broken plugin must not break every other scenario
             _plugin_errors[entry.name] = f"{entry.value}: {type(error).__name__}: {error}"
+            continue
+        # Results name the distribution and version that computed them (the manifest's
+        # provenance): a plugin's law is not part of quadsim's commit.
+        dist = getattr(entry, "dist", None)
+        source = f"{dist.name} {dist.version}" if dist is not None else entry.value
+        for type_name in set(_types) - before:
+            _plugin_sources[type_name] = source
 
 
 def controller_types() -> dict[str, type[Controller]]:
@@ -113,6 +123,12 @@ def plugin_errors() -> dict[str, str]:
     """Plugins of the entry-point group that failed to load, with the error."""
     _load_plugins()
     return dict(_plugin_errors)
+
+
+def plugin_sources() -> dict[str, str]:
+    """Controller types registered by plugins -> the distribution and version providing each."""
+    _load_plugins()
+    return dict(_plugin_sources)
 
 
 def spec_union() -> Any:

@@ -110,9 +110,15 @@ class RobustFOSMCSpec(SlidingModeSpecBase):
 
     type: Literal["robust_fosmc"] = Field(description="controller type")
     name: str = label_field("robust_fosmc")
-    beta: OrderPerChannel = Field(description="fractional order beta per channel, 0 <= beta < 1")
+    beta: OrderPerChannel = Field(
+        description="fractional order beta per channel [-], 0 <= beta < 1"
+    )
     k: NonNegativePerChannel = Field(
-        0.0, description="unused: k is derived from the bounds (kept for a uniform schema)"
+        0.0,
+        description=(
+            "unused [m/s^2 for z, rad/s^2 for angles]: k is derived from the bounds (kept for a "
+            "uniform schema)"
+        ),
     )
     eta0: NonNegativePerChannel = Field(
         description="reaching margin eta0 per channel [m/s^2 for z, rad/s^2 for angles], >= 0"
@@ -125,8 +131,15 @@ class AdaptiveFOSMCSpec(SlidingModeSpecBase):
 
     type: Literal["adaptive_fosmc"] = Field(description="controller type")
     name: str = label_field("adaptive_fosmc")
-    beta: OrderPerChannel = Field(description="fractional order beta per channel, 0 <= beta < 1")
-    k: NonNegativePerChannel = Field(description="initial switching gain k(0) per channel, >= 0")
+    beta: OrderPerChannel = Field(
+        description="fractional order beta per channel [-], 0 <= beta < 1"
+    )
+    k: NonNegativePerChannel = Field(
+        description=(
+            "initial switching gain k(0) per channel [m/s^2 for z, rad/s^2 for angles, times "
+            "s^-beta], >= 0"
+        )
+    )
     gamma: NonNegativePerChannel = Field(
         description="adaptation rate gamma per channel [gain units per (S units s)], >= 0"
     )
@@ -134,7 +147,8 @@ class AdaptiveFOSMCSpec(SlidingModeSpecBase):
         0.01, description="no adaptation while |S| <= this [units of S], >= 0"
     )
     k_max: PositivePerChannel = Field(
-        50.0, description="upper bound of the adapted gain (projection) per channel, > 0"
+        50.0,
+        description="upper bound of the adapted gain (projection) per channel [units of k], > 0",
     )
 
 

@@ -85,7 +85,9 @@ class FOSMCSpec(SlidingModeSpecBase):
     type: Literal["fosmc"] = Field(description="controller type")
     name: str = label_field("fosmc")
     beta: OrderPerChannel = Field(
-        description="fractional order beta per channel, 0 <= beta < 1 (beta = 0 is classical SMC)"
+        description=(
+            "fractional order beta per channel [-], 0 <= beta < 1 (beta = 0 is classical SMC)"
+        )
     )
 
 

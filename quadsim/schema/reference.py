@@ -12,12 +12,23 @@ from pydantic_core import PydanticUndefined
 from .scenario import Scenario
 
 
+def _from_plugin(annotation: Any) -> bool:
+    # The reference documents quadsim itself: what it is must not depend on which plugins
+    # happen to be installed (their controller specs join the scenario's union at import).
+    return (
+        isinstance(annotation, type)
+        and issubclass(annotation, BaseModel)
+        and annotation.__module__.partition(".")[0] != "quadsim"
+    )
+
+
 def _type_name(annotation: Any) -> str:
     origin = typing.get_origin(annotation)
     if origin is typing.Annotated:
         return _type_name(typing.get_args(annotation)[0])
     if origin in (typing.Union, types.UnionType):
-        return " | ".join(_type_name(a) for a in typing.get_args(annotation))
+        args = [a for a in typing.get_args(annotation) if not _from_plugin(a)]
+        return " | ".join(_type_name(a) for a in args)
     if origin is typing.Literal:
         return " | ".join(repr(a) for a in typing.get_args(annotation))
     if origin in (list, tuple):
@@ -36,7 +47,7 @@ def _models_in(annotation: Any) -> list[type[BaseModel]]:
     if origin is not None:
         return [m for a in typing.get_args(annotation) for m in _models_in(a)]
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return [annotation]
+        return [] if _from_plugin(annotation) else [annotation]
     return []
 
 
@@ -53,7 +64,10 @@ def _default(field: Any) -> str:
 
 
 def reference_markdown() -> str:
-    """Markdown tables of every model reachable from :class:`Scenario`."""
+    """Markdown tables of every model reachable from :class:`Scenario`.
+
+    Controller specs of installed plugins are left out: the reference describes quadsim.
+    """
     lines = [
         "# Scenario reference",
         "",
