@@ -18,6 +18,7 @@ import pytest
 from quadsim_stsmc.controller import DEFAULT_K1, DEFAULT_K2, DEFAULT_L, SuperTwisting
 
 from quadsim.controllers import ENTRY_POINT_GROUP, controller_types
+from quadsim.io import provenance
 from quadsim.schema import scenario_from_dict
 from quadsim.simulation import BatchSimulation, summarize
 
@@ -81,6 +82,9 @@ def test_registered_through_the_entry_point():
     names = {e.name: e.value for e in metadata.entry_points(group=ENTRY_POINT_GROUP)}
     assert names.get("stsmc") == "quadsim_stsmc.controller:SuperTwisting"
     assert controller_types()["stsmc"] is SuperTwisting
+    # Results computed by the plugin name its distribution and version in their manifest.
+    version = metadata.version("quadsim-stsmc")
+    assert provenance()["controller_plugins"]["stsmc"] == f"quadsim-stsmc {version}"
 
 
 def test_default_gains_are_levants_choice():
