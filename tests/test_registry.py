@@ -27,6 +27,7 @@ from quadsim.controllers import (
     registry,
 )
 from quadsim.controllers.base import COS_TILT, E_DOT, GRAVITY, MASS, E, label_field
+from quadsim.errors import ScenarioError
 from quadsim.jit import jit
 from quadsim.loop import STANDARD_DIAGNOSTICS, compiled_loop
 from quadsim.schema import scenario_from_dict
@@ -325,3 +326,16 @@ def test_an_in_process_controller_validates_sweeps_and_runs(scratch_registry):
     # the transient decays as e^-2.4t, from about 0.5 m to below 1e-5 m after 5 s.
     error = 1.2 - rec["states"][-1, 0, 2]
     assert error == pytest.approx(9.8 * (2.5 / 2.0 - 1) / 9.0, rel=1e-3)
+
+
+def test_an_unknown_type_says_a_plugin_may_be_missing_or_broken(monkeypatch):
+    # A saved scenario.yaml of a plugin's controller, read where the plugin is not installed
+    # (or failed to import), must say so rather than only "unknown type".
+    with pytest.raises(ScenarioError) as missing:
+        _scenario([{"type": "not_installed_law"}])
+    assert "entry-point group quadsim.controllers" in str(missing.value)
+    broken = {"stsmc_broken": "pkg.mod:Cls: ImportError: No module named 'pkg'"}
+    monkeypatch.setattr(registry, "plugin_errors", lambda: broken)
+    with pytest.raises(ScenarioError) as failed:
+        _scenario([{"type": "not_installed_law"}])
+    assert "stsmc_broken: pkg.mod:Cls: ImportError" in str(failed.value)

@@ -67,10 +67,13 @@ def problems_from_validation(exc: ValidationError, model: type[BaseModel]) -> li
         if error["type"] == "union_tag_invalid":
             # The tag itself is the bad field; say which tags exist.
             tag_field = error["ctx"]["discriminator"].strip("'")
+            message = f"unknown {tag_field} {error['ctx']['tag']!r}"
+            if loc[:1] == ("controllers",):
+                message += _plugin_hint()
             problems.append(
                 FieldProblem(
                     _dotted(model, loc + (tag_field,)),
-                    f"unknown {tag_field} {error['ctx']['tag']!r}",
+                    message,
                     f"{tag_field} one of {error['ctx']['expected_tags']}",
                 )
             )
@@ -90,6 +93,16 @@ def problems_from_validation(exc: ValidationError, model: type[BaseModel]) -> li
             allowed = _field_description(model, loc)
         problems.append(FieldProblem(_dotted(model, loc), message, allowed))
     return _merge_channels(problems)
+
+
+def _plugin_hint() -> str:
+    """Why a controller type may be unknown: a plugin that failed to load, or is missing."""
+    from ..controllers.registry import ENTRY_POINT_GROUP, plugin_errors
+
+    broken = plugin_errors()
+    if broken:
+        return "; plugin(s) failed to load: " + "; ".join(f"{n}: {e}" for n, e in broken.items())
+    return f"; a plugin's type needs the plugin installed (entry-point group {ENTRY_POINT_GROUP})"
 
 
 def _merge_channels(problems: list[FieldProblem]) -> list[FieldProblem]:
