@@ -13,7 +13,7 @@ trajectory:
 controllers:
   - fosmc_paper
   # Levant's choice k1 = 1.5 sqrt(L), k2 = 1.1 L (the plugin's defaults, written out), with
-  # L = 60 m/s^3 on z (the peak jerk 60 m / T^3 of this 1 m step over T = 1 s) and
+  # L = 60 m/s^3 on z (the peak jerk 60 D/T^3 of this D = 1 m step over T = 1 s) and
   # L = 20 rad/s^3 on the attitude channels; lambda as FOSMC's, so the surfaces compare.
   - type: stsmc
     name: stsmc

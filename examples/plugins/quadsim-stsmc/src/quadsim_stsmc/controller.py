@@ -32,21 +32,34 @@ wind, the near-hover simplification): the closed loop is the super-twisting syst
 matched perturbation. If :math:`|\dot\rho| \le L`, gains with :math:`k_2 > L` and :math:`k_1`
 large enough bring S and :math:`\dot S` to zero in finite time (Levant 1993, Moreno & Osorio
 2012 give sufficient conditions); then e decays as :math:`e^{-\lambda t}`. A constant
-perturbation is absorbed by the integral term, :math:`z \to \rho`, so unlike first-order SMC
+perturbation is absorbed by the integral term, :math:`z \to -\rho`, so unlike first-order SMC
 with a boundary layer it leaves no steady-state error, and unlike SMC with sgn the applied
 input is continuous (the discontinuity sits in :math:`\dot z`).
 
 Default gains
 -------------
 :math:`k_1 = 1.5 \sqrt L`, :math:`k_2 = 1.1 L`, the choice Levant (1998) recommends for the
-super-twisting differentiator (the same algorithm with :math:`|\dot\rho| \le L`), with
-L = 60 m/s^3 on the altitude channel (the largest jerk of a 1 m minimum-jerk step over 1 s,
-:math:`60\,\Delta/T^3`, which also bounds the rate of change of the gravity-compensation error
-that a design mass of half the plant's makes during that step, :math:`(1 - \hat m/m) \dddot
-z_d`) and L = 20 rad/s^3 on the attitude channels (the command filter of 40 rad/s turns a
-small tilt command into desired angular accelerations whose rate, and hence the rate of the
-near-hover and coupling errors, is of that order). lambda = 5 1/s as quadsim's FOSMC and SMC
-presets, so the surfaces compare.
+super-twisting differentiator (the same algorithm, with :math:`|\dot\rho| \le L`), for
+lambda = 5 1/s (as quadsim's FOSMC and SMC presets, so the surfaces compare) and
+
+- L = 60 m/s^3 on the altitude channel: the peak jerk :math:`60\,\Delta/T^3` of the 1 m,
+  T = 1 s minimum-jerk step of quadsim's hover scenarios. With a design mass of half the
+  plant's (the paper's case) the step's perturbation rate is about
+  :math:`(1 - \hat m/m)\,\dddot z_d \le 30` m/s^3 while the control gain :math:`\hat m/m`
+  halves too: L = 60 is that bound with a factor 2 for the halved gain. In
+  ``examples/plugins/stsmc_hover.yaml`` the integral term's rate, averaged over 21 ms, peaks
+  at 60 m/s^3, below k2 = 66.
+- L = 20 rad/s^3 on the attitude channels, a choice rather than a bound: their design model
+  is exact up to the near-hover simplification and the coupling terms. In the same scenario
+  the pitch channel leaves the sliding set briefly when the position loop's tilt command
+  saturates during the x step (:math:`|S_\theta| \le 0.07` rad/s) and returns.
+
+The price of large gains is sample-rate chattering: in discrete time z steps by
+:math:`\pm k_2 \Delta t` every sample, so the thrust alternates by about
+:math:`\hat m k_2 \Delta t` = 0.13 N at 1 ms. On ``stsmc_hover.yaml``, L_z = 5, 10, 20, 60
+give z RMSE 0.18, 0.064, 0.016, 0.0019 m and u1 total variation 16, 26, 46, 120 N/s (FOSMC:
+0.086 m, 12 N/s), every one with a steady-state error below 3e-7 m; lower L trades the
+tracking of the step for a smoother thrust.
 
 Discretisation
 --------------
