@@ -447,16 +447,6 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
 
 # -- one compiled loop per controller type ------------------------------------------------------
 
-_SOURCES = (
-    "loop.py",
-    "model.py",
-    "integrators.py",
-    "rotors.py",
-    "sensors.py",
-    "jit.py",
-    "controllers/base.py",
-    "fractional/compiled.py",
-)
 _loops: dict[str, Any] = {}
 
 
@@ -464,17 +454,18 @@ def _source_key(controller: type) -> str:
     """Hash of the sources a controller's compiled loop is made of.
 
     numba checks a cached function only against its own file; the loop's code also comes
-    from the law's module and the shared modules, so their bytes name the cache entry.
+    from every module it inlines (the law, its helpers, the cascade, the plant...). So the
+    cache entry is named by the bytes of every quadsim module and of every module in the
+    law's own folder (a plugin's package): editing any of them compiles afresh.
     """
     digest = hashlib.sha256()
     here = Path(__file__).parent
-    files = [here / name for name in _SOURCES]
-    module = sys.modules.get(controller.__module__)
-    if module is not None and getattr(module, "__file__", None):
-        files.append(Path(module.__file__))
-    law_module = sys.modules.get(controller.law.py_func.__module__)
-    if law_module is not None and getattr(law_module, "__file__", None):
-        files.append(Path(law_module.__file__))
+    files = sorted(here.rglob("*.py"))
+    for owner in {controller.__module__, getattr(controller.law, "__module__", "")}:
+        module = sys.modules.get(owner)
+        path = getattr(module, "__file__", None)
+        if path and not Path(path).is_relative_to(here):
+            files += sorted(Path(path).parent.glob("*.py"))
     for path in files:
         try:
             digest.update(path.read_bytes())

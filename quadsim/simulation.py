@@ -619,7 +619,9 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
     u1 = inputs[:, :, 0]
     with np.errstate(invalid="ignore"):
         negative = (u1 < 0).mean(axis=0)
-    metric_rows["thrust_negative_fraction"] = np.where(np.isfinite(u1).all(axis=0), negative, np.nan)
+    metric_rows["thrust_negative_fraction"] = np.where(
+        np.isfinite(u1).all(axis=0), negative, np.nan
+    )
     metric_rows["max_tilt_deg"] = max_tilt
     metric_rows["guard_fraction"] = guard_fraction
     if "rotor_saturated" in records:
