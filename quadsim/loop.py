@@ -455,8 +455,7 @@ def _source_key(controller: type) -> str:
 
     numba checks a cached function only against its own file; the loop's code also comes
     from every module it inlines (the law, its helpers, the cascade, the plant...). So the
-    cache entry is named by the bytes of every quadsim module and of every module in the
-    law's own folder (a plugin's package): editing any of them compiles afresh.
+    cache entry is named as below.
     """
     digest = hashlib.sha256()
     here = Path(__file__).parent
