@@ -455,11 +455,13 @@ def _source_key(controller: type) -> str:
 
     numba checks a cached function only against its own file; the loop's code also comes
     from every module it inlines (the law, its helpers, the cascade, the plant...). So the
-    cache entry is named as below.
+    cache entry is named by the bytes of every quadsim module with compiled code (those that
+    use ``jit``) and of every module in the law's own folder (a plugin's package): editing
+    any of them compiles afresh.
     """
     digest = hashlib.sha256()
     here = Path(__file__).parent
-    files = sorted(here.rglob("*.py"))
+    files = sorted(p for p in here.rglob("*.py") if b"jit" in p.read_bytes())
     for owner in {controller.__module__, getattr(controller.law, "__module__", "")}:
         module = sys.modules.get(owner)
         path = getattr(module, "__file__", None)
