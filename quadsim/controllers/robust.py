@@ -58,7 +58,6 @@ from .base import (
     GRAVITY,
     ROT_DRAG,
     Controller,
-    E,
     ParamLayout,
     Y,
     clip,
@@ -71,6 +70,7 @@ from .sliding_mode import (
     SLIDING_SWEEP_NAMES,
     SURFACE_DIAGNOSTICS,
     SlidingModeSpecBase,
+    fractional_surface,
     sliding_mode_inputs,
 )
 
@@ -171,13 +171,12 @@ def robust_fosmc_law(params, state, signals, ops, lane, k, u, diag, work):
     ops[0] = D^beta (surface), ops[1] = D^-beta (reaching), ops[2] = D^-beta (equivalent
     control); diag = S (4), the gain k (4) and u_eq (4).
     """
-    rates, fractional = work[0:4], work[4:8]
+    rates, surfaces = work[0:4], work[4:8]
     lam_rates, equivalent = work[8:12], work[12:16]
     reaching, correction = work[16:20], work[20:24]
+    fractional_surface(params, R_LAM, signals, ops[0], lane, k, rates, surfaces)
     for c in range(4):
-        rates[c] = signals[E_DOT + c]
         lam_rates[c] = params[R_LAM + c] * signals[E_DOT + c]
-    step4(ops[0], lane, k, rates, fractional)
     step4(ops[2], lane, k, lam_rates, equivalent)
     m_hat = params[R_MASS]
     ix, iy, iz = params[R_INERTIA], params[R_INERTIA + 1], params[R_INERTIA + 2]
@@ -187,7 +186,7 @@ def robust_fosmc_law(params, state, signals, ops, lane, k, u, diag, work):
             signals, ix, iy, iz, axis
         )
     for c in range(4):
-        surface = fractional[c] + params[R_LAM + c] * signals[E + c]
+        surface = surfaces[c]
         if c == 0:
             bound = params[R_FORCE] + params[R_DRAG_SPREAD] * abs(signals[Y + 5])
         else:
@@ -288,13 +287,11 @@ def adaptive_fosmc_law(params, state, signals, ops, lane, k, u, diag, work):
 
     ops[0] = D^beta, ops[1] = D^-beta; diag = S (4) and k (4) after this sample's update.
     """
-    rates, fractional = work[0:4], work[4:8]
+    rates, surfaces = work[0:4], work[4:8]
     bracket, correction = work[8:12], work[12:16]
+    fractional_surface(params, A_LAM, signals, ops[0], lane, k, rates, surfaces)
     for c in range(4):
-        rates[c] = signals[E_DOT + c]
-    step4(ops[0], lane, k, rates, fractional)
-    for c in range(4):
-        surface = fractional[c] + params[A_LAM + c] * signals[E + c]
+        surface = surfaces[c]
         # Explicit Euler step of the adaptation law with this sample's |S|.
         magnitude = abs(surface)
         rate = params[A_GAMMA + c] * magnitude if magnitude > params[A_DEAD_ZONE + c] else 0.0

@@ -126,6 +126,20 @@ def sliding_mode_inputs(signals, correction, u):
     u[3] = iz * (signals[ACC_D + 3] - rotational_drift(signals, ix, iy, iz, 2) + correction[3])
 
 
+@jit(inline="always")
+def fractional_surface(params, lam, signals, derivative, lane, k, rates, out):
+    """The FOSMC surface S = D^beta e_dot + lambda e of the four channels, into ``out``.
+
+    ``lam`` is the offset of lambda in the law's parameter row; ``derivative`` the operator of
+    order beta; ``rates`` four floats of scratch.
+    """
+    for c in range(4):
+        rates[c] = signals[E_DOT + c]
+    step4(derivative, lane, k, rates, out)
+    for c in range(4):
+        out[c] = out[c] + params[lam + c] * signals[E + c]
+
+
 @jit
 def smc_law(params, state, signals, ops, lane, k, u, diag, work):
     """Classical SMC for one lane and sample; diag = the sliding variables S."""
@@ -143,13 +157,11 @@ def smc_law(params, state, signals, ops, lane, k, u, diag, work):
 @jit
 def fosmc_law(params, state, signals, ops, lane, k, u, diag, work):
     """FOSMC for one lane and sample: ops[0] = D^beta, ops[1] = D^-beta; diag = S."""
-    rates, fractional = work[0:4], work[4:8]
+    rates, surfaces = work[0:4], work[4:8]
     bracket, correction = work[8:12], work[12:16]
+    fractional_surface(params, LAM, signals, ops[0], lane, k, rates, surfaces)
     for c in range(4):
-        rates[c] = signals[E_DOT + c]
-    step4(ops[0], lane, k, rates, fractional)
-    for c in range(4):
-        surface = fractional[c] + params[LAM + c] * signals[E + c]
+        surface = surfaces[c]
         diag[c] = surface
         bracket[c] = (
             params[LAM + c] * signals[E_DOT + c] + params[ETA + c] * surface
