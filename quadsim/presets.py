@@ -6,8 +6,6 @@ from functools import cache
 from importlib import resources
 from typing import Any
 
-import yaml
-
 PRESET_KINDS = ("vehicles", "controllers")
 
 
@@ -22,8 +20,11 @@ def available(kind: str) -> tuple[str, ...]:
 
 @cache
 def _load(kind: str, name: str) -> dict[str, Any]:
-    text = (resources.files("quadsim.configs") / kind / f"{name}.yaml").read_text()
-    data = yaml.safe_load(text)
+    from .schema.loading import parse_yaml  # not at the top: the schema imports this module
+
+    text = (resources.files("quadsim.configs") / kind / f"{name}.yaml").read_text("utf-8")
+    # The strict loader: a preset with a key given twice is refused like a scenario file.
+    data = parse_yaml(text, f"preset {kind}/{name}.yaml")
     if not isinstance(data, dict):
         raise ValueError(f"preset {kind}/{name}.yaml is not a mapping")
     return data
