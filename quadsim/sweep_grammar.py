@@ -33,9 +33,11 @@ import numpy as np
 from scipy.special import ndtri
 
 __all__ = [
+    "MAX_POINTS",
     "Distribution",
     "GrammarError",
     "Scalar",
+    "count_points",
     "parse_values",
 ]
 
@@ -43,6 +45,12 @@ Scalar = float | int | str | bool
 
 #: Largest number of values one grid expression may produce (a typo guard, e.g. range(0,1e9)).
 MAX_VALUES = 1_000_000
+
+#: Largest number of points one sweep may have. A sweep is expanded into validated scenarios
+#: (several kB each) before any chunk runs, and a dry run prints from that expansion too, so
+#: ten million points would end in MemoryError rather than in a table: split a larger study
+#: into several sweeps (e.g. one per value of the outermost parameter).
+MAX_POINTS = 1_000_000
 
 _TOKEN = re.compile(
     r"\s*(?:(?P<number>[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"
@@ -81,6 +89,46 @@ class Distribution:
 
     def __str__(self) -> str:
         return f"{self.kind}({self.a:g},{self.b:g})"
+
+
+def count_points(
+    values: dict[str, list[Scalar] | Distribution],
+    mode: Literal["grid", "zip"] = "grid",
+    samples: int | None = None,
+) -> int:
+    """The number of points of a sweep, from its parameters' values, without building any.
+
+    Parameters
+    ----------
+    values : dict
+        Parameter name -> its values or distribution (as from :func:`parse_values`).
+    mode : {"grid", "zip"}
+        ``grid``: the product of the list lengths; ``zip``: their common length.
+    samples : int, optional
+        Draws of the distributions, crossed with the lists.
+
+    Raises
+    ------
+    GrammarError
+        If the count exceeds :data:`MAX_POINTS`; the message shows how it arises.
+    """
+    lists = {n: len(v) for n, v in values.items() if not isinstance(v, Distribution)}
+    draws = samples if samples is not None and len(lists) < len(values) else 1
+    if mode == "zip":  # unequal lengths are refused later; the longest bounds the count
+        count = max(lists.values(), default=1)
+        parts = [f"{count} zipped values"]
+    else:
+        count = math.prod(lists.values())
+        parts = [f"{n}: {k} values" for n, k in lists.items()]
+    count *= draws
+    if draws > 1:
+        parts.append(f"{draws} samples")
+    if count > MAX_POINTS:
+        raise GrammarError(
+            f"the sweep has {count:,} points ({' x '.join(parts)}); the limit is {MAX_POINTS:,}:"
+            " use fewer values or samples, or split it into several sweeps"
+        )
+    return count
 
 
 def _tokens(text: str) -> list[tuple[str, str]]:

@@ -61,7 +61,6 @@ from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
-import yaml
 from pydantic import Field, ValidationError, model_serializer
 
 from .errors import FieldProblem, ScenarioError
@@ -77,11 +76,11 @@ from .loop import set_threads
 from .loop import threads as kernel_threads
 from .model import INPUT_NAMES, STATE_NAMES
 from .schema import Scenario, load_scenario, scenario_from_dict
-from .schema.common import StrictModel
-from .schema.loading import problems_from_validation
+from .schema.common import MAX_NAME_LENGTH, StrictModel
+from .schema.loading import load_yaml_file, problems_from_validation
 from .simulation import BatchSimulation, bytes_per_lane, summarize
 from .streams import stream_seed_sequence
-from .sweep_grammar import Distribution, GrammarError, Scalar, parse_values
+from .sweep_grammar import Distribution, GrammarError, Scalar, count_points, parse_values
 from .sweep_targets import Target, TargetError, resolve_target, set_path
 from .workers import tie_to_parent
 
@@ -105,7 +104,10 @@ class SweepSpec(StrictModel):
     """A sweep as written in a ``sweep:`` block (or assembled from the command line)."""
 
     name: str = Field(
-        "sweep", pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$", description="sweep name (folder)"
+        "sweep",
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$",
+        max_length=MAX_NAME_LENGTH,
+        description=f"sweep name (folder), at most {MAX_NAME_LENGTH} characters",
     )
     base: str | None = Field(
         None, description="base scenario file, relative to the sweep file (default: this file)"
@@ -241,12 +243,7 @@ def load_sweep(path: str | Path) -> tuple[SweepSpec, Scenario]:
     a plain scenario file is a base with an empty sweep (parameters come from the caller).
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ScenarioError(str(path), [FieldProblem("", f"cannot read: {exc.strerror}")]) from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(str(path), [FieldProblem("", f"YAML syntax error: {exc}")]) from None
+    data = load_yaml_file(path)  # undecodable, duplicate keys, too deep: ScenarioError
     if not isinstance(data, dict):
         raise ScenarioError(str(path), [FieldProblem("", "the file must contain a mapping")])
     block = data.pop("sweep", None) or {}
@@ -403,6 +400,10 @@ def expand(spec: SweepSpec, base: Scenario) -> SweepPlan:
                 parse_pair(text, names)
             except StatisticsError as exc:
                 raise ScenarioError("sweep", [FieldProblem("paired", str(exc))]) from None
+    try:  # before any point is built: a sweep too large to expand is refused, not run out of memory
+        count_points({p.name: p.values for p in parameters}, spec.mode, spec.samples)
+    except GrammarError as exc:
+        raise ScenarioError("sweep", [FieldProblem("params", str(exc))]) from None
     # Check each value of each list parameter alone first, so a rejected value is reported
     # against the parameter that carries it rather than against a whole point.
     for p in parameters:

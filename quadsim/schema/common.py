@@ -6,6 +6,12 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
+#: Longest scenario, sweep or controller name [characters]. Names become folder and file names
+#: (``<name>-<10-character hash>``, and a temporary ``.<name>-<hash>.<random>.partial`` while a
+#: result folder is written), which most file systems cap at 255 bytes: 100 leaves room for
+#: the suffixes and for any name a table or a plot legend can show.
+MAX_NAME_LENGTH = 100
+
 
 class FieldValueError(ValueError):
     """A cross-field check that fails because of one field: ``field`` is its location relative

@@ -11,7 +11,7 @@ from pydantic import Field, field_validator, model_serializer, model_validator
 from .. import presets
 from ..controllers import registry as controller_registry
 from ..controllers import spec_union
-from .common import FieldValueError, NonNegative3, Positive3, StrictModel, Vector3
+from .common import MAX_NAME_LENGTH, FieldValueError, NonNegative3, Positive3, StrictModel, Vector3
 from .controllers import ControllerSpec
 from .hardware import RotorSpec, SensorSpec
 from .trajectory import TrajectorySpec
@@ -212,8 +212,12 @@ class Scenario(StrictModel):
     """One experiment: a vehicle, a plant, a trajectory, disturbances and the controllers."""
 
     name: str = Field(
-        description="scenario name, used in the output folder; letters, digits, _ . -",
+        description=(
+            "scenario name, used in the output folder; letters, digits, _ . -, "
+            f"at most {MAX_NAME_LENGTH} characters"
+        ),
         pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$",
+        max_length=MAX_NAME_LENGTH,
     )
     description: str = Field("", description="free text")
     duration: float = Field(gt=0, le=1e5, description="simulated time [s], in (0, 1e5]")
