@@ -92,6 +92,16 @@ def _fail(exc: InputError) -> None:
     raise typer.Exit(code=2)
 
 
+def _check_out(out: Path) -> None:
+    """Refuse an unusable output folder before any work (not after simulating)."""
+    from .io import check_output_folder
+
+    try:
+        check_output_folder(out)
+    except InputError as exc:
+        _fail(exc)
+
+
 def _load(path: Path):
     from .schema import load_scenario
 
@@ -193,6 +203,7 @@ def run(
     from .simulation import simulate
 
     spec, applied = _load_with(scenario, overrides)
+    _check_out(out)
     with progress_bar(TextColumn("{task.percentage:>5.1f}%"), quiet=quiet) as bar:
         task = bar.add_task(f"{spec.name}", total=spec.n_steps)
         try:
@@ -347,6 +358,7 @@ def plot(
     except ImportError as exc:  # matplotlib missing: a clear message, not a traceback
         err_console.print(f"quadsim plot needs matplotlib: {exc}")
         raise typer.Exit(code=2) from None
+    _check_out(out)
     try:
         files = plot_results(
             results,
@@ -464,6 +476,7 @@ def sweep(
         run_sweep,
     )
 
+    _check_out(out)
     try:
         params = dict(parse_param_option(p) for p in param or [])
         spec, base = build_spec(

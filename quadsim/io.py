@@ -51,6 +51,35 @@ def _umask() -> int:
 FILE_MODE = 0o666 & ~_umask()
 
 
+def check_output_folder(out: str | Path, option: str = "--out") -> Path:
+    """Check, before any work, that results can be written to the folder ``out``.
+
+    ``out`` may exist (as a folder) or not (its nearest existing ancestor must be a folder
+    quadsim may write in). Checking first means a bad ``--out`` costs no simulation time.
+
+    Raises
+    ------
+    InputError
+        Naming ``out`` and ``option`` when ``out`` or an ancestor is a file, or the folder
+        that would hold the results is not writable.
+    """
+    from .errors import FieldProblem, InputError
+
+    out = Path(out)
+    # A dangling symlink does not "exist" but blocks mkdir all the same.
+    existing = next((p for p in (out, *out.parents) if p.exists() or p.is_symlink()), Path("."))
+    if not existing.is_dir():
+        where = "exists" if existing == out else f"is inside {existing}, which exists"
+        problem = FieldProblem(
+            option, f"{where} and is not a folder", "a folder (created if missing); choose another"
+        )
+        raise InputError(str(out), [problem])
+    if not os.access(existing, os.W_OK | os.X_OK):
+        problem = FieldProblem(option, f"{existing} is not writable", "a folder you may write in")
+        raise InputError(str(out), [problem])
+    return out
+
+
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp)`` for a temporary sibling of ``path``, then rename it to ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
