@@ -105,6 +105,18 @@ class CompareError(InputError):
     heading = "cannot compare"
 
 
+class ResultsError(CompareError):
+    """A results folder that is missing or unreadable (for compare, plot and report alike)."""
+
+    heading = "cannot read results"
+
+
+#: Deepest nesting of parentheses, signs and chained operators in a relation rule. The parser
+#: and the evaluation recurse once per level; real rules nest a few levels, and a limit gives
+#: a message where 5000 parentheses would exhaust Python's stack.
+MAX_RULE_DEPTH = 100
+
+
 # --------------------------------------------------------------------------- results
 
 
@@ -125,21 +137,54 @@ def load_summaries(results: str | Path | Sequence[str | Path]) -> pd.DataFrame:
     paths = [Path(results)] if isinstance(results, str | Path) else [Path(p) for p in results]
     frames = []
     for root in paths:
-        if not root.is_dir():
-            raise CompareError(str(root), [FieldProblem("", "not a folder", "a results folder")])
+        check_results_folder(root)
         direct = root / "summary.parquet"
         files = [direct] if direct.is_file() else sorted(root.rglob("summary.parquet"))
         files = [f for f in files if not any(part.startswith(".") for part in f.parts[-3:-1])]
         if not files:
-            raise CompareError(
+            raise ResultsError(
                 str(root),
                 [FieldProblem("", "no summary.parquet here or below", "a results folder")],
             )
         for f in files:
-            frame = pd.read_parquet(f)
+            frame = read_parquet(f)
             frame["source"] = str(f.parent)
             frames.append(frame)
     return pd.concat(frames, ignore_index=True)
+
+
+def check_results_folder(folder: Path) -> None:
+    """Refuse a results path that does not exist or is not a folder, saying which.
+
+    Raises
+    ------
+    ResultsError
+    """
+    allowed = "a folder with summary.parquet, written by quadsim run or quadsim sweep"
+    if not folder.exists():
+        raise ResultsError(str(folder), [FieldProblem("", "does not exist", allowed)])
+    if not folder.is_dir():
+        raise ResultsError(str(folder), [FieldProblem("", "not a folder", allowed)])
+
+
+def read_parquet(path: Path) -> pd.DataFrame:
+    """Read a Parquet file quadsim wrote; a truncated or corrupt one gives one clear error.
+
+    Raises
+    ------
+    ResultsError
+        Naming the file, with the reader's reason.
+    """
+    try:
+        return pd.read_parquet(path)
+    except Exception as exc:  # pyarrow raises several types (ArrowInvalid, OSError, ...)
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        problem = FieldProblem(
+            "",
+            f"not a readable Parquet file ({reason})",
+            "the file as quadsim wrote it: re-run the scenario or sweep to rewrite it",
+        )
+        raise ResultsError(str(path), [problem]) from None
 
 
 def param_columns(summary: pd.DataFrame) -> list[str]:
@@ -307,6 +352,7 @@ class _Parser:
             self.tokens.append((kind, match.group(kind), match.start(kind)))
             pos = match.end()
         self.i = 0
+        self.depth = 0  # nesting of factor() calls: parentheses and signs
 
     def fail(self, problem: str) -> None:
         raise CompareError(
@@ -346,6 +392,15 @@ class _Parser:
         return node
 
     def factor(self) -> Expr:
+        self.depth += 1
+        if self.depth > MAX_RULE_DEPTH:
+            self.fail(f"nests deeper than {MAX_RULE_DEPTH} levels; simplify it")
+        try:
+            return self._factor()
+        finally:
+            self.depth -= 1
+
+    def _factor(self) -> Expr:
         kind, value, col = self.take()
         if kind == "number":
             return float(value)
@@ -363,6 +418,17 @@ class _Parser:
             return node
         self.fail(f"expected a number or controller.metric at column {col + 1}, got {value!r}")
         raise AssertionError  # unreachable: fail raises
+
+
+def _depth(expr: Expr) -> int:
+    """Levels of an expression tree, counted without recursion (the tree may be deep)."""
+    deepest, stack = 0, [(expr, 1)]
+    while stack:
+        node, level = stack.pop()
+        deepest = max(deepest, level)
+        if isinstance(node, tuple):
+            stack.extend((sub, level + 1) for sub in node[1:])
+    return deepest
 
 
 def parse_rule(text: str, source: str = "rule") -> Rule:
@@ -387,6 +453,8 @@ def parse_rule(text: str, source: str = "rule") -> Rule:
     right = parser.expression()
     if parser.peek() is not None:
         parser.fail(f"unexpected {parser.peek()[1]!r} after the right-hand side")
+    if max(_depth(left), _depth(right)) > MAX_RULE_DEPTH:  # a long chain: a + b + c + ...
+        parser.fail(f"nests deeper than {MAX_RULE_DEPTH} levels (chained operators); simplify it")
     rule = Rule(text=text.strip(), left=left, comparison=token[1], right=right, scope=scope)
     if not rule.refs:
         parser.fail("names no controller.metric: it would not test any result")
@@ -478,6 +546,58 @@ def _from_json(value: Any) -> Any:
     return value
 
 
+class _DuplicateKey(ValueError):
+    pass
+
+
+def _refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    # json keeps the last of two equal keys silently: a baseline value nobody reviewed.
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
+
+
+def _read_json(path: Path) -> Any:
+    """A baseline file's JSON, or :class:`CompareError` naming the file and what to fix."""
+    from .schema.loading import MAX_NESTING, read_text_file
+
+    text = read_text_file(path, CompareError, "JSON")
+    source = str(path)
+    too_deep = FieldProblem(
+        "", f"nested more than {MAX_NESTING} levels deep", "a quadsim baseline (4 levels)"
+    )
+    try:
+        data = json.loads(text, object_pairs_hook=_refuse_duplicates)
+    except json.JSONDecodeError as exc:
+        raise CompareError(
+            source, [FieldProblem(f"line {exc.lineno}", f"not valid JSON: {exc.msg}", "JSON")]
+        ) from None
+    except _DuplicateKey as exc:
+        key = exc.args[0]
+        pattern = re.compile(r'"' + re.escape(json.dumps(key)[1:-1]) + r'"\s*:')
+        lines = sorted({text.count("\n", 0, m.start()) + 1 for m in pattern.finditer(text)})
+        where = f" (the key is at lines {', '.join(map(str, lines))})" if lines else ""
+        problem = f"key {key!r} given twice in one object{where}; keep one of them"
+        allowed = "each key once per object"
+        raise CompareError(source, [FieldProblem("", problem, allowed)]) from None
+    except RecursionError:
+        raise CompareError(source, [too_deep]) from None
+    # json parses some depths its callers could not print or walk: refuse those as well.
+    stack = [(data, 1)]
+    while stack:
+        node, level = stack.pop()
+        if level > MAX_NESTING:
+            raise CompareError(source, [too_deep])
+        if isinstance(node, dict):
+            stack.extend((v, level + 1) for v in node.values())
+        elif isinstance(node, list):
+            stack.extend((v, level + 1) for v in node)
+    return data
+
+
 def load_baseline(path: str | Path) -> Baseline:
     """Read and validate a baseline JSON file (format ``quadsim-baseline/1``).
 
@@ -488,15 +608,7 @@ def load_baseline(path: str | Path) -> Baseline:
     """
     path = Path(path)
     source = str(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        problem = FieldProblem("", "file not found", "a baseline JSON file")
-        raise CompareError(source, [problem]) from None
-    except json.JSONDecodeError as exc:
-        raise CompareError(
-            source, [FieldProblem(f"line {exc.lineno}", f"not valid JSON: {exc.msg}", "JSON")]
-        ) from None
+    data = _read_json(path)
     problems: list[FieldProblem] = []
     if not isinstance(data, dict):
         raise CompareError(source, [FieldProblem("", "must be a JSON object", BASELINE_FORMAT)])
@@ -734,6 +846,7 @@ def compare(
             FieldProblem(f"metrics: {m!r}", "not in the results", ", ".join(available_metrics))
             for m in unknown
         ]
+        problems += _value_type_problems(baseline, summary)
     if problems:
         source = str(baseline.path) if baseline is not None and baseline.path else "compare"
         raise CompareError(source, problems)
@@ -800,6 +913,38 @@ def compare(
             ],
         )
     return Comparison(tolerance_checks, rule_checks, missing, new)
+
+
+def _is_boolean(column: pd.Series) -> bool:
+    """Whether a summary column holds a yes/no metric (``diverged``), whatever its dtype."""
+    if pd.api.types.is_bool_dtype(column):
+        return True
+    values = column.dropna()
+    return column.dtype == object and len(values) > 0 and all(isinstance(v, bool) for v in values)
+
+
+def _value_type_problems(baseline: Baseline, summary: pd.DataFrame) -> list[FieldProblem]:
+    """Baseline values of the wrong kind: a boolean for a numeric metric, or the reverse.
+
+    Compared as they are, ``"z_rmse": true`` would pass for any non-zero RMSE (truthiness)
+    and ``"diverged": 0.5`` for any divergence: both are mistakes in the file, not results.
+    """
+    boolean = {m: _is_boolean(summary[m]) for m in baseline.metrics if m in summary}
+    problems = []
+    for case, ctrls in sorted(baseline.values.items()):
+        for ctrl, metrics in sorted(ctrls.items()):
+            for metric, value in metrics.items():
+                if metric not in boolean or isinstance(value, bool) == boolean[metric]:
+                    continue
+                where = f"values.{case}.{ctrl}.{metric}"
+                if boolean[metric]:
+                    shown = "null" if isinstance(value, float) and math.isnan(value) else value
+                    problem = f"is {shown!r}, but {metric} is a yes/no metric"
+                    problems.append(FieldProblem(where, problem, "true or false"))
+                else:
+                    problem = f"is {json.dumps(value)}, but {metric} is a number"
+                    problems.append(FieldProblem(where, problem, "a number, or null if undefined"))
+    return problems
 
 
 def _tolerance_check(

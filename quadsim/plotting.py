@@ -70,12 +70,17 @@ from typing import Any
 import matplotlib
 import numpy as np
 import pandas as pd
-import yaml
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from .compare import CompareError, param_columns
+from .compare import (
+    CompareError,
+    ResultsError,
+    check_results_folder,
+    param_columns,
+    read_parquet,
+)
 from .errors import FieldProblem
 from .metrics import metric_unit
 
@@ -204,21 +209,24 @@ class RunData:
 
 
 def _read_parquet(path: Path) -> pd.DataFrame | None:
-    return pd.read_parquet(path) if path.is_file() else None
+    return read_parquet(path) if path.is_file() else None
 
 
 def load_run(folder: str | Path) -> RunData:
     """Read one results folder (a run or a sweep) written by quadsim."""
+    from .schema.loading import load_yaml_file
+
     folder = Path(folder)
+    check_results_folder(folder)
     summary_path = folder / "summary.parquet"
     if not summary_path.is_file():
-        raise CompareError(
+        raise ResultsError(
             str(folder), [FieldProblem("", "no summary.parquet", "a quadsim results folder")]
         )
-    summary = pd.read_parquet(summary_path)
+    summary = read_parquet(summary_path)
     timeseries = _read_parquet(folder / "timeseries.parquet")
     scenario_path = folder / "scenario.yaml"
-    scenario = yaml.safe_load(scenario_path.read_text()) if scenario_path.is_file() else {}
+    scenario = load_yaml_file(scenario_path, ResultsError) if scenario_path.is_file() else {}
     manifest_path = folder / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {}
     if manifest.get("kind") == "sweep" and manifest.get("name"):

@@ -279,7 +279,7 @@ def test_exit_2_on_malformed_or_unknown_rule(tmp_path, rule, named, valid):
 def test_exit_2_on_missing_results(tmp_path):
     result = runner.invoke(app, ["compare", str(tmp_path / "nowhere"), "-r", "a.m < 1"])
     assert result.exit_code == 2
-    assert "not a folder" in result.output
+    assert "does not exist" in result.output
 
 
 # ------------------------------------------------------------------------------ the real gate
