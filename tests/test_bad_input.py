@@ -20,7 +20,8 @@ FILES = sorted(CORPUS.glob("*.yaml"))
 
 
 def expectations(path: Path) -> tuple[str, str | None]:
-    lines = path.read_text().splitlines()
+    # Some files of the corpus are deliberately not UTF-8; their first lines are ASCII.
+    lines = path.read_bytes().decode("utf-8", errors="replace").splitlines()
     assert lines and lines[0].startswith("# expect: "), f"{path.name} lacks '# expect:'"
     field = lines[0].removeprefix("# expect: ").strip()
     allowed = None

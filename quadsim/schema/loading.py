@@ -98,7 +98,7 @@ class StrictLoader(yaml.SafeLoader):
         try:
             if self._depth > MAX_NESTING:
                 raise _StrictYAMLError(
-                    f"nested more than {MAX_NESTING} levels deep (no quadsim file needs ten)",
+                    f"nested more than {MAX_NESTING} levels deep (quadsim files need < 10)",
                     self.peek_event().start_mark,
                     f"at most {MAX_NESTING} levels of mappings and lists",
                 )
@@ -291,11 +291,13 @@ def _tagged_members(annotation: Any, discriminator: Any = None) -> dict[Any, typ
             if found is not None:
                 discriminator = found
         return _tagged_members(inner, discriminator)
-    if discriminator is None or typing.get_origin(annotation) not in (
-        typing.Union,
-        types.UnionType,
-    ):
+    if typing.get_origin(annotation) not in (typing.Union, types.UnionType):
         return {}
+    if discriminator is None:  # e.g. Optional[a discriminated union]: look inside
+        found: dict[Any, type[BaseModel]] = {}
+        for member in typing.get_args(annotation):
+            found.update(_tagged_members(member))
+        return found
     # A pydantic.Discriminator holds a field name or a function (then members carry a Tag).
     key = getattr(discriminator, "discriminator", discriminator)
     members: dict[Any, type[BaseModel]] = {}
