@@ -46,10 +46,11 @@ def main(argv: Sequence[str] | None = None) -> None:
         app(args=args)  # standalone mode: always ends in SystemExit
     except KeyboardInterrupt:
         pass
-    except SystemExit:
-        # typer turns a KeyboardInterrupt in a command into a silent exit 130; the flag tells
-        # that apart from an exit of the command's own.
-        if not interrupted:
+    except SystemExit as exc:
+        # typer turns a KeyboardInterrupt in a command into a silent exit 130. Any other exit
+        # stands, even after a Ctrl-C: the command finished its own way (an interrupt that
+        # some library swallowed did not stop it).
+        if not (interrupted and exc.code == EXIT_INTERRUPTED):
             raise
     # A second Ctrl-C must not turn the message into a traceback.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
