@@ -48,6 +48,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import FieldProblem, InputError
+from .reading import MAX_NESTING, read_text_file
 
 __all__ = [
     "BASELINE_FORMAT",
@@ -562,8 +563,6 @@ def _refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 def _read_json(path: Path) -> Any:
     """A baseline file's JSON, or :class:`CompareError` naming the file and what to fix."""
-    from .schema.loading import MAX_NESTING, read_text_file
-
     text = read_text_file(path, CompareError, "JSON")
     source = str(path)
     too_deep = FieldProblem(

@@ -83,6 +83,7 @@ from .compare import (
 )
 from .errors import FieldProblem
 from .metrics import metric_unit
+from .reading import load_yaml_file
 
 __all__ = [
     "SWEEP_METRICS",
@@ -214,8 +215,6 @@ def _read_parquet(path: Path) -> pd.DataFrame | None:
 
 def load_run(folder: str | Path) -> RunData:
     """Read one results folder (a run or a sweep) written by quadsim."""
-    from .schema.loading import load_yaml_file
-
     folder = Path(folder)
     check_results_folder(folder)
     summary_path = folder / "summary.parquet"

@@ -6,6 +6,8 @@ from functools import cache
 from importlib import resources
 from typing import Any
 
+from .reading import parse_yaml
+
 PRESET_KINDS = ("vehicles", "controllers")
 
 
@@ -20,8 +22,6 @@ def available(kind: str) -> tuple[str, ...]:
 
 @cache
 def _load(kind: str, name: str) -> dict[str, Any]:
-    from .schema.loading import parse_yaml  # not at the top: the schema imports this module
-
     text = (resources.files("quadsim.configs") / kind / f"{name}.yaml").read_text("utf-8")
     # The strict loader: a preset with a key given twice is refused like a scenario file.
     data = parse_yaml(text, f"preset {kind}/{name}.yaml")

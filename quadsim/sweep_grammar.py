@@ -103,9 +103,11 @@ def count_points(
     values : dict
         Parameter name -> its values or distribution (as from :func:`parse_values`).
     mode : {"grid", "zip"}
-        ``grid``: the product of the list lengths; ``zip``: their common length.
+        ``grid``: the product of the list lengths, times ``samples`` if there are
+        distributions (draws are crossed with the lists); ``zip``: the lists' common length
+        (draw i goes with value i), or ``samples`` if every parameter is a distribution.
     samples : int, optional
-        Draws of the distributions, crossed with the lists.
+        Draws of the distributions.
 
     Raises
     ------
@@ -114,15 +116,15 @@ def count_points(
     """
     lists = {n: len(v) for n, v in values.items() if not isinstance(v, Distribution)}
     draws = samples if samples is not None and len(lists) < len(values) else 1
-    if mode == "zip":  # unequal lengths are refused later; the longest bounds the count
-        count = max(lists.values(), default=1)
+    if mode == "zip" and lists:  # unequal lengths are refused later; the longest bounds it
+        count = max(lists.values())
         parts = [f"{count} zipped values"]
+    elif mode == "zip":
+        count, parts = draws, [f"{draws} samples"]
     else:
-        count = math.prod(lists.values())
+        count = math.prod(lists.values()) * draws
         parts = [f"{n}: {k} values" for n, k in lists.items()]
-    count *= draws
-    if draws > 1:
-        parts.append(f"{draws} samples")
+        parts += [f"{draws} samples"] if draws > 1 else []
     if count > MAX_POINTS:
         raise GrammarError(
             f"the sweep has {count:,} points ({' x '.join(parts)}); the limit is {MAX_POINTS:,}:"

@@ -75,9 +75,10 @@ from .io import (
 from .loop import set_threads
 from .loop import threads as kernel_threads
 from .model import INPUT_NAMES, STATE_NAMES
+from .reading import load_yaml_file
 from .schema import Scenario, load_scenario, scenario_from_dict
 from .schema.common import MAX_NAME_LENGTH, StrictModel
-from .schema.loading import load_yaml_file, problems_from_validation
+from .schema.loading import problems_from_validation
 from .simulation import BatchSimulation, bytes_per_lane, summarize
 from .streams import stream_seed_sequence
 from .sweep_grammar import Distribution, GrammarError, Scalar, count_points, parse_values

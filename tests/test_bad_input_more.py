@@ -26,9 +26,10 @@ from typer.testing import CliRunner
 from quadsim.cli import app
 from quadsim.compare import MAX_RULE_DEPTH
 from quadsim.errors import ScenarioError
+from quadsim.reading import MAX_NESTING, StrictLoader
 from quadsim.schema import load_scenario, scenario_from_dict
 from quadsim.schema.common import MAX_NAME_LENGTH, StrictModel
-from quadsim.schema.loading import MAX_NESTING, StrictLoader, problems_from_validation
+from quadsim.schema.loading import problems_from_validation
 from quadsim.sweep_grammar import MAX_POINTS, GrammarError, count_points, parse_values
 from quadsim.sweeps import SweepSpec, expand
 
@@ -365,6 +366,9 @@ def test_count_points():
     assert count_points({"a": [1, 2], "b": [3, 4]}, mode="zip") == 2
     dist = parse_values("uniform(0,1)")
     assert count_points({**lists, "c": dist}, samples=5) == 60
+    # zip pairs draw i with value i of each list (the lists then hold `samples` values)
+    assert count_points({"a": [1, 2, 3], "c": dist}, mode="zip", samples=3) == 3
+    assert count_points({"c": dist}, mode="zip", samples=7) == 7
     assert count_points({"a": list(range(1000)), "b": list(range(1000))}) == MAX_POINTS
     with pytest.raises(GrammarError, match="1,001,000 points"):
         count_points({"a": list(range(1001)), "b": list(range(1000))})
@@ -447,8 +451,8 @@ def test_plot_nonexistent_says_it_does_not_exist(tmp_path):
 
 # --- 7: Ctrl-C -----------------------------------------------------------------------------
 
-#: Long enough (numpy backend, 1 ms steps) that no machine finishes it before the signal.
-LONG = {**BASE, "name": "long", "duration": 400.0, "dt": 0.001, "backend": "numpy"}
+#: Long enough (400 000 steps of 1 ms, ~7 s here) that it still runs when the signal comes.
+LONG = {**BASE, "name": "long", "duration": 400.0, "dt": 0.001}
 
 
 def _interrupt(command: list[str], wait) -> subprocess.CompletedProcess:
