@@ -95,6 +95,7 @@ def count_points(
     values: dict[str, list[Scalar] | Distribution],
     mode: Literal["grid", "zip"] = "grid",
     samples: int | None = None,
+    replicates: int | None = None,
 ) -> int:
     """The number of points of a sweep, from its parameters' values, without building any.
 
@@ -108,6 +109,8 @@ def count_points(
         (draw i goes with value i), or ``samples`` if every parameter is a distribution.
     samples : int, optional
         Draws of the distributions.
+    replicates : int, optional
+        Seeds per point: every point above runs once per seed.
 
     Raises
     ------
@@ -125,6 +128,9 @@ def count_points(
         count = math.prod(lists.values()) * draws
         parts = [f"{n}: {k} values" for n, k in lists.items()]
         parts += [f"{draws} samples"] if draws > 1 else []
+    if replicates is not None and replicates > 1:
+        count *= replicates
+        parts.append(f"{replicates} replicates")
     if count > MAX_POINTS:
         raise GrammarError(
             f"the sweep has {count:,} points ({' x '.join(parts)}); the limit is {MAX_POINTS:,}:"

@@ -402,7 +402,8 @@ def expand(spec: SweepSpec, base: Scenario) -> SweepPlan:
             except StatisticsError as exc:
                 raise ScenarioError("sweep", [FieldProblem("paired", str(exc))]) from None
     try:  # before any point is built: a sweep too large to expand is refused, not run out of memory
-        count_points({p.name: p.values for p in parameters}, spec.mode, spec.samples)
+        values = {p.name: p.values for p in parameters}
+        count_points(values, spec.mode, spec.samples, spec.replicates)
     except GrammarError as exc:
         raise ScenarioError("sweep", [FieldProblem("params", str(exc))]) from None
     # Check each value of each list parameter alone first, so a rejected value is reported

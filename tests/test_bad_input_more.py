@@ -360,6 +360,12 @@ def test_huge_sweep_refused_by_the_library_from_a_file(tmp_path):
         expand(spec, scenario_from_dict(BASE))
 
 
+def test_replicates_count_towards_the_limit(tmp_path):
+    spec = SweepSpec(name="big", params={"mass": "linspace(1,6,2000)"}, replicates=1000)
+    with pytest.raises(ScenarioError, match="2,000,000 points"):
+        expand(spec, scenario_from_dict(BASE))
+
+
 def test_count_points():
     lists = {"a": parse_values("1,2,3"), "b": parse_values("linspace(0,1,4)")}
     assert count_points(lists) == 12
@@ -369,6 +375,7 @@ def test_count_points():
     # zip pairs draw i with value i of each list (the lists then hold `samples` values)
     assert count_points({"a": [1, 2, 3], "c": dist}, mode="zip", samples=3) == 3
     assert count_points({"c": dist}, mode="zip", samples=7) == 7
+    assert count_points(lists, replicates=10) == 120
     assert count_points({"a": list(range(1000)), "b": list(range(1000))}) == MAX_POINTS
     with pytest.raises(GrammarError, match="1,001,000 points"):
         count_points({"a": list(range(1001)), "b": list(range(1000))})
