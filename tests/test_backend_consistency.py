@@ -155,6 +155,11 @@ METHODS = {
     "partitioned_32": {"method": "partitioned", "options": {"near_field": 32}},
     "soe": {"method": "soe"},
     "window": {"method": "window", "options": {"length": 100}},
+    "oustaloup": {"method": "oustaloup", "options": {"w_b": 1e-3, "w_h": 1e3, "n": 4}},
+    "refined_oustaloup": {
+        "method": "refined_oustaloup",
+        "options": {"w_b": 1e-2, "w_h": 1e2, "n": 3},
+    },
 }
 
 

@@ -29,6 +29,9 @@ CASES = [
     ("window", {"length": 37}),
     ("soe", {}),
     ("soe", {"n_exact": 5, "tol": 1e-8}),
+    ("oustaloup", {"w_b": 1e-2, "w_h": 1e2, "n": 4}),
+    ("oustaloup", {"w_b": 1e-3, "w_h": 1e3, "n": 8}),
+    ("refined_oustaloup", {"w_b": 1e-2, "w_h": 1e2, "n": 3}),
 ]
 
 
@@ -38,6 +41,8 @@ def test_compiled_step_equals_numpy_step(method, options, orders):
     rng = np.random.default_rng(3)
     n_steps, lanes = 300, 5
     order = 0.35 if orders == "shared" else rng.uniform(-0.9, 0.9, size=(lanes, 4))
+    if orders == "per_lane":
+        order[0, :3] = (-1.0, 0.0, 1.0)  # integer orders: exact special cases of some methods
     # a smooth part plus a sign-switching part: both kinds of input the controllers feed
     t = np.arange(n_steps) * 1e-3
     inputs = np.sin(7 * t)[:, None, None] + np.sign(rng.standard_normal((n_steps, lanes, 4)))

@@ -14,7 +14,11 @@ from quadsim.fractional import (
 )
 
 # Options each method needs for the interface tests (the approximate ones need parameters).
-METHOD_OPTIONS: dict[str, dict] = {"window": {"length": 16}}
+METHOD_OPTIONS: dict[str, dict] = {
+    "window": {"length": 16},
+    "oustaloup": {"w_b": 0.01, "w_h": 100.0, "n": 4},
+    "refined_oustaloup": {"w_b": 0.01, "w_h": 100.0, "n": 4},
+}
 
 
 def run_online(op: OnlineFractionalOperator, samples: np.ndarray) -> np.ndarray:

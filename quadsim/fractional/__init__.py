@@ -10,6 +10,13 @@ from quadsim.fractional.direct import DirectOperator
 from quadsim.fractional.factory import ONLINE_METHODS, make_online_operator
 from quadsim.fractional.offline import grunwald_letnikov
 from quadsim.fractional.online import OnlineFractionalOperator
+from quadsim.fractional.oustaloup import (
+    OustaloupOperator,
+    RefinedOustaloupOperator,
+    oustaloup_error_bound,
+    oustaloup_zpk,
+    refined_oustaloup_zpk,
+)
 from quadsim.fractional.partitioned import PartitionedOperator
 from quadsim.fractional.soe import SOEOperator, soe_tail_modes
 from quadsim.fractional.weights import gl_weights
@@ -19,11 +26,16 @@ __all__ = [
     "ONLINE_METHODS",
     "DirectOperator",
     "OnlineFractionalOperator",
+    "OustaloupOperator",
     "PartitionedOperator",
+    "RefinedOustaloupOperator",
     "SOEOperator",
     "WindowOperator",
     "gl_weights",
     "grunwald_letnikov",
     "make_online_operator",
+    "oustaloup_error_bound",
+    "oustaloup_zpk",
+    "refined_oustaloup_zpk",
     "soe_tail_modes",
 ]

@@ -55,15 +55,16 @@ class Bank(NamedTuple):
     weights : ndarray, shape (G, W)
         GL weights: time-reversed near-field weights (partitioned, direct), or
         :math:`w_0 \dots w_{H-1}` (window, soe head); the state-space method keeps its output
-        row ``C`` here.
+        row ``C`` here (W = M).
     wrow : ndarray of int64, shape (R,)
         Row of ``weights`` (and of ``decay``/``gain``) each row uses.
     scale : ndarray, shape (R,)
         :math:`\Delta t^{-a}` per row (1 for the state-space method).
     modes : ndarray, shape (R, M)
         Recursion states: sum-of-exponentials modes, or the filter state (state space).
-    decay : ndarray, shape (G, 1, M) or (G, M, M)
-        SOE: :math:`1 - e^{-s_i}`; state space: the discrete transition matrix ``A``.
+    decay : ndarray, shape (G, 1, M)
+        SOE: :math:`1 - e^{-s_i}`; state space: the diagonal of the transition matrix ``A``
+        (the filters are in modal form, so a step costs O(M), not O(M^2)).
     gain : ndarray, shape (G, M)
         SOE: amplitudes :math:`c_i e^{-s_i K}`; state space: the input column ``B``.
     feedthrough : ndarray, shape (G,)
@@ -215,20 +216,15 @@ def step4(bank, lane, n, x, out):
                 bank.modes[r, m] = u
                 tail += bank.gain[g, m] * u
             out[c] = (value + tail) * bank.scale[r]
-    else:  # STATE_SPACE: x_{n+1} = A x_n + B u_n, y_n = C x_n + D u_n
+    else:  # STATE_SPACE, diagonal: y_n = D x_n + sum_m C_m s_m, s_m <- A_m s_m + B_m x_n
         n_states = bank.modes.shape[1]
         for c in range(4):
             r = row0 + c
             g = bank.wrow[r]
-            y = bank.feedthrough[g] * x[c]
+            xc = x[c]
+            y = bank.feedthrough[g] * xc
             for m in range(n_states):
-                y += bank.weights[g, m] * bank.modes[r, m]
-            # the state update needs the old state: keep it in the ring row of this channel
-            for m in range(n_states):
-                bank.history[r, m] = bank.modes[r, m]
-            for m in range(n_states):
-                acc = bank.gain[g, m] * x[c]
-                for i in range(n_states):
-                    acc += bank.decay[g, m, i] * bank.history[r, i]
-                bank.modes[r, m] = acc
+                state = bank.modes[r, m]
+                y += bank.weights[g, m] * state
+                bank.modes[r, m] = bank.decay[g, 0, m] * state + bank.gain[g, m] * xc
             out[c] = y

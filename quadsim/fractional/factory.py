@@ -8,14 +8,23 @@ from numpy.typing import ArrayLike
 
 from quadsim.fractional.direct import DirectOperator
 from quadsim.fractional.online import OnlineFractionalOperator
+from quadsim.fractional.oustaloup import OustaloupOperator, RefinedOustaloupOperator
 from quadsim.fractional.partitioned import PartitionedOperator
 from quadsim.fractional.soe import SOEOperator
 from quadsim.fractional.window import WindowOperator
 
-__all__ = ["ONLINE_METHODS", "make_online_operator"]
+__all__ = ["ONLINE_METHODS", "check_options", "make_online_operator"]
 
 _METHOD_CLASSES: dict[str, type[OnlineFractionalOperator]] = {
-    cls.method: cls for cls in (DirectOperator, PartitionedOperator, SOEOperator, WindowOperator)
+    cls.method: cls
+    for cls in (
+        DirectOperator,
+        PartitionedOperator,
+        SOEOperator,
+        WindowOperator,
+        OustaloupOperator,
+        RefinedOustaloupOperator,
+    )
 }
 
 #: Names accepted by :func:`make_online_operator`.
@@ -52,6 +61,20 @@ def make_online_operator(
     return cls(order, dt, shape, n_steps, **options)
 
 
+def check_options(method: str, options: dict[str, Any], dt: float) -> None:
+    """Raise ``ValueError`` if ``options`` are not valid for ``method`` at sample time ``dt``.
+
+    Builds a one-lane operator of order 0.5 for two samples: every option check of the
+    method's constructor runs (unknown names, ranges, a band below the Nyquist rate), and
+    nothing that depends on the run's length or orders. ``TypeError`` for unknown options is
+    reported as a ``ValueError``.
+    """
+    try:
+        make_online_operator(method, 0.5, dt, (1,), 2, **options)
+    except TypeError as exc:
+        raise ValueError(str(exc)) from None
+
+
 def bytes_per_sample(method: str, n_samples: int, options: dict[str, Any] | None = None) -> float:
     """Memory one channel of an operator holds, per sample of a run of ``n_samples`` [bytes].
 
@@ -73,4 +96,8 @@ def bytes_per_sample(method: str, n_samples: int, options: dict[str, Any] | None
     if method == "soe":
         fixed = 3 * int(options.get("n_exact", 16)) + 5 * 100  # ring buffers, <= ~100 modes
         return 8.0 * fixed / n_samples
+    if method in ("oustaloup", "refined_oustaloup"):
+        n = int(options.get("n", 64))
+        states = n if method == "oustaloup" else 2 * n + 3
+        return 8.0 * 4 * states / n_samples  # the state, plus A, B, C if every lane has its order
     return 32.0  # unknown methods: assume the exact method's cost

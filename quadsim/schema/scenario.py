@@ -173,17 +173,26 @@ class MetricsSpec(StrictModel):
 
 
 class FractionalSpec(StrictModel):
-    """Which online Grunwald-Letnikov method evaluates the fractional operators."""
+    """Which online method evaluates the fractional operators, and its options.
+
+    The options are checked against the method when the scenario is loaded (names, ranges and,
+    for the band-limited methods, a band below the Nyquist rate pi/dt of the scenario).
+    """
 
     method: str = Field(
         "partitioned",
         description=(
-            "online method: partitioned (exact, fast; default), direct (exact, O(n) per step), "
-            "soe, window"
+            "online method: partitioned (exact GL, fast; default), direct (exact GL, O(n) per "
+            "step), soe (GL, tail within tol), window (GL, approximate), oustaloup and "
+            "refined_oustaloup (band-limited rational filters, not GL; need w_b, w_h, n)"
         ),
     )
     options: dict[str, float | int] = Field(
-        default_factory=dict, description="method options, e.g. {length: 2000} for window"
+        default_factory=dict,
+        description=(
+            "method options, e.g. {length: 2000} for window [samples], {w_b: 0.01, w_h: 100, "
+            "n: 4} for oustaloup (band [rad/s], approximation order N)"
+        ),
     )
 
     @field_validator("method")
@@ -194,6 +203,12 @@ class FractionalSpec(StrictModel):
         if value not in ONLINE_METHODS:
             raise ValueError(f"unknown method {value!r}; choose one of {list(ONLINE_METHODS)}")
         return value
+
+    def check(self, dt: float) -> None:
+        """Raise ``ValueError`` if the options do not suit the method at sample time dt [s]."""
+        from ..fractional.factory import check_options
+
+        check_options(self.method, self.options, dt)
 
 
 class EnvelopeSpec(StrictModel):
@@ -325,6 +340,14 @@ class Scenario(StrictModel):
                     f"a disturbance starts at {d.t_start} s, after the run ends "
                     f"({self.duration} s)",
                 )
+        return self
+
+    @model_validator(mode="after")
+    def _fractional_options(self) -> Scenario:
+        try:
+            self.fractional.check(self.dt)
+        except ValueError as exc:
+            raise FieldValueError(("fractional", "options"), str(exc)) from None
         return self
 
     @model_validator(mode="after")
