@@ -1,4 +1,4 @@
-"""Registry of the online Grünwald–Letnikov methods and a factory by method name."""
+"""Registry of the online fractional methods and a factory by method name."""
 
 from __future__ import annotations
 
@@ -81,9 +81,10 @@ def bytes_per_sample(method: str, n_samples: int, options: dict[str, Any] | None
     The buffers that grow with the run: history and far-field accumulator of ``partitioned``
     plus its weight-segment spectra when every channel has its own order (the worst case of a
     beta sweep; about N complex numbers per distinct order), 32 bytes per sample; the history
-    and the weights of ``direct`` (16). ``window`` and ``soe`` hold a fixed
-    number of doubles per channel (their ring buffers and modes), expressed per sample here so
-    that every estimate is ``samples x bytes_per_sample``.
+    and the weights of ``direct`` (16). ``window``, ``soe`` and the band-limited filters hold a
+    fixed number of doubles per channel (ring buffers, modes, filter states and, with one order
+    per channel, their coefficients), expressed per sample here so that every estimate is
+    ``samples x bytes_per_sample``.
     """
     options = options or {}
     if method == "partitioned":

@@ -29,7 +29,10 @@ class OnlineFractionalOperator(abc.ABC):
 
     with :math:`w^{(a)}` from :func:`~quadsim.fractional.gl_weights` and zero samples before
     :math:`t = 0`. Subclasses differ in how they evaluate the sum (exactly or approximately) and
-    document their cost and memory; ``L`` below is the number of lanes, ``N = n_steps``.
+    document their cost and memory; ``L`` below is the number of lanes, ``N = n_steps``. The
+    band-limited methods (:mod:`quadsim.fractional.oustaloup`) return instead the output of a
+    rational filter that matches :math:`(j\\omega)^a` inside a band, the realisation that
+    flight controllers use; ``docs/fractional.md`` compares them with the GL sum.
 
     Parameters
     ----------
