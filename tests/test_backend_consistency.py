@@ -79,6 +79,17 @@ CASES = {
             "ki": 0.0,
         },
     ],
+    "fopid": [
+        {"preset": "fopid"},
+        # a tight clamp that the integral reaches: the conditional integration runs
+        {"preset": "fopid", "ki": 400.0, "integral_limit": 0.05, "i_order": 0.5, "d_order": 0.7},
+        {
+            "preset": "fopid",
+            "i_order": {"z": 1.0, "roll": 0.3, "pitch": 0.6, "yaw": 0.95},
+            "d_order": {"z": 1.0, "roll": 0.8, "pitch": 0.5, "yaw": 0.2},
+            "ki": 2.0,
+        },
+    ],
     "fosmc_tanh": [
         {"preset": "fosmc_paper", "switching": "tanh", "boundary_layer": 0.05},
         {"preset": "fosmc_paper", "switching": "tanh", "beta": 0.8, "k": 2.0},
@@ -164,7 +175,7 @@ METHODS = {
 
 
 @pytest.mark.parametrize("method", sorted(METHODS))
-@pytest.mark.parametrize("case", ["fosmc", "robust_fosmc", "adaptive_fosmc"])
+@pytest.mark.parametrize("case", ["fosmc", "robust_fosmc", "adaptive_fosmc", "fopid"])
 def test_compiled_equals_oracle_for_every_fractional_method(method, case):
     _assert_same(_batch(CASES[case], fractional=METHODS[method]))
 

@@ -5,7 +5,7 @@ every plugin of the entry-point group ``quadsim.controllers``. See :mod:`.base` 
 of writing one and ``docs/controllers.md`` for a worked example.
 """
 
-from . import fbl, pid, robust, sliding_mode  # noqa: F401  (built-ins register on import)
+from . import fbl, fopid, pid, robust, sliding_mode  # noqa: F401  (built-ins register on import)
 from .base import (
     CHANNEL_NAMES,
     Controller,
@@ -14,6 +14,7 @@ from .base import (
     ParamLayout,
 )
 from .fbl import FBLSpec, FeedbackLinearization
+from .fopid import FOPID, FOPIDSpec
 from .pid import PID, PIDSpec
 from .registry import ENTRY_POINT_GROUP, controller_types, get, register, spec_union, sweep_names
 from .robust import (
@@ -28,12 +29,14 @@ from .sliding_mode import FOSMCSpec, FractionalSlidingMode, SlidingMode, SMCSpec
 __all__ = [
     "CHANNEL_NAMES",
     "ENTRY_POINT_GROUP",
+    "FOPID",
     "PID",
     "AdaptiveFOSMCSpec",
     "AdaptiveFractionalSlidingMode",
     "Controller",
     "ControllerSpecBase",
     "FBLSpec",
+    "FOPIDSpec",
     "FOSMCSpec",
     "FeedbackLinearization",
     "FractionalSlidingMode",

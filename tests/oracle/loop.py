@@ -18,6 +18,7 @@ from quadsim.simulation import AXIS_INDEX, BatchSimulation, _per_state, disturba
 
 from .cascade import ReferenceSample
 from .fbl import FeedbackLinearization
+from .fopid import FOPID
 from .pid import PID
 from .plant import RK4, state_derivative
 from .robust import AdaptiveFractionalSlidingMode, RobustFractionalSlidingMode
@@ -33,8 +34,9 @@ ORACLE_CONTROLLERS = {
     "robust_fosmc": RobustFractionalSlidingMode,
     "adaptive_fosmc": AdaptiveFractionalSlidingMode,
     "pid": PID,
+    "fopid": FOPID,
 }
-FRACTIONAL = ("fosmc", "robust_fosmc", "adaptive_fosmc")
+FRACTIONAL = ("fosmc", "robust_fosmc", "adaptive_fosmc", "fopid")
 
 
 def _controllers(sim: BatchSimulation, oracles: dict) -> list:
