@@ -1,5 +1,6 @@
 """The compiled loop equals the numpy oracle (tests/oracle) for every registered controller,
-fractional method and hardware block: 1e-12 relative on records, 1e-9 on metrics.
+fractional method and hardware block: 1e-12 relative on records (ft_fosmc 1e-10, see
+TOLERANCE), 1e-9 on metrics.
 
 The oracle is quadsim's former numpy loop, an independent implementation (vectorised over
 lanes, one class per controller); only the two sums of a fractional operator and the
@@ -90,6 +91,18 @@ CASES = {
             "ki": 2.0,
         },
     ],
+    "ft_fosmc": [
+        {"preset": "ft_fosmc"},
+        {"preset": "ft_fosmc", "beta": 0.3, "a": 0.3, "b": 2.0, "k1": 8.0, "k2": 0.5, "k": 0.0},
+        {
+            "preset": "ft_fosmc",
+            "switching": "sat",
+            "boundary_layer": 0.1,
+            "eta": 3.0,
+            "beta": {"z": 0.7, "roll": 0.2, "pitch": 0.4, "yaw": 0.6},
+            "k1": {"z": 2.0, "roll": 6.0, "pitch": 6.0, "yaw": 3.0},
+        },
+    ],
     "fosmc_tanh": [
         {"preset": "fosmc_paper", "switching": "tanh", "boundary_layer": 0.05},
         {"preset": "fosmc_paper", "switching": "tanh", "beta": 0.8, "k": 2.0},
@@ -124,7 +137,15 @@ CASES = {
 }
 
 
-def _assert_same(scenarios: list, oracles: dict | None = None) -> dict:
+# Relative tolerance on records per case (default 1e-12). ft_fosmc: near S = 0 the discrete
+# finite-time term S -> S - dt k1 |S|^a sgn S has slope 1 - dt k1 a |S|^(a-1), below -1 for
+# |S| < (dt k1 a / 2)^(1/(1-a)) (7e-5 for the case a = 0.3, k1 = 8): the chattering there
+# expands round-off differences by up to that factor per sample (measured 1.5e-11 after
+# 600 samples with the oustaloup method, <= 1e-13 otherwise).
+TOLERANCE = {"ft_fosmc": 1e-10}
+
+
+def _assert_same(scenarios: list, oracles: dict | None = None, rtol: float = 1e-12) -> dict:
     """Run the batch compiled and in the oracle; compare records and metrics."""
     sim = BatchSimulation(scenarios)
     out = sim.run()
@@ -139,7 +160,7 @@ def _assert_same(scenarios: list, oracles: dict | None = None) -> dict:
         with np.errstate(invalid="ignore"):
             scale = np.nanmax(np.abs(a), axis=0, initial=0.0) + 1e-300
         rel = np.nanmax(np.abs(a - b) / scale, initial=0.0)
-        assert rel <= 1e-12, f"{key}: relative difference {rel:.2e}"
+        assert rel <= rtol, f"{key}: relative difference {rel:.2e}"
     s_ref, s_out = summarize(sim, ref), summarize(sim, out)
     numeric = s_ref.select_dtypes("number").columns
     np.testing.assert_allclose(
@@ -151,7 +172,7 @@ def _assert_same(scenarios: list, oracles: dict | None = None) -> dict:
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_compiled_equals_oracle_per_lane_parameters(case):
-    _assert_same(_batch(CASES[case]))
+    _assert_same(_batch(CASES[case]), rtol=TOLERANCE.get(case, 1e-12))
 
 
 def test_every_builtin_controller_is_covered():
@@ -175,9 +196,9 @@ METHODS = {
 
 
 @pytest.mark.parametrize("method", sorted(METHODS))
-@pytest.mark.parametrize("case", ["fosmc", "robust_fosmc", "adaptive_fosmc", "fopid"])
+@pytest.mark.parametrize("case", ["fosmc", "robust_fosmc", "adaptive_fosmc", "fopid", "ft_fosmc"])
 def test_compiled_equals_oracle_for_every_fractional_method(method, case):
-    _assert_same(_batch(CASES[case], fractional=METHODS[method]))
+    _assert_same(_batch(CASES[case], fractional=METHODS[method]), rtol=TOLERANCE.get(case, 1e-12))
 
 
 HARDWARE = {

@@ -5,7 +5,7 @@ every plugin of the entry-point group ``quadsim.controllers``. See :mod:`.base` 
 of writing one and ``docs/controllers.md`` for a worked example.
 """
 
-from . import fbl, fopid, pid, robust, sliding_mode  # noqa: F401  (built-ins register on import)
+from . import fbl, fixed_time, fopid, pid, robust, sliding_mode  # noqa: F401  (built-ins register)
 from .base import (
     CHANNEL_NAMES,
     Controller,
@@ -14,6 +14,7 @@ from .base import (
     ParamLayout,
 )
 from .fbl import FBLSpec, FeedbackLinearization
+from .fixed_time import FixedTimeFOSMCSpec, FixedTimeFractionalSlidingMode
 from .fopid import FOPID, FOPIDSpec
 from .pid import PID, PIDSpec
 from .registry import ENTRY_POINT_GROUP, controller_types, get, register, spec_union, sweep_names
@@ -36,6 +37,8 @@ __all__ = [
     "Controller",
     "ControllerSpecBase",
     "FBLSpec",
+    "FixedTimeFOSMCSpec",
+    "FixedTimeFractionalSlidingMode",
     "FOPIDSpec",
     "FOSMCSpec",
     "FeedbackLinearization",

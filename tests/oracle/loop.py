@@ -18,6 +18,7 @@ from quadsim.simulation import AXIS_INDEX, BatchSimulation, _per_state, disturba
 
 from .cascade import ReferenceSample
 from .fbl import FeedbackLinearization
+from .fixed_time import FixedTimeFOSMC
 from .fopid import FOPID
 from .pid import PID
 from .plant import RK4, state_derivative
@@ -35,8 +36,9 @@ ORACLE_CONTROLLERS = {
     "adaptive_fosmc": AdaptiveFractionalSlidingMode,
     "pid": PID,
     "fopid": FOPID,
+    "ft_fosmc": FixedTimeFOSMC,
 }
-FRACTIONAL = ("fosmc", "robust_fosmc", "adaptive_fosmc", "fopid")
+FRACTIONAL = ("fosmc", "robust_fosmc", "adaptive_fosmc", "fopid", "ft_fosmc")
 
 
 def _controllers(sim: BatchSimulation, oracles: dict) -> list:
