@@ -170,8 +170,9 @@ def figure(rows: list, series: dict) -> None:
     shown = [label for label, *_ in rows if "[1e-2" not in label and "refined" not in label]
     for label in shown:
         t, error = series[label]
-        style = "-" if label.startswith(("exact", "soe")) else "--" if "window" in label else ":"
-        left.semilogy(t, np.maximum(np.abs(error), 1e-7), style, lw=1.1, label=label)
+        style = "-" if label.startswith(("exact", "soe")) else "--" if "window" in label else "-."
+        width = 2.2 if label.startswith("exact") else 1.1  # soe lies on top of it
+        left.semilogy(t, np.maximum(np.abs(error), 1e-7), style, lw=width, label=label)
     left.set_xlabel("t [s]")
     left.set_ylabel("|z_ref − z| [m]")
     left.set_title("FOSMC altitude error, 2 kg design / 4 kg plant, paper_square")
