@@ -3,7 +3,8 @@
 The GL operator of order :math:`a` with step :math:`h` is
 :math:`D^a x(t_n) \\approx h^{-a} \\sum_{j=0}^{n} w_j x_{n-j}` (see :mod:`.weights`).
 :func:`grunwald_letnikov` evaluates it on whole signals; the online operators created by
-:func:`make_online_operator` evaluate it one sample at a time for a batch of lanes.
+:func:`make_online_operator` evaluate it one sample at a time for a batch of lanes, or (methods
+``oustaloup`` and ``refined_oustaloup``) replace it by a band-limited rational filter.
 """
 
 from quadsim.fractional.direct import DirectOperator

@@ -449,7 +449,7 @@ class _BandLimitedOperator(OnlineFractionalOperator):
         # The filter includes its time scale: no dt^-a factor on its output.
         self._lane_scale = np.ones(self._n_lanes)
         self._group_filters = [self._discrete(float(a)) for a in self._group_orders]
-        self.n_states = max(1, max(len(f.a) for f in self._group_filters))
+        self.n_states = max(1, max((len(f.a) for f in self._group_filters), default=0))
         # Per distinct order, padded to n_states with inert states (A = B = C = 0).
         a, b, c = (np.zeros((self.n_groups, self.n_states)) for _ in range(3))
         for group, f in enumerate(self._group_filters):
