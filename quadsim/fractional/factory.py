@@ -1,4 +1,4 @@
-"""Registry of the online Grünwald–Letnikov methods and a factory by method name."""
+"""Registry of the online fractional methods and a factory by method name."""
 
 from __future__ import annotations
 
@@ -8,14 +8,23 @@ from numpy.typing import ArrayLike
 
 from quadsim.fractional.direct import DirectOperator
 from quadsim.fractional.online import OnlineFractionalOperator
+from quadsim.fractional.oustaloup import OustaloupOperator, RefinedOustaloupOperator
 from quadsim.fractional.partitioned import PartitionedOperator
 from quadsim.fractional.soe import SOEOperator
 from quadsim.fractional.window import WindowOperator
 
-__all__ = ["ONLINE_METHODS", "make_online_operator"]
+__all__ = ["ONLINE_METHODS", "check_options", "make_online_operator"]
 
 _METHOD_CLASSES: dict[str, type[OnlineFractionalOperator]] = {
-    cls.method: cls for cls in (DirectOperator, PartitionedOperator, SOEOperator, WindowOperator)
+    cls.method: cls
+    for cls in (
+        DirectOperator,
+        PartitionedOperator,
+        SOEOperator,
+        WindowOperator,
+        OustaloupOperator,
+        RefinedOustaloupOperator,
+    )
 }
 
 #: Names accepted by :func:`make_online_operator`.
@@ -52,15 +61,30 @@ def make_online_operator(
     return cls(order, dt, shape, n_steps, **options)
 
 
+def check_options(method: str, options: dict[str, Any], dt: float) -> None:
+    """Raise ``ValueError`` if ``options`` are not valid for ``method`` at sample time ``dt``.
+
+    Builds a one-lane operator of order 0.5 for two samples: every option check of the
+    method's constructor runs (unknown names, ranges, a band below the Nyquist rate), and
+    nothing that depends on the run's length or orders. ``TypeError`` for unknown options is
+    reported as a ``ValueError``.
+    """
+    try:
+        make_online_operator(method, 0.5, dt, (1,), 2, **options)
+    except TypeError as exc:
+        raise ValueError(str(exc)) from None
+
+
 def bytes_per_sample(method: str, n_samples: int, options: dict[str, Any] | None = None) -> float:
     """Memory one channel of an operator holds, per sample of a run of ``n_samples`` [bytes].
 
     The buffers that grow with the run: history and far-field accumulator of ``partitioned``
     plus its weight-segment spectra when every channel has its own order (the worst case of a
     beta sweep; about N complex numbers per distinct order), 32 bytes per sample; the history
-    and the weights of ``direct`` (16). ``window`` and ``soe`` hold a fixed
-    number of doubles per channel (their ring buffers and modes), expressed per sample here so
-    that every estimate is ``samples x bytes_per_sample``.
+    and the weights of ``direct`` (16). ``window``, ``soe`` and the band-limited filters hold a
+    fixed number of doubles per channel (ring buffers, modes, filter states and, with one order
+    per channel, their coefficients), expressed per sample here so that every estimate is
+    ``samples x bytes_per_sample``.
     """
     options = options or {}
     if method == "partitioned":
@@ -73,4 +97,8 @@ def bytes_per_sample(method: str, n_samples: int, options: dict[str, Any] | None
     if method == "soe":
         fixed = 3 * int(options.get("n_exact", 16)) + 5 * 100  # ring buffers, <= ~100 modes
         return 8.0 * fixed / n_samples
+    if method in ("oustaloup", "refined_oustaloup"):
+        n = int(options.get("n", 64))
+        states = n if method == "oustaloup" else 2 * n + 3
+        return 8.0 * 4 * states / n_samples  # the state, plus A, B, C if every lane has its order
     return 32.0  # unknown methods: assume the exact method's cost

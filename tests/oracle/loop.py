@@ -18,6 +18,8 @@ from quadsim.simulation import AXIS_INDEX, BatchSimulation, _per_state, disturba
 
 from .cascade import ReferenceSample
 from .fbl import FeedbackLinearization
+from .fixed_time import FixedTimeFOSMC
+from .fopid import FOPID
 from .pid import PID
 from .plant import RK4, state_derivative
 from .robust import AdaptiveFractionalSlidingMode, RobustFractionalSlidingMode
@@ -33,8 +35,10 @@ ORACLE_CONTROLLERS = {
     "robust_fosmc": RobustFractionalSlidingMode,
     "adaptive_fosmc": AdaptiveFractionalSlidingMode,
     "pid": PID,
+    "fopid": FOPID,
+    "ft_fosmc": FixedTimeFOSMC,
 }
-FRACTIONAL = ("fosmc", "robust_fosmc", "adaptive_fosmc")
+FRACTIONAL = ("fosmc", "robust_fosmc", "adaptive_fosmc", "fopid", "ft_fosmc")
 
 
 def _controllers(sim: BatchSimulation, oracles: dict) -> list:
