@@ -22,6 +22,7 @@ Plugin controllers use the same decorator (``from quadsim.jit import jit``).
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 import tempfile
@@ -29,9 +30,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["LazyFunction", "cache_dir", "compiled", "jit", "numba_module"]
+__all__ = ["LazyFunction", "cache_dir", "compiled", "jit", "numba_module", "source_digest"]
 
 _pending: list[LazyFunction] = []
+#: SHA-256 of each module that defines ``@jit`` functions, of its file as it was imported.
+_module_digests: dict[str, str] = {}
 _cache_dir: Path | None | bool = False  # False: not decided yet; None: no usable folder
 _numba: Any = None
 
@@ -96,7 +99,36 @@ def jit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
         return lambda f: jit(f, **options)
     lazy = LazyFunction(func, options)
     _pending.append(lazy)
+    _record_module(func.__module__)
     return lazy
+
+
+def _record_module(name: str) -> None:
+    # Read while the module is being imported: the digest is of the code that runs, even if
+    # the file is edited later in the life of the process.
+    if name in _module_digests:
+        return
+    module = sys.modules.get(name)
+    path = getattr(module, "__file__", None)
+    try:
+        data = Path(path).read_bytes() if path else name.encode()
+    except OSError:
+        data = name.encode()
+    _module_digests[name] = hashlib.sha256(data).hexdigest()
+
+
+def source_digest(packages: tuple[str, ...], extra: str = "") -> str:
+    """A digest of the modules with ``@jit`` functions in ``packages`` (top-level names), as
+    they were imported, and of ``extra``.
+
+    The compiled loops are cached under names that carry it: numba checks a cached function
+    against its own file only, while a loop inlines code of many modules.
+    """
+    digest = hashlib.sha256(extra.encode())
+    for name in sorted(_module_digests):
+        if name.split(".")[0] in packages:
+            digest.update(f"{name}:{_module_digests[name]};".encode())
+    return digest.hexdigest()
 
 
 def compiled(func: Any) -> Any:

@@ -56,8 +56,9 @@ from .controllers.base import (
     filter_update,
 )
 from .fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
+from .fractional.partitioned import after_chunk_all
 from .integrators import combine, stage_state
-from .jit import numba_module
+from .jit import numba_module, source_digest
 from .model import plant_derivative
 from .rotors import mix_one, rotor_command, rotor_speed_at
 from .sensors import sensor_measure
@@ -450,29 +451,27 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
 _loops: dict[str, Any] = {}
 
 
+#: Digest of this module as imported (the template's code is what was imported, whatever the
+#: file holds later).
+_OWN_DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+
+
 def _source_key(controller: type) -> str:
-    """Hash of the sources a controller's compiled loop is made of.
+    """Hash of the code a controller's compiled loop is made of.
 
     numba checks a cached function only against its own file; the loop's code also comes
-    from every module it inlines (the law, its helpers, the cascade, the plant...). So the
-    cache entry is named by the bytes of every quadsim module with compiled code (those that
-    use ``jit``) and of every module in the law's own folder (a plugin's package): editing
-    any of them compiles afresh.
+    from every module it inlines (the law, its helpers, the cascade, the plant, the
+    fractional step: every module with ``@jit`` functions of quadsim and of the law's own
+    package). So the cache entry is named by the digests of those modules *as they were
+    imported*
+    (:func:`quadsim.jit.source_digest`) and of this module: editing any of them compiles
+    afresh, and a process that imported older code never stores it under a newer name.
     """
-    digest = hashlib.sha256()
-    here = Path(__file__).parent
-    files = sorted(p for p in here.rglob("*.py") if b"jit" in p.read_bytes())
-    for owner in {controller.__module__, getattr(controller.law, "__module__", "")}:
-        module = sys.modules.get(owner)
-        path = getattr(module, "__file__", None)
-        if path and not Path(path).is_relative_to(here):
-            files += sorted(Path(path).parent.glob("*.py"))
-    for path in files:
-        try:
-            digest.update(path.read_bytes())
-        except OSError:
-            digest.update(str(path).encode())
-    return digest.hexdigest()[:12]
+    law = controller.law
+    py_law = law.py_func if hasattr(law, "py_func") else law
+    extra = _OWN_DIGEST + py_law.__module__ + py_law.__qualname__
+    packages = ("quadsim", py_law.__module__.split(".")[0], controller.__module__.split(".")[0])
+    return source_digest(packages, extra)[:12]
 
 
 def compiled_loop(controller: type) -> Any:
@@ -624,14 +623,16 @@ def run_chunks(
     scratch = [[make_scratch(n_stages, chunk, g.n_diag) for _ in range(n_threads)] for g in groups]
 
     def advance(part: int, k0: int, k1: int, hw: Hardware) -> None:
+        due = []
         for g, lane_range, own in zip(groups, ranges, scratch, strict=True):
             j0, j1 = lane_range[part]
             if j0 == j1:
                 continue
             g.loop(k0, k1, grid, refs, plant, exo, hw, g.group, g.banks, records, status, j0,
                    j1, own[part])  # fmt: skip
-            for op in g.operators:
-                op.after_chunk(k1, (4 * j0, 4 * j1))
+            due += [(op, (4 * j0, 4 * j1)) for op in g.operators]
+        # The far-field work of every group's operators (their own rows of this lane range).
+        after_chunk_all(due, k1)
 
     pool = _executor(n_threads) if n_threads > 1 else None
     k0 = 0

@@ -194,3 +194,64 @@ class PartitionedOperator(OnlineFractionalOperator):
     def _reset_impl(self) -> None:
         self._history.fill(0.0)
         self._far_field.fill(0.0)
+
+
+#: Below this many rows in all, the far fields of several operators share their FFT calls.
+STACK_ROWS = 512
+
+
+def after_chunk_all(items: list, samples_done: int) -> None:
+    """:meth:`~OnlineFractionalOperator.after_chunk` of several operators at once.
+
+    Parameters
+    ----------
+    items : list of (OnlineFractionalOperator, (int, int))
+        Each operator with the flat rows ``start <= row < stop`` of this call.
+    samples_done : int
+        Samples pushed so far.
+
+    Partitioned operators with the same schedule (near field and run length) and few rows in
+    all have their due far-field blocks stacked into one real FFT and one inverse per segment
+    size: with a handful of lanes the work of a far-field block is a few hundred flops and the
+    call overhead of scipy.fft is what costs (measured 7 operators x 2 calls per segment on the
+    paper square with every built-in controller). Each row's transform is the same whatever
+    the rows stacked with it, so the values are bitwise those of separate calls.
+    """
+    stackable: dict[tuple, list] = {}
+    for op, rows in items:
+        if isinstance(op, PartitionedOperator):
+            stackable.setdefault((op.near_field, op.n_steps, op._segment_sizes), []).append(
+                (op, rows)
+            )
+        else:
+            op.after_chunk(samples_done, rows)
+    for (_, n_steps, sizes), group in stackable.items():
+        total = sum(stop - start for _, (start, stop) in group)
+        if len(group) == 1 or total > STACK_ROWS:
+            for op, rows in group:
+                op.after_chunk(samples_done, rows)
+            continue
+        if samples_done >= n_steps:
+            continue
+        for segment, size in enumerate(sizes):
+            if samples_done % size:
+                break
+            blocks = [op._history[start:stop, samples_done - size : samples_done]
+                      for op, (start, stop) in group]  # fmt: skip
+            spectrum = scipy.fft.rfft(np.concatenate(blocks), n=2 * size, axis=-1)
+            at = 0
+            for op, (start, stop) in group:
+                kernel = op._segment_spectra[segment]
+                if op.n_groups == 1:
+                    spectrum[at : at + stop - start] *= kernel
+                else:
+                    spectrum[at : at + stop - start] *= kernel[op._lane_group[start:stop]]
+                at += stop - start
+            contribution = scipy.fft.irfft(spectrum, n=2 * size, axis=-1, overwrite_x=True)
+            end = min(n_steps, samples_done + 2 * size - 1)
+            at = 0
+            for op, (start, stop) in group:
+                op._far_field[start:stop, samples_done:end] += contribution[
+                    at : at + stop - start, : end - samples_done
+                ]
+                at += stop - start
