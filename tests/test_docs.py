@@ -53,11 +53,17 @@ def test_scenario_reference_is_generated_from_the_schema():
     )
 
 
+def _is_sweep(path: Path) -> bool:
+    """Sweep files have a ``sweep:`` block (or ``params``); everything else is a scenario."""
+    import yaml
+
+    data = yaml.safe_load(path.read_text())
+    return isinstance(data, dict) and ("sweep" in data or "params" in data)
+
+
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").rglob("*.yaml")), ids=str)
 def test_shipped_scenarios_validate(path: Path):
-    if {"sweeps", "studies"} & set(path.parts) or (
-        path.parent.name == "ci" and path.name.startswith("baseline")
-    ):
+    if _is_sweep(path) or (path.parent.name == "ci" and path.name.startswith("baseline")):
         pytest.skip("sweep and baseline files have their own schema")
     load_scenario(path)
 
@@ -65,10 +71,12 @@ def test_shipped_scenarios_validate(path: Path):
 @pytest.mark.parametrize(
     "path",
     sorted(
-        [
+        p
+        for p in [
             *(ROOT / "scenarios" / "sweeps").glob("*.yaml"),
             *(ROOT / "scenarios" / "studies").glob("*.yaml"),
         ]
+        if _is_sweep(p)
     ),
     ids=str,
 )

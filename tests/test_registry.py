@@ -118,7 +118,9 @@ def _undocumented(model: type[BaseModel], path: str) -> list[str]:
 
 def test_the_builtins_and_the_registry_agree():
     builtin = {t for t, cls in controller_types().items() if _builtin(cls)}
-    assert builtin == {"fbl", "pid", "smc", "fosmc", "robust_fosmc", "adaptive_fosmc"}
+    assert builtin == {
+        "fbl", "pid", "smc", "fosmc", "robust_fosmc", "adaptive_fosmc", "fopid", "ft_fosmc"
+    }  # fmt: skip
     for type_name, cls in controller_types().items():
         assert cls.type == type_name
         assert registry.get(type_name) is cls

@@ -95,7 +95,7 @@ class FixedTimeFOSMCSpec(SlidingModeSpecBase):
     type: Literal["ft_fosmc"] = Field(description="controller type")
     name: str = label_field("ft_fosmc")
     beta: OrderPerChannel = Field(
-        description="fractional order beta per channel, 0 <= beta < 1 (as FOSMC)"
+        description="fractional order beta per channel [-], 0 <= beta < 1 (as FOSMC)"
     )
     k1: PositivePerChannel = Field(
         description="gain of |S|^a sgn S per channel [units of S^(1-a) per s], > 0"

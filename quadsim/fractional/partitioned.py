@@ -196,8 +196,11 @@ class PartitionedOperator(OnlineFractionalOperator):
         self._far_field.fill(0.0)
 
 
-#: Below this many rows in all, the far fields of several operators share their FFT calls.
+#: Below this many rows in all, the far fields of several operators share their FFT calls...
 STACK_ROWS = 512
+#: ... for the segments up to this length (longer ones are rare and costly enough per call
+#: that stacking would only add a copy, and their stacked temporaries would grow with N).
+STACK_SEGMENT = 1024
 
 
 def after_chunk_all(items: list, samples_done: int) -> None:
@@ -236,6 +239,10 @@ def after_chunk_all(items: list, samples_done: int) -> None:
         for segment, size in enumerate(sizes):
             if samples_done % size:
                 break
+            if size > STACK_SEGMENT:
+                for op, rows in group:
+                    op._add_far_field(segment, size, samples_done, rows)
+                continue
             blocks = [op._history[start:stop, samples_done - size : samples_done]
                       for op, (start, stop) in group]  # fmt: skip
             spectrum = scipy.fft.rfft(np.concatenate(blocks), n=2 * size, axis=-1)
