@@ -54,7 +54,7 @@ STATE_GROUPS: dict[str, slice] = {
 
 def sensor_seed_sequence(scenario) -> np.random.SeedSequence:
     """The sensor-noise stream of one run (a :class:`quadsim.schema.Scenario`)."""
-    return run_seed_sequence(scenario.seed, scenario.fingerprint(), STREAM_SENSORS)
+    return run_seed_sequence(scenario.seed, scenario.stream_fingerprint(), STREAM_SENSORS)
 
 
 @jit(inline="always")

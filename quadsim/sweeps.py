@@ -210,7 +210,7 @@ def load_sweep(path: str | Path) -> tuple[SweepSpec, Scenario]:
             )
         base = load_scenario((path.parent / spec.base).resolve())
     else:
-        base = scenario_from_dict(data, source=str(path))
+        base = scenario_from_dict(data, source=str(path), folder=path.parent)
         if "name" not in block:
             spec = spec.model_copy(update={"name": path.stem})
     return spec, base

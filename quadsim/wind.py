@@ -377,7 +377,9 @@ def scenario_wind_series(
             np.array([p[2] for p in params]),
             dt,
             [
-                run_seed_sequence(scenarios[r].seed, scenarios[r].fingerprint(), STREAM_TURBULENCE)
+                run_seed_sequence(
+                    scenarios[r].seed, scenarios[r].stream_fingerprint(), STREAM_TURBULENCE
+                )
                 for r in turbulent
             ],
             heading=np.array([p[3] for p in params]),

@@ -39,17 +39,23 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(
             str(path), [FieldProblem(where, f"YAML syntax error: {problem}", "valid YAML")]
         ) from None
-    return scenario_from_dict(data, source=str(path))
+    return scenario_from_dict(data, source=str(path), folder=path.parent)
 
 
-def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
-    """Validate plain data (as parsed from YAML) into a :class:`Scenario`."""
+def scenario_from_dict(
+    data: Any, source: str = "<scenario>", folder: str | Path | None = None
+) -> Scenario:
+    """Validate plain data (as parsed from YAML) into a :class:`Scenario`.
+
+    ``folder`` is where controller presets given as file paths are looked up (the scenario
+    file's folder; default the working directory).
+    """
     if not isinstance(data, dict):
         raise ScenarioError(
             source, [FieldProblem("", "the file must contain a mapping of scenario fields")]
         )
     try:
-        return Scenario.model_validate(data)
+        return Scenario.model_validate(data, context={"folder": folder})
     except ValidationError as exc:
         raise ScenarioError(source, problems_from_validation(exc, Scenario)) from None
 

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_serializer, model_validator
+import yaml
+from pydantic import Field, ValidationInfo, field_validator, model_serializer, model_validator
 
 from .. import presets
 from ..controllers import registry as controller_registry
@@ -266,6 +268,15 @@ class Scenario(StrictModel):
     sensors: SensorSpec | None = Field(
         None, description="measurement noise, bias and delay (none: controllers see the truth)"
     )
+    random_streams: Literal["run", "environment"] = Field(
+        "run",
+        description=(
+            "what keys the random streams (turbulence, sensor noise) besides seed: run (the "
+            "whole resolved scenario, default) or environment (all but the controllers, name, "
+            "description, output and metrics: controllers flown in separate runs of the same "
+            "environment see the same draws, common random numbers as quadsim tune uses)"
+        ),
+    )
 
     @model_serializer(mode="wrap")
     def _omit_unused(self, handler: Any) -> dict[str, Any]:
@@ -279,6 +290,8 @@ class Scenario(StrictModel):
                 data.pop("sensors", None)
             if self.thrust_limit is None:
                 data.pop("thrust_limit", None)
+            if self.random_streams == "run":
+                data.pop("random_streams", None)
         return data
 
     @field_validator("vehicle", mode="before")
@@ -288,10 +301,11 @@ class Scenario(StrictModel):
 
     @field_validator("controllers", mode="before")
     @classmethod
-    def _resolve_controller_presets(cls, value: Any) -> Any:
+    def _resolve_controller_presets(cls, value: Any, info: ValidationInfo) -> Any:
         if not isinstance(value, list):
             return value
-        return [_resolve_preset("controllers", item) for item in value]
+        folder = (info.context or {}).get("folder")
+        return [_resolve_preset("controllers", item, folder) for item in value]
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
@@ -368,6 +382,16 @@ class Scenario(StrictModel):
         """The fully resolved scenario (presets expanded, defaults filled) as plain data."""
         return self.model_dump(mode="json", by_alias=True)
 
+    def stream_fingerprint(self) -> str:
+        """The fingerprint that keys this run's random streams (see ``random_streams``)."""
+        if self.random_streams == "run":
+            return self.fingerprint()
+        data = self.resolved()
+        for key in ("backend", "controllers", "name", "description", "output", "metrics"):
+            data.pop(key, None)
+        canonical = json.dumps(data, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()[:10]
+
     def fingerprint(self) -> str:
         """Short SHA-256 of the resolved scenario; names the output folder."""
         data = self.resolved()
@@ -377,8 +401,13 @@ class Scenario(StrictModel):
         return hashlib.sha256(canonical.encode()).hexdigest()[:10]
 
 
-def _resolve_preset(kind: str, value: Any) -> Any:
-    """Expand ``NAME`` or ``{preset: NAME, **overrides}`` into the preset's mapping."""
+def _resolve_preset(kind: str, value: Any, folder: str | Path | None = None) -> Any:
+    """Expand ``NAME`` or ``{preset: NAME, **overrides}`` into the preset's mapping.
+
+    A controller preset may also be a YAML file, named by a path ending in ``.yaml`` or
+    ``.yml`` (e.g. the ``best.yaml`` of ``quadsim tune``), relative to ``folder`` (the folder
+    of the scenario file being read) or else to the working directory.
+    """
     if isinstance(value, str):
         value = {"preset": value}
     if not isinstance(value, dict) or "preset" not in value:
@@ -387,11 +416,30 @@ def _resolve_preset(kind: str, value: Any) -> Any:
     name = value["preset"]
     if not isinstance(name, str):
         raise ValueError(f"preset must be a name, one of {list(presets.available(kind))}")
+    if kind == "controllers" and name.endswith((".yaml", ".yml")):
+        return _deep_merge(_preset_file(Path(folder or ".") / name), overrides)
     try:
         base = presets.load_preset(kind, name)
     except KeyError as exc:
         raise ValueError(exc.args[0]) from None
     return _deep_merge(base, overrides)
+
+
+def _preset_file(path: Path) -> dict[str, Any]:
+    """A controller preset read from a YAML file: one controller mapping."""
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ValueError(
+            f"cannot read controller preset file {str(path)!r}: {exc.strerror}"
+        ) from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"controller preset file {str(path)!r} is not valid YAML: {exc}") from None
+    if not isinstance(data, dict) or "type" not in data:
+        raise ValueError(
+            f"controller preset file {str(path)!r} must hold one controller mapping with a type"
+        )
+    return data
 
 
 def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,384 @@
+r"""Objectives and constraints of a tuning run: aggregates of metrics over a robustness set.
+
+A candidate controller is flown on every member of a robustness set (plant masses, inertia
+scales, wind seeds, ...). Each flight gives one summary row (the metric columns of
+:func:`quadsim.simulation.summarize`); an *aggregate* reduces one metric over the members to
+one number, and objectives and constraints are arithmetic over aggregates. The grammar extends
+that of :mod:`quadsim.compare`'s relation rules (and, like it, is parsed here and never
+evaluated by Python's ``eval``)::
+
+    objective  := expression
+    constraint := expression comparison expression
+    comparison := "<" | "<=" | ">" | ">=" | "=="
+    expression := term (("+" | "-") term)*
+    term       := factor (("*" | "/") factor)*
+    factor     := number | aggregate "(" metric ")" | "param(" parameter ")"
+                | ("+" | "-") factor | "(" expression ")"
+    aggregate  := mean | median | min | max | sum | std | count
+
+for example ``mean(z_itae) + 0.05 * mean(u1_chattering)``, ``max(max_tilt_deg) <= 30`` and
+``count(diverged) == 0``. ``param(kp.z)`` is the value of a tuned parameter itself, for a
+penalty on the gains (``mean(z_ss_error_abs) + 1e-4 * param(kp.z)``). ``std`` is the
+population standard deviation (``ddof = 0``); ``count`` is the number of members where the
+metric is true (booleans) or non-zero and not NaN (numbers). Every other aggregate
+propagates NaN: a member whose metric is undefined (a diverged flight has NaN metrics) makes
+the aggregate NaN, and a candidate whose objective or any constraint is NaN is *infeasible*;
+nothing is silently averaged away.
+
+A constraint's *violation* is 0 where it holds, and otherwise how far it misses:
+``max(0, left - right)`` for ``<=``/``<`` (the mirror for ``>=``/``>``), ``|left - right|``
+for ``==`` (at least the smallest positive double, so a strict inequality missed at equality
+still counts), and ``inf`` where a side is NaN. Differential evolution ranks infeasible
+candidates by these violations (Lampinen's rules, :func:`scipy.optimize.differential_evolution`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .compare import _COMPARE
+from .errors import FieldProblem, InputError
+
+__all__ = [
+    "AGGREGATES",
+    "Aggregate",
+    "Constraint",
+    "Param",
+    "Objective",
+    "ObjectiveError",
+    "parse_constraint",
+    "parse_objective",
+]
+
+
+class ObjectiveError(InputError):
+    """A tuning objective or constraint that cannot be used."""
+
+    heading = "invalid tuning objective"
+
+
+def _count(values: np.ndarray) -> float:
+    if values.dtype == bool:
+        return float(np.count_nonzero(values))
+    values = values.astype(float)
+    return float(np.count_nonzero(~np.isnan(values) & (values != 0)))
+
+
+#: Aggregates over the robustness set: name -> reduction of a 1-D array of member values.
+AGGREGATES = {
+    "mean": lambda v: float(np.mean(v.astype(float))),
+    "median": lambda v: float(np.median(v.astype(float))),
+    "min": lambda v: float(np.min(v.astype(float))),
+    "max": lambda v: float(np.max(v.astype(float))),
+    "sum": lambda v: float(np.sum(v.astype(float))),
+    "std": lambda v: float(np.std(v.astype(float))),
+    "count": _count,
+}
+
+_TOKEN = re.compile(
+    r"""\s*(?:
+        (?P<number>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)
+      | (?P<name>[A-Za-z_][A-Za-z0-9_.]*)
+      | (?P<cmp><=|>=|==|<|>)
+      | (?P<op>[-+*/()])
+    )""",
+    re.VERBOSE,
+)
+
+_FORM = (
+    "numbers, AGG(metric) with AGG one of "
+    + ", ".join(AGGREGATES)
+    + ", param(name), + - * / and parentheses"
+)
+
+
+@dataclass(frozen=True)
+class Aggregate:
+    """``func(metric)``: one metric reduced over the members of the robustness set."""
+
+    func: str
+    metric: str
+
+    def text(self) -> str:
+        return f"{self.func}({self.metric})"
+
+
+@dataclass(frozen=True)
+class Param:
+    """``param(name)``: the value of a tuned parameter."""
+
+    name: str
+
+    def text(self) -> str:
+        return f"param({self.name})"
+
+
+# An expression tree: a float, an Aggregate, a Param, ("neg", e) or (op, left, right).
+Expr = float | Aggregate | Param | tuple
+
+
+def _collect(expr: Expr, found: list[Aggregate]) -> None:
+    if isinstance(expr, Aggregate):
+        if expr not in found:
+            found.append(expr)
+    elif isinstance(expr, tuple):
+        for sub in expr[1:]:
+            _collect(sub, found)
+
+
+def _params(expr: Expr, found: list[Param]) -> None:
+    if isinstance(expr, Param):
+        if expr not in found:
+            found.append(expr)
+    elif isinstance(expr, tuple):
+        for sub in expr[1:]:
+            _params(sub, found)
+
+
+def _value(expr: Expr, values: Mapping[Aggregate | Param, float]) -> float:
+    if isinstance(expr, Aggregate | Param):
+        return values[expr]
+    if isinstance(expr, float):
+        return expr
+    if expr[0] == "neg":
+        return -_value(expr[1], values)
+    a, b = np.float64(_value(expr[1], values)), np.float64(_value(expr[2], values))
+    # IEEE semantics throughout: x/0 is +-inf, 0/0 and inf - inf are NaN.
+    with np.errstate(all="ignore"):
+        if expr[0] == "+":
+            return float(a + b)
+        if expr[0] == "-":
+            return float(a - b)
+        if expr[0] == "*":
+            return float(a * b)
+        return float(a / b)
+
+
+@dataclass(frozen=True)
+class Objective:
+    """A parsed objective expression (to be minimised)."""
+
+    text: str
+    expr: Expr
+
+    @property
+    def aggregates(self) -> list[Aggregate]:
+        """Every ``func(metric)`` the expression reads, in order of first appearance."""
+        found: list[Aggregate] = []
+        _collect(self.expr, found)
+        return found
+
+    @property
+    def params(self) -> list[Param]:
+        """Every ``param(name)`` the expression reads."""
+        found: list[Param] = []
+        _params(self.expr, found)
+        return found
+
+    def value(self, values: Mapping[Aggregate | Param, float]) -> float:
+        """The objective for aggregate ``values``."""
+        return _value(self.expr, values)
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """A parsed constraint ``left comparison right``."""
+
+    text: str
+    left: Expr
+    comparison: str
+    right: Expr
+
+    @property
+    def aggregates(self) -> list[Aggregate]:
+        found: list[Aggregate] = []
+        _collect(self.left, found)
+        _collect(self.right, found)
+        return found
+
+    @property
+    def params(self) -> list[Param]:
+        found: list[Param] = []
+        _params(self.left, found)
+        _params(self.right, found)
+        return found
+
+    def evaluate(self, values: Mapping[Aggregate | Param, float]) -> tuple[float, float, float]:
+        """Both sides and the violation (0 where the constraint holds; see the module doc)."""
+        left, right = _value(self.left, values), _value(self.right, values)
+        if math.isnan(left) or math.isnan(right):
+            return left, right, math.inf
+        if _COMPARE[self.comparison](left, right):
+            return left, right, 0.0
+        with np.errstate(all="ignore"):
+            if self.comparison in ("<", "<="):
+                miss = float(np.float64(left) - np.float64(right))
+            elif self.comparison in (">", ">="):
+                miss = float(np.float64(right) - np.float64(left))
+            else:
+                miss = abs(float(np.float64(left) - np.float64(right)))
+        if math.isnan(miss):  # inf - inf: a side is infinite the wrong way
+            miss = math.inf
+        return left, right, max(miss, np.finfo(float).tiny)
+
+
+def aggregate_values(
+    aggregates: Sequence[Aggregate], metrics: Mapping[str, np.ndarray]
+) -> dict[Aggregate, float]:
+    """Reduce the member values ``metrics[name]`` (1-D, one per member) for each aggregate."""
+    return {a: AGGREGATES[a.func](np.asarray(metrics[a.metric])) for a in aggregates}
+
+
+class _Parser:
+    """Recursive descent over the tokens of one objective or constraint."""
+
+    def __init__(self, text: str, source: str, what: str):
+        self.text, self.source, self.what = text, source, what
+        self.tokens: list[tuple[str, str, int]] = []
+        pos = 0
+        while pos < len(text):
+            if text[pos:].strip() == "":
+                break
+            match = _TOKEN.match(text, pos)
+            if match is None or match.end() == pos:
+                self.fail(f"unexpected character {text[pos:].strip()[0]!r} at column {pos + 1}")
+            kind = match.lastgroup
+            assert kind is not None
+            self.tokens.append((kind, match.group(kind), match.start(kind)))
+            pos = match.end()
+        self.i = 0
+
+    def fail(self, problem: str) -> None:
+        form = "EXPR" if self.what == "objective" else "EXPR (<|<=|>|>=|==) EXPR"
+        raise ObjectiveError(
+            self.source,
+            [FieldProblem(f"{self.what} {self.text!r}", problem, f"{form} with EXPR of {_FORM}")],
+        )
+
+    def peek(self) -> tuple[str, str, int] | None:
+        return self.tokens[self.i] if self.i < len(self.tokens) else None
+
+    def take(self) -> tuple[str, str, int]:
+        token = self.peek()
+        if token is None:
+            self.fail("ends too early")
+        self.i += 1
+        return token  # type: ignore[return-value]
+
+    def expression(self) -> Expr:
+        node = self.term()
+        while (t := self.peek()) is not None and t[0] == "op" and t[1] in "+-":
+            self.i += 1
+            node = (t[1], node, self.term())
+        return node
+
+    def term(self) -> Expr:
+        node = self.factor()
+        while (t := self.peek()) is not None and t[0] == "op" and t[1] in "*/":
+            self.i += 1
+            node = (t[1], node, self.factor())
+        return node
+
+    def factor(self) -> Expr:
+        kind, value, col = self.take()
+        if kind == "number":
+            return float(value)
+        if kind == "name" and value == "param":
+            nxt = self.peek()
+            if nxt is None or nxt[1] != "(":
+                self.fail(f"param at column {col + 1} must be followed by '(' parameter ')'")
+            self.i += 1
+            kind2, name, col2 = self.take()
+            if kind2 != "name":
+                self.fail(f"param() takes a parameter name, got {name!r} at column {col2 + 1}")
+            closing = self.take()
+            if closing[1] != ")":
+                self.fail(f"expected ')' after param({name} at column {closing[2] + 1}")
+            return Param(name)
+        if kind == "name":
+            nxt = self.peek()
+            if value not in AGGREGATES:
+                if nxt is not None and nxt[1] == "(":
+                    self.fail(f"unknown aggregate {value!r} at column {col + 1}")
+                self.fail(
+                    f"metric {value!r} at column {col + 1} needs an aggregate over the "
+                    f"robustness set, e.g. mean({value}) or max({value})"
+                )
+            if nxt is None or nxt[1] != "(":
+                self.fail(f"{value} at column {col + 1} must be followed by '(' metric ')'")
+            self.i += 1
+            kind2, metric, col2 = self.take()
+            if kind2 != "name" or metric in AGGREGATES:
+                self.fail(f"{value}() takes one metric name, got {metric!r} at column {col2 + 1}")
+            closing = self.take()
+            if closing[1] != ")":
+                self.fail(f"expected ')' after {value}({metric} at column {closing[2] + 1}")
+            return Aggregate(value, metric)
+        if kind == "op" and value in "+-":
+            inner = self.factor()
+            return ("neg", inner) if value == "-" else inner
+        if kind == "op" and value == "(":
+            node = self.expression()
+            closing = self.take()
+            if closing[1] != ")":
+                self.fail(f"expected ')' at column {closing[2] + 1}")
+            return node
+        self.fail(f"expected a number or AGG(metric) at column {col + 1}, got {value!r}")
+        raise AssertionError  # unreachable: fail raises
+
+
+def parse_objective(text: str, source: str = "tune") -> Objective:
+    """Parse an objective (grammar in the module docstring).
+
+    Raises
+    ------
+    ObjectiveError
+        If the text does not follow the grammar or reads no metric.
+
+    Examples
+    --------
+    >>> parse_objective("mean(z_itae) + 0.05 * mean(u1_chattering)").aggregates
+    [Aggregate(func='mean', metric='z_itae'), Aggregate(func='mean', metric='u1_chattering')]
+    """
+    parser = _Parser(text, source, "objective")
+    expr = parser.expression()
+    if parser.peek() is not None:
+        token = parser.peek()
+        assert token is not None
+        if token[0] == "cmp":
+            parser.fail("an objective has no comparison (that is a constraint)")
+        parser.fail(f"unexpected {token[1]!r} at column {token[2] + 1}")
+    objective = Objective(text.strip(), expr)
+    if not objective.aggregates:
+        parser.fail("reads no metric: it would be the same for every candidate")
+    return objective
+
+
+def parse_constraint(text: str, source: str = "tune") -> Constraint:
+    """Parse a constraint ``EXPR comparison EXPR`` (grammar in the module docstring).
+
+    Raises
+    ------
+    ObjectiveError
+        If the text does not follow the grammar or reads no metric.
+    """
+    parser = _Parser(text, source, "constraint")
+    left = parser.expression()
+    token = parser.take() if parser.peek() is not None else None
+    if token is None or token[0] != "cmp":
+        parser.fail("needs one comparison (<, <=, >, >=, ==) between two expressions")
+    assert token is not None
+    right = parser.expression()
+    if parser.peek() is not None:
+        token2 = parser.peek()
+        assert token2 is not None
+        parser.fail(f"unexpected {token2[1]!r} after the right-hand side")
+    constraint = Constraint(text.strip(), left, token[1], right)
+    if not constraint.aggregates:
+        parser.fail("reads no metric: it would hold for every candidate or for none")
+    return constraint
