@@ -43,7 +43,6 @@ _FIELD_ALIASES: dict[str, str] = {
 }
 
 
-
 def _controller_fields() -> dict[str, tuple[tuple[str, ...], str]]:
     """Short names of controller fields: the controller types they apply to and the field."""
     return sweep_names()

@@ -998,11 +998,13 @@ def _best(plan: TunePlan, history: pd.DataFrame) -> dict[str, Any] | None:
         return None
     row = feasible.loc[feasible["objective"].idxmin()]
     values = {p.name: float(row[p.column]) for p in plan.parameters}
+    controller = plan.controller_spec(values)
+    controller["name"] = f"{controller['name']}_tuned"
     return {
         "eval": int(row["eval"]),
         "values": values,
         "objective_search": float(row["objective"]),
-        "controller": plan.controller_spec(values),
+        "controller": controller,
     }
 
 
@@ -1060,7 +1062,8 @@ def _write_best(plan: TunePlan, folder: Path, best: dict[str, Any]) -> None:
         f"# tuned: {', '.join(f'{k} = {v!r}' for k, v in best['values'].items())}",
         "# A controller preset: list it in a scenario's controllers as the file's path.",
     ]
-    text = "\n".join(header) + "\n" + yaml.safe_dump(controller, sort_keys=False)
+    ordered = {"type": controller["type"], "name": controller["name"], **controller}
+    text = "\n".join(header) + "\n" + yaml.safe_dump(ordered, sort_keys=False)
     write_text(text, folder / "best.yaml")
     for m, data in enumerate(plan.member_data):
         member = {**data, "name": f"{data['name']}-member-{m:03d}", "controllers": ["../best.yaml"]}
