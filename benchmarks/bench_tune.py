@@ -6,7 +6,9 @@ flown on a robustness set of 16 members (plant masses 1.5-5 kg, 16 wind seeds, l
 turbulence). The same 64 x 16 scenarios are evaluated in the same process
 
 - batched: one ``simulate()`` call for the whole generation (what ``quadsim tune`` does), and
-- per candidate: one ``simulate()`` call per candidate, over its 16 members,
+- per candidate: one ``simulate()`` call per candidate, over its 16 members, and
+- per simulation: one ``simulate()`` call per member of the first ``--per-simulation``
+  candidates (as ``quadsim run`` flies them), scaled to the population,
 
 after a warm-up call that compiles (or loads from the disk cache) the kernels. The two agree:
 the metrics of every lane are compared and must match to 1e-12 relative (the batched metric
@@ -74,6 +76,9 @@ def main() -> None:
     parser.add_argument("--dt", type=float, default=0.002, help="control step [s]")
     parser.add_argument("--population", type=int, default=64)
     parser.add_argument("--members", type=int, default=16)
+    parser.add_argument(
+        "--per-simulation", type=int, default=4, help="candidates also flown one lane per call"
+    )
     args = parser.parse_args()
     p = plan(args.duration, args.dt, args.population, args.members)
     lows, highs = np.array([q.search_bounds for q in p.parameters]).T
@@ -91,6 +96,13 @@ def main() -> None:
     start = time.perf_counter()
     single = [simulate(p.scenarios(u)).summary for u in candidates]
     t_single = time.perf_counter() - start
+
+    k = min(args.per_simulation, n_cand := len(candidates))
+    start = time.perf_counter()
+    for u in candidates[:k]:
+        for scenario in p.scenarios(u):
+            simulate(scenario)
+    t_lane = (time.perf_counter() - start) / max(k, 1) * n_cand
 
     columns = [c for c in batched.columns if batched[c].dtype.kind == "f"]
     a = batched[columns].to_numpy()
@@ -110,7 +122,12 @@ def main() -> None:
         f"  (of which {build:.2f} s building and validating the scenarios)"
     )
     print(f"one simulate() per candidate:   {t_single:7.2f} s  {n / t_single:6.2f} candidates/s")
-    print(f"speed-up of the batch: {t_single / t_batched:.2f}x")
+    if k:
+        print(
+            f"one simulate() per simulation:  {t_lane:7.2f} s  {n / t_lane:6.2f} candidates/s"
+            f"  (measured on {k} candidates, scaled to {n})"
+        )
+    print(f"speed-up of the batch: {t_single / t_batched:.2f}x over one call per candidate")
 
 
 if __name__ == "__main__":

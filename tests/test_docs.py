@@ -52,6 +52,10 @@ def test_scenario_reference_is_generated_from_the_schema():
 
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").rglob("*.yaml")), ids=str)
 def test_shipped_scenarios_validate(path: Path):
-    if "sweeps" in path.parts or path.parent.name == "ci" and path.name.startswith("baseline"):
-        pytest.skip("sweep and baseline files have their own schema")
+    if (
+        "sweeps" in path.parts
+        or "studies" in path.parts
+        or (path.parent.name == "ci" and path.name.startswith("baseline"))
+    ):
+        pytest.skip("sweep, study and baseline files have their own schema")
     load_scenario(path)

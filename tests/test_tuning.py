@@ -385,3 +385,24 @@ def test_environment_streams_are_common_random_numbers():
     assert np.array_equal(series[:, 0], series[:, 1])
     other_seed = env[1].model_copy(update={"seed": 6})
     assert not np.array_equal(BatchSimulation([env[0], other_seed]).wind_series[:, 1], series[:, 0])
+
+
+def test_shipped_study_plans():
+    from quadsim.tune_study import TABLE, load_study
+
+    root = Path(__file__).resolve().parents[1]
+    spec, base = load_study(root / "scenarios" / "studies" / "tuned_comparison.yaml")
+    shared = TuneSpec.model_validate({**spec.tune, "params": {}})
+    budgets = set()
+    for preset, params in spec.controllers.items():
+        plan = build_tune(
+            TuneSpec.model_validate(
+                {**shared.model_dump(), "controller": preset, "params": params}
+            ),
+            base,
+        )
+        budgets.add((plan.generations, plan.sims_per_generation))
+        masses = plan.member_table["param_mass"]
+        assert masses.between(1.5, 5.0).all() and plan.base.vehicle.mass == 2.0
+    assert len(budgets) == 1  # the same search for every controller
+    assert {c for c, _ in TABLE} >= {"altitude_error_m", "z_overshoot_pct", "u1_chattering"}
