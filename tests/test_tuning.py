@@ -406,3 +406,39 @@ def test_shipped_study_plans():
         assert masses.between(1.5, 5.0).all() and plan.base.vehicle.mass == 2.0
     assert len(budgets) == 1  # the same search for every controller
     assert {c for c, _ in TABLE} >= {"altitude_error_m", "z_overshoot_pct", "u1_chattering"}
+
+
+def test_windy_fosmc_best_reproduces_exactly_and_sees_common_wind(tmp_path):
+    """With turbulence and a fractional controller: every candidate meets the same gusts on
+    a member, and the member files flown by best.yaml give the reported objective exactly."""
+    windy = {
+        **BASE,
+        "duration": 1.5,
+        "dt": 0.005,
+        "wind": {"turbulence": {"intensity": "moderate"}},
+        "trajectory": {"type": "hover", "position": [0.0, 0.0, 2.0],
+                       "step": {"time": 0.5, "position": [0.5, 0.0, 2.5]}},
+    }  # fmt: skip
+    spec = TuneSpec(
+        name="windy",
+        controller="fosmc",
+        params={"beta": "linear(0.2, 0.8)", "lambda": "log(1, 20)"},
+        objective="mean(z_itae) + 0.05 * mean(u1_chattering)",
+        robustness={"params": {"mass": [2.5, 4.0], "seed": [3, 4]}, "mode": "zip"},
+        population=5,
+        budget=20,
+    )
+    plan = build_tune(spec, scenario_from_dict(windy))
+    scenarios = [plan.scenarios(u)[0] for u in ([0.3, 0.1], [0.7, 1.2])]
+    assert scenarios[0].fingerprint() != scenarios[1].fingerprint()
+    assert scenarios[0].stream_fingerprint() == scenarios[1].stream_fingerprint()
+    result = run_tune(plan, tmp_path / "t", plot=False)
+    rows = []
+    for member in sorted((result.folder / "members").glob("member-*.yaml")):
+        out = tmp_path / member.stem
+        run = CliRunner().invoke(app, ["run", str(member), "--out", str(out), "--quiet"])
+        assert run.exit_code == 0, run.output
+        rows.append(pd.read_parquet(next(out.glob("*/summary.parquet"))))
+    best = yaml.safe_load((result.folder / "best.yaml").read_text())
+    score = score_summary(plan, pd.concat(rows, ignore_index=True), best)
+    assert score["objective"] == result.best["objective"]
