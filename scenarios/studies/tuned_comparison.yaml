@@ -2,19 +2,23 @@
 # robust FOSMC are tuned with the same objective, constraints, robustness set, population, budget
 # and seed, then every preset and tuned controller is flown on held-out masses and wind seeds.
 #   quadsim tune scenarios/studies/tuned_comparison.yaml
-# Design 2 kg; plant masses 1.5-5 kg; light Dryden turbulence, one wind seed per member; a 1 m
-# step in x and z at 1 s. Every candidate sees the same members (common random numbers).
+# Design 2 kg; plant masses 1.5-5 kg; light Dryden turbulence and sensor noise (the levels of
+# all_controllers_sensors.yaml), one seed per member; a 1 m step in x and z at 1 s. Every
+# candidate sees the same members, gusts and noise (common random numbers). The noise is what
+# makes the search meaningful: with perfect measurements FBL's best gains are at any upper
+# bound one sets, since higher gains only lower its error; with noise they cost chattering.
 study:
   name: tuned_comparison
   tune:
     objective: mean(z_itae) + 0.05 * mean(u1_chattering)
     constraints:
-      - max(max_tilt_deg) <= 30
+      - max(max_tilt_deg) <= 35   # the outer loops clip the tilt command at 30 deg; 5 deg for
+                                  # the attitude loop (PID cannot stay below 30.01 deg here)
       - count(diverged) == 0
     robustness:
       params:
         mass: uniform(1.5, 5.0)     # kg
-        seed: range(0, 8)           # wind seed of each member
+        seed: range(0, 8)           # turbulence and noise seed of each member
       mode: zip
       samples: 8
       seed: 1
@@ -24,11 +28,11 @@ study:
     tol: 0.0                        # use the whole budget
   controllers:                      # preset -> tuned parameters and their bounds
     fbl_paper:
-      kp: log(10, 1000)             # 1/s^2, every channel (tied)
-      kd: log(2, 100)               # 1/s, every channel (tied)
+      kp: log(10, 10000)            # 1/s^2, every channel (tied)
+      kd: log(2, 300)               # 1/s, every channel (tied)
     pid:
-      kp: log(10, 1000)
-      kd: log(2, 100)
+      kp: log(10, 10000)
+      kd: log(2, 300)
       ki.z: log(1, 1000)            # 1/s^3, altitude integral
     fosmc_paper:
       beta: linear(0.05, 0.95)      # fractional order, every channel
@@ -48,7 +52,7 @@ study:
     samples: 16
     seed: 2
 name: tuned_comparison
-description: "tuned FBL, PID, FOSMC, robust FOSMC; design 2 kg, plants 1.5-5 kg, light turbulence"
+description: "tuned FBL, PID, FOSMC, robust FOSMC; design 2 kg, plants 1.5-5 kg, wind, noise"
 duration: 5.0       # s
 dt: 0.002           # s
 vehicle: paper_2kg
@@ -58,4 +62,7 @@ trajectory:
   step: {time: 1.0, position: [1.0, 0.0, 3.0], transition_time: 1.0}
 wind:
   turbulence: {intensity: light}
+sensors:
+  noise_std: {position: 0.01, velocity: 0.05, attitude: 0.001745, rates: 0.008727}
+  delay: 0.004      # s, 2 samples
 controllers: [fbl_paper, pid, fosmc_paper, robust_fosmc]
