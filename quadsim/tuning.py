@@ -178,7 +178,12 @@ class TuneSpec(StrictModel):
     robustness: RobustnessSpec = Field(
         default_factory=RobustnessSpec, description="members every candidate is flown on"
     )
-    optimizer: Literal["de"] = Field("de", description="differential evolution (scipy)")
+    optimizer: Literal["de", "cma"] = Field(
+        "de", description="de (scipy's differential evolution) or cma (CMA-ES, the cma extra)"
+    )
+    sigma0: float = Field(
+        0.3, gt=0, le=1, description="CMA-ES initial step, a fraction of the box's width"
+    )
     population: int = Field(16, ge=5, le=100_000, description="candidates per generation")
     budget: int = Field(4000, ge=1, description="simulations (candidates x members) at most")
     seed: int = Field(0, ge=0, description="seed of the optimiser")
@@ -861,9 +866,6 @@ def run_tune(
         If the folder holds another tuning run, was started with another ``max_memory``, or
         another process is tuning into it now.
     """
-    from scipy.optimize import NonlinearConstraint, differential_evolution
-    from scipy.stats import qmc
-
     start = time.perf_counter()
     folder = Path(out) / plan.folder_name()
     folder.mkdir(parents=True, exist_ok=True)
@@ -888,29 +890,8 @@ def run_tune(
         replayed = evaluator.sims
         if progress is not None:
             progress(0, math.inf)
-        spec = plan.spec
-        bounds = [p.search_bounds for p in plan.parameters]
-        lows, highs = np.array(bounds).T
-        init = lows + (highs - lows) * qmc.LatinHypercube(
-            d=len(bounds), rng=np.random.default_rng(spec.seed)
-        ).random(spec.population)
-        n_constraints = len(plan.constraints) + 1
-        constraint = NonlinearConstraint(evaluator.violation_fn, -np.inf, np.zeros(n_constraints))
-        outcome = differential_evolution(
-            evaluator.objective_fn,
-            bounds,
-            strategy="best1bin",
-            maxiter=plan.generations - 1,
-            popsize=1,  # the population is init's
-            init=init,
-            tol=spec.tol,
-            mutation=spec.mutation,
-            recombination=spec.recombination,
-            rng=spec.seed,
-            polish=False,
-            updating="deferred",
-            vectorized=True,
-            constraints=constraint,
+        stopped = (
+            _run_cma(plan, evaluator) if plan.spec.optimizer == "cma" else _run_de(plan, evaluator)
         )
         history = pd.DataFrame(evaluator.candidates)
         write_parquet(history, folder / "history.parquet")
@@ -927,7 +908,7 @@ def run_tune(
             simulations=int(evaluator.sims),
             batches=evaluator.n_batches,
             generations_run=int(history["generation"].max()) + 1 if len(history) else 0,
-            stopped=str(outcome.message),
+            stopped=stopped,
             best=None if best is None else {k: v for k, v in best.items() if k != "controller"},
             files=sorted(
                 ["manifest.json", "history.parquet"]
@@ -954,6 +935,103 @@ def run_tune(
         simulated=evaluator.sims - replayed,
         replayed=replayed,
     )
+
+
+def _run_de(plan: TunePlan, evaluator: _Evaluator) -> str:
+    """Differential evolution over the plan's box; returns scipy's stopping message."""
+    from scipy.optimize import NonlinearConstraint, differential_evolution
+    from scipy.stats import qmc
+
+    spec = plan.spec
+    bounds = [p.search_bounds for p in plan.parameters]
+    lows, highs = np.array(bounds).T
+    init = lows + (highs - lows) * qmc.LatinHypercube(
+        d=len(bounds), rng=np.random.default_rng(spec.seed)
+    ).random(spec.population)
+    n_constraints = len(plan.constraints) + 1
+    constraint = NonlinearConstraint(evaluator.violation_fn, -np.inf, np.zeros(n_constraints))
+    outcome = differential_evolution(
+        evaluator.objective_fn,
+        bounds,
+        strategy="best1bin",
+        maxiter=plan.generations - 1,
+        popsize=1,  # the population is init's
+        init=init,
+        tol=spec.tol,
+        mutation=spec.mutation,
+        recombination=spec.recombination,
+        rng=spec.seed,
+        polish=False,
+        updating="deferred",
+        vectorized=True,
+        constraints=constraint,
+    )
+    return str(outcome.message)
+
+
+class _GlobalRandomState:
+    """numpy's global random state, kept apart for ``cma`` (which draws from it).
+
+    ``cma`` seeds and samples numpy's global generator; swapping its own state in around each
+    call keeps its draws independent of anything else in the process that uses the global
+    generator, so a replay asks for the same vectors.
+    """
+
+    def __init__(self) -> None:
+        self.state: Any = None
+
+    def __enter__(self) -> None:
+        self.outer = np.random.get_state()  # noqa: NPY002 (cma uses the legacy generator)
+        if self.state is not None:
+            np.random.set_state(self.state)  # noqa: NPY002
+
+    def __exit__(self, *exc: object) -> None:
+        self.state = np.random.get_state()  # noqa: NPY002
+        np.random.set_state(self.outer)  # noqa: NPY002
+
+
+def _run_cma(plan: TunePlan, evaluator: _Evaluator) -> str:
+    """CMA-ES (the ``cma`` package) in the unit box of the search coordinates.
+
+    x0 is the box's centre and ``sigma0`` a fraction of its width; bounds are ``cma``'s. CMA-ES
+    uses only the ranks of a generation, so the constraints rank as DE's rules do: a feasible
+    candidate by its objective, any infeasible one after every feasible one of its generation,
+    by its total violation.
+    """
+    try:
+        import cma
+    except ImportError:
+        raise TuneError(
+            "tune",
+            [FieldProblem("optimizer", "cma needs the cma package", "pip install quadsim[cma]")],
+        ) from None
+    spec = plan.spec
+    lows, highs = np.array([p.search_bounds for p in plan.parameters]).T
+    rng = _GlobalRandomState()
+    options = {
+        "bounds": [0.0, 1.0],
+        "popsize": spec.population,
+        "seed": spec.seed + 1,  # cma reads 0 as "draw a seed"
+        "verbose": -9,
+    }
+    with rng:
+        es = cma.CMAEvolutionStrategy(np.full(len(lows), 0.5), spec.sigma0, options)
+    for g in range(plan.generations):
+        with rng:
+            unit = es.ask()
+        evaluator.generation = g
+        values = evaluator.evaluate(lows + (highs - lows) * np.array(unit))
+        feasible = [bool(np.all(e.violations == 0)) for e in values]
+        ceiling = max([e.objective for e, f in zip(values, feasible, strict=True) if f] + [0.0])
+        fitness = [
+            e.objective if f else abs(ceiling) + 1.0 + float(np.minimum(e.violations, 1e300).sum())
+            for e, f in zip(values, feasible, strict=True)
+        ]
+        with rng:
+            es.tell(unit, fitness)
+        if es.stop():
+            return f"cma stopped: {dict(es.stop())}"
+    return f"budget: {plan.generations} generations"
 
 
 def _new_manifest(plan: TunePlan, options: dict[str, Any]) -> dict[str, Any]:

@@ -442,3 +442,29 @@ def test_windy_fosmc_best_reproduces_exactly_and_sees_common_wind(tmp_path):
     best = yaml.safe_load((result.folder / "best.yaml").read_text())
     score = score_summary(plan, pd.concat(rows, ignore_index=True), best)
     assert score["objective"] == result.best["objective"]
+
+
+@pytest.mark.parametrize("optimizer", ["de", "cma"])
+def test_resume_from_stored_batches_is_exact(optimizer, tmp_path):
+    """Lose the last batches and the history (as a kill would) and resume: same history."""
+    if optimizer == "cma":
+        pytest.importorskip("cma")
+    plan = kp_plan(optimizer=optimizer, budget=8 * 2 * 12)
+    full = run_tune(plan, tmp_path / "a", plot=False)
+    again = run_tune(kp_plan(optimizer=optimizer, budget=8 * 2 * 12), tmp_path / "b", plot=False)
+    pd.testing.assert_frame_equal(again.history, full.history)  # same seed, same history
+    batches = sorted(again.folder.glob("evaluations/batch-*.parquet"))
+    assert len(batches) >= 8
+    for path in [*batches[5:], again.folder / "history.parquet", again.folder / "best.yaml"]:
+        path.unlink()
+    resumed = run_tune(plan, tmp_path / "b", plot=False)
+    assert resumed.simulated > 0 and resumed.replayed > 0
+    pd.testing.assert_frame_equal(resumed.history, full.history)
+    u = resumed.history["u_0"]
+    assert u.between(math.log10(30), math.log10(300)).all()
+
+
+def test_cma_finds_closed_form_optimum(tmp_path):
+    pytest.importorskip("cma")
+    result = run_tune(kp_plan(optimizer="cma"), tmp_path, plot=False)
+    assert abs(result.best["values"]["kp.z"] / KP_STAR - 1) < 1e-3
