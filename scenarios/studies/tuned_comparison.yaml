@@ -2,15 +2,18 @@
 # robust FOSMC are tuned with the same objective, constraints, robustness set, population, budget
 # and seed, then every preset and tuned controller is flown on held-out masses and wind seeds.
 #   quadsim tune scenarios/studies/tuned_comparison.yaml
-# Design 2 kg; plant masses 1.5-5 kg; light Dryden turbulence and sensor noise (the levels of
-# all_controllers_sensors.yaml), one seed per member; a 1 m step in x and z at 1 s. Every
-# candidate sees the same members, gusts and noise (common random numbers). The noise is what
-# makes the search meaningful: with perfect measurements FBL's best gains are at any upper
-# bound one sets, since higher gains only lower its error; with noise they cost chattering.
+# Design 2 kg; plant masses 1.5-5 kg; light Dryden turbulence and motion-capture-grade sensor
+# noise (1 mm, 5 mm/s, 0.01 deg, 0.05 deg/s per sample: a tenth of all_controllers_sensors.yaml),
+# one seed per member; a 1 m step in x and z at 1 s. Every candidate sees the same members,
+# gusts and noise (common random numbers). The noise is what makes the search meaningful: with
+# perfect measurements FBL's objective only falls as its gains rise (Kp = 1e4 beats 1e3 beats
+# 1e2), so its best gains are whatever upper bound one sets; with noise, gains cost chattering.
+# The chattering weight 0.005 makes both terms about equal for the FBL preset (z ITAE 0.89 m s^2,
+# u1 chattering 166 N/s on this set).
 study:
   name: tuned_comparison
   tune:
-    objective: mean(z_itae) + 0.05 * mean(u1_chattering)
+    objective: mean(z_itae) + 0.005 * mean(u1_chattering)
     constraints:
       - max(max_tilt_deg) <= 35   # the outer loops clip the tilt command at 30 deg; 5 deg for
                                   # the attitude loop (PID cannot stay below 30.01 deg here)
@@ -63,6 +66,6 @@ trajectory:
 wind:
   turbulence: {intensity: light}
 sensors:
-  noise_std: {position: 0.01, velocity: 0.05, attitude: 0.001745, rates: 0.008727}
+  noise_std: {position: 0.001, velocity: 0.005, attitude: 0.0001745, rates: 0.0008727}
   delay: 0.004      # s, 2 samples
 controllers: [fbl_paper, pid, fosmc_paper, robust_fosmc]
