@@ -523,6 +523,9 @@ def tune(
     ] = None,
     robust_seed: Annotated[int | None, typer.Option(help="Seed of those draws.")] = None,
     robust_mode: Annotated[str | None, typer.Option(help="grid or zip.")] = None,
+    optimizer: Annotated[
+        str | None, typer.Option(help="de (differential evolution) or cma (CMA-ES, cma extra).")
+    ] = None,
     population: Annotated[int | None, typer.Option(help="Candidates per generation.")] = None,
     budget: Annotated[
         int | None, typer.Option(help="Simulations (candidates x members) at most.")
@@ -551,6 +554,7 @@ def tune(
         study = load_study(source)
         if study is not None:
             overrides = {"budget": budget, "population": population, "seed": seed, "tol": tol}
+            overrides["optimizer"] = optimizer
             study[0].tune.update({k: v for k, v in overrides.items() if v is not None})
             _run_study(study, out, parse_memory(max_memory), quiet)
             return
@@ -573,6 +577,7 @@ def tune(
             objective=objective,
             constraints=list(constraint) if constraint else None,
             robustness=robustness or None,
+            optimizer=optimizer,
             population=population,
             budget=budget,
             seed=seed,

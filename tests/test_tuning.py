@@ -347,6 +347,8 @@ def test_cli_tune_file_and_options(tmp_path):
     assert "best:" in result.output
     bad = runner.invoke(app, ["tune", str(scenario), "--objective", "z_itae", "-q"])
     assert bad.exit_code == 2 and "needs an aggregate" in bad.output
+    bad = runner.invoke(app, ["tune", str(scenario), "--optimizer", "nelder-mead", "-q"])
+    assert bad.exit_code == 2 and "optimizer" in bad.output
     infeasible = runner.invoke(
         app,
         ["tune", str(scenario), "-c", "max(z_ss_error_abs) <= 0", "-o", str(tmp_path), "-q"],
