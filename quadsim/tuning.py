@@ -1177,11 +1177,16 @@ def _plot(history: pd.DataFrame, path: Path, plan: TunePlan) -> Path | None:
     ax.set_xlabel("simulations (candidates x members)")
     ax.set_ylabel(plan.objective.text)
     finite = best.dropna()
-    if len(finite) and (finite > 0).all() and finite.max() / finite.min() > 20:
-        ax.set_yscale("log")
     if len(finite):
-        top = np.nanpercentile(feasible["objective"], 90) if len(feasible) else finite.max()
-        ax.set_ylim(top=max(top, finite.max()) * 1.05)
+        low = float(finite.min())
+        high = float(np.nanpercentile(feasible["objective"], 90)) if len(feasible) else low
+        high = max(high, float(finite.max()))
+        if low > 0 and high / low > 20:
+            ax.set_yscale("log")
+            ax.set_ylim(low / 1.2, high * 1.2)
+        else:
+            pad = 0.05 * (high - low) or 0.05 * abs(low) or 1.0
+            ax.set_ylim(low - pad, high + pad)
     ax.set_title(f"{plan.spec.name}: {plan.spec.optimizer}, population {plan.spec.population}")
     ax.legend(loc="upper right")
     fig.tight_layout()
