@@ -25,6 +25,8 @@ study:
       mode: zip
       samples: 8
       seed: 1
+      lhs: true                     # one mass in each eighth of 1.5-5 kg (8 plain draws left
+                                    # 1.5-2 kg empty)
     population: 32
     budget: 10240                   # simulations: 40 generations x 32 candidates x 8 members
     seed: 0
