@@ -106,8 +106,11 @@ __all__ = [
     "build_tune",
     "evaluate_preset",
     "load_tune",
+    "merge_spec",
     "parse_bound",
     "run_tune",
+    "score_summary",
+    "tune",
 ]
 
 #: Aggregates always recorded in the history (besides those of the objective and constraints).
