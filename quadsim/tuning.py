@@ -23,7 +23,8 @@ if it would exceed the memory budget). Constraints are scipy's (Lampinen's feasi
 a feasible candidate beats an infeasible one, two infeasible ones are ranked by violation);
 a candidate whose objective is NaN (a diverged member) is infeasible. The budget is counted
 in simulations (candidates x members); it fixes the number of generations, and the search
-stops earlier if DE's convergence test (``tol``) is met.
+stops earlier if DE's convergence test (``tol``) is met. ``optimizer: cma`` runs CMA-ES (the
+``cma`` extra) over the same evaluator instead (:func:`_run_cma`).
 
 Resuming after a kill
     Every simulated batch is written atomically to ``evaluations/batch-NNNNN.parquet`` before
@@ -33,8 +34,8 @@ Resuming after a kill
     values, so it asks for the same vectors) without simulating, until it reaches the first
     vector with no stored result, and from there on it simulates as an uninterrupted run would.
     No optimiser state is pickled, so the replay is exact by construction, whatever scipy
-    keeps internally. The folder's manifest holds a fingerprint of the spec and of every
-    member scenario; a resume into a folder of another spec is refused.
+    (or ``cma``) keeps internally. The folder's manifest holds a fingerprint of the spec and of
+    every member scenario; a resume into a folder of another spec is refused.
 
 Outputs, in ``OUT/<name>-<hash>/``::
 
