@@ -163,7 +163,14 @@ def test_plan_errors():
         ({"controller": "nobody"}, "neither a controller"),
         ({"robustness": {"params": {"kp": [1, 2]}}}, "sets the tuned controller"),
         # beta must be < 1: the box is checked before anything runs
-        ({"controller": "fosmc", "params": {"beta": "linear(0.5, 1.5)"}}, "beta"),
+        (
+            {
+                "controller": "fosmc",
+                "params": {"beta": "linear(0.5, 1.5)"},
+                "objective": "mean(z_itae)",
+            },
+            r"beta=1\.5",
+        ),
     ]:
         with pytest.raises(TuneError, match=needle):
             build_tune(kp_spec(**overrides), base)
@@ -470,3 +477,18 @@ def test_cma_finds_closed_form_optimum(tmp_path):
     pytest.importorskip("cma")
     result = run_tune(kp_plan(optimizer="cma"), tmp_path, plot=False)
     assert abs(result.best["values"]["kp.z"] / KP_STAR - 1) < 1e-3
+
+
+def test_tied_and_per_channel_parameters():
+    plan = kp_plan(params={"kp.roll+kp.pitch": "log(50, 200)", "kd.z": "linear(5, 30)"},
+                   objective="mean(z_itae)")  # fmt: skip
+    assert [p.search_bounds for p in plan.parameters] == [(math.log10(50), 2 + math.log10(2)),
+                                                         (5.0, 30.0)]  # fmt: skip
+    values = plan.values(np.array([1.9, 12.5]))
+    assert values == {"kp.roll+kp.pitch": 10**1.9, "kd.z": 12.5}
+    spec = plan.controller_spec(values)
+    assert spec["kp"] == {"z": 100.0, "roll": 10**1.9, "pitch": 10**1.9, "yaw": 100.0}
+    assert spec["kd"]["z"] == 12.5 and spec["kd"]["roll"] == 20.0
+    spec["kp"]["pitch"] = 90.0
+    read = plan.read_values(spec)
+    assert math.isnan(read["kp.roll+kp.pitch"]) and read["kd.z"] == 12.5
