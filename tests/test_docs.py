@@ -65,6 +65,12 @@ def _is_sweep(path: Path) -> bool:
 def test_shipped_scenarios_validate(path: Path):
     if _is_sweep(path) or (path.parent.name == "ci" and path.name.startswith("baseline")):
         pytest.skip("sweep and baseline files have their own schema")
+    if (
+        "sweeps" in path.parts
+        or "studies" in path.parts
+        or (path.parent.name == "ci" and path.name.startswith("baseline"))
+    ):
+        pytest.skip("sweep, study and baseline files have their own schema")
     load_scenario(path)
 
 

@@ -28,17 +28,24 @@ def load_scenario(path: str | Path) -> Scenario:
         Naming the file, each invalid field and what it accepts (unreadable or non-UTF-8
         files, YAML syntax errors, duplicate keys and too deep nesting included).
     """
-    return scenario_from_dict(load_yaml_file(path), source=str(path))
+    path = Path(path)
+    return scenario_from_dict(load_yaml_file(path), source=str(path), folder=path.parent)
 
 
-def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
-    """Validate plain data (as parsed from YAML) into a :class:`Scenario`."""
+def scenario_from_dict(
+    data: Any, source: str = "<scenario>", folder: str | Path | None = None
+) -> Scenario:
+    """Validate plain data (as parsed from YAML) into a :class:`Scenario`.
+
+    ``folder`` is where controller presets given as file paths are looked up (the scenario
+    file's folder; default the working directory).
+    """
     if not isinstance(data, dict):
         raise ScenarioError(
             source, [FieldProblem("", "the file must contain a mapping of scenario fields")]
         )
     try:
-        return Scenario.model_validate(data)
+        return Scenario.model_validate(data, context={"folder": folder})
     except ValidationError as exc:
         raise ScenarioError(source, problems_from_validation(exc, Scenario)) from None
 

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_serializer, model_validator
+import yaml
+from pydantic import Field, ValidationInfo, field_validator, model_serializer, model_validator
 
 from .. import presets
 from ..controllers import registry as controller_registry
@@ -308,10 +310,11 @@ class Scenario(StrictModel):
 
     @field_validator("controllers", mode="before")
     @classmethod
-    def _resolve_controller_presets(cls, value: Any) -> Any:
+    def _resolve_controller_presets(cls, value: Any, info: ValidationInfo) -> Any:
         if not isinstance(value, list):
             return value
-        return [_resolve_preset("controllers", item) for item in value]
+        folder = (info.context or {}).get("folder")
+        return [_resolve_preset("controllers", item, folder) for item in value]
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
@@ -405,8 +408,13 @@ class Scenario(StrictModel):
         return hashlib.sha256(canonical.encode()).hexdigest()[:10]
 
 
-def _resolve_preset(kind: str, value: Any) -> Any:
-    """Expand ``NAME`` or ``{preset: NAME, **overrides}`` into the preset's mapping."""
+def _resolve_preset(kind: str, value: Any, folder: str | Path | None = None) -> Any:
+    """Expand ``NAME`` or ``{preset: NAME, **overrides}`` into the preset's mapping.
+
+    A controller preset may also be a YAML file, named by a path ending in ``.yaml`` or
+    ``.yml`` (e.g. the ``best.yaml`` of ``quadsim tune``), relative to ``folder`` (the folder
+    of the scenario file being read) or else to the working directory.
+    """
     if isinstance(value, str):
         value = {"preset": value}
     if not isinstance(value, dict) or "preset" not in value:
@@ -415,11 +423,30 @@ def _resolve_preset(kind: str, value: Any) -> Any:
     name = value["preset"]
     if not isinstance(name, str):
         raise ValueError(f"preset must be a name, one of {list(presets.available(kind))}")
+    if kind == "controllers" and name.endswith((".yaml", ".yml")):
+        return _deep_merge(_preset_file(Path(folder or ".") / name), overrides)
     try:
         base = presets.load_preset(kind, name)
     except KeyError as exc:
         raise ValueError(exc.args[0]) from None
     return _deep_merge(base, overrides)
+
+
+def _preset_file(path: Path) -> dict[str, Any]:
+    """A controller preset read from a YAML file: one controller mapping."""
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ValueError(
+            f"cannot read controller preset file {str(path)!r}: {exc.strerror}"
+        ) from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"controller preset file {str(path)!r} is not valid YAML: {exc}") from None
+    if not isinstance(data, dict) or "type" not in data:
+        raise ValueError(
+            f"controller preset file {str(path)!r} must hold one controller mapping with a type"
+        )
+    return data
 
 
 def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
