@@ -52,6 +52,7 @@ import itertools
 import json
 import os
 import re
+import signal
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
@@ -1011,7 +1012,13 @@ def _decorate(plan: SweepPlan, points: list[int], summary: pd.DataFrame, chunk: 
 
 
 def _init_worker(threads: int, creator: int) -> None:
-    """Initializer of a local pool worker: its kernel threads, and its end with the parent."""
+    """Initializer of a local pool worker: its kernel threads, and its end with the parent.
+
+    Ctrl-C reaches every process of the terminal's process group; only the parent handles it
+    (one line, exit 130, the pool shut down), so a worker ignores it instead of printing a
+    KeyboardInterrupt traceback of its own. It still ends with the parent (tie_to_parent).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     tie_to_parent(creator)
     set_threads(threads)
 
