@@ -53,24 +53,31 @@ def test_scenario_reference_is_generated_from_the_schema():
     )
 
 
-def _is_sweep(path: Path) -> bool:
-    """Sweep files have a ``sweep:`` block (or ``params``); everything else is a scenario."""
+def _top_keys(path: Path) -> set[str]:
     import yaml
 
     data = yaml.safe_load(path.read_text())
-    return isinstance(data, dict) and ("sweep" in data or "params" in data)
+    return set(data) if isinstance(data, dict) else set()
+
+
+def _is_sweep(path: Path) -> bool:
+    """Sweep files have a ``sweep:`` block (or ``params``)."""
+    return bool({"sweep", "params"} & _top_keys(path))
+
+
+def _is_tune_study(path: Path) -> bool:
+    """Tuning studies (quadsim tune) have a ``tune:`` block or a list of ``tunes``."""
+    return bool({"tune", "tunes", "controllers_to_tune", "study"} & _top_keys(path))
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").rglob("*.yaml")), ids=str)
 def test_shipped_scenarios_validate(path: Path):
-    if _is_sweep(path) or (path.parent.name == "ci" and path.name.startswith("baseline")):
-        pytest.skip("sweep and baseline files have their own schema")
     if (
-        "sweeps" in path.parts
-        or "studies" in path.parts
+        _is_sweep(path)
+        or _is_tune_study(path)
         or (path.parent.name == "ci" and path.name.startswith("baseline"))
     ):
-        pytest.skip("sweep, study and baseline files have their own schema")
+        pytest.skip("sweep, tuning-study and baseline files have their own schema")
     load_scenario(path)
 
 
