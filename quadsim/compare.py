@@ -42,12 +42,13 @@ import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import pandas as pd
 
 from .errors import FieldProblem, InputError
+from .expressions import MAX_DEPTH, Expr, ExpressionParser, evaluate, leaves
 from .reading import MAX_NESTING, read_text_file
 
 __all__ = [
@@ -115,7 +116,7 @@ class ResultsError(CompareError):
 #: Deepest nesting of parentheses, signs and chained operators in a relation rule. The parser
 #: and the evaluation recurse once per level; real rules nest a few levels, and a limit gives
 #: a message where 5000 parentheses would exhaust Python's stack.
-MAX_RULE_DEPTH = 100
+MAX_RULE_DEPTH = MAX_DEPTH
 
 
 # --------------------------------------------------------------------------- results
@@ -278,8 +279,7 @@ class Ref:
         return f"{self.controller}.{self.metric}"
 
 
-# An expression tree: a float, a Ref, ("neg", e) or (op, left, right) with op in + - * /.
-Expr = float | Ref | tuple
+# An expression tree (quadsim.expressions): a float, a Ref, ("neg", e) or (op, left, right).
 
 
 @dataclass(frozen=True)
@@ -295,67 +295,29 @@ class Rule:
     @property
     def refs(self) -> list[Ref]:
         """Every ``controller.metric`` the rule reads, in order of appearance."""
-        found: list[Ref] = []
-        _collect(self.left, found)
-        _collect(self.right, found)
-        return found
+        return leaves(("+", self.left, self.right), Ref)
 
     def evaluate(self, rows: Mapping[str, Mapping[str, Any]]) -> tuple[float, float, bool]:
         """Values of both sides for ``rows`` (controller -> metrics) and whether it holds."""
-        left, right = _value(self.left, rows), _value(self.right, rows)
+
+        def value_of(ref: Ref) -> float:
+            return float(rows[ref.controller][ref.metric])
+
+        left, right = evaluate(self.left, value_of), evaluate(self.right, value_of)
         holds = not (math.isnan(left) or math.isnan(right)) and _COMPARE[self.comparison](
             left, right
         )
         return left, right, bool(holds)
 
 
-def _collect(expr: Expr, found: list[Ref]) -> None:
-    if isinstance(expr, Ref):
-        found.append(expr)
-    elif isinstance(expr, tuple):
-        for sub in expr[1:]:
-            _collect(sub, found)
-
-
-def _value(expr: Expr, rows: Mapping[str, Mapping[str, Any]]) -> float:
-    if isinstance(expr, Ref):
-        return float(rows[expr.controller][expr.metric])
-    if isinstance(expr, float):
-        return expr
-    if expr[0] == "neg":
-        return -_value(expr[1], rows)
-    a, b = _value(expr[1], rows), _value(expr[2], rows)
-    if expr[0] == "+":
-        return a + b
-    if expr[0] == "-":
-        return a - b
-    if expr[0] == "*":
-        return a * b
-    # IEEE semantics for division: x/0 is +-inf, 0/0 is NaN (and then the rule is false).
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return float(np.float64(a) / np.float64(b))
-
-
-class _Parser:
-    """Recursive descent over the tokens of one rule."""
+class _Parser(ExpressionParser):
+    """The rule grammar: leaves are ``controller.metric`` references."""
 
     def __init__(self, text: str, source: str):
-        self.text, self.source = text, source
-        self.tokens: list[tuple[str, str, int]] = []
-        pos = 0
-        while pos < len(text):
-            if text[pos:].strip() == "":
-                break
-            match = _TOKEN.match(text, pos)
-            if match is None or match.end() == pos:
-                self.fail(f"unexpected character {text[pos:].strip()[0]!r} at column {pos + 1}")
-            kind = match.lastgroup
-            self.tokens.append((kind, match.group(kind), match.start(kind)))
-            pos = match.end()
-        self.i = 0
-        self.depth = 0  # nesting of factor() calls: parentheses and signs
+        self.source = source
+        super().__init__(text, _TOKEN)
 
-    def fail(self, problem: str) -> None:
+    def fail(self, problem: str) -> NoReturn:
         raise CompareError(
             self.source,
             [
@@ -368,68 +330,11 @@ class _Parser:
             ],
         )
 
-    def peek(self) -> tuple[str, str, int] | None:
-        return self.tokens[self.i] if self.i < len(self.tokens) else None
-
-    def take(self) -> tuple[str, str, int]:
-        token = self.peek()
-        if token is None:
-            self.fail("ends too early")
-        self.i += 1
-        return token
-
-    def expression(self) -> Expr:
-        node = self.term()
-        while (t := self.peek()) is not None and t[0] == "op" and t[1] in "+-":
-            self.i += 1
-            node = (t[1], node, self.term())
-        return node
-
-    def term(self) -> Expr:
-        node = self.factor()
-        while (t := self.peek()) is not None and t[0] == "op" and t[1] in "*/":
-            self.i += 1
-            node = (t[1], node, self.factor())
-        return node
-
-    def factor(self) -> Expr:
-        self.depth += 1
-        if self.depth > MAX_RULE_DEPTH:
-            self.fail(f"nests deeper than {MAX_RULE_DEPTH} levels; simplify it")
-        try:
-            return self._factor()
-        finally:
-            self.depth -= 1
-
-    def _factor(self) -> Expr:
-        kind, value, col = self.take()
-        if kind == "number":
-            return float(value)
+    def leaf(self, kind: str, value: str, column: int) -> Expr:
         if kind == "ref":
             controller, metric = value.split(".", 1)
             return Ref(controller, metric)
-        if kind == "op" and value in "+-":
-            inner = self.factor()
-            return ("neg", inner) if value == "-" else inner
-        if kind == "op" and value == "(":
-            node = self.expression()
-            closing = self.take()
-            if closing[1] != ")":
-                self.fail(f"expected ')' at column {closing[2] + 1}")
-            return node
-        self.fail(f"expected a number or controller.metric at column {col + 1}, got {value!r}")
-        raise AssertionError  # unreachable: fail raises
-
-
-def _depth(expr: Expr) -> int:
-    """Levels of an expression tree, counted without recursion (the tree may be deep)."""
-    deepest, stack = 0, [(expr, 1)]
-    while stack:
-        node, level = stack.pop()
-        deepest = max(deepest, level)
-        if isinstance(node, tuple):
-            stack.extend((sub, level + 1) for sub in node[1:])
-    return deepest
+        self.fail(f"expected a number or controller.metric at column {column + 1}, got {value!r}")
 
 
 def parse_rule(text: str, source: str = "rule") -> Rule:
@@ -454,8 +359,7 @@ def parse_rule(text: str, source: str = "rule") -> Rule:
     right = parser.expression()
     if parser.peek() is not None:
         parser.fail(f"unexpected {parser.peek()[1]!r} after the right-hand side")
-    if max(_depth(left), _depth(right)) > MAX_RULE_DEPTH:  # a long chain: a + b + c + ...
-        parser.fail(f"nests deeper than {MAX_RULE_DEPTH} levels (chained operators); simplify it")
+    parser.check_depth(left, right)
     rule = Rule(text=text.strip(), left=left, comparison=token[1], right=right, scope=scope)
     if not rule.refs:
         parser.fail("names no controller.metric: it would not test any result")

@@ -38,11 +38,13 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import NoReturn
 
 import numpy as np
 
 from .compare import _COMPARE
 from .errors import FieldProblem, InputError
+from .expressions import Expr, ExpressionParser, evaluate, leaves
 
 __all__ = [
     "AGGREGATES",
@@ -118,45 +120,12 @@ class Param:
         return f"param({self.name})"
 
 
-# An expression tree: a float, an Aggregate, a Param, ("neg", e) or (op, left, right).
-Expr = float | Aggregate | Param | tuple
-
-
-def _collect(expr: Expr, found: list[Aggregate]) -> None:
-    if isinstance(expr, Aggregate):
-        if expr not in found:
-            found.append(expr)
-    elif isinstance(expr, tuple):
-        for sub in expr[1:]:
-            _collect(sub, found)
-
-
-def _params(expr: Expr, found: list[Param]) -> None:
-    if isinstance(expr, Param):
-        if expr not in found:
-            found.append(expr)
-    elif isinstance(expr, tuple):
-        for sub in expr[1:]:
-            _params(sub, found)
+# An expression tree (quadsim.expressions): a float, an Aggregate, a Param, ("neg", e) or
+# (op, left, right).
 
 
 def _value(expr: Expr, values: Mapping[Aggregate | Param, float]) -> float:
-    if isinstance(expr, Aggregate | Param):
-        return values[expr]
-    if isinstance(expr, float):
-        return expr
-    if expr[0] == "neg":
-        return -_value(expr[1], values)
-    a, b = np.float64(_value(expr[1], values)), np.float64(_value(expr[2], values))
-    # IEEE semantics throughout: x/0 is +-inf, 0/0 and inf - inf are NaN.
-    with np.errstate(all="ignore"):
-        if expr[0] == "+":
-            return float(a + b)
-        if expr[0] == "-":
-            return float(a - b)
-        if expr[0] == "*":
-            return float(a * b)
-        return float(a / b)
+    return evaluate(expr, values.__getitem__)
 
 
 @dataclass(frozen=True)
@@ -169,16 +138,12 @@ class Objective:
     @property
     def aggregates(self) -> list[Aggregate]:
         """Every ``func(metric)`` the expression reads, in order of first appearance."""
-        found: list[Aggregate] = []
-        _collect(self.expr, found)
-        return found
+        return leaves(self.expr, Aggregate)
 
     @property
     def params(self) -> list[Param]:
         """Every ``param(name)`` the expression reads."""
-        found: list[Param] = []
-        _params(self.expr, found)
-        return found
+        return leaves(self.expr, Param)
 
     def value(self, values: Mapping[Aggregate | Param, float]) -> float:
         """The objective for aggregate ``values``."""
@@ -196,17 +161,11 @@ class Constraint:
 
     @property
     def aggregates(self) -> list[Aggregate]:
-        found: list[Aggregate] = []
-        _collect(self.left, found)
-        _collect(self.right, found)
-        return found
+        return leaves(("+", self.left, self.right), Aggregate)
 
     @property
     def params(self) -> list[Param]:
-        found: list[Param] = []
-        _params(self.left, found)
-        _params(self.right, found)
-        return found
+        return leaves(("+", self.left, self.right), Param)
 
     def evaluate(self, values: Mapping[Aggregate | Param, float]) -> tuple[float, float, float]:
         """Both sides and the violation (0 where the constraint holds; see the module doc)."""
@@ -234,60 +193,21 @@ def aggregate_values(
     return {a: AGGREGATES[a.func](np.asarray(metrics[a.metric])) for a in aggregates}
 
 
-class _Parser:
-    """Recursive descent over the tokens of one objective or constraint."""
+class _Parser(ExpressionParser):
+    """The objective/constraint grammar: leaves are ``AGG(metric)`` and ``param(name)``."""
 
     def __init__(self, text: str, source: str, what: str):
-        self.text, self.source, self.what = text, source, what
-        self.tokens: list[tuple[str, str, int]] = []
-        pos = 0
-        while pos < len(text):
-            if text[pos:].strip() == "":
-                break
-            match = _TOKEN.match(text, pos)
-            if match is None or match.end() == pos:
-                self.fail(f"unexpected character {text[pos:].strip()[0]!r} at column {pos + 1}")
-            kind = match.lastgroup
-            assert kind is not None
-            self.tokens.append((kind, match.group(kind), match.start(kind)))
-            pos = match.end()
-        self.i = 0
+        self.source, self.what = source, what
+        super().__init__(text, _TOKEN)
 
-    def fail(self, problem: str) -> None:
+    def fail(self, problem: str) -> NoReturn:
         form = "EXPR" if self.what == "objective" else "EXPR (<|<=|>|>=|==) EXPR"
         raise ObjectiveError(
             self.source,
             [FieldProblem(f"{self.what} {self.text!r}", problem, f"{form} with EXPR of {_FORM}")],
         )
 
-    def peek(self) -> tuple[str, str, int] | None:
-        return self.tokens[self.i] if self.i < len(self.tokens) else None
-
-    def take(self) -> tuple[str, str, int]:
-        token = self.peek()
-        if token is None:
-            self.fail("ends too early")
-        self.i += 1
-        return token  # type: ignore[return-value]
-
-    def expression(self) -> Expr:
-        node = self.term()
-        while (t := self.peek()) is not None and t[0] == "op" and t[1] in "+-":
-            self.i += 1
-            node = (t[1], node, self.term())
-        return node
-
-    def term(self) -> Expr:
-        node = self.factor()
-        while (t := self.peek()) is not None and t[0] == "op" and t[1] in "*/":
-            self.i += 1
-            node = (t[1], node, self.factor())
-        return node
-
-    def factor(self) -> Expr:
-        kind, value, col = self.take()
-        if kind == "number":
-            return float(value)
+    def leaf(self, kind: str, value: str, col: int) -> Expr:
         if kind == "name" and value == "param":
             nxt = self.peek()
             if nxt is None or nxt[1] != "(":
@@ -319,17 +239,7 @@ class _Parser:
             if closing[1] != ")":
                 self.fail(f"expected ')' after {value}({metric} at column {closing[2] + 1}")
             return Aggregate(value, metric)
-        if kind == "op" and value in "+-":
-            inner = self.factor()
-            return ("neg", inner) if value == "-" else inner
-        if kind == "op" and value == "(":
-            node = self.expression()
-            closing = self.take()
-            if closing[1] != ")":
-                self.fail(f"expected ')' at column {closing[2] + 1}")
-            return node
         self.fail(f"expected a number or AGG(metric) at column {col + 1}, got {value!r}")
-        raise AssertionError  # unreachable: fail raises
 
 
 def parse_objective(text: str, source: str = "tune") -> Objective:
@@ -353,6 +263,7 @@ def parse_objective(text: str, source: str = "tune") -> Objective:
         if token[0] == "cmp":
             parser.fail("an objective has no comparison (that is a constraint)")
         parser.fail(f"unexpected {token[1]!r} at column {token[2] + 1}")
+    parser.check_depth(expr)
     objective = Objective(text.strip(), expr)
     if not objective.aggregates:
         parser.fail("reads no metric: it would be the same for every candidate")
@@ -378,6 +289,7 @@ def parse_constraint(text: str, source: str = "tune") -> Constraint:
         token2 = parser.peek()
         assert token2 is not None
         parser.fail(f"unexpected {token2[1]!r} after the right-hand side")
+    parser.check_depth(left, right)
     constraint = Constraint(text.strip(), left, token[1], right)
     if not constraint.aggregates:
         parser.fail("reads no metric: it would hold for every candidate or for none")

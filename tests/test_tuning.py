@@ -489,3 +489,14 @@ def test_tied_and_per_channel_parameters():
     spec["kp"]["pitch"] = 90.0
     read = plan.read_values(spec)
     assert math.isnan(read["kp.roll+kp.pitch"]) and read["kd.z"] == 12.5
+
+
+def test_deep_objectives_and_constraints_get_a_message_not_a_recursion_error():
+    from quadsim.objectives import ObjectiveError, parse_constraint, parse_objective
+
+    deep = "(" * 5000 + "mean(z_rmse)" + ")" * 5000
+    with pytest.raises(ObjectiveError, match="nests deeper"):
+        parse_objective(deep)
+    chain = " + ".join(["mean(z_rmse)"] * 5000)
+    with pytest.raises(ObjectiveError, match="nests deeper"):
+        parse_constraint(chain + " <= 1")
