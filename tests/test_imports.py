@@ -88,7 +88,7 @@ def _imported_after(args: list[str]) -> set[str]:
         f"sys.argv = ['quadsim', *{args!r}]\n"
         "from quadsim.cli import app\n"
         "try:\n    app()\nexcept SystemExit:\n    pass\n"
-        "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))\n"
+        "print(' '.join(sorted(set(sys.modules) | {m.split('.')[0] for m in sys.modules})))\n"
     )
     done = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
@@ -97,6 +97,7 @@ def _imported_after(args: list[str]) -> set[str]:
 
 
 def test_version_help_and_validate_import_neither_numba_nor_pandas_nor_matplotlib():
-    heavy = {"numba", "pandas", "matplotlib", "pyarrow"}
+    # scipy.signal pulls in scipy.stats, about a second: only the Oustaloup operators need it.
+    heavy = {"numba", "pandas", "matplotlib", "pyarrow", "scipy.signal", "scipy.stats"}
     for args in (["--version"], ["--help"], ["validate", "scenarios/paper_square.yaml"]):
         assert not heavy & _imported_after(args), args

@@ -20,7 +20,6 @@ import operator
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
-import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
 from quadsim.fractional.compiled import STATE_SPACE, Bank, empty_bank_fields
@@ -340,6 +339,10 @@ def zoh_modal(zeros: ArrayLike, poles: ArrayLike, gain: float, dt: float) -> Dis
             f"the modal realisation of this filter is inaccurate (relative error {error:.1e}): "
             "nearly coincident poles; change the band or N"
         )
+
+    # Imported here: scipy.signal (and scipy.stats with it) takes about a second to import,
+    # and every command that reads a scenario imports this module.
+    import scipy.signal
 
     a_d, b_d, c_d, d_d, _ = scipy.signal.cont2discrete(
         (np.diag(poles), np.ones((n_poles, 1)), residues[None, :], np.array([[direct]])),
