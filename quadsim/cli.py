@@ -20,6 +20,7 @@ from rich.table import Table
 
 from . import __version__
 from .errors import InputError, ScenarioError
+from .headline import HEADLINE_METRICS, OPTIONAL_METRICS
 
 app = typer.Typer(
     add_completion=False,
@@ -29,33 +30,6 @@ app = typer.Typer(
 )
 console = Console()
 err_console = Console(stderr=True, soft_wrap=True)
-
-#: Metrics shown side by side after a run (all are in summary.parquet).
-HEADLINE_METRICS = (
-    "z_ss_error_abs",
-    "z_ss_error_pct",
-    "x_ss_error_abs",
-    "y_ss_error_abs",
-    "x_rmse",
-    "y_rmse",
-    "z_rmse",
-    "x_overshoot_pct",
-    "y_overshoot_pct",
-    "z_overshoot_pct",
-    "z_settling_time",
-    "u1_effort",
-    "u1_chattering",
-    "u_phi_chattering",
-    "u_theta_chattering",
-    "u_psi_chattering",
-    "max_tilt_deg",
-    "rotor_saturation_fraction",
-    "diverged",
-)
-
-
-#: Shown only when some run has them (e.g. the rotor model is on).
-OPTIONAL_METRICS = ("rotor_saturation_fraction",)
 
 
 def progress_bar(*columns, quiet: bool) -> Progress:

@@ -22,33 +22,11 @@ import pandas as pd
 import yaml
 
 from .compare import param_columns
+from .headline import OPTIONAL_METRICS, REPORT_METRICS
 from .metrics import metric_unit
 
 __all__ = ["REPORT_METRICS", "render_report", "write_report"]
 
-#: Metrics of the report's tables: the headline of ``quadsim run`` (settling time and the
-#: torque chattering included).
-REPORT_METRICS = (
-    "z_ss_error_abs",
-    "z_ss_error_pct",
-    "x_ss_error_abs",
-    "y_ss_error_abs",
-    "x_rmse",
-    "y_rmse",
-    "z_rmse",
-    "x_overshoot_pct",
-    "y_overshoot_pct",
-    "z_overshoot_pct",
-    "x_settling_time",
-    "z_settling_time",
-    "u1_effort",
-    "u1_chattering",
-    "u_phi_chattering",
-    "u_theta_chattering",
-    "u_psi_chattering",
-    "max_tilt_deg",
-    "rotor_saturation_fraction",
-)
 #: Rows of a sweep's tables in the report before they are thinned.
 MAX_ROWS = 40
 
@@ -78,10 +56,6 @@ def _html_table(frame: pd.DataFrame, index: bool = False) -> str:
 def _label(metric: str) -> str:
     unit = metric_unit(metric)
     return f"{metric} [{unit}]" if unit else metric
-
-
-#: Shown only when some run has them (the rotor model is on).
-OPTIONAL_METRICS = ("rotor_saturation_fraction",)
 
 
 def _metrics(summary: pd.DataFrame) -> list[str]:

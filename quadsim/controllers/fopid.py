@@ -51,11 +51,7 @@ from ..fractional.compiled import step4
 from ..jit import jit
 from ..schema.common import CHANNELS, NonNegativePerChannel, PositivePerChannel, _Channels
 from .base import (
-    COS_TILT,
     E_DOT,
-    GRAVITY,
-    INERTIA,
-    MASS,
     Controller,
     ControllerSpecBase,
     E,
@@ -64,6 +60,7 @@ from .base import (
     label_field,
     sign,
 )
+from .pid import pid_inputs
 from .registry import register
 
 
@@ -133,10 +130,7 @@ def fopid_law(params, state, signals, ops, lane, k, u, diag, work):
             params[KI + c] * state[c], -limit, limit
         )
         state[c] = integral[c]  # used from the next sample on
-    u[0] = signals[MASS] * (signals[GRAVITY] + virtual[0]) / signals[COS_TILT]
-    u[1] = signals[INERTIA] * virtual[1]
-    u[2] = signals[INERTIA + 1] * virtual[2]
-    u[3] = signals[INERTIA + 2] * virtual[3]
+    pid_inputs(signals, virtual, u)
 
 
 @register

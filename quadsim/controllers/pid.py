@@ -60,6 +60,16 @@ LAYOUT = ParamLayout(kp=4, kd=4, ki=4, limit=4)
 KP, KD, KI, LIMIT = LAYOUT.kp, LAYOUT.kd, LAYOUT.ki, LAYOUT.limit
 
 
+@jit(inline="always")
+def pid_inputs(signals, virtual, u):
+    """Thrust and torques of the PID-type laws from the virtual accelerations (4): hover
+    thrust and tilt compensation through the design mass, torques through its inertia."""
+    u[0] = signals[MASS] * (signals[GRAVITY] + virtual[0]) / signals[COS_TILT]
+    u[1] = signals[INERTIA] * virtual[1]
+    u[2] = signals[INERTIA + 1] * virtual[2]
+    u[3] = signals[INERTIA + 2] * virtual[3]
+
+
 @jit
 def pid_law(params, state, signals, ops, lane, k, u, diag, work):
     """PID for one lane and sample; state = error integrals."""
@@ -75,10 +85,7 @@ def pid_law(params, state, signals, ops, lane, k, u, diag, work):
         # error drives the integral back towards the inside.
         if not abs(scaled) >= limit or sign(error) != sign(state[c]):
             state[c] += error * signals[DT]
-    u[0] = signals[MASS] * (signals[GRAVITY] + virtual[0]) / signals[COS_TILT]
-    u[1] = signals[INERTIA] * virtual[1]
-    u[2] = signals[INERTIA + 1] * virtual[2]
-    u[3] = signals[INERTIA + 2] * virtual[3]
+    pid_inputs(signals, virtual, u)
 
 
 @register
