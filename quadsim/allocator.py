@@ -1,4 +1,4 @@
-"""Tuning of the C allocator for the simulation's mid-sized temporaries (glibc only).
+"""Memory for the simulation: glibc tuning for mid-sized temporaries, a pool for large arrays.
 
 The far-field FFT blocks of the fractional operators (:mod:`quadsim.fractional.partitioned`)
 and the lane blocks of :func:`quadsim.simulation.summarize` make temporaries of about 1-4 MB,
@@ -15,6 +15,20 @@ already has: the faults drop to a few thousand, the loop from about 6.0 s to 5.5
 The cost is that up to 512 MiB of freed heap memory stays with the process for reuse instead of
 going back to the system; arrays above 32 MiB (the records, the operator histories) are still
 mapped and unmapped as before. Set ``QUADSIM_MALLOC_TUNING=0`` to leave the allocator alone.
+
+Large arrays: :data:`POOL`
+--------------------------
+Arrays above glibc's 32 MiB mmap threshold (the records, the operators' histories and far-field
+accumulators: about 600 MB at 4096 lanes x 500 steps of FOSMC) are mapped fresh by every batch
+and unmapped after it, and each fresh page costs a fault and the kernel's clearing of it. On
+the machine of ``docs/benchmarks.md`` that was 0.1-1.7 s of system time per 4096 x 500 batch,
+varying from run to run with the state of the kernel's huge pages: the largest share, and
+the noisiest, of the time loop. :func:`quadsim.simulation.simulate` therefore takes these arrays
+from :data:`POOL` and gives them back when it is done with them, so that the batches of a sweep
+(which have one shape) reuse the same memory. The pool keeps at most :data:`POOL_SHARE` of the
+physical memory idle; it takes back only an array nothing else refers to (checked by reference
+count), and it is emptied whenever a batch needs the memory (``_check_memory``). Set
+``QUADSIM_ARRAY_POOL=0`` to allocate every batch afresh.
 """
 
 from __future__ import annotations
@@ -22,8 +36,12 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
+import sys
+from collections import OrderedDict
 
-__all__ = ["tune_allocator"]
+import numpy as np
+
+__all__ = ["POOL", "ArrayPool", "owner", "tune_allocator"]
 
 #: mallopt parameters of glibc's malloc.h.
 _M_TRIM_THRESHOLD = -1
@@ -63,3 +81,117 @@ def tune_allocator() -> bool:
                     and mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
                 )
     return _tuned
+
+
+#: Largest share of the physical memory the pool keeps idle.
+POOL_SHARE = 0.125
+#: Smaller arrays are left to malloc, which reuses them anyway (the mmap threshold).
+POOL_MIN_BYTES = MMAP_THRESHOLD
+
+
+def _physical_memory() -> int:
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
+def owner(array: np.ndarray) -> np.ndarray:
+    """The array that owns the memory of ``array`` (itself, or the base of a view)."""
+    return array if array.base is None else array.base
+
+
+class ArrayPool:
+    """Idle large arrays, kept for the next batch that asks for the same size.
+
+    Parameters
+    ----------
+    max_bytes : int, optional
+        Most idle memory kept [bytes] (default :data:`POOL_SHARE` of the physical memory).
+    min_bytes : int, optional
+        Smallest array kept [bytes] (default :data:`POOL_MIN_BYTES`).
+
+    Notes
+    -----
+    :meth:`empty` returns an array whose contents are undefined, as ``numpy.empty``; it is
+    owned by the caller until :meth:`give` hands it back. An array is matched by byte size
+    and reshaped, so it is only ever C-contiguous float64 or the dtype asked for.
+    """
+
+    def __init__(self, max_bytes: int | None = None, min_bytes: int = POOL_MIN_BYTES) -> None:
+        self.max_bytes = int(POOL_SHARE * _physical_memory()) if max_bytes is None else max_bytes
+        self.min_bytes = min_bytes
+        self.reused = 0  # arrays served from idle memory so far
+        self._idle: OrderedDict[int, list[np.ndarray]] = OrderedDict()
+        self.enabled = os.environ.get("QUADSIM_ARRAY_POOL", "1") != "0"
+
+    @property
+    def idle_bytes(self) -> int:
+        """Bytes held by idle arrays."""
+        return sum(size * len(arrays) for size, arrays in self._idle.items())
+
+    def empty(self, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
+        """An array of ``shape``: an idle one of the same byte size if any, else a new one."""
+        dtype = np.dtype(dtype)
+        size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        arrays = self._idle.get(size)
+        if arrays:
+            owner = arrays.pop()
+            if not arrays:
+                del self._idle[size]
+            self.reused += 1
+            # A view: the owner lives as long as it (and any view of it) does.
+            return owner.reshape(-1).view(dtype).reshape(shape)
+        return np.empty(shape, dtype=dtype)
+
+    def zeros(self, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
+        """As :meth:`empty`, filled with zeros."""
+        out = self.empty(shape, dtype)
+        out.fill(0)
+        return out
+
+    def full(self, shape: tuple[int, ...], value: float) -> np.ndarray:
+        """As :meth:`empty` (float64), filled with ``value``."""
+        out = self.empty(shape)
+        out.fill(value)
+        return out
+
+    def give(self, arrays: list[np.ndarray]) -> int:
+        """Take back the arrays of ``arrays`` (emptying the list) that nothing else refers to.
+
+        Pass the arrays that own their memory (``a.base is None``; for an array from
+        :meth:`empty`, its ``base``), after dropping every view of them: views count as
+        references to their base. An array still referred to elsewhere, or too small to be
+        worth keeping, is simply dropped. Returns the number of arrays kept.
+        """
+        kept = 0
+        while arrays:
+            array = arrays.pop()
+            # References now: ``array`` here and getrefcount's argument. Any other holder
+            # (a view, a DataFrame, the caller) means someone may still read or write it.
+            if (
+                not self.enabled
+                or sys.getrefcount(array) > 2
+                or array.base is not None
+                or not array.flags.c_contiguous
+                or array.nbytes < self.min_bytes
+            ):
+                continue
+            self._idle.setdefault(array.nbytes, []).append(array)
+            self._idle.move_to_end(array.nbytes)
+            kept += 1
+            while self.idle_bytes > self.max_bytes and self._idle:
+                size, oldest = next(iter(self._idle.items()))
+                oldest.pop(0)
+                if not oldest:
+                    del self._idle[size]
+                kept -= 1
+        return max(kept, 0)
+
+    def clear(self) -> None:
+        """Let every idle array go (back to the system)."""
+        self._idle.clear()
+
+
+#: The pool :func:`quadsim.simulation.simulate` allocates its large arrays from.
+POOL = ArrayPool()

@@ -35,7 +35,7 @@ import pandas as pd
 
 from . import loop
 from . import metrics as metric_fns
-from .allocator import tune_allocator
+from .allocator import POOL, owner, tune_allocator
 from .controllers import registry
 from .controllers.base import N_CASCADE_STATE, cascade_params
 from .errors import FieldProblem, ScenarioError
@@ -334,12 +334,12 @@ class BatchSimulation:
         rotors, sensors = self.rotor_lanes.size > 0, self.sensor_lanes.size > 0
         names = self.diagnostic_names
         records = loop.Records(
-            states=np.empty((12, n_lanes, n_samples)),
-            inputs=np.empty((4, n_lanes, n_samples)),
-            diag=np.empty((len(names), n_lanes, n_samples)),
-            rotor_speed=np.full((4, n_lanes, n_samples), np.nan) if rotors else _EMPTY[4],
-            rotor_saturated=np.full((1, n_lanes, n_samples), np.nan) if rotors else _EMPTY[1],
-            measured=np.full((12, n_lanes, n_samples), np.nan) if sensors else _EMPTY[12],
+            states=POOL.empty((12, n_lanes, n_samples)),
+            inputs=POOL.empty((4, n_lanes, n_samples)),
+            diag=POOL.empty((len(names), n_lanes, n_samples)),
+            rotor_speed=POOL.full((4, n_lanes, n_samples), np.nan) if rotors else _EMPTY[4],
+            rotor_saturated=POOL.full((1, n_lanes, n_samples), np.nan) if rotors else _EMPTY[1],
+            measured=POOL.full((12, n_lanes, n_samples), np.nan) if sensors else _EMPTY[12],
         )
         status = loop.Status(
             state=np.ascontiguousarray(self.initial_state, dtype=float).copy(),
@@ -413,6 +413,16 @@ class BatchSimulation:
             for values in out.values():
                 if values is not diverged_at:
                     values[diverged_at[i] :, i] = np.nan
+        return out
+
+    def release_buffers(self) -> list[np.ndarray]:
+        """Detach the fractional operators' large buffers (see
+        :meth:`~quadsim.fractional.OnlineFractionalOperator.release_buffers`); the simulation
+        cannot run again afterwards."""
+        out: list[np.ndarray] = []
+        for *_, operators in self._groups:
+            for op in operators:
+                out += op.release_buffers()
         return out
 
     def _refs(self) -> loop.Refs:
@@ -497,6 +507,9 @@ def _check_memory(scenarios: Sequence[Scenario]) -> None:
     """Refuse, before allocating anything, a batch whose records cannot fit in memory."""
     need = sum(bytes_per_lane(s, c.type) for s in scenarios for c in s.controllers)
     available = _available_memory()
+    if available is not None and need > MEMORY_SHARE * available and POOL.idle_bytes:
+        POOL.clear()  # the idle arrays of earlier batches go back to the system first
+        available = _available_memory()
     if available is None or need <= MEMORY_SHARE * available:
         return
     first = scenarios[0]
@@ -733,6 +746,12 @@ def simulate(
     records = sim.run(progress)
     summary = summarize(sim, records)
     timeseries = timeseries_frame(sim, records)
+    # The large arrays go back to the pool for the next batch (quadsim.allocator): the
+    # records' own arrays once their views are dropped, and the operators' buffers.
+    owners = list({id(owner(v)): owner(v) for v in records.values()}.values())
+    del records
+    owners += sim.release_buffers()
+    POOL.give(owners)
     return SimulationResult(
         scenarios=batch,
         summary=summary,

@@ -33,3 +33,76 @@ def test_tuning_applies_once_on_glibc():
 
 def test_tuning_can_be_switched_off():
     assert _probe("0") == "False False"
+
+
+# -- the array pool ----------------------------------------------------------------------------
+
+import numpy as np  # noqa: E402
+from conftest import make_scenario  # noqa: E402
+
+from quadsim.allocator import POOL, ArrayPool, owner  # noqa: E402
+
+
+def test_pool_reuses_an_unreferenced_array_of_the_same_size():
+    pool = ArrayPool(max_bytes=10**6, min_bytes=0)
+    first = pool.empty((10, 20))
+    address = first.__array_interface__["data"][0]
+    owners = [owner(first)]
+    del first
+    assert pool.give(owners) == 1 and owners == []
+    # Same byte size, other shape and dtype: the same memory, reshaped.
+    again = pool.empty((25, 8), dtype=np.int64)
+    assert again.__array_interface__["data"][0] == address
+    assert again.shape == (25, 8) and again.dtype == np.int64
+    assert pool.idle_bytes == 0
+
+
+def test_pool_refuses_an_array_that_is_still_referred_to():
+    pool = ArrayPool(max_bytes=10**6, min_bytes=0)
+    array = np.zeros((10, 20))
+    view = array[2:]  # a live view: someone may still read or write the memory
+    assert pool.give([array]) == 0
+    assert pool.idle_bytes == 0
+    del view
+
+
+def test_pool_keeps_no_more_than_its_limit_and_drops_small_arrays():
+    pool = ArrayPool(max_bytes=2 * 800, min_bytes=100)
+    assert pool.give([np.empty(100), np.empty(100), np.empty(100)]) == 2
+    assert pool.idle_bytes == 1600
+    assert pool.give([np.empty(10)]) == 0  # 80 bytes: left to malloc
+    pool.clear()
+    assert pool.idle_bytes == 0
+
+
+def test_reused_memory_does_not_leak_into_results(monkeypatch):
+    """A run on memory another run has dirtied equals the same run on fresh memory.
+
+    The pool hands out arrays with stale contents (records) or refilled (operator
+    histories and far fields, zeroed): any slot the loop read before writing would show up.
+    """
+    monkeypatch.setattr(POOL, "min_bytes", 0)
+    monkeypatch.setattr(POOL, "enabled", True)
+    POOL.clear()
+    from quadsim.simulation import simulate
+
+    plain = make_scenario(name="a", plant={"mass": 3.0})
+    other = make_scenario(
+        name="b", plant={"mass": 1.5}, wind={"constant": [3.0, -2.0, 0.0]},
+        controllers=["fbl_paper", {"preset": "fosmc_paper", "beta": 0.3}, "smc_classical"],
+    )  # fmt: skip
+    monkeypatch.setattr(POOL, "enabled", False)
+    fresh = simulate(plain)
+    monkeypatch.setattr(POOL, "enabled", True)
+    simulate(other)
+    assert POOL.idle_bytes > 0  # the records and operator buffers of run b came back
+    before = POOL.reused
+    reused = simulate(plain)
+    # states, inputs, diagnostics, and FOSMC's two operators' history and far field
+    assert POOL.reused - before == 3 + 2 * 2
+    np.testing.assert_array_equal(
+        reused.summary.select_dtypes("number").to_numpy(),
+        fresh.summary.select_dtypes("number").to_numpy(),
+    )
+    assert reused.timeseries.equals(fresh.timeseries)
+    POOL.clear()

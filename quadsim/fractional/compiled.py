@@ -98,63 +98,33 @@ def empty_bank_fields() -> dict[str, np.ndarray]:
     }
 
 
-@jit(inline="always")
-def _near4(bank, row0, n, first, out):
-    """Reversed-weight dot products of rows row0..row0+3 over lags first..n (sample n stored).
+@jit(fastmath={"reassoc"}, nogil=True, _nrt=False)
+def _near4(history, weights, row0, g0, g1, g2, g3, w_start, x_start, length, out):
+    """Reversed-weight dot products of rows row0..row0+3 (weight rows g0..g3) over ``length``
+    lags: ``out[c] = sum_m weights[g_c, w_start + m] * history[row0 + c, x_start + m]``.
 
-    Each channel's sum is four interleaved partial sums, oldest first, and the four channels
-    run interleaved too: sixteen independent chains the CPU overlaps (one channel with one
-    running sum was about half of the loop's time). Each channel's operations and their order
-    are those of that channel alone.
+    Compiled on its own, not inlined into the loop, because of ``fastmath={"reassoc"}``: it
+    lets LLVM reorder each channel's sum into SIMD partial sums (numba inlines at the IR
+    level, where the caller's flags would apply). Four channels per pass share the loop
+    overhead. Measured 2.7x faster than sixteen scalar chains (79 against 210 ns per
+    vehicle-step for 2 operators x 4 channels x 64 lags). Only the order of the additions
+    changes (round-off); no other fast-math flag is set, so NaN and infinity propagate as
+    in the oracle. Indices are unsigned: numba then emits no negative-index wrap-around per
+    access, which kept the loop from vectorizing.
     """
-    history, weights, wrow = bank.history, bank.weights, bank.wrow
-    b = weights.shape[1]
-    length = n + 1 - first
-    # Unsigned indices: numba then emits no negative-index wrap-around per access, which kept
-    # this loop from being scheduled tightly (w[b - length + m] pairs with x[first + m]).
-    w_start = np.uint64(b - length)
-    x_start = np.uint64(first)
-    h0, h1, h2, h3 = history[row0], history[row0 + 1], history[row0 + 2], history[row0 + 3]
-    w0, w1 = weights[wrow[row0]], weights[wrow[row0 + 1]]
-    w2, w3 = weights[wrow[row0 + 2]], weights[wrow[row0 + 3]]
-    a00 = a01 = a02 = a03 = 0.0
-    a10 = a11 = a12 = a13 = 0.0
-    a20 = a21 = a22 = a23 = 0.0
-    a30 = a31 = a32 = a33 = 0.0
-    m = np.uint64(0)
-    n_len = np.uint64(length)
-    while m + np.uint64(4) <= n_len:
-        o = w_start + m
-        i = x_start + m
-        a00 += w0[o] * h0[i]
-        a01 += w0[o + np.uint64(1)] * h0[i + np.uint64(1)]
-        a02 += w0[o + np.uint64(2)] * h0[i + np.uint64(2)]
-        a03 += w0[o + np.uint64(3)] * h0[i + np.uint64(3)]
-        a10 += w1[o] * h1[i]
-        a11 += w1[o + np.uint64(1)] * h1[i + np.uint64(1)]
-        a12 += w1[o + np.uint64(2)] * h1[i + np.uint64(2)]
-        a13 += w1[o + np.uint64(3)] * h1[i + np.uint64(3)]
-        a20 += w2[o] * h2[i]
-        a21 += w2[o + np.uint64(1)] * h2[i + np.uint64(1)]
-        a22 += w2[o + np.uint64(2)] * h2[i + np.uint64(2)]
-        a23 += w2[o + np.uint64(3)] * h2[i + np.uint64(3)]
-        a30 += w3[o] * h3[i]
-        a31 += w3[o + np.uint64(1)] * h3[i + np.uint64(1)]
-        a32 += w3[o + np.uint64(2)] * h3[i + np.uint64(2)]
-        a33 += w3[o + np.uint64(3)] * h3[i + np.uint64(3)]
-        m += np.uint64(4)
-    while m < n_len:
-        o = w_start + m
-        i = x_start + m
-        a00 += w0[o] * h0[i]
-        a10 += w1[o] * h1[i]
-        a20 += w2[o] * h2[i]
-        a30 += w3[o] * h3[i]
-        m += np.uint64(1)
-    out[0] = (a00 + a01) + (a02 + a03)
-    out[1] = (a10 + a11) + (a12 + a13)
-    out[2] = (a20 + a21) + (a22 + a23)
-    out[3] = (a30 + a31) + (a32 + a33)
+    a0 = a1 = a2 = a3 = 0.0
+    r1, r2, r3 = row0 + 1, row0 + 2, row0 + 3
+    for m in range(length):
+        o = w_start + np.uint64(m)
+        i = x_start + np.uint64(m)
+        a0 += weights[g0, o] * history[row0, i]
+        a1 += weights[g1, o] * history[r1, i]
+        a2 += weights[g2, o] * history[r2, i]
+        a3 += weights[g3, o] * history[r3, i]
+    out[0] = a0
+    out[1] = a1
+    out[2] = a2
+    out[3] = a3
 
 
 @jit(inline="always")
@@ -194,7 +164,10 @@ def step4(bank, lane, n, x, out):
         first = n - b + 1
         if first < 0:
             first = 0
-        _near4(bank, row0, n, first, out)
+        length = n + 1 - first
+        wrow = bank.wrow
+        _near4(bank.history, bank.weights, row0, wrow[row0], wrow[row0 + 1], wrow[row0 + 2],
+               wrow[row0 + 3], np.uint64(b - length), np.uint64(first), length, out)  # fmt: skip
         if method == PARTITIONED:
             for c in range(4):
                 out[c] = (out[c] + bank.far[row0 + c, n]) * bank.scale[row0 + c]

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from quadsim.allocator import POOL
 from quadsim.fractional.compiled import DIRECT, Bank, empty_bank_fields
 from quadsim.fractional.online import OnlineFractionalOperator
 from quadsim.fractional.weights import gl_weights
@@ -54,9 +55,9 @@ class DirectOperator(OnlineFractionalOperator):
             bounds = np.concatenate(([0], np.cumsum(counts)))
             self._group_slices = [slice(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
             self._sum_buffer = np.empty(n_lanes)
-        self._history = np.zeros((n_lanes, n_steps))
+        self._history = POOL.zeros((n_lanes, n_steps))
 
-    def compiled_bank(self) -> Bank:
+    def _compiled_bank(self) -> Bank:
         # Rows in lane order (the numpy step's permutation is for its BLAS products only).
         fields = empty_bank_fields()
         fields.update(
@@ -78,6 +79,9 @@ class DirectOperator(OnlineFractionalOperator):
             # `@` then a copy: np.dot(..., out=) bypasses BLAS for strided rows (3x slower).
             self._sum_buffer[lanes] = past[lanes] @ self._reversed_weights[group, n_steps - 1 - n :]
         return self._sum_buffer[self._lane_unpermutation]
+
+    def _large_buffers(self) -> list[str]:
+        return ["_history"]
 
     def _reset_impl(self) -> None:
         # Columns beyond n are never read before being written, so the history need not be

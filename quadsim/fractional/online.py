@@ -15,6 +15,8 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from quadsim.allocator import owner
+
 __all__ = ["OnlineFractionalOperator"]
 
 
@@ -92,6 +94,10 @@ class OnlineFractionalOperator(abc.ABC):
         self.order = lane_orders.copy()
         self.order.flags.writeable = False
         self.n = 0
+        # True while the buffers are as constructed or as reset() left them (all zero), so
+        # that reset() need not clear them again: filling a fresh operator's history is the
+        # first touch of its pages, serial, before a loop that would touch them anyway.
+        self._pristine = True
 
         # Lanes are handled as a flat vector; distinct orders are grouped so that equal orders
         # share their weights (a batch with one order stores one weight vector, not B copies).
@@ -140,6 +146,7 @@ class OnlineFractionalOperator(abc.ABC):
                 f"all n_steps = {self.n_steps} samples have been pushed; call reset() or create "
                 "the operator with a larger n_steps"
             )
+        self._pristine = False
         weighted_sum = self._step_impl(x.reshape(self._n_lanes))
         self.n += 1
         return (weighted_sum * self._lane_scale).reshape(self.shape)
@@ -147,7 +154,9 @@ class OnlineFractionalOperator(abc.ABC):
     def reset(self) -> None:
         """Forget all samples: the next sample pushed is :math:`x_0` again."""
         self.n = 0
-        self._reset_impl()
+        if not self._pristine:
+            self._reset_impl()
+            self._pristine = True
 
     # -- the compiled loop's view (quadsim.fractional.compiled) ---------------------------------
 
@@ -161,6 +170,12 @@ class OnlineFractionalOperator(abc.ABC):
         :meth:`step` again. Methods without a compiled step raise ``NotImplementedError``
         naming the method.
         """
+        bank = self._compiled_bank()
+        self._pristine = False  # whoever holds the bank may write to the buffers
+        return bank
+
+    def _compiled_bank(self):
+        """The method's :class:`~quadsim.fractional.compiled.Bank` (see :meth:`compiled_bank`)."""
         raise NotImplementedError(f"the {self.method!r} method has no compiled step")
 
     def after_chunk(  # noqa: B027  (optional hook: most methods have nothing to do)
@@ -173,6 +188,24 @@ class OnlineFractionalOperator(abc.ABC):
     def advance_to(self, samples_done: int) -> None:
         """Set the step counter after the compiled loop pushed samples ``< samples_done``."""
         self.n = samples_done
+
+    def release_buffers(self) -> list[np.ndarray]:
+        """Detach the operator's large buffers and return them (for :data:`quadsim.allocator.POOL`).
+
+        The operator cannot be used afterwards. Each returned array owns its memory (the
+        base of a view from the pool), so that the pool can tell whether anything else still
+        refers to it.
+        """
+        out = []
+        for name in self._large_buffers():
+            array = getattr(self, name)
+            setattr(self, name, None)
+            out.append(owner(array))
+        return out
+
+    def _large_buffers(self) -> list[str]:
+        """Names of the attributes holding buffers worth reusing (default: none)."""
+        return []
 
     @abc.abstractmethod
     def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -479,7 +479,7 @@ class _BandLimitedOperator(OnlineFractionalOperator):
         """The continuous filter of one order in (-1, 1) with this operator's band and N."""
         return type(self)._zpk(float(order), self.approximation_order, self.w_b, self.w_h)
 
-    def compiled_bank(self) -> Bank:
+    def _compiled_bank(self) -> Bank:
         a, b, c, d = self._group_arrays
         fields = empty_bank_fields()
         fields.update(

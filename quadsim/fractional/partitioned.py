@@ -9,6 +9,7 @@ import numpy as np
 import scipy.fft
 from numpy.typing import ArrayLike, NDArray
 
+from quadsim.allocator import POOL
 from quadsim.fractional.compiled import PARTITIONED, Bank, empty_bank_fields
 from quadsim.fractional.online import OnlineFractionalOperator
 from quadsim.fractional.weights import gl_weights
@@ -103,15 +104,15 @@ class PartitionedOperator(OnlineFractionalOperator):
         ]
         # Lane-major (time along the last, contiguous axis): the block FFTs run along
         # contiguous rows, 2-2.5x faster than along the strided time axis of (N, L).
-        self._history = np.zeros((n_lanes, n_steps))
-        self._far_field = np.zeros((n_lanes, n_steps))
+        self._history = POOL.zeros((n_lanes, n_steps))
+        self._far_field = POOL.zeros((n_lanes, n_steps))
 
     @property
     def chunk_length(self) -> int:  # type: ignore[override]
         # The far field of sample n is complete once the block holding n - b is: b samples.
         return self.near_field
 
-    def compiled_bank(self) -> Bank:
+    def _compiled_bank(self) -> Bank:
         weights = self._near_weights
         if weights.ndim == 1:
             weights, wrow = weights[None, :], np.zeros(self._n_lanes, dtype=np.int64)
@@ -194,6 +195,9 @@ class PartitionedOperator(OnlineFractionalOperator):
     def _reset_impl(self) -> None:
         self._history.fill(0.0)
         self._far_field.fill(0.0)
+
+    def _large_buffers(self) -> list[str]:
+        return ["_history", "_far_field"]
 
 
 #: Below this many rows in all, the far fields of several operators share their FFT calls...

@@ -206,7 +206,7 @@ class SOEOperator(OnlineFractionalOperator):
     def nbytes(self) -> int:
         return super().nbytes + self._head.buffer.nbytes + self._head.reversed_weights.nbytes
 
-    def compiled_bank(self) -> Bank:
+    def _compiled_bank(self) -> Bank:
         # Per distinct order: decrements 1 - e^{-s} and amplitudes c e^{-s K}, padded with
         # inert modes as in __init__.
         decay = np.zeros((self.n_groups, 1, self.n_modes))

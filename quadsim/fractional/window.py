@@ -78,7 +78,7 @@ class WindowOperator(OnlineFractionalOperator):
     def nbytes(self) -> int:
         return super().nbytes + self._window.buffer.nbytes + self._window.reversed_weights.nbytes
 
-    def compiled_bank(self) -> Bank:
+    def _compiled_bank(self) -> Bank:
         kept = self._window.length
         fields = empty_bank_fields()
         fields.update(
