@@ -8,8 +8,9 @@ one lane's four channels at a time with :func:`step4`, the same sum
 
 as the numpy ``step`` of the method (the operations of a sum may be ordered differently, a
 round-off difference, see ``tests/test_backend_consistency.py``). Work that is not per sample,
-the far-field FFT blocks of the partitioned method, stays in numpy and runs between chunks of
-samples (:meth:`OnlineFractionalOperator.after_chunk`). Once a bank has been stepped by the
+the far-field FFT blocks of the partitioned method's long segments, stays in numpy and runs
+between chunks of samples (:meth:`OnlineFractionalOperator.after_chunk`); its short segments
+are summed here, in the loop (:data:`LOOP_SEGMENT`). Once a bank has been stepped by the
 compiled loop, the operator's own ``step`` must not be used on it again without ``reset``.
 
 A bank holds the rows ``r = 4 j + c`` (lane j, channel c). Fields a method does not use are
@@ -27,6 +28,7 @@ from quadsim.jit import jit
 
 __all__ = [
     "DIRECT",
+    "LOOP_SEGMENT",
     "PARTITIONED",
     "SOE",
     "STATE_SPACE",
@@ -38,6 +40,14 @@ __all__ = [
 
 #: Method codes of :attr:`Bank.method`.
 PARTITIONED, DIRECT, WINDOW, SOE, STATE_SPACE = 0, 1, 2, 3, 4
+
+#: Far-field segments of the partitioned method up to this length [samples] are summed
+#: directly in the compiled loop when their input block completes; longer ones by FFT between
+#: chunks. A segment of length s costs s multiply-adds per sample and row summed directly
+#: (vectorised), against roughly 15-20 ns per sample and row for a batched FFT block of any
+#: length up to 256 (scipy.fft, measured), so short segments are cheaper summed, and leaving
+#: them in the loop lets a chunk be as long as the shortest FFT segment, not the near field.
+LOOP_SEGMENT = 128
 
 
 class Bank(NamedTuple):
@@ -56,6 +66,12 @@ class Bank(NamedTuple):
         GL weights: time-reversed near-field weights (partitioned, direct), or
         :math:`w_0 \dots w_{H-1}` (window, soe head); the state-space method keeps its output
         row ``C`` here (W = M).
+    far_weights : ndarray, shape (G, F)
+        Partitioned: for each far-field segment the loop sums, its GL weights zero-padded (see
+        :func:`_far_blocks4`), side by side.
+    levels : ndarray of int64, shape (K, 2)
+        Partitioned: the length s of each far-field segment [s, 2s) the loop sums, ascending,
+        and the offset of its weights in ``far_weights``.
     wrow : ndarray of int64, shape (R,)
         Row of ``weights`` (and of ``decay``/``gain``) each row uses.
     scale : ndarray, shape (R,)
@@ -75,6 +91,8 @@ class Bank(NamedTuple):
     history: np.ndarray
     far: np.ndarray
     weights: np.ndarray
+    far_weights: np.ndarray
+    levels: np.ndarray
     wrow: np.ndarray
     scale: np.ndarray
     modes: np.ndarray
@@ -89,6 +107,8 @@ def empty_bank_fields() -> dict[str, np.ndarray]:
         "history": np.zeros((1, 1)),
         "far": np.zeros((1, 1)),
         "weights": np.zeros((1, 1)),
+        "far_weights": np.zeros((1, 1)),
+        "levels": np.zeros((0, 2), dtype=np.int64),
         "wrow": np.zeros(1, dtype=np.int64),
         "scale": np.ones(1),
         "modes": np.zeros((1, 1)),
@@ -125,6 +145,73 @@ def _near4(history, weights, row0, g0, g1, g2, g3, w_start, x_start, length, out
     out[1] = a1
     out[2] = a2
     out[3] = a3
+
+
+@jit(nogil=True, _nrt=False)
+def _far_blocks4(history, far, far_weights, levels, row0, g0, g1, g2, g3, done):
+    r"""Add the far-field contribution of every input block that sample ``done - 1`` completes.
+
+    For each loop segment length s dividing ``done`` (``levels[i] = (s, offset)``), block
+    :math:`[d - s, d)`, d = ``done``, reaches the outputs :math:`d + \tau`,
+    :math:`0 \le \tau < 2s - 1`, through the lags :math:`[s, 2s)`:
+
+    .. math:: far_{d+\tau} \mathrel{+}= \sum_p x_{d-s+p}\, w_{s+\tau-p}.
+
+    ``far_weights[g, offset + j]`` holds :math:`w_j` for :math:`s \le j < 2s` and zero
+    elsewhere (:math:`0 \le j < 3s + 8`), so that eight consecutive outputs are summed in
+    eight registers over one range of p (contiguous weight loads, which LLVM turns into SIMD
+    multiply-adds; an axpy along the output row instead stalls on its own stores). Outputs
+    past the run's end are skipped.
+    """
+    n_total = far.shape[1]
+    for li in range(levels.shape[0]):
+        size = levels[li, 0]
+        if done % size != 0:
+            break  # the lengths are b, 2b, 4b, ...: none longer divides done either
+        offset = levels[li, 1]
+        start = done - size
+        n_out = 2 * size - 1
+        if n_out > n_total - done:
+            n_out = n_total - done
+        for c in range(4):
+            r = row0 + c
+            g = g0 if c == 0 else (g1 if c == 1 else (g2 if c == 2 else g3))
+            for t0 in range(0, n_out, 8):
+                p_lo = t0 - size + 1
+                if p_lo < 0:
+                    p_lo = 0
+                p_hi = t0 + 8
+                if p_hi > size:
+                    p_hi = size
+                a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
+                for p in range(p_lo, p_hi):
+                    xp = history[r, start + p]
+                    o = np.uint64(offset + size + t0 - p)
+                    a0 += xp * far_weights[g, o]
+                    a1 += xp * far_weights[g, o + np.uint64(1)]
+                    a2 += xp * far_weights[g, o + np.uint64(2)]
+                    a3 += xp * far_weights[g, o + np.uint64(3)]
+                    a4 += xp * far_weights[g, o + np.uint64(4)]
+                    a5 += xp * far_weights[g, o + np.uint64(5)]
+                    a6 += xp * far_weights[g, o + np.uint64(6)]
+                    a7 += xp * far_weights[g, o + np.uint64(7)]
+                t = done + t0
+                left = n_out - t0
+                far[r, t] += a0
+                if left > 1:
+                    far[r, t + 1] += a1
+                if left > 2:
+                    far[r, t + 2] += a2
+                if left > 3:
+                    far[r, t + 3] += a3
+                if left > 4:
+                    far[r, t + 4] += a4
+                if left > 5:
+                    far[r, t + 5] += a5
+                if left > 6:
+                    far[r, t + 6] += a6
+                if left > 7:
+                    far[r, t + 7] += a7
 
 
 @jit(inline="always")
@@ -171,6 +258,10 @@ def step4(bank, lane, n, x, out):
         if method == PARTITIONED:
             for c in range(4):
                 out[c] = (out[c] + bank.far[row0 + c, n]) * bank.scale[row0 + c]
+            if bank.levels.shape[0] > 0 and (n + 1) % bank.levels[0, 0] == 0:
+                _far_blocks4(bank.history, bank.far, bank.far_weights, bank.levels, row0,
+                             wrow[row0], wrow[row0 + 1], wrow[row0 + 2], wrow[row0 + 3],
+                             n + 1)  # fmt: skip
         else:
             for c in range(4):
                 out[c] = out[c] * bank.scale[row0 + c]

@@ -10,7 +10,7 @@ import scipy.fft
 from numpy.typing import ArrayLike, NDArray
 
 from quadsim.allocator import POOL
-from quadsim.fractional.compiled import PARTITIONED, Bank, empty_bank_fields
+from quadsim.fractional.compiled import LOOP_SEGMENT, PARTITIONED, Bank, empty_bank_fields
 from quadsim.fractional.online import OnlineFractionalOperator
 from quadsim.fractional.weights import gl_weights
 
@@ -87,8 +87,23 @@ class PartitionedOperator(OnlineFractionalOperator):
             sizes.append(size)
             size *= 2
         self._segment_sizes = tuple(sizes)
+        # The compiled loop sums the short segments itself (LOOP_SEGMENT), the rest by FFT.
+        self._loop_sizes = tuple(s for s in sizes if s <= LOOP_SEGMENT)
         n_weights = 2 * sizes[-1] if sizes else near_field
         weights = gl_weights(self._group_orders, n_weights)
+        # Per loop segment [s, 2s): w_s .. w_{2s-1} at s .. 2s-1 of a zero row of 3s + 8.
+        blocks, levels, offset = [], [], 0
+        for s in self._loop_sizes:
+            padded = np.zeros((weights.shape[0], 3 * s + 8))
+            padded[:, s : 2 * s] = weights[:, s : 2 * s]
+            blocks.append(padded)
+            levels.append((s, offset))
+            offset += padded.shape[1]
+        self._loop_weights = np.ascontiguousarray(
+            np.concatenate(blocks, axis=1) if blocks else np.zeros((1, 1))
+        )
+        self._loop_levels = np.array(levels, dtype=np.int64).reshape(-1, 2)
+        self._near_by_group = np.ascontiguousarray(weights[:, :near_field][:, ::-1])
 
         # Near-field weights time-reversed: column i multiplies x_{n - (b-1) + i}.
         near_reversed = weights[:, :near_field][:, ::-1]
@@ -108,34 +123,35 @@ class PartitionedOperator(OnlineFractionalOperator):
         self._far_field = POOL.zeros((n_lanes, n_steps))
 
     @property
-    def chunk_length(self) -> int:  # type: ignore[override]
-        # The far field of sample n is complete once the block holding n - b is: b samples.
-        return self.near_field
+    def chunk_length(self) -> int | None:  # type: ignore[override]
+        # The compiled loop sums the segments up to LOOP_SEGMENT as their blocks complete; the
+        # far field of sample n from a longer segment s is complete once the block holding
+        # n - s is, so a chunk may be as long as the shortest FFT segment (None: no FFT).
+        fft_sizes = self._segment_sizes[len(self._loop_sizes) :]
+        return fft_sizes[0] if fft_sizes else None
 
     def _compiled_bank(self) -> Bank:
-        weights = self._near_weights
-        if weights.ndim == 1:
-            weights, wrow = weights[None, :], np.zeros(self._n_lanes, dtype=np.int64)
-        else:
-            wrow = np.arange(self._n_lanes, dtype=np.int64)
         fields = empty_bank_fields()
         fields.update(
             history=self._history,
             far=self._far_field,
-            weights=np.ascontiguousarray(weights),
-            wrow=wrow,
+            weights=self._near_by_group,
+            far_weights=self._loop_weights,
+            levels=self._loop_levels,
+            wrow=self._lane_group.astype(np.int64),
             scale=np.ascontiguousarray(self._lane_scale),
         )
         return Bank(PARTITIONED, **fields)
 
     def after_chunk(self, samples_done: int, rows: tuple[int, int] | None = None) -> None:
-        # As _step_impl after the sample that completes a block: every segment size dividing
-        # samples_done (the chunk length b divides every block boundary).
+        # After the compiled loop: the FFT segments (those the loop does not sum) whose block
+        # ends at samples_done (the chunk length divides every such block boundary).
         if samples_done < self.n_steps:
             for segment, size in enumerate(self._segment_sizes):
                 if samples_done % size:
                     break
-                self._add_far_field(segment, size, samples_done, rows)
+                if size > LOOP_SEGMENT:
+                    self._add_far_field(segment, size, samples_done, rows)
 
     def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         n, near_field = self.n, self.near_field
@@ -243,6 +259,8 @@ def after_chunk_all(items: list, samples_done: int) -> None:
         for segment, size in enumerate(sizes):
             if samples_done % size:
                 break
+            if size <= LOOP_SEGMENT:
+                continue  # summed by the compiled loop
             if size > STACK_SEGMENT:
                 for op, rows in group:
                     op._add_far_field(segment, size, samples_done, rows)
