@@ -146,6 +146,11 @@ class ArrayPool:
 
     def zeros(self, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
         """As :meth:`empty`, filled with zeros."""
+        dtype = np.dtype(dtype)
+        if not self._idle.get(int(np.prod(shape, dtype=np.int64)) * dtype.itemsize):
+            # Fresh memory: calloc's pages are zero already and are faulted in where they are
+            # first written (the loop's threads), not here, serially.
+            return np.zeros(shape, dtype=dtype)
         out = self.empty(shape, dtype)
         out.fill(0)
         return out

@@ -47,7 +47,7 @@ PARTITIONED, DIRECT, WINDOW, SOE, STATE_SPACE = 0, 1, 2, 3, 4
 #: (vectorised), against roughly 15-20 ns per sample and row for a batched FFT block of any
 #: length up to 256 (scipy.fft, measured), so short segments are cheaper summed, and leaving
 #: them in the loop lets a chunk be as long as the shortest FFT segment, not the near field.
-LOOP_SEGMENT = 128
+LOOP_SEGMENT = 64
 
 
 class Bank(NamedTuple):
