@@ -900,10 +900,14 @@ def _run_locked(
         summary, series, seconds = result
         frame = _decorate(plan, chunks[i], summary, i)
         if series is not None:
-            series = series.assign(
-                run_id=[plan.scenarios[chunks[i][r]].fingerprint() for r in series["run_index"]],
-                point=[chunks[i][r] for r in series["run_index"]],
-            ).drop(columns="run_index")
+            # One fingerprint per run, not per row (a JSON dump and a hash each).
+            runs = series["run_index"]
+            unique = runs.unique()
+            run_ids = {r: plan.scenarios[chunks[i][r]].fingerprint() for r in unique}
+            points = {r: chunks[i][r] for r in unique}
+            series = series.assign(run_id=runs.map(run_ids), point=runs.map(points)).drop(
+                columns="run_index"
+            )
             for name, part in series.groupby("controller", sort=False):
                 path = folder / "timeseries" / f"controller={name}" / f"chunk-{i:05d}.parquet"
                 write_parquet(part.drop(columns="controller"), path)
