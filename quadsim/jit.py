@@ -30,7 +30,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["LazyFunction", "cache_dir", "compiled", "jit", "numba_module", "source_digest"]
+__all__ = [
+    "LazyFunction",
+    "bind_dispatchers",
+    "cache_dir",
+    "compiled",
+    "jit",
+    "numba_module",
+    "source_digest",
+]
 
 _pending: list[LazyFunction] = []
 #: SHA-256 of each module that defines ``@jit`` functions, of its file as it was imported.
@@ -129,6 +137,28 @@ def source_digest(packages: tuple[str, ...], extra: str = "") -> str:
         if name.split(".")[0] in packages:
             digest.update(f"{name}:{_module_digests[name]};".encode())
     return digest.hexdigest()
+
+
+def bind_dispatchers(namespace: dict[str, Any] | None = None) -> None:
+    """Replace the :class:`LazyFunction` globals of every module with ``@jit`` functions (and
+    of ``namespace``) by their numba dispatchers.
+
+    numba inlines a callee declared ``inline="always"`` only if the global it resolves is a
+    numba dispatcher; any other callable, a :class:`LazyFunction` included, it types through
+    ``typeof`` and calls as a separate function (measured: the plant, the RK stages, the
+    fractional step and the cascade stayed calls, each passing every array as a struct).
+    Once numba is imported, nothing is gained by staying lazy, so the compiled loop calls
+    this before compiling. Calling a dispatcher from Python works as calling the
+    ``LazyFunction`` did.
+    """
+    spaces = [vars(module) for name in list(_module_digests)
+              if (module := sys.modules.get(name)) is not None]  # fmt: skip
+    if namespace is not None:
+        spaces.append(namespace)
+    for space in spaces:
+        for key, value in list(space.items()):
+            if isinstance(value, LazyFunction):
+                space[key] = value.dispatcher
 
 
 def compiled(func: Any) -> Any:

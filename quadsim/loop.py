@@ -58,7 +58,7 @@ from .controllers.base import (
 from .fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
 from .fractional.partitioned import after_chunk_all
 from .integrators import combine, stage_state
-from .jit import numba_module, source_digest
+from .jit import bind_dispatchers, numba_module, source_digest
 from .model import plant_derivative
 from .rotors import mix_one, rotor_command, rotor_speed_at
 from .sensors import sensor_measure
@@ -490,6 +490,7 @@ def compiled_loop(controller: type) -> Any:
 
     name = "_advance__" + re.sub(r"\W", "_", controller.type) + "__" + _source_key(controller)
     namespace = dict(_advance.__globals__)
+    bind_dispatchers(namespace)  # so that numba inlines the inline="always" helpers
     # The law is inlined into the loop (numba IR inlining): a call per lane and sample would
     # pass the operator banks by value and count references to every array in them, atomic
     # operations on cache lines that all threads share (measured 10x slower, and slower on

@@ -60,16 +60,23 @@ MEMORY_SHARE = 0.8
 _SUMMARY_BLOCK_VALUES = 2**19
 
 
-def vehicle_params(specs: Sequence[VehicleSpec]) -> VehicleParams:
-    """Stack vehicle specs into batched :class:`VehicleParams`."""
-    return VehicleParams(
-        mass=np.array([s.mass for s in specs], dtype=float),
-        inertia=np.array([s.inertia for s in specs], dtype=float),
-        drag=np.array([s.drag for s in specs], dtype=float),
-        rot_drag=np.array([s.rot_drag for s in specs], dtype=float),
-        rotor_inertia=np.array([s.rotor_inertia for s in specs], dtype=float),
-        gravity=np.array([s.gravity for s in specs], dtype=float),
-    )
+_PARAM_FIELDS = ("mass", "inertia", "drag", "rot_drag", "rotor_inertia", "gravity")
+
+
+def vehicle_params(
+    specs: Sequence[VehicleSpec], updates: Sequence[dict[str, object]] | None = None
+) -> VehicleParams:
+    """Stack vehicle specs into batched :class:`VehicleParams`.
+
+    ``updates`` (one mapping per spec, e.g. :meth:`PlantSpec.updates`) replace fields of the
+    specs: the plant's parameters without a copy of each vehicle model.
+    """
+    if updates is None:
+        columns = {f: [getattr(s, f) for s in specs] for f in _PARAM_FIELDS}
+    else:
+        columns = {f: [u.get(f, getattr(s, f)) for s, u in zip(specs, updates, strict=True)]
+                   for f in _PARAM_FIELDS}  # fmt: skip
+    return VehicleParams(**{f: np.array(v, dtype=float) for f, v in columns.items()})
 
 
 @dataclass(frozen=True)
@@ -147,8 +154,11 @@ class BatchSimulation:
         _check_memory(self.scenarios)
 
         self.design = vehicle_params([self.scenarios[lane.run].vehicle for lane in self.lanes])
-        plants = [s.plant_vehicle for s in self.scenarios]
-        self.plant = vehicle_params([plants[lane.run] for lane in self.lanes])
+        plants = [s.plant.updates(s.vehicle) for s in self.scenarios]
+        self.plant = vehicle_params(
+            [self.scenarios[lane.run].vehicle for lane in self.lanes],
+            [plants[lane.run] for lane in self.lanes],
+        )
 
         self._build_references(run_of_lane)
         self._build_exogenous(run_of_lane)
@@ -194,6 +204,8 @@ class BatchSimulation:
         self.disturbances: list[tuple[StepDisturbance | SinusoidDisturbance, np.ndarray]] = []
         index: dict[str, int] = {}
         for r, s in enumerate(self.scenarios):
+            if not s.disturbances:
+                continue
             lanes_of_run = np.flatnonzero(run_of_lane == r)
             for d in s.disturbances:
                 key = d.model_dump_json()

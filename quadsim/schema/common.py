@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import operator
 from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
@@ -53,6 +54,7 @@ Positive3 = Annotated[
 ]
 
 CHANNELS: tuple[str, ...] = ("z", "roll", "pitch", "yaw")
+_CHANNEL_VALUES = operator.attrgetter(*CHANNELS)
 
 
 def _broadcast_channels(value: Any) -> Any:
@@ -65,7 +67,7 @@ class _Channels(StrictModel):
     """Values for the four controlled channels: altitude z and the roll, pitch, yaw angles."""
 
     def as_tuple(self) -> tuple[float, float, float, float]:
-        return tuple(getattr(self, c) for c in CHANNELS)  # type: ignore[return-value]
+        return _CHANNEL_VALUES(self)
 
 
 class NonNegativeChannels(_Channels):

@@ -8,7 +8,13 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import Field, ValidationInfo, field_validator, model_serializer, model_validator
+from pydantic import (
+    Field,
+    PrivateAttr,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from .. import presets
 from ..controllers import registry as controller_registry
@@ -85,16 +91,14 @@ class WindSpec(StrictModel):
     turbulence: TurbulenceSpec | None = Field(None, description="Dryden turbulence (none: off)")
     gusts: list[GustSpec] = Field(default_factory=list, description="discrete 1 - cos gusts")
 
-    @model_serializer(mode="wrap")
-    def _omit_unused(self, handler: Any) -> dict[str, Any]:
-        # Leave the unused extensions out so that fingerprints of calm-air scenarios written
-        # before turbulence and gusts existed do not change.
-        data = handler(self)
+    @staticmethod
+    def omit_unused(data: dict[str, Any]) -> None:
+        """Drop the unused extensions from dumped wind data, so that the fingerprints of
+        calm-air scenarios written before turbulence and gusts existed do not change."""
         if data.get("turbulence") is None:
             data.pop("turbulence", None)
         if not data.get("gusts"):
             data.pop("gusts", None)
-        return data
 
 
 class _DisturbanceBase(StrictModel):
@@ -289,19 +293,8 @@ class Scenario(StrictModel):
         None, description="measurement noise, bias and delay (none: controllers see the truth)"
     )
 
-    @model_serializer(mode="wrap")
-    def _omit_unused(self, handler: Any) -> dict[str, Any]:
-        # Leave the hardware models out while they are off, so that the fingerprints (and
-        # seeds) of scenarios written before they existed do not change.
-        data = handler(self)
-        if isinstance(data, dict):
-            if not self.rotors.enabled:
-                data.pop("rotors", None)
-            if self.sensors is None:
-                data.pop("sensors", None)
-            if self.thrust_limit is None:
-                data.pop("thrust_limit", None)
-        return data
+    _fingerprint_token: str = PrivateAttr("")
+    _fingerprint_value: str = PrivateAttr("")
 
     @field_validator("vehicle", mode="before")
     @classmethod
@@ -396,11 +389,38 @@ class Scenario(StrictModel):
         return self.plant.apply(self.vehicle)
 
     def resolved(self) -> dict[str, Any]:
-        """The fully resolved scenario (presets expanded, defaults filled) as plain data."""
-        return self.model_dump(mode="json", by_alias=True)
+        """The fully resolved scenario (presets expanded, defaults filled) as plain data.
+
+        The hardware models are left out while they are off, and the wind's unused extensions
+        (:meth:`WindSpec.omit_unused`), so that the fingerprints of scenarios written before
+        they existed do not change. (Done here rather than in a pydantic wrap serializer,
+        which would call back into Python on every dump, ``model_dump_json`` included.)
+        """
+        data = self.model_dump(mode="json", by_alias=True)
+        if not self.rotors.enabled:
+            data.pop("rotors", None)
+        if self.sensors is None:
+            data.pop("sensors", None)
+        if self.thrust_limit is None:
+            data.pop("thrust_limit", None)
+        WindSpec.omit_unused(data["wind"])
+        return data
 
     def fingerprint(self) -> str:
-        """Short SHA-256 of the resolved scenario; names the output folder."""
+        """Short SHA-256 of the resolved scenario; names the output folder.
+
+        Remembered with the scenario's pydantic JSON, which costs a third as much to make
+        (written in Rust): a scenario is fingerprinted again only if that has changed (a
+        field set, a nested list edited). The output folder, the sweep plan and the summary
+        table each ask for it, so a scenario run from the command line is hashed once.
+        """
+        token = self.model_dump_json(by_alias=True)
+        if token != self._fingerprint_token:
+            self._fingerprint_value = self._fingerprint()
+            self._fingerprint_token = token
+        return self._fingerprint_value
+
+    def _fingerprint(self) -> str:
         data = self.resolved()
         # The backend changes how, not what, is computed (results agree to round-off).
         data.pop("backend", None)

@@ -70,6 +70,10 @@ class PlantSpec(StrictModel):
 
     def apply(self, design: VehicleSpec) -> VehicleSpec:
         """The plant's parameters: the design model with this spec's deviations applied."""
+        return design.model_copy(update=self.updates(design))
+
+    def updates(self, design: VehicleSpec) -> dict[str, object]:
+        """The fields of ``design`` this spec changes, with their plant values."""
         updates: dict[str, object] = {}
         for quantity in ("mass", "inertia", "drag"):
             absolute, scale = getattr(self, quantity), getattr(self, f"{quantity}_scale")
@@ -83,4 +87,4 @@ class PlantSpec(StrictModel):
         for quantity in ("rot_drag", "rotor_inertia"):
             if getattr(self, quantity) is not None:
                 updates[quantity] = getattr(self, quantity)
-        return design.model_copy(update=updates)
+        return updates
