@@ -563,7 +563,7 @@ def _on_dask_worker() -> bool:
     return True
 
 
-def _executor(workers: int) -> ThreadPoolExecutor:
+def executor(workers: int) -> ThreadPoolExecutor:
     """A thread pool of this process. A forked child inherits the pool object without its
     threads, so the pool is remembered with the pid that made it and remade in a child."""
     global _pool, _pool_owner
@@ -635,7 +635,7 @@ def run_chunks(
         # The far-field work of every group's operators (their own rows of this lane range).
         after_chunk_all(due, k1)
 
-    pool = _executor(n_threads) if n_threads > 1 else None
+    pool = executor(n_threads) if n_threads > 1 else None
     k0 = 0
     while k0 < n_samples:
         k1 = min(n_samples, k0 + chunk)

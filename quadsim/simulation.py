@@ -597,7 +597,9 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
     for u_traj in range(len(sim.trajectories)):
         ids = np.flatnonzero(sim.traj_of_lane == u_traj)
         blocks += [(u_traj, ids[i : i + block]) for i in range(0, ids.size, block)]
-    for u_traj, lane_ids in blocks:
+
+    def tracking_block(item: tuple[int, np.ndarray]) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        u_traj, lane_ids = item
         rows = _lane_selector(lane_ids)  # a slice when consecutive: views, not gathers
         run0 = sim.scenarios[sim.lanes[lane_ids[0]].run]
         settings = metric_fns.MetricSettings(
@@ -612,20 +614,23 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
             "theta": (states[:, rows, THETA], records["theta_d"][:, rows]),
             "psi": (states[:, rows, PSI], sim.ref_yaw[:, u_traj][:, None]),
         }
+        out = []
         for axis, (output, reference) in signals.items():
             reference = np.broadcast_to(reference, output.shape)
             axis_segments = [s for s in segments if s.axis == AXIS_INDEX.get(axis, -1)]
             values = metric_fns.tracking_metrics(t, output, reference, axis_segments, settings)
-            for name, v in values.items():
-                _put(metric_rows, f"{axis}_{name}", lane_ids, v, n_lanes)
+            out += [(f"{axis}_{name}", lane_ids, v) for name, v in values.items()]
+        return out
+
     max_tilt, guard_fraction = np.empty(n_lanes), np.empty(n_lanes)
-    for start in range(0, n_lanes, block):
+
+    def lane_block(start: int) -> list[tuple[str, np.ndarray, np.ndarray]]:
         rows = slice(start, min(n_lanes, start + block))
         lane_ids = np.arange(rows.start, rows.stop)
+        out = []
         for j, name in enumerate(INPUT_NAMES):
             values = metric_fns.input_metrics(t, inputs[:, rows, j])
-            for metric, v in values.items():
-                _put(metric_rows, f"{name}_{metric}", lane_ids, v, n_lanes)
+            out += [(f"{name}_{metric}", lane_ids, v) for metric, v in values.items()]
         with np.errstate(invalid="ignore"):
             cos_tilt = np.cos(states[:, rows, PHI])
             cos_tilt *= np.cos(states[:, rows, THETA])
@@ -639,6 +644,20 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
         guard_fraction[rows] = np.where(
             finite, np.nan_to_num(records["guard"][:, rows]).mean(axis=0), np.nan
         )
+        return out
+
+    # The blocks are independent and their numpy work releases the GIL: they run on the
+    # loop's threads (results merged here, in block order, so the table is the same).
+    tasks = [(tracking_block, b) for b in blocks]
+    tasks += [(lane_block, start) for start in range(0, n_lanes, block)]
+    if loop.threads() > 1 and len(tasks) > 2:
+        pool = loop.executor(loop.threads())
+        results = list(pool.map(lambda task: task[0](task[1]), tasks))
+    else:
+        results = [fn(arg) for fn, arg in tasks]
+    for result in results:
+        for key, lane_ids, v in result:
+            _put(metric_rows, key, lane_ids, v, n_lanes)
     # The paper's model has no actuator limit: a thrust below zero is what the law commands
     # and the plant receives unless ``thrust_limit`` (or the rotor model) clips it.
     u1 = inputs[:, :, 0]

@@ -55,7 +55,9 @@ class DirectOperator(OnlineFractionalOperator):
             bounds = np.concatenate(([0], np.cumsum(counts)))
             self._group_slices = [slice(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
             self._sum_buffer = np.empty(n_lanes)
-        self._history = POOL.zeros((n_lanes, n_steps))
+        # Every column is written before it is read (lags <= n): a reused buffer need not be
+        # cleared.
+        self._history = POOL.empty((n_lanes, n_steps))
 
     def _compiled_bank(self) -> Bank:
         # Rows in lane order (the numpy step's permutation is for its BLAS products only).

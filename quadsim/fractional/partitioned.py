@@ -119,7 +119,10 @@ class PartitionedOperator(OnlineFractionalOperator):
         ]
         # Lane-major (time along the last, contiguous axis): the block FFTs run along
         # contiguous rows, 2-2.5x faster than along the strided time axis of (N, L).
-        self._history = POOL.zeros((n_lanes, n_steps))
+        # Every history column is written before it is read (near field: lags <= n; far
+        # field: completed blocks), so a reused buffer need not be cleared; the far-field
+        # accumulator must start at zero.
+        self._history = POOL.empty((n_lanes, n_steps))
         self._far_field = POOL.zeros((n_lanes, n_steps))
 
     @property
