@@ -76,9 +76,9 @@ class LazyFunction:
         """The numba dispatcher (compiling lazily; imports numba on first access)."""
         if self._dispatcher is None:
             numba = numba_module()
-            self._dispatcher = numba.njit(cache=cache_dir() is not None, **self.options)(
-                self.py_func
-            )
+            options = dict(self.options)
+            cache = options.pop("cache", True) and cache_dir() is not None
+            self._dispatcher = numba.njit(cache=cache, **options)(self.py_func)
         return self._dispatcher
 
     def __call__(self, *args: Any) -> Any:
@@ -98,6 +98,11 @@ def jit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
         calls to other ``@jit`` functions.
     **options
         Passed to ``numba.njit`` (``inline="always"`` for small helpers, ``nogil=True``).
+        ``cache=False`` keeps the function out of the disk cache: numba checks a cached
+        function against its own file only, so a function called from Python whose compiled
+        code takes in helpers of other modules (a test driver of the loop's pieces) can
+        otherwise run stale code after those modules change. The compiled loops have no such
+        problem (:func:`quadsim.loop.compiled_loop` names them by a digest of every module).
 
     Returns
     -------

@@ -8,7 +8,7 @@ from quadsim.fractional.compiled import step4
 from quadsim.jit import compiled, jit
 
 
-@jit
+@jit(cache=False)  # it takes in the operators' step: see quadsim.jit.jit
 def _drive(bank, inputs, k0, k1, out):
     """Push samples k0 <= n < k1 of inputs (N, L, 4), lane by lane, as the compiled loop does."""
     x = np.empty(4)
@@ -58,4 +58,32 @@ def test_compiled_step_equals_numpy_step(method, options, orders):
         compiled(_drive)(bank, inputs, k0, k1, out)
         op.after_chunk(k1)
     # Round-off only: the sums are reordered. Scale: sum_j |w_j| max|x| dt^-a <= ~1e3 here.
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-11 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("near_field", [16, 64])
+def test_long_run_sums_short_segments_in_the_loop_and_long_ones_by_fft(near_field):
+    """Far-field segments up to LOOP_SEGMENT are summed by the compiled step, longer ones by
+    FFT between chunks: with 1500 samples both kinds are in play, and the sum equals the
+    numpy step's (all by FFT) to round-off."""
+    from quadsim.fractional.compiled import LOOP_SEGMENT
+
+    rng = np.random.default_rng(5)
+    n_steps, lanes = 1500, 3
+    order = rng.uniform(-0.9, 0.9, size=(lanes, 4))
+    inputs = rng.standard_normal((n_steps, lanes, 4))
+    reference = make_online_operator("partitioned", order, 1e-3, (lanes, 4), n_steps,
+                                     near_field=near_field)  # fmt: skip
+    expected = np.array([reference.step(inputs[n]) for n in range(n_steps)])
+    op = make_online_operator("partitioned", order, 1e-3, (lanes, 4), n_steps,
+                              near_field=near_field)  # fmt: skip
+    sizes = op._segment_sizes
+    assert any(s <= LOOP_SEGMENT for s in sizes) and any(s > LOOP_SEGMENT for s in sizes)
+    assert op.chunk_length == 2 * LOOP_SEGMENT
+    bank = op.compiled_bank()
+    out = np.empty_like(inputs)
+    for k0 in range(0, n_steps, op.chunk_length):
+        k1 = min(n_steps, k0 + op.chunk_length)
+        compiled(_drive)(bank, inputs, k0, k1, out)
+        op.after_chunk(k1)
     np.testing.assert_allclose(out, expected, rtol=0, atol=1e-11 * np.abs(expected).max())

@@ -42,12 +42,15 @@ __all__ = [
 PARTITIONED, DIRECT, WINDOW, SOE, STATE_SPACE = 0, 1, 2, 3, 4
 
 #: Far-field segments of the partitioned method up to this length [samples] are summed
-#: directly in the compiled loop when their input block completes; longer ones by FFT between
-#: chunks. A segment of length s costs s multiply-adds per sample and row summed directly
-#: (vectorised), against roughly 15-20 ns per sample and row for a batched FFT block of any
-#: length up to 256 (scipy.fft, measured), so short segments are cheaper summed, and leaving
-#: them in the loop lets a chunk be as long as the shortest FFT segment, not the near field.
-LOOP_SEGMENT = 64
+#: directly in the compiled loop when their input block completes (:func:`_far_blocks4`);
+#: longer ones by FFT between chunks, which can then be as long as the shortest FFT segment.
+#: Summed directly, a segment of length s costs s multiply-adds per sample and row, about
+#: 0.14 ns each vectorised; a batched scipy.fft block about 15-20 ns per sample and row at
+#: any length up to 256, and more with few rows, where the per-call cost of numpy and scipy
+#: dominates. Measured (FOSMC, ns CPU per vehicle-step, one thread; paper_square with all six
+#: built-ins, s): 64: 627-630 at 2048 lanes x 500 steps, 2.92 s loop at 512 x 8000, 0.71-0.76;
+#: 128: 625-633, 2.87 s, 0.65-0.68; 256: 614-620, 2.94 s, 0.60-0.62.
+LOOP_SEGMENT = 256
 
 
 class Bank(NamedTuple):
@@ -67,8 +70,8 @@ class Bank(NamedTuple):
         :math:`w_0 \dots w_{H-1}` (window, soe head); the state-space method keeps its output
         row ``C`` here (W = M).
     far_weights : ndarray, shape (G, F)
-        Partitioned: for each far-field segment the loop sums, its GL weights zero-padded (see
-        :func:`_far_blocks4`), side by side.
+        Partitioned: for each far-field segment [s, 2s) the loop sums, its GL weights in
+        reverse order (see :func:`_far_blocks4`), side by side.
     levels : ndarray of int64, shape (K, 2)
         Partitioned: the length s of each far-field segment [s, 2s) the loop sums, ascending,
         and the offset of its weights in ``far_weights``.
@@ -147,7 +150,7 @@ def _near4(history, weights, row0, g0, g1, g2, g3, w_start, x_start, length, out
     out[3] = a3
 
 
-@jit(nogil=True, _nrt=False)
+@jit(fastmath={"reassoc"}, nogil=True, _nrt=False)
 def _far_blocks4(history, far, far_weights, levels, row0, g0, g1, g2, g3, done):
     r"""Add the far-field contribution of every input block that sample ``done - 1`` completes.
 
@@ -155,15 +158,16 @@ def _far_blocks4(history, far, far_weights, levels, row0, g0, g1, g2, g3, done):
     :math:`[d - s, d)`, d = ``done``, reaches the outputs :math:`d + \tau`,
     :math:`0 \le \tau < 2s - 1`, through the lags :math:`[s, 2s)`:
 
-    .. math:: far_{d+\tau} \mathrel{+}= \sum_p x_{d-s+p}\, w_{s+\tau-p}.
+    .. math:: far_{d+\tau} \mathrel{+}= \sum_{p} x_{d-s+p}\, w_{s+\tau-p},
+              \quad \max(0, \tau - s + 1) \le p \le \min(s - 1, \tau).
 
-    ``far_weights[g, offset + j]`` holds :math:`w_j` for :math:`s \le j < 2s` and zero
-    elsewhere (:math:`0 \le j < 3s + 8`), so that eight consecutive outputs are summed in
-    eight registers over one range of p (contiguous weight loads, which LLVM turns into SIMD
-    multiply-adds; an axpy along the output row instead stalls on its own stores). Outputs
-    past the run's end are skipped.
+    ``far_weights[g, offset + k]`` holds :math:`w_{2s-1-k}`, :math:`0 \le k < s`, so that
+    each output is a dot product of two ascending ranges, four channels at a time, which
+    ``reassoc`` lets LLVM vectorise as in :func:`_near4` (only the order of each sum's
+    additions changes). Outputs past the run's end are skipped.
     """
     n_total = far.shape[1]
+    r1, r2, r3 = row0 + 1, row0 + 2, row0 + 3
     for li in range(levels.shape[0]):
         size = levels[li, 0]
         if done % size != 0:
@@ -173,45 +177,28 @@ def _far_blocks4(history, far, far_weights, levels, row0, g0, g1, g2, g3, done):
         n_out = 2 * size - 1
         if n_out > n_total - done:
             n_out = n_total - done
-        for c in range(4):
-            r = row0 + c
-            g = g0 if c == 0 else (g1 if c == 1 else (g2 if c == 2 else g3))
-            for t0 in range(0, n_out, 8):
-                p_lo = t0 - size + 1
-                if p_lo < 0:
-                    p_lo = 0
-                p_hi = t0 + 8
-                if p_hi > size:
-                    p_hi = size
-                a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
-                for p in range(p_lo, p_hi):
-                    xp = history[r, start + p]
-                    o = np.uint64(offset + size + t0 - p)
-                    a0 += xp * far_weights[g, o]
-                    a1 += xp * far_weights[g, o + np.uint64(1)]
-                    a2 += xp * far_weights[g, o + np.uint64(2)]
-                    a3 += xp * far_weights[g, o + np.uint64(3)]
-                    a4 += xp * far_weights[g, o + np.uint64(4)]
-                    a5 += xp * far_weights[g, o + np.uint64(5)]
-                    a6 += xp * far_weights[g, o + np.uint64(6)]
-                    a7 += xp * far_weights[g, o + np.uint64(7)]
-                t = done + t0
-                left = n_out - t0
-                far[r, t] += a0
-                if left > 1:
-                    far[r, t + 1] += a1
-                if left > 2:
-                    far[r, t + 2] += a2
-                if left > 3:
-                    far[r, t + 3] += a3
-                if left > 4:
-                    far[r, t + 4] += a4
-                if left > 5:
-                    far[r, t + 5] += a5
-                if left > 6:
-                    far[r, t + 6] += a6
-                if left > 7:
-                    far[r, t + 7] += a7
+        for tau in range(n_out):
+            p_lo = tau - size + 1
+            if p_lo < 0:
+                p_lo = 0
+            p_hi = tau + 1
+            if p_hi > size:
+                p_hi = size
+            w_start = np.uint64(offset + size - 1 - tau + p_lo)
+            x_start = np.uint64(start + p_lo)
+            a0 = a1 = a2 = a3 = 0.0
+            for m in range(p_hi - p_lo):
+                o = w_start + np.uint64(m)
+                i = x_start + np.uint64(m)
+                a0 += far_weights[g0, o] * history[row0, i]
+                a1 += far_weights[g1, o] * history[r1, i]
+                a2 += far_weights[g2, o] * history[r2, i]
+                a3 += far_weights[g3, o] * history[r3, i]
+            t = done + tau
+            far[row0, t] += a0
+            far[r1, t] += a1
+            far[r2, t] += a2
+            far[r3, t] += a3
 
 
 @jit(inline="always")

@@ -91,14 +91,12 @@ class PartitionedOperator(OnlineFractionalOperator):
         self._loop_sizes = tuple(s for s in sizes if s <= LOOP_SEGMENT)
         n_weights = 2 * sizes[-1] if sizes else near_field
         weights = gl_weights(self._group_orders, n_weights)
-        # Per loop segment [s, 2s): w_s .. w_{2s-1} at s .. 2s-1 of a zero row of 3s + 8.
+        # Per loop segment [s, 2s): w_{2s-1} .. w_s, reversed (compiled._far_blocks4).
         blocks, levels, offset = [], [], 0
         for s in self._loop_sizes:
-            padded = np.zeros((weights.shape[0], 3 * s + 8))
-            padded[:, s : 2 * s] = weights[:, s : 2 * s]
-            blocks.append(padded)
+            blocks.append(weights[:, s : 2 * s][:, ::-1])
             levels.append((s, offset))
-            offset += padded.shape[1]
+            offset += s
         self._loop_weights = np.ascontiguousarray(
             np.concatenate(blocks, axis=1) if blocks else np.zeros((1, 1))
         )
