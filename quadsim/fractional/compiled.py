@@ -13,6 +13,14 @@ between chunks of samples (:meth:`OnlineFractionalOperator.after_chunk`); its sh
 are summed here, in the loop (:data:`LOOP_SEGMENT`). Once a bank has been stepped by the
 compiled loop, the operator's own ``step`` must not be used on it again without ``reset``.
 
+Reproducibility: the near field (:func:`_near4`) and the loop's far-field segments
+(:func:`_far_blocks4`) are compiled with ``fastmath={"reassoc"}``, which lets LLVM sum in SIMD
+partial sums; how many depends on the vector width it picks for the CPU. So results are
+bitwise the same from run to run, thread count to thread count and batch to batch on one
+machine, and agree to round-off (about 1e-16 relative) between machines of different vector
+widths. Without it the loop was 1.5x slower (FOSMC, 2048 lanes x 500 steps: 941-971 against
+608-641 ns CPU per vehicle-step, same run).
+
 A bank holds the rows ``r = 4 j + c`` (lane j, channel c). Fields a method does not use are
 1 x 1 placeholders, so every bank has the same numba type and one compiled loop serves every
 method (the method is a run-time branch).
