@@ -18,8 +18,9 @@ One compiled loop per controller type
 
 Chunks, threads and the far field
     Lanes are independent except through the far-field FFT blocks of the partitioned
-    fractional operators, which run in numpy between *chunks* of samples (the near-field
-    length, 64 by default). So the loop advances each lane through a whole chunk before the
+    fractional operators' long segments, which run in numpy between *chunks* of samples (as
+    long as the shortest such segment, 512 samples by default; the shorter segments are summed
+    in the loop, :data:`quadsim.fractional.compiled.LOOP_SEGMENT`). So the loop advances each lane through a whole chunk before the
     next lane (the lane's operator history stays in cache), and disjoint lane ranges run a
     chunk (kernel, then their own far-field rows) in concurrent Python threads; the kernel
     releases the GIL. Plain threads rather than numba's ``prange``: with numba's default
@@ -511,7 +512,7 @@ def compiled_loop(controller: type) -> Any:
 # -- threads ----------------------------------------------------------------------------------
 
 #: Fewest lanes worth a thread of their own: below this the hand-off costs more than it saves.
-#: A chunk of 64 samples takes about 1 us per lane and sample, a join some tens of us; two
+#: A chunk takes about 1 us per lane and sample, a join some tens of us; two
 #: threads measured 1.2x faster than one at 40 lanes and 1.56x at 100 (FOSMC), no gain at 12.
 MIN_LANES_PER_THREAD = 16
 _threads: int | None = None  # set_threads(); None: QUADSIM_NUM_THREADS or the usable cores
