@@ -20,8 +20,9 @@ Chunks, threads and the far field
     Lanes are independent except through the far-field FFT blocks of the partitioned
     fractional operators' long segments, which run in numpy between *chunks* of samples (as
     long as the shortest such segment, 512 samples by default; the shorter segments are summed
-    in the loop, :data:`quadsim.fractional.compiled.LOOP_SEGMENT`). So the loop advances each lane through a whole chunk before the
-    next lane (the lane's operator history stays in cache), and disjoint lane ranges run a
+    in the loop, :data:`quadsim.fractional.compiled.LOOP_SEGMENT`). So the loop advances each
+    lane through a whole chunk before the next lane (the lane's operator history stays in
+    cache), and disjoint lane ranges run a
     chunk (kernel, then their own far-field rows) in concurrent Python threads; the kernel
     releases the GIL. Plain threads rather than numba's ``prange``: with numba's default
     (OpenMP) threading layer a process that forks after a parallel region aborts, and sweeps
