@@ -80,7 +80,6 @@ from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
 
 from .streams import TURBULENCE, RunNormals, stream_seed_sequence
 
@@ -195,6 +194,8 @@ def van_loan(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.nd
     Returns :math:`\Phi = e^{A h}` and :math:`Q_d = \int_0^h e^{As} B B^T e^{A^Ts} ds` from
     one exponential of :math:`\begin{pmatrix}-A & BB^T\\ 0 & A^T\end{pmatrix} h` (Van Loan 1978).
     """
+    from scipy.linalg import expm  # only with turbulence: scipy.linalg costs 0.08 s to import
+
     n = a.shape[0]
     block = np.zeros((2 * n, 2 * n))
     block[:n, :n] = -a
@@ -303,6 +304,8 @@ def _sampled_filter(
     sigma: float, length: float, airspeed: float, order: int, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Transition, noise and stationary square roots and output row of one sampled filter."""
+    from scipy.linalg import solve_continuous_lyapunov
+
     a, b, c = dryden_state_space(sigma, length, airspeed, order)
     phi, q = van_loan(a, b, dt)
     stationary = solve_continuous_lyapunov(a, -b @ b.T)
