@@ -37,6 +37,7 @@ import ctypes
 import ctypes.util
 import os
 import sys
+import threading
 from collections import OrderedDict
 
 import numpy as np
@@ -122,6 +123,9 @@ class ArrayPool:
         self.max_bytes = int(POOL_SHARE * _physical_memory()) if max_bytes is None else max_bytes
         self.min_bytes = min_bytes
         self.reused = 0  # arrays served from idle memory so far
+        # simulate() may run in several threads of one process (Dask worker threads): one
+        # array must never be handed to two callers.
+        self._lock = threading.Lock()
         self._idle: OrderedDict[int, list[np.ndarray]] = OrderedDict()
         self.enabled = os.environ.get("QUADSIM_ARRAY_POOL", "1") != "0"
 
@@ -134,15 +138,17 @@ class ArrayPool:
         """An array of ``shape``: an idle one of the same byte size if any, else a new one."""
         dtype = np.dtype(dtype)
         size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
-        arrays = self._idle.get(size)
-        if arrays:
-            owner = arrays.pop()
-            if not arrays:
+        with self._lock:
+            arrays = self._idle.get(size)
+            owner = arrays.pop() if arrays else None
+            if arrays is not None and not arrays:
                 del self._idle[size]
-            self.reused += 1
-            # A view: the owner lives as long as it (and any view of it) does.
-            return owner.reshape(-1).view(dtype).reshape(shape)
-        return np.empty(shape, dtype=dtype)
+            if owner is not None:
+                self.reused += 1
+        if owner is None:
+            return np.empty(shape, dtype=dtype)
+        # A view: the owner lives as long as it (and any view of it) does.
+        return owner.reshape(-1).view(dtype).reshape(shape)
 
     def zeros(self, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
         """As :meth:`empty`, filled with zeros."""
@@ -182,20 +188,23 @@ class ArrayPool:
                 or array.nbytes < self.min_bytes
             ):
                 continue
-            self._idle.setdefault(array.nbytes, []).append(array)
-            self._idle.move_to_end(array.nbytes)
-            kept += 1
-            while self.idle_bytes > self.max_bytes and self._idle:
-                size, oldest = next(iter(self._idle.items()))
-                oldest.pop(0)
-                if not oldest:
-                    del self._idle[size]
-                kept -= 1
+            with self._lock:
+                self._idle.setdefault(array.nbytes, []).append(array)
+                self._idle.move_to_end(array.nbytes)
+                kept += 1
+                while self.idle_bytes > self.max_bytes and self._idle:
+                    size, oldest = next(iter(self._idle.items()))
+                    oldest.pop(0)
+                    if not oldest:
+                        del self._idle[size]
+                    kept -= 1
+            del array
         return max(kept, 0)
 
     def clear(self) -> None:
         """Let every idle array go (back to the system)."""
-        self._idle.clear()
+        with self._lock:
+            self._idle.clear()
 
 
 #: The pool :func:`quadsim.simulation.simulate` allocates its large arrays from.

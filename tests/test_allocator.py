@@ -75,6 +75,35 @@ def test_pool_keeps_no_more_than_its_limit_and_drops_small_arrays():
     assert pool.idle_bytes == 0
 
 
+def test_pool_never_hands_one_array_to_two_threads():
+    """Threads taking and giving back arrays of one size concurrently (simulate() in Dask
+    worker threads): each writes its own mark and finds it intact before giving back."""
+    import threading
+
+    pool = ArrayPool(max_bytes=10**8, min_bytes=0)
+    clashes = []
+
+    def work(mark: int) -> None:
+        for _ in range(300):
+            array = pool.empty((64,))
+            array.fill(mark)
+            for _ in range(3):  # let other threads run while this one holds the array
+                pass
+            if not (array == mark).all():
+                clashes.append(mark)
+            owners = [owner(array)]
+            del array
+            pool.give(owners)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(8)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert clashes == []
+    assert pool.reused > 0  # the arrays really went round
+
+
 def test_reused_memory_does_not_leak_into_results(monkeypatch):
     """A run on memory another run has dirtied equals the same run on fresh memory.
 
