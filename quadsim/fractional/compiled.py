@@ -192,6 +192,8 @@ def _far_blocks4(history, far, far_weights, levels, row0, g0, g1, g2, g3, done):
             p_hi = tau + 1
             if p_hi > size:
                 p_hi = size
+            # _near4's loop, written out: calling _near4 here (returning a tuple) measured
+            # 5 % slower over the whole loop (643-664 against 614-623 ns per vehicle-step).
             w_start = np.uint64(offset + size - 1 - tau + p_lo)
             x_start = np.uint64(start + p_lo)
             a0 = a1 = a2 = a3 = 0.0
