@@ -136,30 +136,33 @@ class ArrayPool:
 
     def empty(self, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
         """An array of ``shape``: an idle one of the same byte size if any, else a new one."""
+        reused = self._take(shape, dtype)
+        return np.empty(shape, dtype=dtype) if reused is None else reused
+
+    def zeros(self, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
+        """As :meth:`empty`, filled with zeros."""
+        reused = self._take(shape, dtype)
+        if reused is None:
+            # Fresh memory: calloc's pages are zero already and are faulted in where they are
+            # first written (the loop's threads), not here, serially.
+            return np.zeros(shape, dtype=dtype)
+        reused.fill(0)
+        return reused
+
+    def _take(self, shape: tuple[int, ...], dtype: type) -> np.ndarray | None:
+        """An idle array of the byte size of ``shape`` x ``dtype``, viewed as such, or None."""
         dtype = np.dtype(dtype)
         size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
         with self._lock:
             arrays = self._idle.get(size)
-            owner = arrays.pop() if arrays else None
-            if arrays is not None and not arrays:
+            if not arrays:
+                return None
+            held = arrays.pop()
+            if not arrays:
                 del self._idle[size]
-            if owner is not None:
-                self.reused += 1
-        if owner is None:
-            return np.empty(shape, dtype=dtype)
+            self.reused += 1
         # A view: the owner lives as long as it (and any view of it) does.
-        return owner.reshape(-1).view(dtype).reshape(shape)
-
-    def zeros(self, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
-        """As :meth:`empty`, filled with zeros."""
-        dtype = np.dtype(dtype)
-        if not self._idle.get(int(np.prod(shape, dtype=np.int64)) * dtype.itemsize):
-            # Fresh memory: calloc's pages are zero already and are faulted in where they are
-            # first written (the loop's threads), not here, serially.
-            return np.zeros(shape, dtype=dtype)
-        out = self.empty(shape, dtype)
-        out.fill(0)
-        return out
+        return held.reshape(-1).view(dtype).reshape(shape)
 
     def full(self, shape: tuple[int, ...], value: float) -> np.ndarray:
         """As :meth:`empty` (float64), filled with ``value``."""

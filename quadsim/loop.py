@@ -22,11 +22,11 @@ Chunks, threads and the far field
     long as the shortest such segment, 512 samples by default; the shorter segments are summed
     in the loop, :data:`quadsim.fractional.compiled.LOOP_SEGMENT`). So the loop advances each
     lane through a whole chunk before the next lane (the lane's operator history stays in
-    cache), and disjoint lane ranges run a
-    chunk (kernel, then their own far-field rows) in concurrent Python threads; the kernel
-    releases the GIL. Plain threads rather than numba's ``prange``: with numba's default
-    (OpenMP) threading layer a process that forks after a parallel region aborts, and sweeps
-    fork process pools. :func:`set_threads` (or ``QUADSIM_NUM_THREADS``) sets the number.
+    cache), and disjoint lane ranges run a chunk (kernel, then their own far-field rows) in
+    concurrent Python threads; the kernel releases the GIL. Plain threads rather than numba's
+    ``prange``: with numba's default (OpenMP) threading layer a process that forks after a
+    parallel region aborts, and sweeps fork process pools. :func:`set_threads` (or
+    ``QUADSIM_NUM_THREADS``) sets the number.
 
 Records are written component-major, (component, lane, sample): a lane's chunk of each
 component is one contiguous run, and every signal the metrics read, (sample, lane) of one

@@ -94,9 +94,11 @@ class OnlineFractionalOperator(abc.ABC):
         self.order = lane_orders.copy()
         self.order.flags.writeable = False
         self.n = 0
-        # True while the buffers are as constructed or as reset() left them (all zero), so
-        # that reset() need not clear them again: filling a fresh operator's history is the
-        # first touch of its pages, serial, before a loop that would touch them anyway.
+        # True while nothing has been pushed since construction or reset(), so that reset()
+        # need not clear the buffers again: filling a fresh operator's history is the first
+        # touch of its pages, serial, before a loop that would touch them anyway. (A fresh
+        # partitioned or direct history may hold a reused buffer's old values: those methods
+        # never read a sample before it is pushed.)
         self._pristine = True
 
         # Lanes are handled as a flat vector; distinct orders are grouped so that equal orders

@@ -101,10 +101,12 @@ class PartitionedOperator(OnlineFractionalOperator):
             np.concatenate(blocks, axis=1) if blocks else np.zeros((1, 1))
         )
         self._loop_levels = np.array(levels, dtype=np.int64).reshape(-1, 2)
-        self._near_by_group = np.ascontiguousarray(weights[:, :near_field][:, ::-1])
 
-        # Near-field weights time-reversed: column i multiplies x_{n - (b-1) + i}.
+        # Near-field weights time-reversed: column i multiplies x_{n - (b-1) + i}. The compiled
+        # loop reads them per distinct order (rows picked by the lanes' groups), the numpy
+        # step per lane.
         near_reversed = weights[:, :near_field][:, ::-1]
+        self._near_by_group = np.ascontiguousarray(near_reversed)
         if self.n_groups == 1:
             self._near_weights = np.ascontiguousarray(near_reversed[0])
         else:
