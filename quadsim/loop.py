@@ -39,6 +39,7 @@ import hashlib
 import os
 import re
 import sys
+import threading
 import types
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor, wait
@@ -620,6 +621,9 @@ def run_chunks(
     n_steps = n_samples - 1
     n_lanes = status.state.shape[0]
     n_threads = max(1, min(threads(), n_lanes // MIN_LANES_PER_THREAD))
+    if n_threads == 1 and threads() > 1 and len(groups) > 1:
+        _run_groups_concurrently(groups, n_samples, chunk, shared, before_chunk, progress)
+        return
     ranges = [lane_ranges(g.group.lanes.shape[0], n_threads) for g in groups]
     report_every = max(1, n_steps // 200)
     n_stages = grid.b.shape[0]
@@ -655,5 +659,92 @@ def run_chunks(
         if progress is not None and (k0 // report_every != (k1 - 1) // report_every or k0 == 0):
             progress(min(k1 - 1, n_steps), n_steps)
         k0 = k1
+    if progress is not None:
+        progress(n_steps, n_steps)
+
+
+def _group_cost(run: GroupRun) -> int:
+    """Rough relative cost of a group: its lanes times (loop + operators' near and far fields);
+    an operator measured about twice a lane's plant, cascade and law (paper square)."""
+    return run.group.lanes.shape[0] * (1 + 2 * len(run.operators))
+
+
+class _ChunkInputs:
+    """``before_chunk``'s result per chunk, drawn once, in chunk order, whichever group asks
+    first (the sensor noise is one stream per run: its draws must not depend on the threads)."""
+
+    def __init__(self, before_chunk: Callable[[int, int], tuple] | None, hardware: tuple):
+        self._before_chunk = before_chunk
+        self._hardware = hardware
+        self._drawn: list[tuple] = []
+        self._lock = threading.Lock()
+
+    def get(self, index: int, bounds: list[tuple[int, int]]) -> tuple:
+        if self._before_chunk is None:
+            return self._hardware
+        with self._lock:
+            while len(self._drawn) <= index:
+                self._drawn.append(self._before_chunk(*bounds[len(self._drawn)]))
+            return self._drawn[index]
+
+
+def _run_groups_concurrently(
+    groups: list[GroupRun],
+    n_samples: int,
+    chunk: int,
+    shared: tuple,
+    before_chunk: Callable[[int, int], tuple] | None,
+    progress: Callable[[int, int], None] | None,
+) -> None:
+    """:func:`run_chunks` for batches with too few lanes to split: each thread takes whole
+    controller groups through every chunk, the costliest groups first.
+
+    Groups share nothing but disjoint lanes of the records and status, so no thread waits for
+    another between chunks (a barrier per chunk, with one lane per group, measured slower than
+    one thread: each chunk handed the GIL back and forth). Each group's values are bitwise
+    those of the serial loop: the same calls in the same order on its own lanes.
+    """
+    grid, refs, plant, exo, hardware, records, status = shared
+    n_steps = n_samples - 1
+    n_stages = grid.b.shape[0]
+    bounds = [(k0, min(n_samples, k0 + chunk)) for k0 in range(0, n_samples, chunk)]
+    inputs = _ChunkInputs(before_chunk, hardware)
+    done = [0] * len(groups)  # samples each group has finished
+    stop = threading.Event()  # set when the driver gives up (an error, Ctrl-C)
+
+    def drive(index: int) -> None:
+        g = groups[index]
+        scratch = make_scratch(n_stages, chunk, g.n_diag)
+        n_group = g.group.lanes.shape[0]
+        rows = [(op, (0, 4 * n_group)) for op in g.operators]
+        for c, (k0, k1) in enumerate(bounds):
+            if stop.is_set():
+                return
+            hw = inputs.get(c, bounds)
+            g.loop(k0, k1, grid, refs, plant, exo, hw, g.group, g.banks, records, status, 0,
+                   n_group, scratch)  # fmt: skip
+            after_chunk_all(rows, k1)
+            for op in g.operators:
+                op.advance_to(k1)
+            done[index] = k1
+
+    order = sorted(range(len(groups)), key=lambda i: -_group_cost(groups[i]))
+    pool = executor(threads())
+    futures = [pool.submit(drive, i) for i in order]
+    report_every = max(1, n_steps // 200)
+    reported = -1
+    try:
+        pending = futures
+        while pending:
+            _, pending = wait(pending, timeout=0.02)
+            step = min(min(done), n_samples) - 1
+            if progress is not None and step // report_every != reported // report_every:
+                progress(max(step, 0), n_steps)
+                reported = step
+    finally:
+        stop.set()
+        wait(futures)
+    for future in futures:
+        future.result()
     if progress is not None:
         progress(n_steps, n_steps)
