@@ -95,20 +95,33 @@ def _format(value) -> str:
     return str(value)
 
 
+def _values(summary, name: str) -> list:
+    """Column ``name`` of a summary as Python values; ``summary`` is a frame or a dict of
+    columns (:attr:`quadsim.simulation.SimulationResult.summary_columns`)."""
+    column = summary[name]
+    return column.tolist() if hasattr(column, "tolist") else list(column)
+
+
 def metrics_table(summary, title: str) -> Table:
-    """Headline metrics, one column per controller (and run)."""
+    """Headline metrics, one column per controller (and run); ``summary`` as in
+    :func:`_values`."""
     table = Table(title=title)
     table.add_column("metric")
+    controllers, run_ids = _values(summary, "controller"), _values(summary, "run_id")
     labels = (
-        summary["controller"].tolist()
-        if summary["run_id"].nunique() == 1
-        else (summary["controller"] + "@" + summary["run_id"]).tolist()
+        controllers
+        if len(set(run_ids)) == 1
+        else [f"{c}@{r}" for c, r in zip(controllers, run_ids, strict=True)]
     )
     for label in labels:
         table.add_column(label, justify="right")
     for metric in HEADLINE_METRICS:
-        if metric in summary and not (metric in OPTIONAL_METRICS and summary[metric].isna().all()):
-            table.add_row(metric, *(_format(v) for v in summary[metric].tolist()))
+        if metric not in summary:
+            continue
+        values = _values(summary, metric)
+        if metric in OPTIONAL_METRICS and all(v is None or v != v for v in values):  # all NaN
+            continue
+        table.add_row(metric, *(_format(v) for v in values))
     return table
 
 
@@ -123,13 +136,17 @@ FAIL_ON_DIVERGENCE = typer.Option(
 def report_divergence(summary, label, fail: bool) -> None:
     """List the diverged lanes with their divergence times; exit 1 if ``fail`` and any did.
 
-    ``label(row)`` names a row of ``summary`` (a dict: scenario or sweep point, controller).
+    ``summary`` is as in :func:`_values`; ``label(row)`` names a row of it (a dict: scenario
+    or sweep point, controller).
     """
-    rows = summary[summary["diverged"].astype(bool)]
-    if rows.empty:
+    diverged = [bool(v) for v in _values(summary, "diverged")]
+    rows = [i for i, d in enumerate(diverged) if d]
+    if not rows:
         return
-    console.print(f"[bold red]diverged[/]: {len(rows)} of {len(summary)} run(s)")
-    for row in rows.head(MAX_DIVERGED_LISTED).to_dict("records"):
+    console.print(f"[bold red]diverged[/]: {len(rows)} of {len(diverged)} run(s)")
+    columns = {name: _values(summary, name) for name in summary.keys()}  # noqa: SIM118  (a frame's keys are its columns)
+    for i in rows[:MAX_DIVERGED_LISTED]:
+        row = {name: values[i] for name, values in columns.items()}
         t = _format(float(row.get("t_diverged", math.nan)))
         console.print(f"  {label(row)} at t = {t} s", markup=False)
     if len(rows) > MAX_DIVERGED_LISTED:
@@ -186,11 +203,15 @@ def run(
             _fail(ScenarioError(str(scenario), exc.problems))
     folder = write_run(result, out, overrides=[o.record() for o in applied])
     console.print(
-        metrics_table(result.summary, f"{spec.name}  ({result.wall_time:.2f} s, {result.backend})")
+        metrics_table(
+            result.summary_columns, f"{spec.name}  ({result.wall_time:.2f} s, {result.backend})"
+        )
     )
     console.print(f"results: {folder}")
     report_divergence(
-        result.summary, lambda row: f"{spec.name} / {row['controller']}", fail_on_divergence
+        result.summary_columns,
+        lambda row: f"{spec.name} / {row['controller']}",
+        fail_on_divergence,
     )
 
 

@@ -15,6 +15,7 @@ process holding the sweep's lock (:class:`FolderLock`, :func:`remove_abandoned_t
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import os
 import platform
@@ -27,7 +28,7 @@ import tempfile
 from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 try:
     import fcntl
@@ -35,10 +36,12 @@ except ImportError:  # pragma: no cover - not POSIX: folders are not locked
     fcntl = None  # type: ignore[assignment]
 
 import numpy as np
-import pandas as pd
 import yaml
 
 from . import __version__
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def _umask() -> int:
@@ -99,6 +102,59 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 
 def write_parquet(frame: pd.DataFrame, path: Path) -> None:
     atomic_write(path, lambda tmp: frame.to_parquet(tmp, index=False, engine="pyarrow"))
+
+
+def write_columns(columns: dict[str, np.ndarray | list], path: Path) -> None:
+    """Write a table given as columns (name to values) to Parquet without importing pandas.
+
+    The file holds the table :func:`write_parquet` writes for ``pandas.DataFrame(columns)``,
+    type for type and null for null (strings as ``large_string``, NaN as null), without
+    pandas' schema metadata; ``pandas.read_parquet`` gives back the same frame. (pyarrow's
+    own conversions, ``pyarrow.array`` and ``pyarrow.table``, import pandas when it is
+    installed: 0.2 s, a sixth of ``quadsim run``.)
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_arrays(
+        [arrow_array(values) for values in columns.values()], names=list(columns)
+    )
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp))
+
+
+def arrow_array(values: np.ndarray | list) -> Any:
+    """A column as a ``pyarrow.Array``, built from its buffers (see :func:`write_columns`).
+
+    Parameters
+    ----------
+    values : list of str, or 1-D array of float64, int64 or bool
+        Floats' NaN become nulls, as pandas' ``to_parquet`` makes them.
+    """
+    import pyarrow as pa
+
+    if isinstance(values, list) and all(isinstance(v, str) for v in values):
+        encoded = [v.encode() for v in values]
+        offsets = np.zeros(len(encoded) + 1, dtype=np.int64)
+        np.cumsum([len(e) for e in encoded], out=offsets[1:])
+        buffers = [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))]
+        return pa.Array.from_buffers(pa.large_string(), len(encoded), buffers)
+    array = np.ascontiguousarray(values)
+    if array.ndim != 1:
+        raise TypeError(f"a column must be one-dimensional, got shape {array.shape}")
+    n = array.shape[0]
+    if array.dtype == np.bool_:
+        bits = pa.py_buffer(np.packbits(array, bitorder="little"))
+        return pa.Array.from_buffers(pa.bool_(), n, [None, bits])
+    if array.dtype == np.float64:
+        missing = np.isnan(array)
+        n_missing = int(missing.sum())
+        valid = pa.py_buffer(np.packbits(~missing, bitorder="little")) if n_missing else None
+        return pa.Array.from_buffers(
+            pa.float64(), n, [valid, pa.py_buffer(array)], null_count=n_missing
+        )
+    if array.dtype == np.int64:
+        return pa.Array.from_buffers(pa.int64(), n, [None, pa.py_buffer(array)])
+    raise TypeError(f"no Parquet column for values of dtype {array.dtype}")
 
 
 def write_text(text: str, path: Path) -> None:
@@ -216,7 +272,7 @@ def provenance() -> dict[str, Any]:
         "python": sys.version.split()[0],
         "numpy": np.__version__,
         "scipy": scipy.__version__,
-        "pandas": pd.__version__,
+        "pandas": importlib.metadata.version("pandas"),  # not imported by `quadsim run`
         "pyarrow": pyarrow.__version__,
         "pydantic": pydantic.__version__,
         "platform": platform.platform(),
@@ -437,9 +493,9 @@ def write_run(result, out_dir: Path, overrides: list[dict[str, Any]] | None = No
         header = "# Resolved scenario, with these command-line overrides applied:\n" + header
 
     def fill(folder: Path) -> None:
-        write_parquet(result.summary, folder / "summary.parquet")
+        write_columns(result.summary_columns, folder / "summary.parquet")
         if scenario.output.timeseries:
-            write_parquet(result.timeseries, folder / "timeseries.parquet")
+            write_columns(result.timeseries_columns, folder / "timeseries.parquet")
         write_text(header + yaml.safe_dump(resolved, sort_keys=False), folder / "scenario.yaml")
         write_json(
             {

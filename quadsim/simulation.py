@@ -29,9 +29,10 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from . import loop
 from . import metrics as metric_fns
@@ -47,6 +48,9 @@ from .schema import Scenario, VehicleSpec
 from .schema.scenario import SinusoidDisturbance, StepDisturbance
 from .sensors import STATE_GROUPS, SensorNoise, sensor_seed_sequence
 from .wind import scenario_wind_series
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 ProgressCallback = Callable[[int, int], None]
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -102,15 +106,31 @@ class SimulationResult:
         Long table, one row per run, controller and kept sample (see ``output.decimation``).
     wall_time : float
         Seconds spent in the simulation loop and metrics.
+    summary_columns, timeseries_columns : dict of str to array or list
+        The same tables as columns (name to values, one per row). The frames are made from
+        them at first use: a command that only writes them (``quadsim run``, through pyarrow)
+        never imports pandas, a fifth of its start-up.
     """
 
     scenarios: list[Scenario]
-    summary: pd.DataFrame
-    timeseries: pd.DataFrame
+    summary_columns: dict[str, np.ndarray | list]
+    timeseries_columns: dict[str, np.ndarray | list]
     wall_time: float
     lanes: list[Lane] = field(default_factory=list)
     #: The implementation that ran the time loop (the compiled loop: ``numba``).
     backend: str = "numba"
+
+    @cached_property
+    def summary(self) -> pd.DataFrame:
+        import pandas as pd
+
+        return pd.DataFrame(self.summary_columns)
+
+    @cached_property
+    def timeseries(self) -> pd.DataFrame:
+        import pandas as pd
+
+        return pd.DataFrame(self.timeseries_columns)
 
 
 class BatchSimulation:
@@ -572,6 +592,15 @@ def disturbance_value(d: StepDisturbance | SinusoidDisturbance, t: float) -> flo
 
 def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFrame:
     """The summary table: one row per lane with its metrics."""
+    import pandas as pd
+
+    return pd.DataFrame(summary_columns(sim, records))
+
+
+def summary_columns(
+    sim: BatchSimulation, records: dict[str, np.ndarray]
+) -> dict[str, np.ndarray | list]:
+    """The columns of :func:`summarize`'s table."""
     t = sim.t
     states, inputs = records["states"], records["inputs"]
     n_lanes = len(sim.lanes)
@@ -678,7 +707,7 @@ def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFr
     metric_rows["diverged"] = diverged_at >= 0
     metric_rows["t_diverged"] = np.where(diverged_at >= 0, diverged_at * sim.dt, np.nan)
     columns.update(metric_rows)
-    return pd.DataFrame(columns)
+    return columns
 
 
 def _put(rows: dict[str, np.ndarray], key: str, ids: np.ndarray, v: np.ndarray, n: int) -> None:
@@ -689,7 +718,17 @@ def _put(rows: dict[str, np.ndarray], key: str, ids: np.ndarray, v: np.ndarray, 
 
 def timeseries_frame(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFrame:
     """The long time-series table, decimated as each run's ``output`` asks."""
-    frames = []
+    import pandas as pd
+
+    return pd.DataFrame(timeseries_columns(sim, records))
+
+
+def timeseries_columns(
+    sim: BatchSimulation, records: dict[str, np.ndarray]
+) -> dict[str, np.ndarray | list]:
+    """The columns of :func:`timeseries_frame`'s table: each lane's block of rows, one after
+    the other; a column some lanes lack (sensors or rotors on some runs only) is NaN there."""
+    blocks = []
     states, inputs = records["states"], records["inputs"]
     for i, lane in enumerate(sim.lanes):
         scenario = sim.scenarios[lane.run]
@@ -749,10 +788,28 @@ def timeseries_frame(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd
         if "diagnostics" in groups:
             for name in sim.diagnostic_names:
                 cols[name] = records[name][keep, i]
-        frames.append(pd.DataFrame(cols))
-    if not frames:
-        return pd.DataFrame({"run_id": [], "controller": [], "step": [], "t": []})
-    return pd.concat(frames, ignore_index=True)
+        blocks.append(cols)
+    if not blocks:
+        return {"run_id": [], "controller": [], "step": [], "t": []}
+    return _stack_blocks(blocks)
+
+
+def _stack_blocks(blocks: list[dict[str, np.ndarray | str]]) -> dict[str, np.ndarray | list]:
+    """One table of the blocks' rows, as ``pandas.concat`` of their frames would give: the
+    columns in order of first appearance; a string value stands for its whole block; a
+    column missing from a block is NaN there (every optional column holds floats)."""
+    lengths = [len(block["step"]) for block in blocks]
+    names = list(dict.fromkeys(name for block in blocks for name in block))
+    out: dict[str, np.ndarray | list] = {}
+    for name in names:
+        if all(isinstance(block.get(name), str) for block in blocks):
+            out[name] = [v for block, n in zip(blocks, lengths, strict=True)
+                         for v in [block[name]] * n]  # fmt: skip
+            continue
+        parts = [np.full(n, np.nan) if name not in block else np.asarray(block[name])
+                 for block, n in zip(blocks, lengths, strict=True)]  # fmt: skip
+        out[name] = np.concatenate(parts)
+    return out
 
 
 def simulate(
@@ -775,8 +832,8 @@ def simulate(
     start = time.perf_counter()
     sim = BatchSimulation(batch)
     records = sim.run(progress)
-    summary = summarize(sim, records)
-    timeseries = timeseries_frame(sim, records)
+    summary = summary_columns(sim, records)
+    timeseries = timeseries_columns(sim, records)
     # The large arrays go back to the pool for the next batch (quadsim.allocator): the
     # records' own arrays once their views are dropped, and the operators' buffers.
     owners = list({id(owner(v)): owner(v) for v in records.values()}.values())
@@ -785,8 +842,8 @@ def simulate(
     POOL.give(owners)
     return SimulationResult(
         scenarios=batch,
-        summary=summary,
-        timeseries=timeseries,
+        summary_columns=summary,
+        timeseries_columns=timeseries,
         wall_time=time.perf_counter() - start,
         lanes=sim.lanes,
         backend=sim.backend,

@@ -9,6 +9,8 @@ near-hover divisions are ordered differently, so agreement is round-off, not bit
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from oracle.loop import ORACLE_CONTROLLERS, oracle_records
@@ -17,6 +19,8 @@ from quadsim import loop, simulate
 from quadsim.controllers import controller_types
 from quadsim.schema import scenario_from_dict
 from quadsim.simulation import BatchSimulation, summarize
+
+ROOT = Path(__file__).resolve().parents[1]
 
 DURATION = 0.6  # 600 samples: near field (64) plus far-field segments 64, 128, 256
 
@@ -307,6 +311,32 @@ def test_threaded_records_equal_serial_exactly(lane_threads):
     threaded = BatchSimulation(_batch(controllers, extras)).run()
     loop.set_threads(1)
     serial = BatchSimulation(_batch(controllers, extras)).run()
+    assert set(threaded) == set(serial)
+    for key in serial:
+        np.testing.assert_array_equal(threaded[key], serial[key], err_msg=key)
+
+
+def test_groups_on_threads_equal_serial_exactly(monkeypatch):
+    # Too few lanes to split: each thread takes whole controller groups through every chunk
+    # (loop._run_groups_concurrently). The six built-ins with sensor noise (drawn per chunk,
+    # in order, whichever group asks first) give bitwise the records of one thread.
+    from quadsim import load_scenario
+
+    scenario = load_scenario(ROOT / "scenarios" / "all_controllers_sensors.yaml")
+    scenario = scenario_from_dict({**scenario.resolved(), "duration": 1.5})
+    calls = []
+    concurrent = loop._run_groups_concurrently
+    monkeypatch.setattr(loop, "_run_groups_concurrently",
+                        lambda *a, **k: calls.append(1) or concurrent(*a, **k))  # fmt: skip
+    loop.set_threads(2)
+    try:
+        threaded = BatchSimulation([scenario]).run()
+        assert calls, "the batch did not run its groups on threads"
+        loop.set_threads(1)
+        serial = BatchSimulation([scenario]).run()
+    finally:
+        loop.set_threads(None)
+    assert len(calls) == 1
     assert set(threaded) == set(serial)
     for key in serial:
         np.testing.assert_array_equal(threaded[key], serial[key], err_msg=key)

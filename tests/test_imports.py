@@ -101,3 +101,13 @@ def test_version_help_and_validate_import_neither_numba_nor_pandas_nor_matplotli
     heavy = {"numba", "pandas", "matplotlib", "pyarrow", "scipy.signal", "scipy.stats"}
     for args in (["--version"], ["--help"], ["validate", "scenarios/paper_square.yaml"]):
         assert not heavy & _imported_after(args), args
+
+
+def test_run_imports_neither_pandas_nor_matplotlib(tmp_path):
+    # quadsim run writes its tables with pyarrow alone (quadsim.io.write_columns): pandas is
+    # a fifth of the command's start-up.
+    args = ["run", "scenarios/hover.yaml", "--quiet", "--out", str(tmp_path),
+            "--set", "duration=0.5"]  # fmt: skip
+    imported = _imported_after(args)
+    assert "numba" in imported  # the command did run
+    assert not {"pandas", "matplotlib"} & imported
