@@ -513,10 +513,12 @@ def compiled_loop(controller: type) -> Any:
 
 # -- threads ----------------------------------------------------------------------------------
 
-#: Fewest lanes worth a thread of their own: below this the hand-off costs more than it saves.
-#: A chunk takes about 1 us per lane and sample, a join some tens of us; two
-#: threads measured 1.2x faster than one at 40 lanes and 1.56x at 100 (FOSMC), no gain at 12.
-MIN_LANES_PER_THREAD = 16
+#: Fewest lanes worth a thread of their own: below this the hand-off costs more than it saves
+#: (fewer lanes in all, with several controller groups, run a group per thread instead). With
+#: 512-sample chunks, FOSMC on two threads against one: 1.43-1.47x at 8 lanes (4000 and 20 000
+#: steps), 1.35x at 12 lanes x 2000 steps, 1.41x at 4 lanes x 20 000 steps but 0.84x at 4 lanes
+#: x 4000 steps, no gain at 2 lanes. (It was 16 with the 64-sample chunks of the first pass.)
+MIN_LANES_PER_THREAD = 4
 _threads: int | None = None  # set_threads(); None: QUADSIM_NUM_THREADS or the usable cores
 _pool: ThreadPoolExecutor | None = None
 _pool_owner = (0, 0)  # (pid, workers) of _pool

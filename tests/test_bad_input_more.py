@@ -458,8 +458,10 @@ def test_plot_nonexistent_says_it_does_not_exist(tmp_path):
 
 # --- 7: Ctrl-C -----------------------------------------------------------------------------
 
-#: Long enough (400 000 steps of 1 ms, ~7 s here) that it still runs when the signal comes.
-LONG = {**BASE, "name": "long", "duration": 400.0, "dt": 0.001}
+#: Long enough that it still runs when the signal comes: 400 000 steps of 1 ms with 100 RK4
+#: substeps each, about 9 s here (without substeps the two controllers, one per thread, took
+#: under 3 s, and a signal at 3 s could land after the run had ended).
+LONG = {**BASE, "name": "long", "duration": 400.0, "dt": 0.001, "substeps": 100}
 
 
 def _interrupt(command: list[str], wait) -> subprocess.CompletedProcess:
