@@ -109,7 +109,8 @@ def state_bytes(sim: BatchSimulation) -> tuple[float, float]:
                     per_lane += array.nbytes / len(ids)
             for name in ("weights", "decay", "gain", "feedthrough"):
                 shared += getattr(bank, name).nbytes
-            shared += sum(s.nbytes for s in getattr(op, "_segment_spectra", []))
+            spectra = getattr(op, "_spectra", None)  # the partitioned far-field spectra
+            shared += spectra.nbytes if spectra is not None else 0
     return per_lane, shared
 
 

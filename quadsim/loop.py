@@ -18,14 +18,14 @@ One compiled loop per controller type
 
 Chunks, threads and the far field
     Lanes are independent except through the far-field FFT blocks of the partitioned
-    fractional operators' long segments, which run in numpy between *chunks* of samples (as
-    long as the shortest such segment, 512 samples by default; the shorter segments are summed
-    in the loop, :data:`quadsim.fractional.compiled.LOOP_SEGMENT`). So the loop advances each
-    lane through a whole chunk before the next lane (the lane's operator history stays in
-    cache), and disjoint lane ranges run a chunk (kernel, then their own far-field rows) in
-    concurrent Python threads; the kernel releases the GIL. Plain threads rather than numba's
-    ``prange``: with numba's default (OpenMP) threading layer a process that forks after a
-    parallel region aborts, and sweeps fork process pools. :func:`set_threads` (or
+    fractional operators' long segments, which run between *chunks* of samples (as long as
+    the shortest such segment, 512 samples by default; the shorter segments are summed in the
+    loop, :data:`quadsim.fractional.compiled.LOOP_SEGMENT`). So the loop advances each lane
+    through a whole chunk before the next lane (the lane's operator history stays in cache),
+    and disjoint lane ranges run a chunk (kernel, then their own far-field rows) in concurrent
+    Python threads; the kernel and the far-field blocks release the GIL. Plain threads rather
+    than numba's ``prange``: with numba's default (OpenMP) threading layer a process that
+    forks after a parallel region aborts, and sweeps fork process pools. :func:`set_threads` (or
     ``QUADSIM_NUM_THREADS``) sets the number.
 
 Records are written component-major, (component, lane, sample): a lane's chunk of each
@@ -59,7 +59,6 @@ from .controllers.base import (
     filter_update,
 )
 from .fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
-from .fractional.partitioned import after_chunk_all
 from .integrators import combine, stage_state
 from .jit import bind_dispatchers, numba_module, source_digest
 from .model import plant_derivative
@@ -641,7 +640,8 @@ def run_chunks(
                    j1, own[part])  # fmt: skip
             due += [(op, (4 * j0, 4 * j1)) for op in g.operators]
         # The far-field work of every group's operators (their own rows of this lane range).
-        after_chunk_all(due, k1)
+        for op, rows in due:
+            op.after_chunk(k1, rows)
 
     pool = executor(n_threads) if n_threads > 1 else None
     k0 = 0
@@ -725,7 +725,8 @@ def _run_groups_concurrently(
             hw = inputs.get(c, bounds)
             g.loop(k0, k1, grid, refs, plant, exo, hw, g.group, g.banks, records, status, 0,
                    n_group, scratch)  # fmt: skip
-            after_chunk_all(rows, k1)
+            for op, op_rows in rows:
+                op.after_chunk(k1, op_rows)
             for op in g.operators:
                 op.advance_to(k1)
             done[index] = k1

@@ -8,10 +8,11 @@ one lane's four channels at a time with :func:`step4`, the same sum
 
 as the numpy ``step`` of the method (the operations of a sum may be ordered differently, a
 round-off difference, see ``tests/test_backend_consistency.py``). Work that is not per sample,
-the far-field FFT blocks of the partitioned method's long segments, stays in numpy and runs
-between chunks of samples (:meth:`OnlineFractionalOperator.after_chunk`); its short segments
-are summed here, in the loop (:data:`LOOP_SEGMENT`). Once a bank has been stepped by the
-compiled loop, the operator's own ``step`` must not be used on it again without ``reset``.
+the far-field FFT blocks of the partitioned method's long segments (:func:`far_fft_blocks`,
+numpy's FFT compiled by rocket-fft), runs between chunks of samples
+(:meth:`OnlineFractionalOperator.after_chunk`); its short segments are summed here, in the
+loop (:data:`LOOP_SEGMENT`). Once a bank has been stepped by the compiled loop, the operator's
+own ``step`` must not be used on it again without ``reset``.
 
 Reproducibility: the near field (:func:`_near4`) and the loop's far-field segments
 (:func:`_far_blocks4`) are compiled with ``fastmath={"reassoc"}``, which lets LLVM sum in SIMD
@@ -43,6 +44,7 @@ __all__ = [
     "WINDOW",
     "Bank",
     "empty_bank_fields",
+    "far_fft_blocks",
     "step4",
 ]
 
@@ -59,6 +61,12 @@ PARTITIONED, DIRECT, WINDOW, SOE, STATE_SPACE = 0, 1, 2, 3, 4
 #: built-ins, s): 64: 627-630 at 2048 lanes x 500 steps, 2.92 s loop at 512 x 8000, 0.71-0.76;
 #: 128: 625-633, 2.87 s, 0.65-0.68; 256: 614-620, 2.94 s, 0.60-0.62.
 LOOP_SEGMENT = 256
+
+#: Target size (doubles) of the zero-padded input block of one far-field FFT: a few hundred
+#: rows per transform keep the block and its spectrum in cache; one transform over thousands
+#: of lanes made temporaries of tens of MB and was 2x slower. Each row's transform is the same
+#: whatever the rows around it, so the blocking changes no value.
+FFT_VALUES = 2**18
 
 
 class Bank(NamedTuple):
@@ -296,3 +304,60 @@ def step4(bank, lane, n, x, out):
                 y += bank.weights[g, m] * state
                 bank.modes[r, m] = bank.decay[g, 0, m] * state + bank.gain[g, m] * xc
             out[c] = y
+
+
+@jit(nogil=True)
+def far_fft_blocks(history, far, spectra, offsets, sizes, first, r0, r1, done, lane_group):
+    r"""Add the far field of every FFT segment whose input block ends at sample ``done``.
+
+    For segment i >= ``first`` of length s = ``sizes[i]`` dividing ``done`` (the lengths are
+    b, 2b, 4b, ...: the first that does not divide ends the search), the block
+    :math:`x_{[d-s, d)}` of rows ``r0 <= r < r1`` is convolved with the weights
+    :math:`w_{[s, 2s)}` by one zero-padded real FFT of length 2s, and its :math:`2s - 1`
+    outputs are added to ``far[r, d:]`` (those before the run's end).
+
+    Parameters
+    ----------
+    history, far : ndarray, (rows, N)
+        The inputs pushed so far and the far-field accumulator.
+    spectra : complex ndarray, (G, sum of (s + 1))
+        The weight segments' spectra, one row per distinct order, segment i at
+        ``offsets[i]``.
+    offsets, sizes : int64 ndarray, (segments,)
+    first : int
+        The first segment summed here (the loop sums the shorter ones; 0: all).
+    r0, r1 : int
+        The rows of this call; disjoint row ranges may run in concurrent threads.
+    done : int
+        Samples pushed so far.
+    lane_group : int64 ndarray, (rows,)
+        Each row's order (row of ``spectra``).
+
+    Compiled without the GIL, so the threads of :mod:`quadsim.loop` run their far fields in
+    parallel; through scipy.fft, two threads making small FFT calls at once handed the GIL to
+    each other at every call, and the six-controller paper square spent 0.31 s there against
+    0.21 s on one thread.
+    """
+    n_total = far.shape[1]
+    if done >= n_total:
+        return
+    single = spectra.shape[0] == 1
+    for i in range(first, sizes.shape[0]):
+        size = sizes[i]
+        if done % size != 0:
+            break
+        n_fft = 2 * size
+        stop = min(n_total, done + n_fft - 1)
+        at = offsets[i]
+        step = max(1, FFT_VALUES // n_fft)
+        for a in range(r0, r1, step):
+            b = min(r1, a + step)
+            spectrum = np.fft.rfft(history[a:b, done - size : done], n_fft)
+            for r in range(b - a):
+                g = 0 if single else lane_group[a + r]
+                for f in range(size + 1):
+                    spectrum[r, f] *= spectra[g, at + f]
+            contribution = np.fft.irfft(spectrum, n_fft)
+            for r in range(b - a):
+                for t in range(stop - done):
+                    far[a + r, done + t] += contribution[r, t]

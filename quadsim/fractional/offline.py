@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.fft
 from numpy.typing import ArrayLike, NDArray
 
 from quadsim.fractional.weights import gl_weights
@@ -65,6 +64,8 @@ def grunwald_letnikov(samples: ArrayLike, order: ArrayLike, dt: float) -> NDArra
         ) from None
     if n == 0:
         return np.empty_like(x)
+
+    import scipy.fft  # here: a simulation never needs it (0.1 s of every run's start-up)
 
     n_fft = scipy.fft.next_fast_len(2 * n - 1, real=True)
     distinct_orders, lane_group = np.unique(lane_orders, return_inverse=True)

@@ -6,18 +6,20 @@ import operator
 from typing import Any
 
 import numpy as np
-import scipy.fft
 from numpy.typing import ArrayLike, NDArray
 
 from quadsim.allocator import POOL
-from quadsim.fractional.compiled import LOOP_SEGMENT, PARTITIONED, Bank, empty_bank_fields
+from quadsim.fractional.compiled import (
+    LOOP_SEGMENT,
+    PARTITIONED,
+    Bank,
+    empty_bank_fields,
+    far_fft_blocks,
+)
 from quadsim.fractional.online import OnlineFractionalOperator
 from quadsim.fractional.weights import gl_weights
 
 __all__ = ["PartitionedOperator"]
-
-#: Target size (doubles) of the zero-padded input block of one far-field FFT call.
-_FFT_VALUES = 2**18
 
 
 class PartitionedOperator(OnlineFractionalOperator):
@@ -112,11 +114,18 @@ class PartitionedOperator(OnlineFractionalOperator):
         else:
             self._near_weights = np.ascontiguousarray(near_reversed[self._lane_group])
 
-        # Spectra of the weight segments, shape (G, s + 1): one per distinct order, gathered
-        # to the lanes at use so that equal orders share one spectrum.
-        self._segment_spectra = [
-            scipy.fft.rfft(weights[:, s : 2 * s], n=2 * s, axis=-1) for s in sizes
-        ]
+        # Spectra of the weight segments, (G, s + 1) each, one row per distinct order (rows
+        # pick theirs at use), side by side in one array for compiled.far_fft_blocks.
+        self._sizes = np.array(sizes, dtype=np.int64)
+        self._spectrum_offsets = np.cumsum([0, *(s + 1 for s in sizes)])[:-1].astype(np.int64)
+        self._spectra = np.ascontiguousarray(
+            np.concatenate(
+                [np.fft.rfft(weights[:, s : 2 * s], n=2 * s, axis=-1) for s in sizes]
+                or [np.zeros((self.n_groups, 1), dtype=complex)],
+                axis=1,
+            )
+        )
+        self._row_group = self._lane_group.astype(np.int64)
         # Lane-major (time along the last, contiguous axis): the block FFTs run along
         # contiguous rows, 2-2.5x faster than along the strided time axis of (N, L).
         # Every history column is written before it is read (near field: lags <= n; far
@@ -141,7 +150,7 @@ class PartitionedOperator(OnlineFractionalOperator):
             weights=self._near_by_group,
             far_weights=self._loop_weights,
             levels=self._loop_levels,
-            wrow=self._lane_group.astype(np.int64),
+            wrow=self._row_group,
             scale=np.ascontiguousarray(self._lane_scale),
         )
         return Bank(PARTITIONED, **fields)
@@ -149,12 +158,28 @@ class PartitionedOperator(OnlineFractionalOperator):
     def after_chunk(self, samples_done: int, rows: tuple[int, int] | None = None) -> None:
         # After the compiled loop: the FFT segments (those the loop does not sum) whose block
         # ends at samples_done (the chunk length divides every such block boundary).
-        if samples_done < self.n_steps:
-            for segment, size in enumerate(self._segment_sizes):
-                if samples_done % size:
-                    break
-                if size > LOOP_SEGMENT:
-                    self._add_far_field(segment, size, samples_done, rows)
+        self._far_field_of_blocks(len(self._loop_sizes), samples_done, rows)
+
+    def _far_field_of_blocks(
+        self, first: int, block_end: int, rows: tuple[int, int] | None = None
+    ) -> None:
+        """Add the far field of the input blocks that end at ``block_end``, segments
+        ``first`` on, to the outputs ``block_end, block_end + 1, ...``
+        (:func:`~quadsim.fractional.compiled.far_fft_blocks`).
+
+        Parameters
+        ----------
+        first : int
+            The first segment (0: all; the compiled loop sums the shorter ones itself).
+        block_end : int
+            One past the last sample pushed.
+        rows : (int, int), optional
+            Only the flat lanes ``start <= row < stop`` (default: all). Lanes are independent,
+            so disjoint row ranges may be updated concurrently (``quadsim.loop`` does).
+        """
+        start, stop = (0, self._n_lanes) if rows is None else rows
+        far_fft_blocks(self._history, self._far_field, self._spectra, self._spectrum_offsets,
+                       self._sizes, first, start, stop, block_end, self._row_group)  # fmt: skip
 
     def _step_impl(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         n, near_field = self.n, self.near_field
@@ -170,46 +195,9 @@ class PartitionedOperator(OnlineFractionalOperator):
         value += self._far_field[:, n]
 
         # The sample just stored completes a block of every segment size dividing n + 1.
-        completed = n + 1
-        if completed < self.n_steps:
-            for segment, size in enumerate(self._segment_sizes):
-                if completed % size:
-                    break
-                self._add_far_field(segment, size, completed)
+        if (n + 1) % near_field == 0:
+            self._far_field_of_blocks(0, n + 1)
         return value
-
-    def _add_far_field(
-        self, segment: int, size: int, block_end: int, rows: tuple[int, int] | None = None
-    ) -> None:
-        """Add the contribution of input block [block_end - size, block_end) through weight
-        segment [size, 2 size) to the outputs block_end, block_end + 1, ...
-
-        Parameters
-        ----------
-        segment, size : int
-            Index and length of the weight segment (``size = 2**segment * near_field``).
-        block_end : int
-            One past the last sample of the input block.
-        rows : (int, int), optional
-            Only the flat lanes ``start <= row < stop`` (default: all). Lanes are independent,
-            so disjoint row ranges may be updated concurrently (``quadsim.loop`` does).
-        """
-        start, stop_row = (0, self._n_lanes) if rows is None else rows
-        kernel = self._segment_spectra[segment]
-        # Output block_end + t receives contribution[t], t < 2 size - 1; beyond N is not needed.
-        stop = min(self.n_steps, block_end + 2 * size - 1)
-        # A few hundred rows per FFT call keep the padded block and its spectrum (about
-        # _FFT_VALUES doubles each) in cache; one call over thousands of lanes makes
-        # temporaries of tens of MB, fresh (page-faulting) memory at every call, and was 2x
-        # slower. Each row's transform is the same whatever the rows around it: same result.
-        step = max(1, _FFT_VALUES // (2 * size))
-        for r0 in range(start, stop_row, step):
-            r1 = min(stop_row, r0 + step)
-            block = self._history[r0:r1, block_end - size : block_end]
-            spectrum = scipy.fft.rfft(block, n=2 * size, axis=-1)
-            spectrum *= kernel if self.n_groups == 1 else kernel[self._lane_group[r0:r1]]
-            contribution = scipy.fft.irfft(spectrum, n=2 * size, axis=-1, overwrite_x=True)
-            self._far_field[r0:r1, block_end:stop] += contribution[:, : stop - block_end]
 
     def _reset_impl(self) -> None:
         self._history.fill(0.0)
@@ -217,73 +205,3 @@ class PartitionedOperator(OnlineFractionalOperator):
 
     def _large_buffers(self) -> list[str]:
         return ["_history", "_far_field"]
-
-
-#: Below this many rows in all, the far fields of several operators share their FFT calls...
-STACK_ROWS = 512
-#: ... for the segments up to this length (longer ones are rare and costly enough per call
-#: that stacking would only add a copy, and their stacked temporaries would grow with N).
-STACK_SEGMENT = 1024
-
-
-def after_chunk_all(items: list, samples_done: int) -> None:
-    """:meth:`~OnlineFractionalOperator.after_chunk` of several operators at once.
-
-    Parameters
-    ----------
-    items : list of (OnlineFractionalOperator, (int, int))
-        Each operator with the flat rows ``start <= row < stop`` of this call.
-    samples_done : int
-        Samples pushed so far.
-
-    Partitioned operators with the same schedule (near field and run length) and few rows in
-    all have their due far-field blocks stacked into one real FFT and one inverse per segment
-    size: with a handful of lanes the work of a far-field block is a few hundred flops and the
-    call overhead of scipy.fft is what costs (measured 7 operators x 2 calls per segment on the
-    paper square with every built-in controller). Each row's transform is the same whatever
-    the rows stacked with it, so the values are bitwise those of separate calls.
-    """
-    stackable: dict[tuple, list] = {}
-    for op, rows in items:
-        if isinstance(op, PartitionedOperator):
-            stackable.setdefault((op.near_field, op.n_steps, op._segment_sizes), []).append(
-                (op, rows)
-            )
-        else:
-            op.after_chunk(samples_done, rows)
-    for (_, n_steps, sizes), group in stackable.items():
-        total = sum(stop - start for _, (start, stop) in group)
-        if len(group) == 1 or total > STACK_ROWS:
-            for op, rows in group:
-                op.after_chunk(samples_done, rows)
-            continue
-        if samples_done >= n_steps:
-            continue
-        for segment, size in enumerate(sizes):
-            if samples_done % size:
-                break
-            if size <= LOOP_SEGMENT:
-                continue  # summed by the compiled loop
-            if size > STACK_SEGMENT:
-                for op, rows in group:
-                    op._add_far_field(segment, size, samples_done, rows)
-                continue
-            blocks = [op._history[start:stop, samples_done - size : samples_done]
-                      for op, (start, stop) in group]  # fmt: skip
-            spectrum = scipy.fft.rfft(np.concatenate(blocks), n=2 * size, axis=-1)
-            at = 0
-            for op, (start, stop) in group:
-                kernel = op._segment_spectra[segment]
-                if op.n_groups == 1:
-                    spectrum[at : at + stop - start] *= kernel
-                else:
-                    spectrum[at : at + stop - start] *= kernel[op._lane_group[start:stop]]
-                at += stop - start
-            contribution = scipy.fft.irfft(spectrum, n=2 * size, axis=-1, overwrite_x=True)
-            end = min(n_steps, samples_done + 2 * size - 1)
-            at = 0
-            for op, (start, stop) in group:
-                op._far_field[start:stop, samples_done:end] += contribution[
-                    at : at + stop - start, : end - samples_done
-                ]
-                at += stop - start
