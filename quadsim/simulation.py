@@ -627,29 +627,28 @@ def summary_columns(
         ids = np.flatnonzero(sim.traj_of_lane == u_traj)
         blocks += [(u_traj, ids[i : i + block]) for i in range(0, ids.size, block)]
 
-    def tracking_block(item: tuple[int, np.ndarray]) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        u_traj, lane_ids = item
+    def tracking_block(
+        item: tuple[int, np.ndarray, str],
+    ) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        u_traj, lane_ids, axis = item
         rows = _lane_selector(lane_ids)  # a slice when consecutive: views, not gathers
         run0 = sim.scenarios[sim.lanes[lane_ids[0]].run]
         settings = metric_fns.MetricSettings(
             ss_window=run0.metrics.ss_window, settling_band=run0.metrics.settling_band
         )
         segments = sim.trajectories[u_traj].step_segments(run0.duration)
-        signals = {
-            "x": (states[:, rows, 0], sim.ref_pos[:, u_traj, 0][:, None]),
-            "y": (states[:, rows, 1], sim.ref_pos[:, u_traj, 1][:, None]),
-            "z": (states[:, rows, 2], sim.ref_pos[:, u_traj, 2][:, None]),
-            "phi": (states[:, rows, PHI], records["phi_d"][:, rows]),
-            "theta": (states[:, rows, THETA], records["theta_d"][:, rows]),
-            "psi": (states[:, rows, PSI], sim.ref_yaw[:, u_traj][:, None]),
-        }
-        out = []
-        for axis, (output, reference) in signals.items():
-            reference = np.broadcast_to(reference, output.shape)
-            axis_segments = [s for s in segments if s.axis == AXIS_INDEX.get(axis, -1)]
-            values = metric_fns.tracking_metrics(t, output, reference, axis_segments, settings)
-            out += [(f"{axis}_{name}", lane_ids, v) for name, v in values.items()]
-        return out
+        if axis in ("x", "y", "z"):
+            j = "xyz".index(axis)
+            output, reference = states[:, rows, j], sim.ref_pos[:, u_traj, j][:, None]
+        elif axis == "psi":
+            output, reference = states[:, rows, PSI], sim.ref_yaw[:, u_traj][:, None]
+        else:
+            angle = PHI if axis == "phi" else THETA
+            output, reference = states[:, rows, angle], records[f"{axis}_d"][:, rows]
+        reference = np.broadcast_to(reference, output.shape)
+        axis_segments = [s for s in segments if s.axis == AXIS_INDEX.get(axis, -1)]
+        values = metric_fns.tracking_metrics(t, output, reference, axis_segments, settings)
+        return [(f"{axis}_{name}", lane_ids, v) for name, v in values.items()]
 
     max_tilt, guard_fraction = np.empty(n_lanes), np.empty(n_lanes)
 
@@ -677,7 +676,9 @@ def summary_columns(
 
     # The blocks are independent and their numpy work releases the GIL: they run on the
     # loop's threads (results merged here, in block order, so the table is the same).
-    tasks = [(tracking_block, b) for b in blocks]
+    # One task per block and tracked signal: a handful of lanes is one block, and its six
+    # signals are then what the threads share.
+    tasks = [(tracking_block, (u, ids, axis)) for u, ids in blocks for axis in TRACKED]
     tasks += [(lane_block, start) for start in range(0, n_lanes, block)]
     if loop.threads() > 1 and len(tasks) > 2:
         pool = loop.executor(loop.threads())
@@ -710,6 +711,10 @@ def summary_columns(
     return columns
 
 
+#: The signals whose tracking metrics the summary holds, in its column order.
+TRACKED = ("x", "y", "z", "phi", "theta", "psi")
+
+
 def _put(rows: dict[str, np.ndarray], key: str, ids: np.ndarray, v: np.ndarray, n: int) -> None:
     if key not in rows:
         rows[key] = np.full(n, np.nan)
@@ -728,17 +733,17 @@ def timeseries_columns(
 ) -> dict[str, np.ndarray | list]:
     """The columns of :func:`timeseries_frame`'s table: each lane's block of rows, one after
     the other; a column some lanes lack (sensors or rotors on some runs only) is NaN there."""
-    blocks = []
     states, inputs = records["states"], records["inputs"]
-    for i, lane in enumerate(sim.lanes):
+    fingerprints = [s.fingerprint() for s in sim.scenarios]
+
+    def lane_columns(i: int) -> dict[str, np.ndarray | str]:
+        lane = sim.lanes[i]
         scenario = sim.scenarios[lane.run]
         out = scenario.output
-        if not out.timeseries:
-            continue
         keep = np.arange(0, sim.n_steps + 1, out.decimation)
         u_traj = sim.traj_of_lane[i]
         cols: dict[str, np.ndarray | str] = {
-            "run_id": scenario.fingerprint(),
+            "run_id": fingerprints[lane.run],
             "controller": scenario.controllers[lane.controller].name,
             "step": keep,
             "t": sim.t[keep],
@@ -788,7 +793,14 @@ def timeseries_columns(
         if "diagnostics" in groups:
             for name in sim.diagnostic_names:
                 cols[name] = records[name][keep, i]
-        blocks.append(cols)
+        return cols
+
+    lanes = [i for i, lane in enumerate(sim.lanes) if sim.scenarios[lane.run].output.timeseries]
+    # Each lane's gathers and reductions release the GIL: a few lanes share the loop's threads.
+    if loop.threads() > 1 and len(lanes) > 1:
+        blocks = list(loop.executor(loop.threads()).map(lane_columns, lanes))
+    else:
+        blocks = [lane_columns(i) for i in lanes]
     if not blocks:
         return {"run_id": [], "controller": [], "step": [], "t": []}
     return _stack_blocks(blocks)
