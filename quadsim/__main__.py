@@ -8,6 +8,7 @@ later, in a command, where typer would otherwise exit 130 without a word.
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 from collections.abc import Sequence
@@ -27,6 +28,19 @@ def interrupted_message(argv: Sequence[str]) -> str:
             "to resume the sweep"
         )
     return f"quadsim{' ' + command if command else ''}: interrupted"
+
+
+def skip_final_collections() -> None:
+    """Let the interpreter's exit skip the cyclic garbage collector (:func:`gc.freeze`).
+
+    Called once the command has finished: every file it wrote is closed (and renamed into
+    place), and what is left would be torn down by the process's end anyway. At exit the
+    collector walks every object numba, pydantic and the rest made: measured 0.1-0.2 s of a
+    1.2 s ``quadsim run``. Objects are still released by reference counting, and atexit
+    handlers and thread joins still run; only garbage in reference cycles is left to the end
+    of the process.
+    """
+    gc.freeze()
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -51,6 +65,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         # stands, even after a Ctrl-C: the command finished its own way (an interrupt that
         # some library swallowed did not stop it).
         if not (interrupted and exc.code == EXIT_INTERRUPTED):
+            skip_final_collections()
             raise
     # A second Ctrl-C must not turn the message into a traceback.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
