@@ -8,7 +8,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import roots_jacobi, roots_legendre
 
 from quadsim.fractional._recent import RecentWeightedSum
 from quadsim.fractional.compiled import SOE, Bank, empty_bank_fields
@@ -90,6 +89,9 @@ def soe_tail_modes(
         return np.zeros(0), np.zeros(0)
     if order == -1.0:
         return np.zeros(1), np.ones(1)
+
+    # Here, not at import: scipy.special is 0.04 s of every command that reads a scenario.
+    from scipy.special import roots_jacobi, roots_legendre
 
     digits = math.log10(1.0 / tol)
     n_jacobi = math.ceil(_JACOBI_NODES_PER_DIGIT * digits + 1.0)
