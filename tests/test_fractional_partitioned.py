@@ -112,3 +112,23 @@ def test_partitioned_memory_shares_weights_between_equal_orders() -> None:
     history_bytes = 2 * 4096 * 64 * 8  # history + far-field accumulator
     assert one_order.nbytes < 1.2 * history_bytes
     assert many_orders.nbytes > 1.5 * history_bytes
+
+
+def test_operators_of_equal_orders_share_their_weight_tables():
+    # A batch with several fractional controllers of one beta computes (and holds) the
+    # weights and spectra once per distinct set of orders, for as long as an operator uses it.
+    import gc
+
+    from quadsim.fractional import partitioned
+
+    first = make_online_operator("partitioned", [0.5, -0.5], 1e-3, (2,), 3000)
+    same = make_online_operator("partitioned", [0.5, -0.5], 1e-3, (2,), 3000)
+    other = make_online_operator("partitioned", [0.5, -0.4], 1e-3, (2,), 3000)
+    longer = make_online_operator("partitioned", [0.5, -0.5], 1e-3, (2,), 5000)
+    assert same._spectra is first._spectra and same._loop_weights is first._loop_weights
+    assert other._spectra is not first._spectra and longer._spectra is not first._spectra
+    key = next(k for k, v in partitioned._TABLES.items() if v is first._tables)
+    del first, same
+    gc.collect()
+    assert key not in partitioned._TABLES
+    assert other._tables in partitioned._TABLES.values()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import operator
+import weakref
 from typing import Any
 
 import numpy as np
@@ -91,40 +92,17 @@ class PartitionedOperator(OnlineFractionalOperator):
         self._segment_sizes = tuple(sizes)
         # The compiled loop sums the short segments itself (LOOP_SEGMENT), the rest by FFT.
         self._loop_sizes = tuple(s for s in sizes if s <= LOOP_SEGMENT)
-        n_weights = 2 * sizes[-1] if sizes else near_field
-        weights = gl_weights(self._group_orders, n_weights)
-        # Per loop segment [s, 2s): w_{2s-1} .. w_s, reversed (compiled._far_blocks4).
-        blocks, levels, offset = [], [], 0
-        for s in self._loop_sizes:
-            blocks.append(weights[:, s : 2 * s][:, ::-1])
-            levels.append((s, offset))
-            offset += s
-        self._loop_weights = np.ascontiguousarray(
-            np.concatenate(blocks, axis=1) if blocks else np.zeros((1, 1))
-        )
-        self._loop_levels = np.array(levels, dtype=np.int64).reshape(-1, 2)
-
-        # Near-field weights time-reversed: column i multiplies x_{n - (b-1) + i}. The compiled
-        # loop reads them per distinct order (rows picked by the lanes' groups), the numpy
-        # step per lane.
-        near_reversed = weights[:, :near_field][:, ::-1]
-        self._near_by_group = np.ascontiguousarray(near_reversed)
+        tables = _weight_tables(self._group_orders, self._segment_sizes, self._loop_sizes,
+                                near_field)  # fmt: skip
+        self._tables = tables  # holds the shared tables as long as this operator lives
+        self._loop_weights, self._loop_levels = tables.loop_weights, tables.loop_levels
+        self._near_by_group = tables.near_by_group
         if self.n_groups == 1:
-            self._near_weights = np.ascontiguousarray(near_reversed[0])
+            self._near_weights = tables.near_by_group[0]
         else:
-            self._near_weights = np.ascontiguousarray(near_reversed[self._lane_group])
-
-        # Spectra of the weight segments, (G, s + 1) each, one row per distinct order (rows
-        # pick theirs at use), side by side in one array for compiled.far_fft_blocks.
-        self._sizes = np.array(sizes, dtype=np.int64)
-        self._spectrum_offsets = np.cumsum([0, *(s + 1 for s in sizes)])[:-1].astype(np.int64)
-        self._spectra = np.ascontiguousarray(
-            np.concatenate(
-                [np.fft.rfft(weights[:, s : 2 * s], n=2 * s, axis=-1) for s in sizes]
-                or [np.zeros((self.n_groups, 1), dtype=complex)],
-                axis=1,
-            )
-        )
+            self._near_weights = np.ascontiguousarray(tables.near_by_group[self._lane_group])
+        self._sizes, self._spectrum_offsets = tables.sizes, tables.offsets
+        self._spectra = tables.spectra
         self._row_group = self._lane_group.astype(np.int64)
         # Lane-major (time along the last, contiguous axis): the block FFTs run along
         # contiguous rows, 2-2.5x faster than along the strided time axis of (N, L).
@@ -205,3 +183,58 @@ class PartitionedOperator(OnlineFractionalOperator):
 
     def _large_buffers(self) -> list[str]:
         return ["_history", "_far_field"]
+
+
+class _WeightTables:
+    """The GL weights of a set of distinct orders over one run, in the forms the steps read.
+
+    Operators of a batch with the same orders and run length (FOSMC, robust and adaptive FOSMC
+    of one beta: seven operators, two distinct sets, on the paper square) share one: the
+    weights and their spectra are computed once and held once. Nothing writes them.
+    """
+
+    __slots__ = ("__weakref__", "loop_levels", "loop_weights", "near_by_group", "offsets",
+                 "sizes", "spectra")  # fmt: skip
+
+    def __init__(self, orders: NDArray[np.float64], sizes: tuple[int, ...],
+                 loop_sizes: tuple[int, ...], near_field: int) -> None:  # fmt: skip
+        weights = gl_weights(orders, 2 * sizes[-1] if sizes else near_field)
+        # Per loop segment [s, 2s): w_{2s-1} .. w_s, reversed (compiled._far_blocks4).
+        blocks, levels, offset = [], [], 0
+        for s in loop_sizes:
+            blocks.append(weights[:, s : 2 * s][:, ::-1])
+            levels.append((s, offset))
+            offset += s
+        self.loop_weights = np.ascontiguousarray(
+            np.concatenate(blocks, axis=1) if blocks else np.zeros((1, 1))
+        )
+        self.loop_levels = np.array(levels, dtype=np.int64).reshape(-1, 2)
+        # Near-field weights time-reversed: column i multiplies x_{n - (b-1) + i}, one row per
+        # distinct order (the compiled loop picks rows by the lanes' groups).
+        self.near_by_group = np.ascontiguousarray(weights[:, :near_field][:, ::-1])
+        # Spectra of the weight segments, (G, s + 1) each, side by side in one array for
+        # compiled.far_fft_blocks.
+        self.sizes = np.array(sizes, dtype=np.int64)
+        self.offsets = np.cumsum([0, *(s + 1 for s in sizes)])[:-1].astype(np.int64)
+        self.spectra = np.ascontiguousarray(
+            np.concatenate(
+                [np.fft.rfft(weights[:, s : 2 * s], n=2 * s, axis=-1) for s in sizes]
+                or [np.zeros((orders.shape[0], 1), dtype=complex)],
+                axis=1,
+            )
+        )
+
+
+#: The tables alive, by (orders, segment lengths, loop lengths, near field): weakly held, so an
+#: entry lasts as long as some operator uses it and a sweep's many orders do not accumulate.
+_TABLES: weakref.WeakValueDictionary[tuple, _WeightTables] = weakref.WeakValueDictionary()
+
+
+def _weight_tables(orders: NDArray[np.float64], sizes: tuple[int, ...],
+                   loop_sizes: tuple[int, ...], near_field: int) -> _WeightTables:  # fmt: skip
+    key = (orders.tobytes(), sizes, loop_sizes, near_field)
+    tables = _TABLES.get(key)
+    if tables is None:
+        tables = _WeightTables(orders, sizes, loop_sizes, near_field)
+        _TABLES[key] = tables
+    return tables
