@@ -628,27 +628,30 @@ def summary_columns(
         blocks += [(u_traj, ids[i : i + block]) for i in range(0, ids.size, block)]
 
     def tracking_block(
-        item: tuple[int, np.ndarray, str],
+        item: tuple[int, np.ndarray, tuple[str, ...]],
     ) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        u_traj, lane_ids, axis = item
+        u_traj, lane_ids, axes = item
         rows = _lane_selector(lane_ids)  # a slice when consecutive: views, not gathers
         run0 = sim.scenarios[sim.lanes[lane_ids[0]].run]
         settings = metric_fns.MetricSettings(
             ss_window=run0.metrics.ss_window, settling_band=run0.metrics.settling_band
         )
         segments = sim.trajectories[u_traj].step_segments(run0.duration)
-        if axis in ("x", "y", "z"):
-            j = "xyz".index(axis)
-            output, reference = states[:, rows, j], sim.ref_pos[:, u_traj, j][:, None]
-        elif axis == "psi":
-            output, reference = states[:, rows, PSI], sim.ref_yaw[:, u_traj][:, None]
-        else:
-            angle = PHI if axis == "phi" else THETA
-            output, reference = states[:, rows, angle], records[f"{axis}_d"][:, rows]
-        reference = np.broadcast_to(reference, output.shape)
-        axis_segments = [s for s in segments if s.axis == AXIS_INDEX.get(axis, -1)]
-        values = metric_fns.tracking_metrics(t, output, reference, axis_segments, settings)
-        return [(f"{axis}_{name}", lane_ids, v) for name, v in values.items()]
+        out = []
+        for axis in axes:
+            if axis in ("x", "y", "z"):
+                j = "xyz".index(axis)
+                output, reference = states[:, rows, j], sim.ref_pos[:, u_traj, j][:, None]
+            elif axis == "psi":
+                output, reference = states[:, rows, PSI], sim.ref_yaw[:, u_traj][:, None]
+            else:
+                angle = PHI if axis == "phi" else THETA
+                output, reference = states[:, rows, angle], records[f"{axis}_d"][:, rows]
+            reference = np.broadcast_to(reference, output.shape)
+            axis_segments = [s for s in segments if s.axis == AXIS_INDEX.get(axis, -1)]
+            values = metric_fns.tracking_metrics(t, output, reference, axis_segments, settings)
+            out += [(f"{axis}_{name}", lane_ids, v) for name, v in values.items()]
+        return out
 
     max_tilt, guard_fraction = np.empty(n_lanes), np.empty(n_lanes)
 
@@ -676,9 +679,14 @@ def summary_columns(
 
     # The blocks are independent and their numpy work releases the GIL: they run on the
     # loop's threads (results merged here, in block order, so the table is the same).
-    # One task per block and tracked signal: a handful of lanes is one block, and its six
-    # signals are then what the threads share.
-    tasks = [(tracking_block, (u, ids, axis)) for u, ids in blocks for axis in TRACKED]
+    # With fewer blocks than threads (a handful of lanes is one block), one task per block
+    # and tracked signal, so that the threads share its six signals; otherwise one per block
+    # (its signals one after the other: fewer, larger tasks, measured 0.01 s faster at 4096).
+    if len(blocks) < loop.threads():
+        tasks = [(tracking_block, (u, ids, TRACKED[i:i + 1])) for u, ids in blocks
+                 for i in range(len(TRACKED))]  # fmt: skip
+    else:
+        tasks = [(tracking_block, (u, ids, TRACKED)) for u, ids in blocks]
     tasks += [(lane_block, start) for start in range(0, n_lanes, block)]
     if loop.threads() > 1 and len(tasks) > 2:
         pool = loop.executor(loop.threads())
@@ -734,7 +742,12 @@ def timeseries_columns(
     """The columns of :func:`timeseries_frame`'s table: each lane's block of rows, one after
     the other; a column some lanes lack (sensors or rotors on some runs only) is NaN there."""
     states, inputs = records["states"], records["inputs"]
-    fingerprints = [s.fingerprint() for s in sim.scenarios]
+    lanes = [i for i, lane in enumerate(sim.lanes) if sim.scenarios[lane.run].output.timeseries]
+    if not lanes:
+        return {"run_id": [], "controller": [], "step": [], "t": []}
+    # Once per run with a time series, in this thread (a fingerprint is Python work).
+    runs = {sim.lanes[i].run for i in lanes}
+    fingerprints = {r: sim.scenarios[r].fingerprint() for r in sorted(runs)}
 
     def lane_columns(i: int) -> dict[str, np.ndarray | str]:
         lane = sim.lanes[i]
@@ -795,14 +808,11 @@ def timeseries_columns(
                 cols[name] = records[name][keep, i]
         return cols
 
-    lanes = [i for i, lane in enumerate(sim.lanes) if sim.scenarios[lane.run].output.timeseries]
     # Each lane's gathers and reductions release the GIL: a few lanes share the loop's threads.
     if loop.threads() > 1 and len(lanes) > 1:
         blocks = list(loop.executor(loop.threads()).map(lane_columns, lanes))
     else:
         blocks = [lane_columns(i) for i in lanes]
-    if not blocks:
-        return {"run_id": [], "controller": [], "step": [], "t": []}
     return _stack_blocks(blocks)
 
 
