@@ -577,6 +577,14 @@ def executor(workers: int) -> ThreadPoolExecutor:
     return _pool
 
 
+def map_on_threads(fn: Callable[[Any], Any], items: list) -> list:
+    """``[fn(item) for item in items]``, on the loop's threads when there are several of both
+    (for work whose numpy calls release the GIL); results in the order of ``items``."""
+    if threads() > 1 and len(items) > 1:
+        return list(executor(threads()).map(fn, items))
+    return [fn(item) for item in items]
+
+
 def lane_ranges(n: int, parts: int) -> list[tuple[int, int]]:
     """``parts`` contiguous, nearly equal ranges covering 0 <= j < n."""
     edges = [n * p // parts for p in range(parts + 1)]
@@ -675,18 +683,24 @@ class _ChunkInputs:
     """``before_chunk``'s result per chunk, drawn once, in chunk order, whichever group asks
     first (the sensor noise is one stream per run: its draws must not depend on the threads)."""
 
-    def __init__(self, before_chunk: Callable[[int, int], tuple] | None, hardware: tuple):
+    def __init__(
+        self,
+        before_chunk: Callable[[int, int], tuple] | None,
+        hardware: tuple,
+        bounds: list[tuple[int, int]],
+    ):
         self._before_chunk = before_chunk
         self._hardware = hardware
+        self._bounds = bounds  # (k0, k1) of each chunk
         self._drawn: list[tuple] = []
         self._lock = threading.Lock()
 
-    def get(self, index: int, bounds: list[tuple[int, int]]) -> tuple:
+    def get(self, index: int) -> tuple:
         if self._before_chunk is None:
             return self._hardware
         with self._lock:
             while len(self._drawn) <= index:
-                self._drawn.append(self._before_chunk(*bounds[len(self._drawn)]))
+                self._drawn.append(self._before_chunk(*self._bounds[len(self._drawn)]))
             return self._drawn[index]
 
 
@@ -710,7 +724,7 @@ def _run_groups_concurrently(
     n_steps = n_samples - 1
     n_stages = grid.b.shape[0]
     bounds = [(k0, min(n_samples, k0 + chunk)) for k0 in range(0, n_samples, chunk)]
-    inputs = _ChunkInputs(before_chunk, hardware)
+    inputs = _ChunkInputs(before_chunk, hardware, bounds)
     done = [0] * len(groups)  # samples each group has finished
     stop = threading.Event()  # set when the driver gives up (an error, Ctrl-C)
 
@@ -718,16 +732,13 @@ def _run_groups_concurrently(
         g = groups[index]
         scratch = make_scratch(n_stages, chunk, g.n_diag)
         n_group = g.group.lanes.shape[0]
-        rows = [(op, (0, 4 * n_group)) for op in g.operators]
         for c, (k0, k1) in enumerate(bounds):
             if stop.is_set():
                 return
-            hw = inputs.get(c, bounds)
-            g.loop(k0, k1, grid, refs, plant, exo, hw, g.group, g.banks, records, status, 0,
-                   n_group, scratch)  # fmt: skip
-            for op, op_rows in rows:
-                op.after_chunk(k1, op_rows)
-            for op in g.operators:
+            g.loop(k0, k1, grid, refs, plant, exo, inputs.get(c), g.group, g.banks, records,
+                   status, 0, n_group, scratch)  # fmt: skip
+            for op in g.operators:  # all of an operator's rows are this group's lanes
+                op.after_chunk(k1)
                 op.advance_to(k1)
             done[index] = k1
 

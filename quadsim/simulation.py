@@ -688,12 +688,7 @@ def summary_columns(
     else:
         tasks = [(tracking_block, (u, ids, TRACKED)) for u, ids in blocks]
     tasks += [(lane_block, start) for start in range(0, n_lanes, block)]
-    if loop.threads() > 1 and len(tasks) > 2:
-        pool = loop.executor(loop.threads())
-        results = list(pool.map(lambda task: task[0](task[1]), tasks))
-    else:
-        results = [fn(arg) for fn, arg in tasks]
-    for result in results:
+    for result in loop.map_on_threads(lambda task: task[0](task[1]), tasks):
         for key, lane_ids, v in result:
             _put(metric_rows, key, lane_ids, v, n_lanes)
     # The paper's model has no actuator limit: a thrust below zero is what the law commands
@@ -809,11 +804,7 @@ def timeseries_columns(
         return cols
 
     # Each lane's gathers and reductions release the GIL: a few lanes share the loop's threads.
-    if loop.threads() > 1 and len(lanes) > 1:
-        blocks = list(loop.executor(loop.threads()).map(lane_columns, lanes))
-    else:
-        blocks = [lane_columns(i) for i in lanes]
-    return _stack_blocks(blocks)
+    return _stack_blocks(loop.map_on_threads(lane_columns, lanes))
 
 
 def _stack_blocks(blocks: list[dict[str, np.ndarray | str]]) -> dict[str, np.ndarray | list]:

@@ -341,7 +341,6 @@ def far_fft_blocks(history, far, spectra, offsets, sizes, first, r0, r1, done, l
     n_total = far.shape[1]
     if done >= n_total:
         return
-    single = spectra.shape[0] == 1
     for i in range(first, sizes.shape[0]):
         size = sizes[i]
         if done % size != 0:
@@ -354,7 +353,7 @@ def far_fft_blocks(history, far, spectra, offsets, sizes, first, r0, r1, done, l
             b = min(r1, a + step)
             spectrum = np.fft.rfft(history[a:b, done - size : done], n_fft)
             for r in range(b - a):
-                g = 0 if single else lane_group[a + r]
+                g = lane_group[a + r]
                 for f in range(size + 1):
                     spectrum[r, f] *= spectra[g, at + f]
             contribution = np.fft.irfft(spectrum, n_fft)
