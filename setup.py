@@ -2,7 +2,7 @@
 
 Everything else about the build is in pyproject.toml. A wheel (``pip install .``) carries no
 ``.git``, so without this stamp a run made with it could not record which commit it ran
-(``quadsim.io.source_commit``); an editable install reads the checkout's HEAD at run time
+(``quadsim.simulation.provenance.source_commit``); an editable install reads the checkout's HEAD at run time
 instead and gets no stamp.
 """
 
@@ -36,7 +36,7 @@ class BuildPyWithCommit(build_py):
         commit = _git("rev-parse", "HEAD")
         # Only a checkout of quadsim itself: an sdist unpacked inside another repository
         # must not be stamped with that repository's commit.
-        if commit is None or _git("ls-files", "--error-unmatch", "quadsim/io.py") is None:
+        if commit is None or _git("ls-files", "--error-unmatch", "quadsim/__init__.py") is None:
             return
         dirty = _git("status", "--porcelain", "--untracked-files=no")
         stamp = commit + ("+dirty" if dirty else "")

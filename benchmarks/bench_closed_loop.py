@@ -33,9 +33,9 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadsim import load_scenario, simulate  # noqa: E402
-from quadsim import loop as kernels  # noqa: E402
 from quadsim.schema import scenario_from_dict  # noqa: E402
-from quadsim.simulation import BatchSimulation  # noqa: E402
+from quadsim.simulation import loop as kernels  # noqa: E402
+from quadsim.simulation.batch import BatchSimulation  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -109,7 +109,7 @@ def phases(batch: int, steps: int, controller: str, method: str, repeats: int) -
     scenario fingerprints, timed once more on their own) and the time-series table.
     """
     from quadsim.fractional import PartitionedOperator
-    from quadsim.simulation import summarize, timeseries_frame
+    from quadsim.simulation.batch import summarize, timeseries_frame
 
     far_field = [0.0]
     group = PartitionedOperator
@@ -193,7 +193,7 @@ def figures(repeats: int) -> None:
     print(f"paper_square FBL + FOSMC {two:.2f} s, all six built-ins {six:.2f} s: "
           f"ratio {six / two:.2f}")  # fmt: skip
     os4 = load_scenario(ROOT / "scenarios" / "os4_rotors_sensors.yaml")
-    from quadsim.simulation import BatchSimulation as Batch
+    from quadsim.simulation.batch import BatchSimulation as Batch
 
     sim = Batch([os4])
     hardware = "rotors" if sim.rotor_lanes.size else "no rotors"

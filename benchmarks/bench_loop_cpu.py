@@ -10,7 +10,7 @@ of ``bench_closed_loop.py`` with its own plant mass, 500 steps at dt = 1 ms; the
 minimum over 4 runs of ``BatchSimulation.run()`` after a warm-up.
 
 It runs unchanged against the checkout of a commit before the controller registry (which had
-``quadsim.kernels`` instead of ``quadsim.loop``), for a same-machine comparison::
+``quadsim.kernels`` instead of ``quadsim.simulation.loop``), for a same-machine comparison::
 
     git worktree add /tmp/before 645df2b && ln -s ../configs /tmp/before/quadsim/configs
     (cd /tmp/before && PYTHONPATH=/tmp/before python $OLDPWD/benchmarks/bench_loop_cpu.py)
@@ -28,10 +28,10 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadsim.schema import scenario_from_dict  # noqa: E402
-from quadsim.simulation import BatchSimulation  # noqa: E402
+from quadsim.simulation.batch import BatchSimulation  # noqa: E402
 
 try:
-    from quadsim import loop as threads_module
+    from quadsim.simulation import loop as threads_module
 except ImportError:  # before the registry: the kernels module
     from quadsim import kernels as threads_module  # type: ignore[no-redef]
 

@@ -21,8 +21,8 @@ import resource
 import tempfile
 import time
 
+from quadsim.experiments.sweep import SweepSpec, chunk_plan_summary, expand, parse_memory, run_sweep
 from quadsim.schema import scenario_from_dict
-from quadsim.sweeps import SweepSpec, chunk_plan_summary, expand, parse_memory, run_sweep
 
 
 def base(duration: float, dt: float) -> dict:

@@ -28,9 +28,9 @@ import time
 import numpy as np
 from scipy.stats import qmc
 
+from quadsim.experiments.tuning import TuneSpec, build_tune
 from quadsim.schema import scenario_from_dict
-from quadsim.simulation import simulate
-from quadsim.tuning import TuneSpec, build_tune
+from quadsim.simulation.batch import simulate
 
 
 def plan(duration: float, dt: float, population: int, members: int):

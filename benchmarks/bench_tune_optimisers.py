@@ -10,7 +10,7 @@ study's FOSMC search (beta, lambda, eta, k within the study's bounds; objective
 Both optimisers get the same evaluations: the tuning module's batched evaluator (one
 ``simulate()`` per generation), the same population and the same budget in simulations.
 
-- DE: ``quadsim.tuning.run_tune`` exactly as ``quadsim tune`` runs it.
+- DE: ``quadsim.experiments.tuning.run_tune`` exactly as ``quadsim tune`` runs it.
 - CMA-ES: ``cma.CMAEvolutionStrategy`` in the unit box of the search coordinates (log10 for log
   bounds), x0 the box's centre, sigma0 = 0.3, the same population, bounds handled by ``cma``;
   constraints as a penalty (``1e3 + violation`` above any feasible value, which keeps the
@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from quadsim.experiments.tuning import TuneSpec, _Evaluator, build_tune, run_tune
 from quadsim.schema import scenario_from_dict
-from quadsim.tuning import TuneSpec, _Evaluator, build_tune, run_tune
 
 
 def plan(seed: int, population: int, budget: int, members: int):

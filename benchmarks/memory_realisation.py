@@ -36,10 +36,10 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from quadsim.foundation.jit import compiled, jit  # noqa: E402
 from quadsim.fractional.compiled import step4  # noqa: E402
-from quadsim.jit import compiled, jit  # noqa: E402
 from quadsim.schema import load_scenario, scenario_from_dict  # noqa: E402
-from quadsim.simulation import BatchSimulation, summarize  # noqa: E402
+from quadsim.simulation.batch import BatchSimulation, summarize  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "studies" / "memory_realisation.yaml"

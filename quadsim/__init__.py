@@ -27,12 +27,12 @@ __version__ = "0.2.0"
 
 _EXPORTS = {
     "Scenario": ".schema",
-    "ScenarioError": ".errors",
-    "SimulationResult": ".simulation",
+    "ScenarioError": ".foundation.errors",
+    "SimulationResult": ".simulation.batch",
     "load_scenario": ".schema",
-    "simulate": ".simulation",
-    "sweep": ".sweeps",
-    "write_run": ".io",
+    "simulate": ".simulation.batch",
+    "sweep": ".experiments.sweep",
+    "write_run": ".results.folders",
 }
 
 __all__ = ["__version__", *sorted(_EXPORTS)]

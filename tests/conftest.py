@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from quadsim.model import VehicleParams  # noqa: E402
+from quadsim.plant.model import VehicleParams  # noqa: E402
 from quadsim.schema import Scenario, scenario_from_dict  # noqa: E402
 
 #: A level hover at 2 m with a small step in x and z at 0.2 s; 2 s at 500 Hz (1000 steps).

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-_PROBE = "from quadsim.allocator import tune_allocator as t; print(t(), t())"
+_PROBE = "from quadsim.foundation.allocator import tune_allocator as t; print(t(), t())"
 
 
 def _probe(env_value: str | None) -> str:
@@ -40,7 +40,7 @@ def test_tuning_can_be_switched_off():
 import numpy as np  # noqa: E402
 from conftest import make_scenario  # noqa: E402
 
-from quadsim.allocator import POOL, ArrayPool, owner  # noqa: E402
+from quadsim.foundation.allocator import POOL, ArrayPool, owner  # noqa: E402
 
 
 def test_pool_reuses_an_unreferenced_array_of_the_same_size():
@@ -113,7 +113,7 @@ def test_reused_memory_does_not_leak_into_results(monkeypatch):
     monkeypatch.setattr(POOL, "min_bytes", 0)
     monkeypatch.setattr(POOL, "enabled", True)
     POOL.clear()
-    from quadsim.simulation import simulate
+    from quadsim.simulation.batch import simulate
 
     plain = make_scenario(name="a", plant={"mass": 3.0})
     other = make_scenario(

@@ -15,10 +15,11 @@ import numpy as np
 import pytest
 from oracle.loop import ORACLE_CONTROLLERS, oracle_records
 
-from quadsim import loop, simulate
+from quadsim import simulate
 from quadsim.controllers import controller_types
 from quadsim.schema import scenario_from_dict
-from quadsim.simulation import BatchSimulation, summarize
+from quadsim.simulation import loop
+from quadsim.simulation.batch import BatchSimulation, summarize
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from quadsim.cli import app
+from quadsim.cli.app import app
 
 CORPUS = Path(__file__).parent / "bad_scenarios"
 FILES = sorted(CORPUS.glob("*.yaml"))

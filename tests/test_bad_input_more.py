@@ -23,15 +23,15 @@ from test_compare import summary_frame, write_baseline, write_results
 from test_sweep import BASE
 from typer.testing import CliRunner
 
-from quadsim.cli import app
-from quadsim.compare import MAX_RULE_DEPTH
-from quadsim.errors import ScenarioError
-from quadsim.reading import MAX_NESTING, StrictLoader
+from quadsim.cli.app import app
+from quadsim.experiments.sweep import SweepSpec, expand
+from quadsim.experiments.values import MAX_POINTS, GrammarError, count_points, parse_values
+from quadsim.foundation.errors import ScenarioError
+from quadsim.foundation.fields import MAX_NAME_LENGTH, StrictModel
+from quadsim.foundation.files import MAX_NESTING, StrictLoader
+from quadsim.gate.compare import MAX_RULE_DEPTH
 from quadsim.schema import load_scenario, scenario_from_dict
-from quadsim.schema.common import MAX_NAME_LENGTH, StrictModel
 from quadsim.schema.loading import problems_from_validation
-from quadsim.sweep_grammar import MAX_POINTS, GrammarError, count_points, parse_values
-from quadsim.sweeps import SweepSpec, expand
 
 CORPUS = Path(__file__).parent / "bad_scenarios"
 QUADSIM = Path(sys.executable).with_name("quadsim")
@@ -166,12 +166,12 @@ def test_shipped_presets_have_no_duplicate_keys():
 
 @pytest.mark.parametrize("below", [False, True], ids=["file", "below-a-file"])
 def test_run_out_is_a_file_refused_before_simulating(good, tmp_path, monkeypatch, below):
-    import quadsim.simulation
+    import quadsim.simulation.batch
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("simulated before checking --out")
 
-    monkeypatch.setattr(quadsim.simulation, "simulate", must_not_run)
+    monkeypatch.setattr(quadsim.simulation.batch, "simulate", must_not_run)
     blocker = tmp_path / "results.txt"
     blocker.write_text("notes\n")
     out = blocker / "sub" if below else blocker
@@ -183,12 +183,12 @@ def test_run_out_is_a_file_refused_before_simulating(good, tmp_path, monkeypatch
 
 @pytest.mark.parametrize("dry_run", [False, True])
 def test_sweep_out_is_a_file_refused_before_expanding(good, tmp_path, monkeypatch, dry_run):
-    import quadsim.sweeps
+    import quadsim.experiments.sweep
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("expanded before checking --out")
 
-    monkeypatch.setattr(quadsim.sweeps, "build_spec", must_not_run)
+    monkeypatch.setattr(quadsim.experiments.sweep, "build_spec", must_not_run)
     blocker = tmp_path / "out"
     blocker.write_text("")
     args = ["sweep", good, "-p", "mass=2,3", "-o", blocker] + (["--dry-run"] if dry_run else [])

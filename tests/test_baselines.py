@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from conftest import make_scenario
 
-from quadsim.simulation import simulate
+from quadsim.simulation.batch import simulate
 
 MASSES = (1.5, 2.0, 3.0, 4.0, 5.0)
 M_MIN, M_MAX, ETA0 = 1.5, 5.0, 0.5

@@ -11,8 +11,8 @@ import yaml
 from typer.testing import CliRunner
 
 import quadsim
-from quadsim.cli import app
-from quadsim.model import INPUT_NAMES, STATE_NAMES
+from quadsim.cli.app import app
+from quadsim.plant.model import INPUT_NAMES, STATE_NAMES
 from quadsim.schema import load_scenario
 
 SCENARIO = """\

@@ -18,8 +18,8 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from quadsim.cli import app
-from quadsim.compare import (
+from quadsim.cli.app import app
+from quadsim.gate.compare import (
     Baseline,
     CompareError,
     Tolerance,
@@ -289,7 +289,7 @@ def test_exit_2_on_missing_results(tmp_path):
 def step_case_summaries():
     """ci_step_4kg with the real FOSMC and with a detuned one (tiny gains), in one batch."""
     from quadsim.schema import scenario_from_dict
-    from quadsim.simulation import simulate
+    from quadsim.simulation.batch import simulate
 
     data = yaml.safe_load((SUITE / "ci_step_4kg.yaml").read_text())
     real = scenario_from_dict(data)

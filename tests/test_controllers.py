@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from conftest import make_scenario
 
-from quadsim.simulation import simulate
+from quadsim.simulation.batch import simulate
 
 # A pure altitude step (0.5 m, minimum-jerk over 0.5 s, starting at 0.5 s) at the hover point.
 Z_STEP = {

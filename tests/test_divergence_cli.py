@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from quadsim.cli import app
+from quadsim.cli.app import app
 
 # A 1 m step in x needs a few degrees of tilt; a 1 degree envelope is left within 0.1 s.
 SCENARIO = """\

@@ -94,7 +94,7 @@ def test_shipped_scenarios_validate(path: Path):
     ids=str,
 )
 def test_shipped_sweeps_and_studies_expand(path: Path):
-    from quadsim.sweeps import expand, load_sweep
+    from quadsim.experiments.sweep import expand, load_sweep
 
     # Expansion validates every point with the schema (and the paired comparisons).
     plan = expand(*load_sweep(path))
@@ -102,7 +102,7 @@ def test_shipped_sweeps_and_studies_expand(path: Path):
 
 
 def test_shipped_studies_are_the_ones_the_readme_describes():
-    from quadsim.sweeps import expand, load_sweep
+    from quadsim.experiments.sweep import expand, load_sweep
 
     mc = expand(*load_sweep(ROOT / "scenarios/studies/monte_carlo_mass_wind.yaml"))
     assert mc.n_points == 1000 and mc.spec.sample_seeds
@@ -117,7 +117,7 @@ def test_shipped_studies_are_the_ones_the_readme_describes():
 
 def test_readme_sweep_short_names_match_the_registry():
     from quadsim.controllers import controller_types
-    from quadsim.sweep_targets import _FIELD_ALIASES
+    from quadsim.schema.targets import _FIELD_ALIASES
 
     readme = (ROOT / "README.md").read_text()
     block = readme.split("<!-- sweep-short-names", 1)[1].split("<!-- /sweep-short-names -->")[0]

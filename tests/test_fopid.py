@@ -10,7 +10,7 @@ import scipy.signal
 from quadsim import simulate
 from quadsim.fractional import gl_weights, oustaloup_zpk
 from quadsim.schema import scenario_from_dict
-from quadsim.simulation import BatchSimulation
+from quadsim.simulation.batch import BatchSimulation
 
 GAINS = {"kp": 60.0, "kd": 14.0, "ki": {"z": 300.0, "roll": 5.0, "pitch": 5.0, "yaw": 5.0}}
 

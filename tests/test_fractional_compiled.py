@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
+from quadsim.foundation.jit import compiled, jit
 from quadsim.fractional import make_online_operator
 from quadsim.fractional.compiled import step4
-from quadsim.jit import compiled, jit
 
 
-@jit(cache=False)  # it takes in the operators' step: see quadsim.jit.jit
+@jit(cache=False)  # it takes in the operators' step: see quadsim.foundation.jit.jit
 def _drive(bank, inputs, k0, k1, out):
     """Push samples k0 <= n < k1 of inputs (N, L, 4), lane by lane, as the compiled loop does."""
     x = np.empty(4)

@@ -258,7 +258,7 @@ def test_options_are_validated(method):
 
 
 def test_scenario_checks_the_band_against_its_sample_time():
-    from quadsim.errors import ScenarioError
+    from quadsim.foundation.errors import ScenarioError
     from quadsim.schema import scenario_from_dict
 
     data = {

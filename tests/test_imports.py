@@ -69,11 +69,11 @@ def test_layers_point_one_way():
     # model -> integrators -> fractional -> controllers -> loop/simulation -> sweeps -> cli
     graph = _import_graph()
     lower = {
-        "quadsim.model": ("integrators", "fractional", "controllers", "simulation", "sweeps"),
+        "quadsim.plant.model": ("integrators", "fractional", "controllers", "simulation", "sweeps"),
         "quadsim.fractional": ("controllers", "simulation", "loop", "sweeps", "cli"),
         "quadsim.controllers": ("simulation", "loop", "sweeps", "cli"),
-        "quadsim.loop": ("simulation", "sweeps", "cli"),
-        "quadsim.simulation": ("sweeps", "cli"),
+        "quadsim.simulation.loop": ("simulation", "sweeps", "cli"),
+        "quadsim.simulation.batch": ("sweeps", "cli"),
     }
     for prefix, above in lower.items():
         for module, deps in graph.items():
@@ -86,7 +86,7 @@ def _imported_after(args: list[str]) -> set[str]:
     code = (
         "import sys\n"
         f"sys.argv = ['quadsim', *{args!r}]\n"
-        "from quadsim.cli import app\n"
+        "from quadsim.cli.app import app\n"
         "try:\n    app()\nexcept SystemExit:\n    pass\n"
         "print(' '.join(sorted(set(sys.modules) | {m.split('.')[0] for m in sys.modules})))\n"
     )
@@ -104,8 +104,8 @@ def test_version_help_and_validate_import_neither_numba_nor_pandas_nor_matplotli
 
 
 def test_run_imports_neither_pandas_nor_matplotlib(tmp_path):
-    # quadsim run writes its tables with pyarrow alone (quadsim.io.write_columns): pandas is
-    # a fifth of the command's start-up.
+    # quadsim run writes its tables with pyarrow alone (quadsim.foundation.storage.write_columns):
+    # pandas is a fifth of the command's start-up.
     args = ["run", "scenarios/hover.yaml", "--quiet", "--out", str(tmp_path),
             "--set", "duration=0.5"]  # fmt: skip
     imported = _imported_after(args)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from quadsim.integrators import RK4, ExplicitEuler, integrate_fixed_step
-from quadsim.model import Exogenous, VehicleParams, state_derivative
+from quadsim.plant.integrators import RK4, ExplicitEuler, integrate_fixed_step
+from quadsim.plant.model import Exogenous, VehicleParams, state_derivative
 
 
 def order_conditions(method) -> dict[str, tuple[float, float]]:

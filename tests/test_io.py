@@ -14,14 +14,20 @@ from pathlib import Path
 import pytest
 
 import quadsim
-from quadsim.io import OWNER_FILE, clean_abandoned_partials, owner_gone, owner_record
+import quadsim.simulation.provenance
+from quadsim.foundation.storage import (
+    OWNER_FILE,
+    clean_abandoned_partials,
+    owner_gone,
+    owner_record,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
 KILLED_RUN = """
 import os, signal, sys
 from pathlib import Path
-from quadsim.io import publish_folder
+from quadsim.foundation.storage import publish_folder
 def fill(folder):
     (folder / "timeseries.parquet").write_bytes(b"x" * 200_000)
     os.kill(os.getpid(), signal.SIGKILL)  # killed while the result folder is assembled
@@ -76,7 +82,7 @@ def test_next_run_removes_the_partial_folder_of_a_killed_run_only(tmp_path):
     scenario.write_text(SCENARIO)
     from typer.testing import CliRunner
 
-    from quadsim.cli import app
+    from quadsim.cli.app import app
 
     result = CliRunner().invoke(app, ["run", str(scenario), "-o", str(out), "-q"])
     assert result.exit_code == 0, result.output
@@ -120,8 +126,8 @@ def test_a_built_wheel_records_its_commit(tmp_path):
         # Import the installed copy, not this checkout (whose editable finder comes first).
         "sys.meta_path = [f for f in sys.meta_path if 'editable' not in repr(f)]\n"
         f"sys.path.insert(0, {str(site)!r})\n"
-        "import quadsim, quadsim.io\n"
-        "print(json.dumps([quadsim.__file__, quadsim.io.provenance()]))\n"
+        "import quadsim, quadsim.simulation.provenance\n"
+        "print(json.dumps([quadsim.__file__, quadsim.simulation.provenance.provenance()]))\n"
     )
     done = subprocess.run(
         [sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True, check=True
@@ -137,20 +143,24 @@ def test_a_checkout_records_its_head():
     head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True)
     if head.returncode != 0 or not Path(quadsim.__file__).is_relative_to(ROOT):
         pytest.skip("not running from a git checkout")
-    prov = quadsim.io.provenance()
+    prov = quadsim.simulation.provenance.provenance()
     assert prov["git_commit"].removesuffix("+dirty") == head.stdout.strip()
     assert prov["git_commit_source"] == "checkout"
 
 
 def test_vcs_install_records_the_commit_pip_recorded(monkeypatch):
-    monkeypatch.setattr(quadsim.io, "git_commit", lambda start=None: None)
-    monkeypatch.setattr(quadsim.io, "BUILD_INFO", Path("/nonexistent/_build_info.json"))
+    monkeypatch.setattr(quadsim.simulation.provenance, "git_commit", lambda start=None: None)
     monkeypatch.setattr(
-        quadsim.io,
+        quadsim.simulation.provenance, "BUILD_INFO", Path("/nonexistent/_build_info.json")
+    )
+    monkeypatch.setattr(
+        quadsim.simulation.provenance,
         "_installed_direct_url",
         lambda: {"url": "https://example.org/q.git", "vcs_info": {"vcs": "git", "commit_id": "ab"}},
     )
-    assert quadsim.io.source_commit() == ("ab", "vcs_url")
-    monkeypatch.setattr(quadsim.io, "_installed_direct_url", lambda: {})
-    assert quadsim.io.provenance()["git_commit"] is None  # nothing to know it from
-    assert quadsim.io.provenance()["quadsim"] == quadsim.__version__
+    assert quadsim.simulation.provenance.source_commit() == ("ab", "vcs_url")
+    monkeypatch.setattr(quadsim.simulation.provenance, "_installed_direct_url", lambda: {})
+    assert (
+        quadsim.simulation.provenance.provenance()["git_commit"] is None
+    )  # nothing to know it from
+    assert quadsim.simulation.provenance.provenance()["quadsim"] == quadsim.__version__

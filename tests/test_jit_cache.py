@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from quadsim import jit
+from quadsim.foundation import jit
 
 ROOT = Path(__file__).resolve().parents[1]
 

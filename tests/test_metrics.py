@@ -1,4 +1,4 @@
-r"""Tests of quadsim.metrics against closed forms and independent root finding.
+r"""Tests of quadsim.simulation.metrics against closed forms and independent root finding.
 
 Tolerances are derived, not tuned:
 
@@ -21,10 +21,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
-from quadsim.metrics import MetricSettings, divergence, input_metrics, tracking_metrics
+from quadsim.simulation.metrics import MetricSettings, divergence, input_metrics, tracking_metrics
 
 try:
-    from quadsim.trajectories import StepSegment
+    from quadsim.plant.trajectories import StepSegment
 except ImportError:  # pragma: no cover - only before trajectories.py lands
 
     @dataclass(frozen=True)
@@ -473,9 +473,9 @@ def test_every_summary_metric_has_a_unit():
     """Figures label their axes with metric_unit: no metric column of a run may lack one."""
     from conftest import make_scenario
 
-    from quadsim.compare import ID_COLUMNS
-    from quadsim.metrics import metric_unit
-    from quadsim.simulation import simulate
+    from quadsim.gate.compare import ID_COLUMNS
+    from quadsim.simulation.batch import simulate
+    from quadsim.simulation.metrics import metric_unit
 
     summary = simulate(make_scenario()).summary
     missing = [c for c in summary.columns if c not in ID_COLUMNS and not metric_unit(c)]

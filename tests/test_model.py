@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadsim.integrators import RK4, integrate_fixed_step
-from quadsim.model import (
+from quadsim.plant.integrators import RK4, integrate_fixed_step
+from quadsim.plant.model import (
     PHI,
     PSI,
     THETA,
@@ -23,7 +23,7 @@ from quadsim.model import (
     state_derivative,
 )
 from quadsim.schema import scenario_from_dict
-from quadsim.simulation import simulate
+from quadsim.simulation.batch import simulate
 
 EPS = np.finfo(float).eps
 

@@ -10,9 +10,9 @@ import pytest
 import yaml
 from test_cli import SCENARIO, invoke
 
-from quadsim.errors import ScenarioError
-from quadsim.overrides import apply_overrides
+from quadsim.foundation.errors import ScenarioError
 from quadsim.schema import load_scenario, scenario_from_dict
+from quadsim.schema.overrides import apply_overrides
 
 
 @pytest.fixture

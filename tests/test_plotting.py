@@ -13,13 +13,8 @@ from typer.testing import CliRunner
 
 pytest.importorskip("matplotlib")
 
-from quadsim.cli import app  # noqa: E402
-from quadsim.plotting import (  # noqa: E402
-    controller_color,
-    load_run,
-    make_figures,
-    sweep_figure,
-)
+from quadsim.cli.app import app  # noqa: E402
+from quadsim.results.plotting import controller_color, load_run, make_figures, sweep_figure
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 runner = CliRunner()
@@ -47,9 +42,9 @@ def _scenario(mass: float, name: str) -> dict:
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory):
     """Exact (2 kg) and uncertain (4 kg) mass, 1 s each, written as ``quadsim run`` does."""
-    from quadsim.io import write_run
+    from quadsim.results.folders import write_run
     from quadsim.schema import scenario_from_dict
-    from quadsim.simulation import simulate
+    from quadsim.simulation.batch import simulate
 
     out = tmp_path_factory.mktemp("results")
     folders = []
@@ -190,8 +185,8 @@ def sweeps(tmp_path_factory):
     """A 1-D sweep with replicates, a 2-D grid and a Monte Carlo, short and in calm air."""
     from test_sweep import BASE
 
+    from quadsim.experiments.sweep import SweepSpec, expand, run_sweep
     from quadsim.schema import scenario_from_dict
-    from quadsim.sweeps import SweepSpec, expand, run_sweep
 
     out = tmp_path_factory.mktemp("sweeps")
     base = scenario_from_dict(
@@ -252,8 +247,8 @@ def test_map_cells_are_the_summary_values_on_one_shared_scale(sweeps):
 
 
 def test_map_colour_scale_is_logarithmic_over_decades(tmp_path):
-    from quadsim.plotting import RunData, map_figure
-    from quadsim.statistics import describe
+    from quadsim.experiments.statistics import describe
+    from quadsim.results.plotting import RunData, map_figure
 
     rows = [
         {"point": i, "param_beta": b, "param_mass": m, "controller": c, "diverged": False,

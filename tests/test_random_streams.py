@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 from conftest import make_scenario
 
-from quadsim.simulation import simulate
-from quadsim.wind import scenario_wind_series
+from quadsim.plant.wind import scenario_wind_series
+from quadsim.simulation.batch import simulate
 
 WIND = {"constant": [1.0, 0.0, 0.0], "turbulence": {"intensity": "moderate"}}
 
@@ -59,7 +59,7 @@ def test_other_seeds_give_independent_wind():
     series = _series([a, b])
     assert np.abs(series[:, 0] - series[:, 1]).max() > 0.1
     # The streams behind them: 10^5 normals per seed, correlation ~ N(0, 1/sqrt(n)).
-    from quadsim.streams import TURBULENCE, stream_seed_sequence
+    from quadsim.foundation.streams import TURBULENCE, stream_seed_sequence
 
     x, y = (
         np.random.default_rng(stream_seed_sequence(s, TURBULENCE)).standard_normal(100_000)
@@ -69,7 +69,7 @@ def test_other_seeds_give_independent_wind():
 
 
 def test_streams_are_keyed_by_seed_and_name_only():
-    from quadsim.streams import SENSORS, TURBULENCE, stream_key, stream_seed_sequence
+    from quadsim.foundation.streams import SENSORS, TURBULENCE, stream_key, stream_seed_sequence
 
     # Pinned: a change of the key derivation would silently change every published result.
     assert stream_key(TURBULENCE) == 0x5800768B32A54C54
@@ -101,7 +101,7 @@ def test_sensor_noise_is_shared_across_masses_with_one_seed():
 
 
 def _sweep(tmp_path, masses, **kw):
-    from quadsim.sweeps import SweepSpec, expand, run_sweep
+    from quadsim.experiments.sweep import SweepSpec, expand, run_sweep
 
     base = _windy(duration=0.6, controllers=["fbl_paper", "fosmc_paper"])
     spec = SweepSpec(name="crn", params={"mass": masses}, replicates=3)
@@ -156,7 +156,7 @@ def test_results_do_not_depend_on_chunking_or_point_order(tmp_path):
 
 
 def test_monte_carlo_draws_have_a_stream_per_parameter(tmp_path):
-    from quadsim.sweeps import SweepSpec, expand
+    from quadsim.experiments.sweep import SweepSpec, expand
 
     base = _windy()
     alone = expand(SweepSpec(params={"mass": "uniform(1.5,5)"}, samples=50, seed=4), base)
@@ -198,15 +198,15 @@ def test_monte_carlo_draws_have_a_stream_per_parameter(tmp_path):
     ],
 )
 def test_bad_seed_options_are_reported(kw, fragment):
-    from quadsim.errors import ScenarioError
-    from quadsim.sweeps import SweepSpec, expand
+    from quadsim.experiments.sweep import SweepSpec, expand
+    from quadsim.foundation.errors import ScenarioError
 
     with pytest.raises(ScenarioError, match=fragment):
         expand(SweepSpec(**kw), _windy())
 
 
 def test_unset_options_leave_old_sweep_folders_unchanged():
-    from quadsim.sweeps import SweepSpec, expand
+    from quadsim.experiments.sweep import SweepSpec, expand
 
     # The folder name of a sweep written before replicates existed (digest of its spec).
     plan = expand(SweepSpec(name="old", params={"mass": "2,3"}), _windy(name="short"))

@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 from pydantic import BaseModel, Field
 
-from quadsim import presets
 from quadsim.controllers import (
     Controller,
     ControllerSpecBase,
@@ -27,13 +26,13 @@ from quadsim.controllers import (
     registry,
 )
 from quadsim.controllers.base import COS_TILT, E_DOT, GRAVITY, MASS, E, label_field
-from quadsim.errors import ScenarioError
-from quadsim.jit import jit
-from quadsim.loop import STANDARD_DIAGNOSTICS, compiled_loop
-from quadsim.schema import scenario_from_dict
-from quadsim.schema.common import PositivePerChannel, _Channels
-from quadsim.simulation import BatchSimulation, bytes_per_lane, simulate
-from quadsim.sweep_targets import resolve_target
+from quadsim.foundation.errors import ScenarioError
+from quadsim.foundation.fields import PositivePerChannel, _Channels
+from quadsim.foundation.jit import jit
+from quadsim.schema import presets, scenario_from_dict
+from quadsim.schema.targets import resolve_target
+from quadsim.simulation.batch import BatchSimulation, bytes_per_lane, simulate
+from quadsim.simulation.loop import STANDARD_DIAGNOSTICS, compiled_loop
 
 TYPES = sorted(controller_types())
 UNIT = re.compile(r"\[[^\]]+\]|\bunitless\b|\bdimensionless\b")

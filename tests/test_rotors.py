@@ -9,12 +9,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from oracle.rotors import RotorModel
 
-from quadsim.errors import ScenarioError
-from quadsim.integrators import RK4
-from quadsim.model import Exogenous, VehicleParams, state_derivative
-from quadsim.rotors import mix, residual_speed, unmix
+from quadsim.foundation.errors import ScenarioError
+from quadsim.plant.integrators import RK4
+from quadsim.plant.model import Exogenous, VehicleParams, state_derivative
+from quadsim.plant.rotors import mix, residual_speed, unmix
 from quadsim.schema import load_scenario
-from quadsim.simulation import simulate
+from quadsim.simulation.batch import simulate
 
 # OS4 (configs/vehicles/os4.yaml)
 B, D, L, M, G = 3.13e-5, 7.5e-7, 0.23, 0.65, 9.81

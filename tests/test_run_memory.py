@@ -6,9 +6,9 @@ import pytest
 from conftest import make_scenario
 from typer.testing import CliRunner
 
-from quadsim import simulation
-from quadsim.cli import app
-from quadsim.errors import ScenarioError
+from quadsim.cli.app import app
+from quadsim.foundation.errors import ScenarioError
+from quadsim.simulation import batch as simulation
 
 
 def test_bytes_per_lane_counts_records_and_operators():

@@ -8,9 +8,9 @@ import pytest
 from conftest import make_scenario
 from oracle.sensors import SensorModel
 
-from quadsim.errors import ScenarioError
-from quadsim.model import STATE_NAMES
-from quadsim.simulation import simulate
+from quadsim.foundation.errors import ScenarioError
+from quadsim.plant.model import STATE_NAMES
+from quadsim.simulation.batch import simulate
 
 NOISE = {"position": 0.01, "velocity": 0.05, "attitude": 0.002, "rates": [0.01, 0.02, 0.03]}
 BIAS = {"position": [0.02, -0.01, 0.005], "attitude": 0.001}

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from conftest import make_scenario
 
-from quadsim.simulation import simulate
+from quadsim.simulation.batch import simulate
 
 #: Columns that legitimately differ between a batch and a single run (the lane's position).
 POSITION_COLUMNS = ["run_index"]
@@ -165,7 +165,7 @@ def test_summary_is_independent_of_its_lane_blocks(monkeypatch):
     """``summarize`` computes the metrics a block of lanes at a time (for the cache); blocks
     of 8 lanes must give the metrics of one block holding the whole batch. Reductions run per
     lane along time, so only the round-off of a reordered vectorised sum may differ: 1e-12."""
-    from quadsim import simulation
+    from quadsim.simulation import batch as simulation
 
     scenarios = varied_scenarios() * 4  # 24 lanes, 18 of them flying one trajectory
     monkeypatch.setattr(simulation, "_SUMMARY_BLOCK_VALUES", 1)  # blocks of 8 lanes

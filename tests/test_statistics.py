@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from scipy import stats as sps
 
-from quadsim.statistics import (
+from quadsim.experiments.statistics import (
     StatisticsError,
     describe,
     paired,

@@ -9,12 +9,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from quadsim.errors import ScenarioError
-from quadsim.fractional.factory import bytes_per_sample
-from quadsim.schema import scenario_from_dict
-from quadsim.simulation import simulate
-from quadsim.sweep_targets import TargetError, resolve_target
-from quadsim.sweeps import (
+from quadsim.experiments.sweep import (
     SweepSpec,
     build_spec,
     bytes_per_lane,
@@ -23,6 +18,11 @@ from quadsim.sweeps import (
     plan_chunks,
     run_sweep,
 )
+from quadsim.foundation.errors import ScenarioError
+from quadsim.fractional.factory import bytes_per_sample
+from quadsim.schema import scenario_from_dict
+from quadsim.schema.targets import TargetError, resolve_target
+from quadsim.simulation.batch import simulate
 
 #: A short step response (300 control steps) under the paper's 2 kg -> 4 kg mismatch.
 BASE = {

@@ -14,9 +14,9 @@ import yaml
 from test_sweep import BASE
 from typer.testing import CliRunner
 
-from quadsim.cli import app
+from quadsim.cli.app import app
+from quadsim.experiments.sweep import SweepSpec, expand, run_sweep
 from quadsim.schema import scenario_from_dict
-from quadsim.sweeps import SweepSpec, expand, run_sweep
 
 
 @pytest.fixture
@@ -75,7 +75,7 @@ def test_sigkill_mid_sweep_then_rerun_equals_uninterrupted(base_file, tmp_path):
     command = [
         sys.executable,
         "-m",
-        "quadsim.cli",
+        "quadsim.cli.app",
         "sweep",
         str(base_file),
         "-o",

@@ -8,9 +8,9 @@ import pandas as pd
 import pytest
 from test_sweep import BASE
 
-from quadsim import loop as kernels
+from quadsim.experiments.sweep import SweepSpec, expand, run_chunk, run_sweep
 from quadsim.schema import scenario_from_dict
-from quadsim.sweeps import SweepSpec, expand, run_chunk, run_sweep
+from quadsim.simulation import loop as kernels
 
 distributed = pytest.importorskip("distributed")
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from quadsim.sweep_grammar import Distribution, GrammarError, parse_values
+from quadsim.experiments.values import Distribution, GrammarError, parse_values
 
 
 def test_linspace_and_logspace_equal_numpy():

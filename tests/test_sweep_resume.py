@@ -19,10 +19,10 @@ import yaml
 from test_sweep import BASE
 from typer.testing import CliRunner
 
-from quadsim.cli import app
-from quadsim.io import FolderLock
+from quadsim.cli.app import app
+from quadsim.experiments.sweep import LOCK_FILE, SweepFolderError, SweepSpec, expand, run_sweep
+from quadsim.foundation.storage import FolderLock
 from quadsim.schema import scenario_from_dict
-from quadsim.sweeps import LOCK_FILE, SweepFolderError, SweepSpec, expand, run_sweep
 
 PARAMS = ["-p", "beta=0.3,0.5,0.7,0.9"]
 
@@ -142,7 +142,7 @@ def test_second_process_on_a_running_sweep_is_refused(base_file, tmp_path):
 
 def test_two_concurrent_resumes_do_not_both_compute(base_file, tmp_path):
     out = tmp_path / "o"
-    command = [sys.executable, "-m", "quadsim.cli", "sweep", str(base_file), "-o", str(out),
+    command = [sys.executable, "-m", "quadsim.cli.app", "sweep", str(base_file), "-o", str(out),
                "-q", "-p", "beta=linspace(0.1,0.9,12)", "--chunk-points", "1"]  # fmt: skip
     first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -168,7 +168,7 @@ def test_two_concurrent_resumes_do_not_both_compute(base_file, tmp_path):
 KILLED_WRITE = """
 import os, signal, sys
 from pathlib import Path
-from quadsim.io import atomic_write
+from quadsim.foundation.storage import atomic_write
 def write(tmp):
     tmp.write_bytes(b"x" * 100_000)
     os.kill(os.getpid(), signal.SIGKILL)  # killed mid-write, as a sweep killed in a chunk
@@ -231,7 +231,7 @@ def _running(pid: int) -> bool:
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_workers_end_when_the_sweep_process_is_killed(base_file, tmp_path, sig):
-    command = [sys.executable, "-m", "quadsim.cli", "sweep", str(base_file),
+    command = [sys.executable, "-m", "quadsim.cli.app", "sweep", str(base_file),
                "-o", str(tmp_path / "o"), "-q", "-p", "beta=linspace(0.05,0.95,40)",
                "--chunk-points", "1", "--workers", "2"]  # fmt: skip
     proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from quadsim import load_scenario, simulate
-from quadsim.io import arrow_array, write_columns, write_parquet
+from quadsim.foundation.storage import arrow_array, write_columns, write_parquet
 from quadsim.schema import scenario_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 from pydantic import TypeAdapter, ValidationError
 
-from quadsim.schema.trajectory import CircleSpec, SquareSpec, TrajectorySpec
-from quadsim.trajectories import (
+from quadsim.plant.trajectories import (
     Circle,
     FigureEight,
     Hover,
@@ -20,6 +19,7 @@ from quadsim.trajectories import (
     Waypoints,
     minimum_jerk,
 )
+from quadsim.schema.trajectory import CircleSpec, SquareSpec, TrajectorySpec
 
 H = 1e-4
 # Central differences err by at most h^2/6 max|f'''| plus rounding ~eps |f| / h. The third

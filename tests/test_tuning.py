@@ -40,11 +40,18 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from quadsim.cli import app
-from quadsim.objectives import ObjectiveError, parse_constraint, parse_objective
-from quadsim.objectives import aggregate_values as agg_values
+from quadsim.cli.app import app
+from quadsim.experiments.objectives import ObjectiveError, parse_constraint, parse_objective
+from quadsim.experiments.objectives import aggregate_values as agg_values
+from quadsim.experiments.tuning import (
+    TuneError,
+    TuneSpec,
+    build_tune,
+    parse_bound,
+    run_tune,
+    score_summary,
+)
 from quadsim.schema import load_scenario, scenario_from_dict
-from quadsim.tuning import TuneError, TuneSpec, build_tune, parse_bound, run_tune, score_summary
 
 G = 9.8  # paper_2kg's gravity [m/s^2]
 M_HAT = 2.0  # design mass [kg]
@@ -245,7 +252,7 @@ SCRIPT = textwrap.dedent(
     import sys
     sys.path.insert(0, {tests!r})
     from test_tuning import kp_plan
-    from quadsim.tuning import run_tune
+    from quadsim.experiments.tuning import run_tune
     run_tune(kp_plan(dt=0.002, budget={budget}), {out!r}, plot=False)
     """
 )
@@ -381,9 +388,9 @@ def test_controller_preset_from_file(tmp_path):
 
 
 def test_candidates_see_common_random_numbers():
-    # Streams are keyed by seed and stream name (quadsim.streams): two candidates that differ
-    # only in their gains fly the same gusts, another seed flies other gusts.
-    from quadsim.simulation import BatchSimulation
+    # Streams are keyed by seed and stream name (quadsim.foundation.streams): two candidates that
+    # differ only in their gains fly the same gusts, another seed flies other gusts.
+    from quadsim.simulation.batch import BatchSimulation
 
     windy = {**BASE, "wind": {"turbulence": {"intensity": "light"}}, "seed": 5}
     a = scenario_from_dict({**windy, "controllers": ["fbl_paper"]})
@@ -395,7 +402,7 @@ def test_candidates_see_common_random_numbers():
 
 
 def test_shipped_study_plans():
-    from quadsim.tune_study import TABLE, load_study
+    from quadsim.experiments.study import TABLE, load_study
 
     root = Path(__file__).resolve().parents[1]
     spec, base = load_study(root / "scenarios" / "studies" / "tuned_comparison.yaml")
@@ -492,7 +499,7 @@ def test_tied_and_per_channel_parameters():
 
 
 def test_deep_objectives_and_constraints_get_a_message_not_a_recursion_error():
-    from quadsim.objectives import ObjectiveError, parse_constraint, parse_objective
+    from quadsim.experiments.objectives import ObjectiveError, parse_constraint, parse_objective
 
     deep = "(" * 5000 + "mean(z_rmse)" + ")" * 5000
     with pytest.raises(ObjectiveError, match="nests deeper"):

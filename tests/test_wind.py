@@ -1,4 +1,4 @@
-r"""Tests of quadsim.wind: Dryden statistics against the closed-form spectra and covariances.
+r"""Tests of quadsim.plant.wind: Dryden statistics against the closed-form spectra and covariances.
 
 Statistical tolerances come from the estimators' own variances, pooled over R independent runs
 of n samples (total time :math:`T_{tot} = R\,n\,h`):
@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from quadsim.streams import TURBULENCE, stream_seed_sequence
-from quadsim.wind import (
+from quadsim.foundation.streams import TURBULENCE, stream_seed_sequence
+from quadsim.plant.wind import (
     FT,
     KNOT,
     W20_KNOTS,
@@ -214,7 +214,7 @@ def _windy(seed: int):
 
 
 def test_simulated_wind_is_each_runs_own_stream_independent_of_batch_order():
-    from quadsim.simulation import simulate
+    from quadsim.simulation.batch import simulate
 
     a, b = _windy(1), _windy(2)
     ab = simulate([a, b]).timeseries

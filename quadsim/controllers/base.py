@@ -3,7 +3,7 @@ r"""What every controller shares: the cascade, the signals a law sees, and the d
 The cascade
 -----------
 Every controller is a *channel law* inside one cascade, run per lane (one simulated vehicle)
-and per control sample by the compiled loop (:mod:`quadsim.loop`):
+and per control sample by the compiled loop (:mod:`quadsim.simulation.loop`):
 
 1. the desired roll/pitch of this sample are the *state* of a critically damped command filter
    (zero-order hold: the raw command of sample k affects the filter from sample k+1 on), so all
@@ -36,8 +36,8 @@ A controller type is one subclass of :class:`Controller` in one module, register
    ``fractional.method`` realises them; the law calls
    :func:`quadsim.fractional.compiled.step4` on ``ops[i]``.
 5. Write the law, ``law(params, state, signals, ops, lane, k, u, diag, work)``, as a scalar
-   function decorated with :func:`quadsim.jit.jit`: read the sample's signals at the offsets
-   below (``signals[E + c]`` ...), write the thrust and torques into ``u[0:4]`` [N, N m] and
+   function decorated with :func:`quadsim.foundation.jit.jit`: read the sample's signals at the
+   offsets below (``signals[E + c]`` ...), write the thrust and torques into ``u[0:4]`` [N, N m] and
    the declared ``diagnostics`` into ``diag``. ``work`` is scratch of :data:`N_WORK` floats
    (contents undefined on entry; take views such as ``work[0:4]`` instead of allocating, the
    law runs once per lane and sample). ``lane`` and ``k`` (sample index) are what
@@ -60,7 +60,7 @@ offset                content
 ``ACC_D + c``         the reference's second derivative [m/s^2, rad/s^2]
 ``COS_TILT``          cos(phi) cos(theta), floored by the singularity guard [-]
 ``ETA_DOT + i``       Euler angle rates of the measured state, i = phi, theta, psi [rad/s]
-``Y + i``             the measured 12-state (``quadsim.model`` order and units)
+``Y + i``             the measured 12-state (``quadsim.plant.model`` order and units)
 ``MASS``, ``GRAVITY``  design mass [kg] and gravity [m/s^2]
 ``INERTIA + i``       design inertia (Ix, Iy, Iz) [kg m^2]
 ``DRAG + i``          design translational drag (Kt x, y, z) [N s/m]
@@ -79,9 +79,9 @@ from typing import Any, ClassVar
 import numpy as np
 from pydantic import Field
 
-from ..jit import LazyFunction, jit
-from ..model import VehicleParams
-from ..schema.common import StrictModel
+from ..foundation.fields import StrictModel
+from ..foundation.jit import LazyFunction, jit
+from ..plant.model import VehicleParams
 
 __all__ = [
     "ACC_D",

@@ -20,8 +20,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from ..jit import jit
-from ..schema.common import NonNegativePerChannel, PositivePerChannel
+from ..foundation.fields import NonNegativePerChannel, PositivePerChannel
+from ..foundation.jit import jit
 from .base import (
     ACC_D,
     COS_PHI,

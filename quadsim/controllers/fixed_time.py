@@ -76,9 +76,9 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from ..foundation.fields import NonNegativePerChannel, OrderPerChannel, PositivePerChannel
+from ..foundation.jit import jit
 from ..fractional.compiled import step4
-from ..jit import jit
-from ..schema.common import NonNegativePerChannel, OrderPerChannel, PositivePerChannel
 from .base import E_DOT, Controller, E, ParamLayout, label_field, sign, switch
 from .registry import register
 from .sliding_mode import (

@@ -47,9 +47,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field
 
+from ..foundation.fields import CHANNELS, NonNegativePerChannel, PositivePerChannel, _Channels
+from ..foundation.jit import jit
 from ..fractional.compiled import step4
-from ..jit import jit
-from ..schema.common import CHANNELS, NonNegativePerChannel, PositivePerChannel, _Channels
 from .base import (
     E_DOT,
     Controller,

@@ -46,9 +46,14 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from ..foundation.fields import (
+    NonNegativePerChannel,
+    OrderPerChannel,
+    PositivePerChannel,
+    StrictModel,
+)
+from ..foundation.jit import jit
 from ..fractional.compiled import step4
-from ..jit import jit
-from ..schema.common import NonNegativePerChannel, OrderPerChannel, PositivePerChannel, StrictModel
 from .base import (
     ACC_D,
     COS_TILT,

@@ -33,9 +33,9 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from ..foundation.fields import NonNegativePerChannel, OrderPerChannel, PositivePerChannel
+from ..foundation.jit import jit
 from ..fractional.compiled import step4
-from ..jit import jit
-from ..schema.common import NonNegativePerChannel, OrderPerChannel, PositivePerChannel
 from .base import (
     ACC_D,
     COS_TILT,

@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from quadsim.allocator import owner
+from quadsim.foundation.allocator import owner
 
 __all__ = ["OnlineFractionalOperator"]
 
@@ -192,7 +192,8 @@ class OnlineFractionalOperator(abc.ABC):
         self.n = samples_done
 
     def release_buffers(self) -> list[np.ndarray]:
-        """Detach the operator's large buffers and return them (for :data:`quadsim.allocator.POOL`).
+        """Detach the operator's large buffers and return them (for
+        :data:`quadsim.foundation.allocator.POOL`).
 
         The operator cannot be used afterwards. Each returned array owns its memory (the
         base of a view from the pool), so that the pool can tell whether anything else still

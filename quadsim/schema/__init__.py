@@ -1,7 +1,7 @@
 """Scenario schema (pydantic v2): every field with its unit and range, unknown keys rejected.
 
 The names below load on first use (PEP 562): the controller specs live with their laws in
-:mod:`quadsim.controllers`, which itself builds on :mod:`quadsim.schema.common`, so importing
+:mod:`quadsim.controllers`, which itself builds on :mod:`quadsim.foundation.fields`, so importing
 the building blocks must not import the scenario (and with it every controller) first.
 """
 

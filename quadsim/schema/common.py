@@ -1,96 +1,10 @@
-"""Building blocks shared by the scenario schema: strict models and vector/channel types."""
+"""Public import path of :mod:`quadsim.foundation.fields` (the field types of controller specs).
 
-from __future__ import annotations
+This module is that module: importing either gives the same object.
+"""
 
-import operator
-from typing import Annotated, Any
+import sys
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from ..foundation import fields as _module
 
-#: Longest scenario, sweep or controller name [characters]. Names become folder and file names
-#: (``<name>-<10-character hash>``, and a temporary ``.<name>-<hash>.<random>.partial`` while a
-#: result folder is written), which most file systems cap at 255 bytes: 100 leaves room for
-#: the suffixes and for any name a table or a plot legend can show.
-MAX_NAME_LENGTH = 100
-
-
-class FieldValueError(ValueError):
-    """A cross-field check that fails because of one field: ``field`` is its location relative
-    to the model that raised it (e.g. ``("controllers", 1, "name")``), so that the error
-    message names that field instead of the model as a whole."""
-
-    def __init__(self, field: tuple[str | int, ...], message: str):
-        super().__init__(message)
-        self.field = tuple(field)
-
-
-class StrictModel(BaseModel):
-    """Base of every schema model: unknown keys, NaN and infinity are errors."""
-
-    model_config = ConfigDict(
-        extra="forbid", allow_inf_nan=False, populate_by_name=True, validate_default=True
-    )
-
-
-def _broadcast3(value: Any) -> Any:
-    # A scalar means "the same on every axis": drag coefficients are often quoted that way.
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        return (value, value, value)
-    return value
-
-
-Vector3 = tuple[float, float, float]
-NonNegative3 = Annotated[
-    tuple[
-        Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]
-    ],
-    BeforeValidator(_broadcast3),
-]
-Positive3 = Annotated[
-    tuple[
-        Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]
-    ],
-    BeforeValidator(_broadcast3),
-]
-
-CHANNELS: tuple[str, ...] = ("z", "roll", "pitch", "yaw")
-_CHANNEL_VALUES = operator.attrgetter(*CHANNELS)
-
-
-def _broadcast_channels(value: Any) -> Any:
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        return {c: value for c in CHANNELS}
-    return value
-
-
-class _Channels(StrictModel):
-    """Values for the four controlled channels: altitude z and the roll, pitch, yaw angles."""
-
-    def as_tuple(self) -> tuple[float, float, float, float]:
-        return _CHANNEL_VALUES(self)
-
-
-class NonNegativeChannels(_Channels):
-    z: float = Field(ge=0, description="altitude channel")
-    roll: float = Field(ge=0, description="roll channel")
-    pitch: float = Field(ge=0, description="pitch channel")
-    yaw: float = Field(ge=0, description="yaw channel")
-
-
-class PositiveChannels(_Channels):
-    z: float = Field(gt=0, description="altitude channel")
-    roll: float = Field(gt=0, description="roll channel")
-    pitch: float = Field(gt=0, description="pitch channel")
-    yaw: float = Field(gt=0, description="yaw channel")
-
-
-class OrderChannels(_Channels):
-    z: float = Field(ge=0, lt=1, description="altitude channel, 0 <= beta < 1")
-    roll: float = Field(ge=0, lt=1, description="roll channel, 0 <= beta < 1")
-    pitch: float = Field(ge=0, lt=1, description="pitch channel, 0 <= beta < 1")
-    yaw: float = Field(ge=0, lt=1, description="yaw channel, 0 <= beta < 1")
-
-
-NonNegativePerChannel = Annotated[NonNegativeChannels, BeforeValidator(_broadcast_channels)]
-PositivePerChannel = Annotated[PositiveChannels, BeforeValidator(_broadcast_channels)]
-OrderPerChannel = Annotated[OrderChannels, BeforeValidator(_broadcast_channels)]
+sys.modules[__name__] = _module

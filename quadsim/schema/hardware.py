@@ -6,14 +6,14 @@ from typing import Annotated
 
 from pydantic import BeforeValidator, Field
 
-from .common import NonNegative3, StrictModel, Vector3, _broadcast3
+from ..foundation.fields import NonNegative3, StrictModel, Vector3, _broadcast3
 
 #: A signed 3-vector; a scalar means the same value on all three axes.
 Signed3 = Annotated[Vector3, BeforeValidator(_broadcast3)]
 
 
 class RotorSpec(StrictModel):
-    """Plus-configuration rotors between controller and plant (see :mod:`quadsim.rotors`).
+    """Plus-configuration rotors between controller and plant (see :mod:`quadsim.plant.rotors`).
 
     Needs ``thrust_coeff``, ``torque_coeff`` and ``arm_length`` in the vehicle.
     """
@@ -48,10 +48,10 @@ class SensorBiasSpec(StrictModel):
 
 
 class SensorSpec(StrictModel):
-    """What the controllers measure: true state + bias + noise, delayed (see quadsim.sensors).
+    """What the controllers measure: true state + bias + noise, delayed (see quadsim.plant.sensors).
 
     The noise of a run is the stream "sensors" of the scenario seed, and of nothing else (common
-    random numbers, see quadsim.streams).
+    random numbers, see quadsim.foundation.streams).
     """
 
     noise_std: SensorNoiseSpec = Field(

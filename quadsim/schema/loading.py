@@ -1,6 +1,6 @@
 """Reading scenario files: YAML -> validated :class:`Scenario`, or one clear error.
 
-The file itself is read by :mod:`quadsim.reading` (UTF-8, duplicate keys, nesting depth).
+The file itself is read by :mod:`quadsim.foundation.files` (UTF-8, duplicate keys, nesting depth).
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ from typing import Any
 
 from pydantic import BaseModel, Tag, ValidationError
 
-from ..errors import FieldProblem, ScenarioError
-from ..reading import load_yaml_file
-from .common import FieldValueError
+from ..foundation.errors import FieldProblem, ScenarioError
+from ..foundation.fields import FieldValueError
+from ..foundation.files import load_yaml_file
 from .scenario import Scenario
 
 
@@ -103,7 +103,7 @@ def _plugin_hint() -> str:
 
 def _merge_channels(problems: list[FieldProblem]) -> list[FieldProblem]:
     """One problem for a per-channel field whose four channels failed alike (a bad scalar)."""
-    from .common import CHANNELS
+    from ..foundation.fields import CHANNELS
 
     out: list[FieldProblem] = []
     for p in problems:
@@ -240,7 +240,7 @@ def _walk(model: type[BaseModel], loc: tuple[Any, ...]):
 
 
 def _field_description(model: type[BaseModel], loc: tuple[Any, ...]) -> str:
-    from .common import CHANNELS
+    from ..foundation.fields import CHANNELS
 
     path = [owner.model_fields[name] for owner, name in _walk(model, loc)]
     if not path:

@@ -16,10 +16,17 @@ from pydantic import (
     model_validator,
 )
 
-from .. import presets
 from ..controllers import registry as controller_registry
 from ..controllers import spec_union
-from .common import MAX_NAME_LENGTH, FieldValueError, NonNegative3, Positive3, StrictModel, Vector3
+from ..foundation.fields import (
+    MAX_NAME_LENGTH,
+    FieldValueError,
+    NonNegative3,
+    Positive3,
+    StrictModel,
+    Vector3,
+)
+from . import presets
 from .controllers import ControllerSpec
 from .hardware import RotorSpec, SensorSpec
 from .trajectory import TrajectorySpec
@@ -30,11 +37,11 @@ AXES = ("x", "y", "z")
 
 
 class TurbulenceSpec(StrictModel):
-    """Dryden turbulence, MIL-F-8785C low altitude (see :mod:`quadsim.wind`).
+    """Dryden turbulence, MIL-F-8785C low altitude (see :mod:`quadsim.plant.wind`).
 
     Intensity from ``intensity`` (W20 = 15/30/45 kt) or ``w20``; ``sigma`` and ``length_scale``
     override the altitude formulas. The noise is the stream "turbulence" of the scenario seed, and
-    of nothing else (common random numbers, see quadsim.streams).
+    of nothing else (common random numbers, see quadsim.foundation.streams).
     """
 
     model: Literal["dryden"] = Field("dryden", description="turbulence model")
@@ -65,7 +72,7 @@ class TurbulenceSpec(StrictModel):
         None,
         gt=0,
         description="lower bound on V [m/s] near hover (default: sigma_u, the eddy-turnover "
-        "bound; see quadsim.wind)",
+        "bound; see quadsim.plant.wind)",
     )
 
 

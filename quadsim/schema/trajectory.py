@@ -1,7 +1,7 @@
 """Schema of the reference trajectory: one validated spec model per trajectory type.
 
 Each spec is a strict pydantic model (unknown keys, NaN and infinity are errors) tagged by a
-literal ``type`` field, and builds its numerical :class:`quadsim.trajectories.Trajectory` with
+literal ``type`` field, and builds its numerical :class:`quadsim.plant.trajectories.Trajectory` with
 :meth:`build`. :data:`TrajectorySpec` is the discriminated union of all of them.
 """
 
@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from quadsim.trajectories import Circle, FigureEight, Hover, Square, Trajectory, Waypoints
+from quadsim.plant.trajectories import Circle, FigureEight, Hover, Square, Trajectory, Waypoints
 
 __all__ = [
     "HoverStepSpec",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field, model_validator
 
-from .common import FieldValueError, NonNegative3, Positive3, StrictModel
+from ..foundation.fields import FieldValueError, NonNegative3, Positive3, StrictModel
 
 
 class VehicleSpec(StrictModel):

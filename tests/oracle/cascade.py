@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, R, VehicleParams, X, Z
+from quadsim.plant.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, R, VehicleParams, X, Z
 
 #: Channel order of every (L, 4) array: altitude, roll, pitch, yaw.
 CHANNEL_NAMES = ("z", "phi", "theta", "psi")

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadsim.model import PHI, THETA, VZ, Q, R
+from quadsim.plant.model import PHI, THETA, VZ, Q, R
 
 from .cascade import CascadedController, rotational_drift
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import gamma
 
-from quadsim.model import VZ
+from quadsim.plant.model import VZ
 
 from .cascade import rotational_drift
 from .sliding_mode import FractionalSlidingMode

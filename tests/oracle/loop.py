@@ -3,7 +3,7 @@
 This is quadsim's time loop as it stood before the compiled core (numpy, vectorised over the
 lanes, one class per controller), kept as the oracle the compiled loop is checked against
 (``tests/test_backend_consistency.py``). It reuses only the *construction* of a
-:class:`quadsim.simulation.BatchSimulation` (references, plant and design parameters, wind,
+:class:`quadsim.simulation.batch.BatchSimulation` (references, plant and design parameters, wind,
 disturbances, hardware settings) and computes everything per sample on its own: the control
 laws (``tests/oracle/*.py``), the plant and RK4 (``plant.py``), rotors and sensors.
 """
@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadsim.model import Exogenous
-from quadsim.sensors import sensor_seed_sequence
-from quadsim.simulation import AXIS_INDEX, BatchSimulation, _per_state, disturbance_value
+from quadsim.plant.model import Exogenous
+from quadsim.plant.sensors import sensor_seed_sequence
+from quadsim.simulation.batch import AXIS_INDEX, BatchSimulation, _per_state, disturbance_value
 
 from .cascade import ReferenceSample
 from .fbl import FeedbackLinearization

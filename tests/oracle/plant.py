@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadsim.model import PHI, PSI, THETA, VX, VY, VZ, Exogenous, P, Q, R, VehicleParams, X, Z
+from quadsim.plant.model import PHI, PSI, THETA, VX, VY, VZ, Exogenous, P, Q, R, VehicleParams, X, Z
 
 
 def state_derivative(

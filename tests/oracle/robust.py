@@ -46,7 +46,7 @@ from dataclasses import replace
 import numpy as np
 
 from quadsim.fractional import make_online_operator
-from quadsim.model import VZ, P
+from quadsim.plant.model import VZ, P
 
 from .cascade import rotational_drift
 from .sliding_mode import FractionalSlidingMode

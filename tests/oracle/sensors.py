@@ -15,7 +15,7 @@ standard deviation per sample is :math:`\sigma`, whatever dt.
 
 Random streams
 --------------
-One stream per *run*, from :func:`quadsim.streams.run_seed_sequence` with the tag
+One stream per *run*, from :func:`quadsim.foundation.streams.run_seed_sequence` with the tag
 :data:`STREAM_SENSORS`: keyed by the scenario seed and the run's fingerprint, so the same
 scenario gets the same noise in any batch and at any position in it. Every controller of a run
 sees the same noise sequence (common random numbers), so controllers are compared on equal
@@ -30,7 +30,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from quadsim.streams import RunNormals
+from quadsim.foundation.streams import RunNormals
 
 __all__ = ["STATE_GROUPS", "SensorModel"]
 

@@ -33,7 +33,7 @@ import abc
 import numpy as np
 
 from quadsim.fractional import make_online_operator
-from quadsim.model import VZ
+from quadsim.plant.model import VZ
 
 from .cascade import CascadedController, rotational_drift
 

@@ -104,7 +104,7 @@ class MetricSettings:
 
 
 class StepLike(Protocol):
-    """What the metrics need of a step segment (``quadsim.trajectories.StepSegment``).
+    """What the metrics need of a step segment (``quadsim.plant.trajectories.StepSegment``).
 
     The reference holds ``final`` on ``[t_start, t_end]`` after stepping there from
     ``initial`` at ``t_start``.

@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .jit import jit
+from ..foundation.jit import jit
 
 Derivative = Callable[[float, np.ndarray], np.ndarray]
 

@@ -57,7 +57,7 @@ import math
 
 import numpy as np
 
-from .jit import jit
+from ..foundation.jit import jit
 
 __all__ = [
     "mix",

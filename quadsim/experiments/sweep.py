@@ -1,7 +1,7 @@
 r"""Parameter sweeps: many scenario variants as chunks of one batched simulation, resumable.
 
-A sweep is a base scenario and a set of parameters (:mod:`quadsim.sweep_targets`), each with
-values written in the grammar of :mod:`quadsim.sweep_grammar`. :func:`expand` turns it into
+A sweep is a base scenario and a set of parameters (:mod:`quadsim.schema.targets`), each with
+values written in the grammar of :mod:`quadsim.experiments.values`. :func:`expand` turns it into
 *points*, each a fully validated :class:`~quadsim.schema.Scenario`:
 
 - ``grid`` (default): the cartesian product of the parameters' values, the last parameter
@@ -16,16 +16,16 @@ values written in the grammar of :mod:`quadsim.sweep_grammar`. :func:`expand` tu
   Monte Carlo draw).
 
 Random streams of the points (wind, sensor noise) are keyed by the scenario ``seed`` alone
-(:mod:`quadsim.streams`), so every point with the same seed sees the same realisation (common
-random numbers). ``replicates = N`` runs every point with the seeds ``s0, ..., s0 + N - 1``
+(:mod:`quadsim.foundation.streams`), so every point with the same seed sees the same realisation
+(common random numbers). ``replicates = N`` runs every point with the seeds ``s0, ..., s0 + N - 1``
 (``s0`` the base scenario's seed; a ``param_seed`` column): every point then sees the same N
 realisations. ``sample_seeds`` (Monte Carlo) runs draw i with the seed ``s0 + i`` instead, so
 the draws are independent in their wind too and every grid point sees the same (draw, wind)
-pairs. :mod:`quadsim.statistics` summarises the repeats into ``statistics.parquet`` (grouped by
-the list parameters) and ``paired.parquet`` (controller differences on the same points).
+pairs. :mod:`quadsim.experiments.statistics` summarises the repeats into ``statistics.parquet``
+(grouped by the list parameters) and ``paired.parquet`` (controller differences on the same points).
 
 :func:`run_sweep` groups the points into chunks that fit a memory budget and simulates each
-chunk as one :class:`~quadsim.simulation.BatchSimulation`. Every lane of a batch evolves by
+chunk as one :class:`~quadsim.simulation.batch.BatchSimulation`. Every lane of a batch evolves by
 elementwise operations, so point i of a sweep equals a single simulation of the same resolved
 scenario (to round-off of the BLAS sums in the fractional operators). Results go to
 ``OUT/<name>-<hash>/``::
@@ -64,26 +64,26 @@ import numpy as np
 import pandas as pd
 from pydantic import Field, ValidationError, model_serializer
 
-from .errors import FieldProblem, ScenarioError
-from .io import (
+from ..foundation.errors import FieldProblem, ScenarioError
+from ..foundation.fields import MAX_NAME_LENGTH, StrictModel
+from ..foundation.files import load_yaml_file
+from ..foundation.storage import (
     FolderLock,
     FolderLockedError,
-    provenance,
     remove_abandoned_temps,
     write_json,
     write_parquet,
 )
-from .loop import set_threads
-from .loop import threads as kernel_threads
-from .model import INPUT_NAMES, STATE_NAMES
-from .reading import load_yaml_file
-from .schema import Scenario, load_scenario, scenario_from_dict
-from .schema.common import MAX_NAME_LENGTH, StrictModel
-from .schema.loading import problems_from_validation
-from .simulation import BatchSimulation, bytes_per_lane, summarize
-from .streams import stream_seed_sequence
-from .sweep_grammar import Distribution, GrammarError, Scalar, count_points, parse_values
-from .sweep_targets import Target, TargetError, resolve_target, set_path
+from ..foundation.streams import stream_seed_sequence
+from ..plant.model import INPUT_NAMES, STATE_NAMES
+from ..schema import Scenario, load_scenario, scenario_from_dict
+from ..schema.loading import problems_from_validation
+from ..schema.targets import Target, TargetError, resolve_target, set_path
+from ..simulation.batch import BatchSimulation, bytes_per_lane, summarize
+from ..simulation.loop import set_threads
+from ..simulation.loop import threads as kernel_threads
+from ..simulation.provenance import provenance
+from .values import Distribution, GrammarError, Scalar, count_points, parse_values
 from .workers import tie_to_parent
 
 __all__ = [
@@ -980,7 +980,7 @@ def _run_locked(
 
 
 def write_statistics(plan: SweepPlan, summary: pd.DataFrame, folder: Path):
-    """Write ``statistics.parquet`` and ``paired.parquet`` (:mod:`quadsim.statistics`)."""
+    """Write ``statistics.parquet`` and ``paired.parquet`` (:mod:`.statistics`)."""
     from .statistics import sweep_statistics
 
     result = sweep_statistics(summary, plan.group_columns(), plan.spec.paired)

@@ -47,9 +47,9 @@ from typing import Any, NoReturn
 import numpy as np
 import pandas as pd
 
-from .errors import FieldProblem, InputError
-from .expressions import MAX_DEPTH, Expr, ExpressionParser, evaluate, leaves
-from .reading import MAX_NESTING, read_text_file
+from ..foundation.errors import FieldProblem, InputError
+from ..foundation.expressions import MAX_DEPTH, Expr, ExpressionParser, evaluate, leaves
+from ..foundation.files import MAX_NESTING, read_text_file
 
 __all__ = [
     "BASELINE_FORMAT",
@@ -279,7 +279,8 @@ class Ref:
         return f"{self.controller}.{self.metric}"
 
 
-# An expression tree (quadsim.expressions): a float, a Ref, ("neg", e) or (op, left, right).
+# An expression tree (quadsim.foundation.expressions): a float, a Ref, ("neg", e) or (op, left,
+# right).
 
 
 @dataclass(frozen=True)
@@ -620,7 +621,7 @@ def update_baseline(summary: pd.DataFrame, path: str | Path) -> Baseline:
     An existing file's metrics, tolerances and rules are kept; a new file gets
     :data:`DEFAULT_METRICS`, the default tolerance and no rules.
     """
-    from .io import write_text
+    from ..foundation.storage import write_text
 
     path = Path(path)
     template = load_baseline(path) if path.exists() else None

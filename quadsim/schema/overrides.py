@@ -1,6 +1,6 @@
 """``--set PATH=VALUE``: change a scenario from the command line without editing its file.
 
-A path is written in the target grammar of sweeps (:mod:`quadsim.sweep_targets`): a short name
+A path is written in the target grammar of sweeps (:mod:`quadsim.schema.targets`): a short name
 (``mass``, ``beta``, ``beta.z``, ``kp``, ...) or a dotted path into the resolved scenario
 (``plant.mass``, ``controllers.fosmc.beta``, ``disturbances[0].magnitude``). The value is read
 as YAML (``3.5``, ``[1, 0, 0]``, ``tanh``, ``true``, ``{intensity: severe}``). The overrides
@@ -22,9 +22,9 @@ from typing import Any
 
 import yaml
 
-from .errors import FieldProblem, ScenarioError
-from .schema import Scenario, scenario_from_dict
-from .sweep_targets import TargetError, resolve_target, set_path
+from ..foundation.errors import FieldProblem, ScenarioError
+from . import Scenario, scenario_from_dict
+from .targets import TargetError, resolve_target, set_path
 
 __all__ = ["Override", "apply_overrides", "parse_override"]
 

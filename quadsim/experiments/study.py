@@ -19,7 +19,7 @@ A study file is a scenario with a ``study:`` block (``quadsim tune STUDY.yaml`` 
         samples: 16
         seed: 99
 
-Each controller is tuned by :func:`quadsim.tuning.run_tune` with the same objective,
+Each controller is tuned by :func:`quadsim.experiments.tuning.run_tune` with the same objective,
 constraints, robustness set, population, budget and seed, so none gets more search than
 another. Every preset and its tuned controller are then flown on the tuning members and on the
 held-out members, one simulation per member (as ``quadsim run`` flies them), and the table
@@ -39,11 +39,12 @@ import pandas as pd
 import yaml
 from pydantic import Field, ValidationError
 
-from .errors import FieldProblem
-from .io import provenance, write_json, write_parquet, write_text
-from .schema import Scenario, scenario_from_dict
-from .schema.common import StrictModel
-from .schema.loading import problems_from_validation
+from ..foundation.errors import FieldProblem
+from ..foundation.fields import StrictModel
+from ..foundation.storage import write_json, write_parquet, write_text
+from ..schema import Scenario, scenario_from_dict
+from ..schema.loading import problems_from_validation
+from ..simulation.provenance import provenance
 from .tuning import (
     RobustnessSpec,
     TuneError,
@@ -104,7 +105,7 @@ def load_study(path: str | Path) -> tuple[StudySpec, Scenario] | None:
 
 def _flights(plan: TunePlan, controller: dict[str, Any], members: list[Scenario]) -> pd.DataFrame:
     """One ``simulate()`` per member, as ``quadsim run`` flies a scenario file."""
-    from .simulation import simulate
+    from ..simulation.batch import simulate
 
     rows = [
         simulate(Scenario.model_validate({**m.resolved(), "controllers": [controller]})).summary
@@ -136,7 +137,7 @@ def run_study(
     announce : callable, optional
         Called with a line as each controller starts.
     **options
-        Passed to :func:`quadsim.tuning.run_tune` (``max_memory``).
+        Passed to :func:`quadsim.experiments.tuning.run_tune` (``max_memory``).
 
     Returns
     -------

@@ -47,7 +47,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from .metrics import metric_unit
+from ..simulation.metrics import metric_unit
 
 __all__ = [
     "CONFIDENCE",

@@ -28,9 +28,9 @@ import numpy as np
 
 __all__ = ["SENSORS", "TURBULENCE", "RunNormals", "stream_key", "stream_seed_sequence"]
 
-#: Stream name of the Dryden turbulence of a run (:mod:`quadsim.wind`).
+#: Stream name of the Dryden turbulence of a run (:mod:`quadsim.plant.wind`).
 TURBULENCE = "turbulence"
-#: Stream name of the sensor noise of a run (:mod:`quadsim.sensors`).
+#: Stream name of the sensor noise of a run (:mod:`quadsim.plant.sensors`).
 SENSORS = "sensors"
 
 

@@ -21,9 +21,9 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from .compare import param_columns
-from .headline import OPTIONAL_METRICS, REPORT_METRICS
-from .metrics import metric_unit
+from ..gate.compare import param_columns
+from ..simulation.columns import OPTIONAL_METRICS, REPORT_METRICS
+from ..simulation.metrics import metric_unit
 
 __all__ = ["REPORT_METRICS", "render_report", "write_report"]
 
@@ -270,7 +270,7 @@ def write_report(
     metrics: Sequence[str] | None = None,
 ) -> Path:
     """Write the report (atomically) to ``out``, by default ``<first folder>/report.html``."""
-    from .io import write_text
+    from ..foundation.storage import write_text
 
     path = Path(out) if out is not None else Path(folders[0]) / "report.html"
     write_text(render_report(folders, metrics), path)

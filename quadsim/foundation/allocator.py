@@ -1,7 +1,7 @@
 """Memory for the simulation: glibc tuning for mid-sized temporaries, a pool for large arrays.
 
 The far-field FFT blocks of the fractional operators (:mod:`quadsim.fractional.partitioned`)
-and the lane blocks of :func:`quadsim.simulation.summarize` make temporaries of about 1-4 MB,
+and the lane blocks of :func:`quadsim.simulation.batch.summarize` make temporaries of about 1-4 MB,
 thousands of times per run. glibc serves allocations above its mmap threshold (128 KiB at
 start, raised on the fly up to 32 MiB) with fresh ``mmap`` pages and returns freed heap
 memory above its trim threshold to the system, so most of those temporaries arrive as fresh
@@ -23,9 +23,9 @@ accumulators: about 600 MB at 4096 lanes x 500 steps of FOSMC) are mapped fresh 
 and unmapped after it, and each fresh page costs a fault and the kernel's clearing of it. On
 the machine of ``docs/benchmarks.md`` that was 0.1-1.7 s of system time per 4096 x 500 batch,
 varying from run to run with the state of the kernel's huge pages: the largest share, and
-the noisiest, of the time loop. :func:`quadsim.simulation.simulate` therefore takes these arrays
-from :data:`POOL` and gives them back when it is done with them, so that the batches of a sweep
-(which have one shape) reuse the same memory. The pool keeps at most :data:`POOL_SHARE` of the
+the noisiest, of the time loop. :func:`quadsim.simulation.batch.simulate` therefore takes these
+arrays from :data:`POOL` and gives them back when it is done with them, so that the batches of a
+sweep (which have one shape) reuse the same memory. The pool keeps at most :data:`POOL_SHARE` of the
 physical memory idle; it takes back only an array nothing else refers to (checked by reference
 count), and it is emptied whenever a batch needs the memory (``_check_memory``). Set
 ``QUADSIM_ARRAY_POOL=0`` to allocate every batch afresh.
@@ -210,5 +210,5 @@ class ArrayPool:
             self._idle.clear()
 
 
-#: The pool :func:`quadsim.simulation.simulate` allocates its large arrays from.
+#: The pool :func:`quadsim.simulation.batch.simulate` allocates its large arrays from.
 POOL = ArrayPool()

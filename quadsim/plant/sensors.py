@@ -16,8 +16,8 @@ standard deviation per sample is :math:`\sigma`, whatever dt.
 Random streams
 --------------
 One stream per *run*, :func:`sensor_seed_sequence`: keyed by the scenario's ``seed`` and the
-stream name ``"sensors"`` alone (:func:`quadsim.streams.stream_seed_sequence`), so runs with
-the same seed get the same noise in any batch, at any position in it, and whatever their mass,
+stream name ``"sensors"`` alone (:func:`quadsim.foundation.streams.stream_seed_sequence`), so runs
+with the same seed get the same noise in any batch, at any position in it, and whatever their mass,
 gains or sensor levels (common random numbers, ``docs/random_streams.md``). Every controller of
 a run sees the same noise sequence. The twelve normals of a sample are always drawn, even for
 components with zero standard deviation, so changing one group's level does not reshuffle
@@ -30,8 +30,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .jit import jit
-from .streams import SENSORS, RunNormals, stream_seed_sequence
+from ..foundation.jit import jit
+from ..foundation.streams import SENSORS, RunNormals, stream_seed_sequence
 
 __all__ = [
     "STATE_GROUPS",
@@ -53,8 +53,8 @@ def sensor_seed_sequence(scenario) -> np.random.SeedSequence:
     """The sensor-noise stream of one run (a :class:`quadsim.schema.Scenario`).
 
     Keyed by the scenario's ``seed`` and the stream name ``"sensors"`` only
-    (:func:`quadsim.streams.stream_seed_sequence`), never by the scenario's fingerprint: runs
-    with the same seed get the same noise sequence whatever their mass, gains or sensor levels
+    (:func:`quadsim.foundation.streams.stream_seed_sequence`), never by the scenario's fingerprint:
+    runs with the same seed get the same noise sequence whatever their mass, gains or sensor levels
     (common random numbers; see ``docs/random_streams.md``).
     """
     return stream_seed_sequence(scenario.seed, SENSORS)

@@ -26,7 +26,7 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from .controllers import sweep_names
+from ..controllers import sweep_names
 
 __all__ = ["Target", "TargetError", "resolve_target", "set_path", "short_names"]
 

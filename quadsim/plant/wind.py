@@ -1,7 +1,7 @@
 r"""Wind models: Dryden turbulence (MIL-F-8785C, low altitude) and ``1 - cos`` discrete gusts.
 
 Wind acts on the vehicle through drag on the air-relative velocity :math:`v - v_{wind}`
-(:func:`quadsim.model.state_derivative`); this module only produces :math:`v_{wind}(t)`.
+(:func:`quadsim.plant.model.state_derivative`); this module only produces :math:`v_{wind}(t)`.
 
 Dryden spectra and the :math:`\pi` convention
 ---------------------------------------------
@@ -67,11 +67,11 @@ modelling choice, stated in every run's resolved scenario (``airspeed_floor``).
 
 Random streams
 --------------
-The turbulence of a run is drawn from the stream named :data:`quadsim.streams.TURBULENCE`
-under the scenario's ``seed`` (:func:`quadsim.streams.stream_seed_sequence`), and from nothing
-else: runs with the same seed see the same white noise whatever their mass, gains, controllers,
-batch or position in it (common random numbers), and the same turbulence wherever their Dryden
-filters agree. Gusts are deterministic. See ``docs/random_streams.md``.
+The turbulence of a run is drawn from the stream named :data:`quadsim.foundation.streams.TURBULENCE`
+under the scenario's ``seed`` (:func:`quadsim.foundation.streams.stream_seed_sequence`), and from
+nothing else: runs with the same seed see the same white noise whatever their mass, gains,
+controllers, batch or position in it (common random numbers), and the same turbulence wherever their
+Dryden filters agree. Gusts are deterministic. See ``docs/random_streams.md``.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .streams import TURBULENCE, RunNormals, stream_seed_sequence
+from ..foundation.streams import TURBULENCE, RunNormals, stream_seed_sequence
 
 __all__ = [
     "FT",
@@ -103,7 +103,7 @@ KNOT = 1852.0 / 3600.0  #: metres per second per knot
 W20_KNOTS = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
 #: Validity range of the low-altitude model [ft]; altitudes outside are clamped to it.
 LOW_ALTITUDE_RANGE_FT = (10.0, 1000.0)
-#: Name of the turbulence stream (:func:`quadsim.streams.stream_seed_sequence`).
+#: Name of the turbulence stream (:func:`quadsim.foundation.streams.stream_seed_sequence`).
 STREAM_TURBULENCE = TURBULENCE
 
 
@@ -221,7 +221,7 @@ class DrydenTurbulence:
     dt : float
         Sample time [s].
     seeds : sequence of numpy.random.SeedSequence, length R
-        One stream per run (:func:`quadsim.streams.stream_seed_sequence`).
+        One stream per run (:func:`quadsim.foundation.streams.stream_seed_sequence`).
     heading : array_like, shape (R,), optional
         Direction of the u axis in the horizontal plane [rad from x]; default 0.
     chunk : int

@@ -2,9 +2,9 @@ r"""Objectives and constraints of a tuning run: aggregates of metrics over a rob
 
 A candidate controller is flown on every member of a robustness set (plant masses, inertia
 scales, wind seeds, ...). Each flight gives one summary row (the metric columns of
-:func:`quadsim.simulation.summarize`); an *aggregate* reduces one metric over the members to
+:func:`quadsim.simulation.batch.summarize`); an *aggregate* reduces one metric over the members to
 one number, and objectives and constraints are arithmetic over aggregates. The grammar extends
-that of :mod:`quadsim.compare`'s relation rules (and, like it, is parsed here and never
+that of :mod:`quadsim.gate.compare`'s relation rules (and, like it, is parsed here and never
 evaluated by Python's ``eval``)::
 
     objective  := expression
@@ -42,9 +42,9 @@ from typing import NoReturn
 
 import numpy as np
 
-from .compare import _COMPARE
-from .errors import FieldProblem, InputError
-from .expressions import Expr, ExpressionParser, evaluate, leaves
+from ..foundation.errors import FieldProblem, InputError
+from ..foundation.expressions import Expr, ExpressionParser, evaluate, leaves
+from ..gate.compare import _COMPARE
 
 __all__ = [
     "AGGREGATES",
@@ -120,7 +120,7 @@ class Param:
         return f"param({self.name})"
 
 
-# An expression tree (quadsim.expressions): a float, an Aggregate, a Param, ("neg", e) or
+# An expression tree (quadsim.foundation.expressions): a float, an Aggregate, a Param, ("neg", e) or
 # (op, left, right).
 
 

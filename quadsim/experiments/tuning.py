@@ -4,17 +4,17 @@ A tuning run (``quadsim tune``) takes a base scenario, one of its controllers an
 (:class:`TuneSpec`, the ``tune:`` block of a tuning file or the command-line options):
 
 - **parameters** with bounds on a linear or log scale, addressed like sweep targets
-  (:mod:`quadsim.sweep_targets`): ``kp`` sets every channel of FBL's Kp to one value (tied),
+  (:mod:`quadsim.schema.targets`): ``kp`` sets every channel of FBL's Kp to one value (tied),
   ``kp.z`` only the altitude channel, ``kp.roll+kp.pitch`` ties two channels;
 - an **objective** and **constraints** over metrics aggregated across the robustness set
-  (:mod:`quadsim.objectives`), e.g. ``mean(z_itae) + 0.05 * mean(u1_chattering)`` and
+  (:mod:`quadsim.experiments.objectives`), e.g. ``mean(z_itae) + 0.05 * mean(u1_chattering)`` and
   ``count(diverged) == 0``;
 - a **robustness set**: a sweep over plant masses, inertia scales, wind seeds, ... written
   exactly as a sweep's parameters (lists, grids, or distributions drawn ``samples`` times with
-  a ``seed``; :mod:`quadsim.sweeps`). The set is drawn once, and every candidate is flown on
-  the same members; random streams are keyed by a run's seed and the stream's name alone
-  (:mod:`quadsim.streams`), so a member's turbulence and sensor noise are the same for every
-  candidate: common random numbers, and differences between candidates are differences of the
+  a ``seed``; :mod:`quadsim.experiments.sweep`). The set is drawn once, and every candidate is flown
+  on the same members; random streams are keyed by a run's seed and the stream's name alone
+  (:mod:`quadsim.foundation.streams`), so a member's turbulence and sensor noise are the same for
+  every candidate: common random numbers, and differences between candidates are differences of the
   controllers, not of the draws.
 
 The optimiser is :func:`scipy.optimize.differential_evolution` with ``vectorized=True`` and
@@ -72,16 +72,20 @@ import pandas as pd
 import yaml
 from pydantic import Field, ValidationError, field_validator
 
-from .errors import FieldProblem, ScenarioError
-from .io import (
+from ..foundation.errors import FieldProblem, ScenarioError
+from ..foundation.fields import StrictModel
+from ..foundation.storage import (
     FolderLock,
     FolderLockedError,
-    provenance,
     remove_abandoned_temps,
     write_json,
     write_parquet,
     write_text,
 )
+from ..schema import Scenario, load_scenario, scenario_from_dict
+from ..schema.loading import problems_from_validation
+from ..schema.targets import Target, TargetError, resolve_target, set_path
+from ..simulation.provenance import provenance
 from .objectives import (
     Aggregate,
     Constraint,
@@ -92,11 +96,7 @@ from .objectives import (
     parse_constraint,
     parse_objective,
 )
-from .schema import Scenario, load_scenario, scenario_from_dict
-from .schema.common import StrictModel
-from .schema.loading import problems_from_validation
-from .sweep_targets import Target, TargetError, resolve_target, set_path
-from .sweeps import DEFAULT_MAX_MEMORY, SweepSpec, expand, plan_chunks
+from .sweep import DEFAULT_MAX_MEMORY, SweepSpec, expand, plan_chunks
 
 __all__ = [
     "Bound",
@@ -147,7 +147,8 @@ class Bound(StrictModel):
 
 
 class RobustnessSpec(StrictModel):
-    """The robustness set: a sweep's parameters, drawn once (:class:`~quadsim.sweeps.SweepSpec`)."""
+    """The robustness set: a sweep's parameters, drawn once
+    (:class:`~quadsim.experiments.sweep.SweepSpec`)."""
 
     params: dict[str, str | float | int | bool | list[str | float | int | bool]] = Field(
         default_factory=dict,
@@ -460,7 +461,7 @@ def _pick_controller(base: Scenario, name: str | None) -> dict[str, Any]:
     try:
         probe = Scenario.model_validate({**resolved, "controllers": [name]})
     except ValidationError:
-        from .presets import available
+        from ..schema.presets import available
 
         names = ", ".join(c["name"] for c in controllers)
         raise TuneError(
@@ -606,9 +607,9 @@ def _check_metrics(plan: TunePlan) -> None:
 
 
 def _metric_names(scenario: Scenario) -> list[str]:
-    """The metric columns :func:`~quadsim.simulation.summarize` gives ``scenario``'s runs."""
-    from . import metrics
-    from .model import INPUT_NAMES
+    """The metric columns :func:`~quadsim.simulation.batch.summarize` gives ``scenario``'s runs."""
+    from ..plant.model import INPUT_NAMES
+    from ..simulation import metrics
 
     t = np.linspace(0.0, 1.0, 5)
     one = np.zeros((5, 1))
@@ -726,7 +727,7 @@ class _Evaluator:
         return [self.cache[_key(u)] for u in U]
 
     def _simulate(self, candidates: list[np.ndarray]) -> None:
-        from .simulation import simulate
+        from ..simulation.batch import simulate
 
         plan = self.plan
         start = time.perf_counter()
@@ -1096,7 +1097,7 @@ def evaluate_preset(plan: TunePlan, controller: dict[str, Any]) -> dict[str, Any
     Each member is simulated alone, as ``quadsim run`` simulates a scenario file, so the
     values are exactly those a user gets by running the member files with the preset.
     """
-    from .simulation import simulate
+    from ..simulation.batch import simulate
 
     rows = []
     for data in plan.member_data:
@@ -1168,7 +1169,7 @@ def _plot(history: pd.DataFrame, path: Path, plan: TunePlan) -> Path | None:
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    from .io import atomic_write
+    from ..foundation.storage import atomic_write
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
     feasible = history[history["feasible"]]
@@ -1208,7 +1209,7 @@ def tune(
 
     Examples
     --------
-    >>> quadsim.tuning.tune("scenarios/hover.yaml", controller="fbl",
+    >>> quadsim.experiments.tuning.tune("scenarios/hover.yaml", controller="fbl",
     ...     params={"kp.z": "log(10, 1000)"}, objective="mean(z_ise)")  # doctest: +SKIP
     """
     run_options = {

@@ -18,9 +18,9 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from . import __version__
-from .errors import InputError, ScenarioError
-from .headline import HEADLINE_METRICS, OPTIONAL_METRICS
+from .. import __version__
+from ..foundation.errors import InputError, ScenarioError
+from ..simulation.columns import HEADLINE_METRICS, OPTIONAL_METRICS
 
 app = typer.Typer(
     add_completion=False,
@@ -68,7 +68,7 @@ def _fail(exc: InputError) -> None:
 
 def _check_out(out: Path) -> None:
     """Refuse an unusable output folder before any work (not after simulating)."""
-    from .io import check_output_folder
+    from ..foundation.storage import check_output_folder
 
     try:
         check_output_folder(out)
@@ -77,7 +77,7 @@ def _check_out(out: Path) -> None:
 
 
 def _load(path: Path):
-    from .schema import load_scenario
+    from ..schema import load_scenario
 
     try:
         return load_scenario(path)
@@ -97,7 +97,7 @@ def _format(value) -> str:
 
 def _values(summary, name: str) -> list:
     """Column ``name`` of a summary as Python values; ``summary`` is a frame or a dict of
-    columns (:attr:`quadsim.simulation.SimulationResult.summary_columns`)."""
+    columns (:attr:`quadsim.simulation.batch.SimulationResult.summary_columns`)."""
     column = summary[name]
     return column.tolist() if hasattr(column, "tolist") else list(column)
 
@@ -172,7 +172,7 @@ SetOption = Annotated[
 
 def _load_with(path: Path, overrides: list[str] | None):
     """Load a scenario and apply ``--set`` overrides: (scenario, what was applied)."""
-    from .overrides import apply_overrides
+    from ..schema.overrides import apply_overrides
 
     spec = _load(path)
     try:
@@ -190,8 +190,8 @@ def run(
     overrides: SetOption = None,
 ) -> None:
     """Simulate every controller of SCENARIO and write Parquet results to OUT."""
-    from .io import write_run
-    from .simulation import simulate
+    from ..results.folders import write_run
+    from ..simulation.batch import simulate
 
     spec, applied = _load_with(scenario, overrides)
     _check_out(out)
@@ -247,9 +247,9 @@ def compare(
     """Gate RESULTS on a baseline and relation rules: exit 0 pass, 1 fail, 2 bad input."""
     import json
 
-    from .compare import CompareError, load_baseline, load_summaries, update_baseline
-    from .compare import compare as run_compare
-    from .errors import FieldProblem
+    from ..foundation.errors import FieldProblem
+    from ..gate.compare import CompareError, load_baseline, load_summaries, update_baseline
+    from ..gate.compare import compare as run_compare
 
     try:
         summary = load_summaries(results)
@@ -346,10 +346,10 @@ def plot(
     ] = None,
 ) -> None:
     """Plot publication figures from RESULTS: runs overlaid per controller, sweep statistics."""
-    from .compare import CompareError
+    from ..gate.compare import CompareError
 
     try:
-        from .plotting import plot_results
+        from ..results.plotting import plot_results
     except ImportError as exc:  # matplotlib missing: a clear message, not a traceback
         err_console.print(f"quadsim plot needs matplotlib: {exc}")
         raise typer.Exit(code=2) from None
@@ -381,10 +381,10 @@ def report(
     ] = None,
 ) -> None:
     """Write one self-contained HTML report: what ran, metrics, statistics, figures, provenance."""
-    from .compare import CompareError
+    from ..gate.compare import CompareError
 
     try:
-        from .report import write_report
+        from ..results.report import write_report
     except ImportError as exc:
         err_console.print(f"quadsim report needs matplotlib: {exc}")
         raise typer.Exit(code=2) from None
@@ -461,7 +461,7 @@ def sweep(
     from rich.progress import ProgressColumn
     from rich.text import Text
 
-    from .sweeps import (
+    from ..experiments.sweep import (
         build_spec,
         chunk_plan_summary,
         expand,
@@ -587,7 +587,7 @@ def _metric_label(metric: str, unit: str) -> str:
 
 def _print_statistics(name: str, statistics, metrics) -> None:
     """The headline of statistics.parquet and paired.parquet, when points repeat."""
-    from .statistics import headline
+    from ..experiments.statistics import headline
 
     table, pairs = headline(statistics, metrics)
     if table.empty or table["n_runs"].max() < 2:
@@ -688,9 +688,9 @@ def tune(
     A file with a study: block tunes several controllers alike and compares them on held-out
     members (scenarios/studies/tuned_comparison.yaml).
     """
-    from .sweeps import parse_memory, parse_param_option
-    from .tune_study import load_study
-    from .tuning import build_tune, load_tune, merge_spec, run_tune
+    from ..experiments.study import load_study
+    from ..experiments.sweep import parse_memory, parse_param_option
+    from ..experiments.tuning import build_tune, load_tune, merge_spec, run_tune
 
     try:
         study = load_study(source)
@@ -777,7 +777,7 @@ def tune(
 
 
 def _run_study(study, out: Path, memory: int, quiet: bool) -> None:
-    from .tune_study import run_study
+    from ..experiments.study import run_study
 
     spec, base = study
     with progress_bar(

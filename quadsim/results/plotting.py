@@ -12,8 +12,8 @@ Conventions of every figure
   others). Several runs in one figure differ by line style.
 * **Controllers share their axes**: they are overlaid, never split into panels of their own
   (the one exception is a heat map, one panel per controller with one shared colour scale).
-* **Units on every axis** (:func:`quadsim.metrics.metric_unit`); a logarithmic axis or colour
-  scale is used when the data span two decades or more, and it is said in the label.
+* **Units on every axis** (:func:`quadsim.simulation.metrics.metric_unit`); a logarithmic axis or
+  colour scale is used when the data span two decades or more, and it is said in the label.
 * **Legends sit outside the data** (above the axes).
 * **File names carry the study name**: ``<study>_<figure>``; the study of a sweep is its own
   name (``manifest.json``), of runs their scenario names (joined by ``_vs_``) unless given.
@@ -74,16 +74,16 @@ from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from .compare import (
+from ..foundation.errors import FieldProblem
+from ..foundation.files import load_yaml_file
+from ..gate.compare import (
     CompareError,
     ResultsError,
     check_results_folder,
     param_columns,
     read_parquet,
 )
-from .errors import FieldProblem
-from .metrics import metric_unit
-from .reading import load_yaml_file
+from ..simulation.metrics import metric_unit
 
 __all__ = [
     "SWEEP_METRICS",
@@ -543,7 +543,7 @@ def _statistics_of(run: RunData) -> pd.DataFrame:
     """``statistics.parquet``, or the same table computed from the summary if absent."""
     if run.statistics is not None:
         return run.statistics
-    from .statistics import describe
+    from ..experiments.statistics import describe
 
     return describe(run.summary, run.group_columns)
 
@@ -774,7 +774,7 @@ def paired_figure(run: RunData, metrics: Sequence[str]) -> Figure:
 
 
 def _chosen_metrics(summary: pd.DataFrame, metrics: Sequence[str] | None) -> list[str]:
-    from .statistics import metric_columns
+    from ..experiments.statistics import metric_columns
 
     available = metric_columns(summary)
     if metrics is None:
@@ -867,7 +867,7 @@ def save_figures(
     figures: dict[str, Figure], out: str | Path, formats: Sequence[str] = ("png",), dpi: int = 100
 ) -> list[Path]:
     """Write each figure as ``out/<name>.<format>`` (atomically); returns the paths."""
-    from .io import atomic_write
+    from ..foundation.storage import atomic_write
 
     allowed = ("png", "svg", "pdf")
     bad = [f for f in formats if f not in allowed]

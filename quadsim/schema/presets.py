@@ -6,7 +6,7 @@ from functools import cache
 from importlib import resources
 from typing import Any
 
-from .reading import parse_yaml
+from ..foundation.files import parse_yaml
 
 PRESET_KINDS = ("vehicles", "controllers")
 

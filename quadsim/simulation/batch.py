@@ -2,7 +2,7 @@ r"""The batched closed-loop simulation: many runs and controllers as one set of 
 
 Every (run, controller) pair of the scenarios given to :func:`simulate` is one *lane*. Lanes of
 the same controller type form one group with per-lane parameter rows, so a sweep of any size is
-a single compiled time loop (:mod:`quadsim.loop`). At each control sample t_k = k dt the
+a single compiled time loop (:mod:`quadsim.simulation.loop`). At each control sample t_k = k dt the
 controllers compute their inputs, which are held (zero-order hold) while the plant is
 integrated by fixed-step RK4 to t_{k+1}. Wind and disturbances are sampled at t_k and held
 likewise.
@@ -13,8 +13,8 @@ are NaN and its metrics are NaN; the other lanes are unaffected, because every l
 own arithmetic.
 
 Optional blocks sit in the loop only for the lanes whose scenarios ask for them: sensors
-(:mod:`quadsim.sensors`) between the plant state and the controllers, which then see a noisy,
-biased, delayed measurement; rotors (:mod:`quadsim.rotors`) between the controllers and the
+(:mod:`quadsim.plant.sensors`) between the plant state and the controllers, which then see a noisy,
+biased, delayed measurement; rotors (:mod:`quadsim.plant.rotors`) between the controllers and the
 plant, which then gets the thrust and torques of the clipped, lagged rotor speeds and their
 residual speed Omega for the gyroscopic term; and a thrust limit ``thrust_limit``.
 
@@ -34,20 +34,20 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..controllers import registry
+from ..controllers.base import N_CASCADE_STATE, cascade_params
+from ..foundation.allocator import POOL, owner, tune_allocator
+from ..foundation.errors import FieldProblem, ScenarioError
+from ..fractional import make_online_operator
+from ..fractional.factory import bytes_per_sample
+from ..plant.integrators import RK4
+from ..plant.model import INPUT_NAMES, PHI, PSI, STATE_NAMES, THETA, VehicleParams
+from ..plant.sensors import STATE_GROUPS, SensorNoise, sensor_seed_sequence
+from ..plant.wind import scenario_wind_series
+from ..schema import Scenario, VehicleSpec
+from ..schema.scenario import SinusoidDisturbance, StepDisturbance
 from . import loop
 from . import metrics as metric_fns
-from .allocator import POOL, owner, tune_allocator
-from .controllers import registry
-from .controllers.base import N_CASCADE_STATE, cascade_params
-from .errors import FieldProblem, ScenarioError
-from .fractional import make_online_operator
-from .fractional.factory import bytes_per_sample
-from .integrators import RK4
-from .model import INPUT_NAMES, PHI, PSI, STATE_NAMES, THETA, VehicleParams
-from .schema import Scenario, VehicleSpec
-from .schema.scenario import SinusoidDisturbance, StepDisturbance
-from .sensors import STATE_GROUPS, SensorNoise, sensor_seed_sequence
-from .wind import scenario_wind_series
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -847,7 +847,7 @@ def simulate(
     records = sim.run(progress)
     summary = summary_columns(sim, records)
     timeseries = timeseries_columns(sim, records)
-    # The large arrays go back to the pool for the next batch (quadsim.allocator): the
+    # The large arrays go back to the pool for the next batch (quadsim.foundation.allocator): the
     # records' own arrays once their views are dropped, and the operators' buffers.
     owners = list({id(owner(v)): owner(v) for v in records.values()}.values())
     del records

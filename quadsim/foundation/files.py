@@ -2,9 +2,10 @@
 
 :func:`read_text_file` and :func:`load_yaml_file` read every user file (scenario, sweep and
 baseline files, and the shipped presets): they turn unreadable or undecodable files, YAML
-syntax errors, duplicate keys and absurd nesting into an :class:`~quadsim.errors.InputError`
-naming the file, never into a traceback. This module imports only PyYAML, so anything may use
-it (the presets are read while the scenario schema is being built).
+syntax errors, duplicate keys and absurd nesting into an
+:class:`~quadsim.foundation.errors.InputError` naming the file, never into a traceback. This module
+imports only PyYAML, so anything may use it (the presets are read while the scenario schema is being
+built).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ sensors turn the true state into the measurement (optional), the cascade
 (its :class:`~quadsim.controllers.Controller`'s ``law``) returns thrust and torques, the
 position loop and command filter prepare the next attitude command, the rotors turn the
 command into what the plant receives (optional), and RK4 integrates the plant
-(:func:`quadsim.model.plant_derivative`) to :math:`t_{k+1}` with the inputs, wind and
+(:func:`quadsim.plant.model.plant_derivative`) to :math:`t_{k+1}` with the inputs, wind and
 disturbances held. Every equation lives in its own module as an ``@jit`` function; this module
 only sequences them and moves data.
 
@@ -48,7 +48,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .controllers.base import (
+from ..controllers.base import (
     DT,
     MASS,
     N_SIGNALS,
@@ -58,12 +58,12 @@ from .controllers.base import (
     cascade_signals,
     filter_update,
 )
-from .fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
-from .integrators import combine, stage_state
-from .jit import bind_dispatchers, numba_module, source_digest
-from .model import plant_derivative
-from .rotors import mix_one, rotor_command, rotor_speed_at
-from .sensors import sensor_measure
+from ..foundation.jit import bind_dispatchers, numba_module, source_digest
+from ..fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
+from ..plant.integrators import combine, stage_state
+from ..plant.model import plant_derivative
+from ..plant.rotors import mix_one, rotor_command, rotor_speed_at
+from ..plant.sensors import sensor_measure
 
 __all__ = [
     "MIN_LANES_PER_THREAD",
@@ -111,7 +111,7 @@ class Refs(NamedTuple):
 
 
 class Plant(NamedTuple):
-    """The simulated plant of every lane (``quadsim.model.VehicleParams`` fields)."""
+    """The simulated plant of every lane (``quadsim.plant.model.VehicleParams`` fields)."""
 
     mass: np.ndarray
     inertia: np.ndarray
@@ -466,7 +466,7 @@ def _source_key(controller: type) -> str:
     fractional step: every module with ``@jit`` functions of quadsim and of the law's own
     package). So the cache entry is named by the digests of those modules *as they were
     imported*
-    (:func:`quadsim.jit.source_digest`) and of this module: editing any of them compiles
+    (:func:`quadsim.foundation.jit.source_digest`) and of this module: editing any of them compiles
     afresh, and a process that imported older code never stores it under a newer name.
     """
     law = controller.law
@@ -488,7 +488,7 @@ def compiled_loop(controller: type) -> Any:
     if key in _loops:
         return _loops[key]
     numba = numba_module()
-    from .jit import cache_dir
+    from ..foundation.jit import cache_dir
 
     name = "_advance__" + re.sub(r"\W", "_", controller.type) + "__" + _source_key(controller)
     namespace = dict(_advance.__globals__)
@@ -532,7 +532,7 @@ def set_threads(n: int | None) -> None:
         At least 1; 1 runs everything in the calling thread. The default is the environment
         variable ``QUADSIM_NUM_THREADS`` if set, else 1 inside a Dask worker, else the number
         of usable cores. Process-pool sweep workers get their share of the cores
-        (``quadsim.sweeps``).
+        (``quadsim.experiments.sweep``).
     """
     global _threads
     if n is not None and n < 1:

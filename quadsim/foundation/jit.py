@@ -1,0 +1,244 @@
+"""Compiled code: the ``@jit`` decorator every per-step function of quadsim is written with.
+
+quadsim's time loop is compiled by numba. Each control law, the plant, the rotor and sensor
+models and the fractional operators are written once, as plain scalar Python functions
+decorated with :func:`jit`, and the loop calls them per lane and sample.
+
+Why a decorator of quadsim's own rather than ``numba.njit``:
+
+1. **Start-up.** Importing numba costs about 0.3 s. ``@jit`` does not import it: the decorated
+   function stays a plain Python object (:class:`LazyFunction`) until the first compiled loop
+   is built, so ``quadsim --version``, ``--help`` and ``validate`` never load numba.
+2. **The disk cache lives outside the package.** numba caches compiled code next to the source
+   by default, i.e. in ``site-packages/quadsim/__pycache__``: files that survive
+   ``pip uninstall`` (and then shadow an editable install as a namespace package) and that an
+   unwritable installation cannot hold ("cannot cache function ...: no locator available").
+   :func:`cache_dir` picks a user cache folder instead (``$QUADSIM_CACHE_DIR``, else
+   ``$XDG_CACHE_HOME/quadsim``, else ``~/.cache/quadsim``, else a folder in the temporary
+   directory); where none is writable, quadsim compiles without a disk cache.
+
+Plugin controllers use the same decorator (``from quadsim.foundation.jit import jit``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "LazyFunction",
+    "bind_dispatchers",
+    "cache_dir",
+    "compiled",
+    "jit",
+    "numba_module",
+    "source_digest",
+]
+
+_pending: list[LazyFunction] = []
+#: SHA-256 of each module that defines ``@jit`` functions, of its file as it was imported.
+_module_digests: dict[str, str] = {}
+_cache_dir: Path | None | bool = False  # False: not decided yet; None: no usable folder
+_numba: Any = None
+
+
+class LazyFunction:
+    """A function to be compiled by numba on first use (see the module docstring).
+
+    Calling it from Python compiles it and calls the compiled version; referencing it from
+    another ``@jit`` function makes numba type it as the compiled dispatcher.
+
+    Attributes
+    ----------
+    py_func : callable
+        The plain Python function.
+    options : dict
+        Options passed to ``numba.njit`` besides ``cache`` (e.g. ``inline="always"``).
+    """
+
+    def __init__(self, py_func: Callable[..., Any], options: dict[str, Any]):
+        self.py_func = py_func
+        self.options = options
+        self._dispatcher: Any = None
+        self.__name__ = py_func.__name__
+        self.__qualname__ = py_func.__qualname__
+        self.__module__ = py_func.__module__
+        self.__doc__ = py_func.__doc__
+        self.__wrapped__ = py_func
+
+    @property
+    def dispatcher(self) -> Any:
+        """The numba dispatcher (compiling lazily; imports numba on first access)."""
+        if self._dispatcher is None:
+            numba = numba_module()
+            options = dict(self.options)
+            cache = options.pop("cache", True) and cache_dir() is not None
+            self._dispatcher = numba.njit(cache=cache, **options)(self.py_func)
+        return self._dispatcher
+
+    def __call__(self, *args: Any) -> Any:
+        return self.dispatcher(*args)
+
+    def __repr__(self) -> str:
+        return f"<quadsim.foundation.jit function {self.__module__}.{self.__qualname__}>"
+
+
+def jit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
+    """Decorate a scalar per-step function for the compiled loop.
+
+    Parameters
+    ----------
+    func : callable
+        A function numba's nopython mode can compile: scalars, numpy arrays, tuples, and
+        calls to other ``@jit`` functions.
+    **options
+        Passed to ``numba.njit`` (``inline="always"`` for small helpers, ``nogil=True``).
+        ``cache=False`` keeps the function out of the disk cache: numba checks a cached
+        function against its own file only, so a function called from Python whose compiled
+        code takes in helpers of other modules (a test driver of the loop's pieces) can
+        otherwise run stale code after those modules change. The compiled loops have no such
+        problem (:func:`quadsim.simulation.loop.compiled_loop` names them by a digest of every
+        module).
+
+    Returns
+    -------
+    LazyFunction
+    """
+    if func is None:
+        return lambda f: jit(f, **options)
+    lazy = LazyFunction(func, options)
+    _pending.append(lazy)
+    _record_module(func.__module__)
+    return lazy
+
+
+def _record_module(name: str) -> None:
+    # Read while the module is being imported: the digest is of the code that runs, even if
+    # the file is edited later in the life of the process.
+    if name in _module_digests:
+        return
+    module = sys.modules.get(name)
+    path = getattr(module, "__file__", None)
+    try:
+        data = Path(path).read_bytes() if path else name.encode()
+    except OSError:
+        data = name.encode()
+    _module_digests[name] = hashlib.sha256(data).hexdigest()
+
+
+def source_digest(packages: tuple[str, ...], extra: str = "") -> str:
+    """A digest of the modules with ``@jit`` functions in ``packages`` (top-level names), as
+    they were imported, and of ``extra``.
+
+    The compiled loops are cached under names that carry it: numba checks a cached function
+    against its own file only, while a loop inlines code of many modules.
+    """
+    digest = hashlib.sha256(extra.encode())
+    for name in sorted(_module_digests):
+        if name.split(".")[0] in packages:
+            digest.update(f"{name}:{_module_digests[name]};".encode())
+    return digest.hexdigest()
+
+
+def bind_dispatchers(namespace: dict[str, Any] | None = None) -> None:
+    """Replace the :class:`LazyFunction` globals of every module with ``@jit`` functions (and
+    of ``namespace``) by their numba dispatchers.
+
+    numba inlines a callee declared ``inline="always"`` only if the global it resolves is a
+    numba dispatcher; any other callable, a :class:`LazyFunction` included, it types through
+    ``typeof`` and calls as a separate function (measured: the plant, the RK stages, the
+    fractional step and the cascade stayed calls, each passing every array as a struct).
+    Once numba is imported, nothing is gained by staying lazy, so the compiled loop calls
+    this before compiling. Calling a dispatcher from Python works as calling the
+    ``LazyFunction`` did.
+    """
+    spaces = [vars(module) for name in list(_module_digests)
+              if (module := sys.modules.get(name)) is not None]  # fmt: skip
+    if namespace is not None:
+        spaces.append(namespace)
+    for space in spaces:
+        for key, value in list(space.items()):
+            if isinstance(value, LazyFunction):
+                space[key] = value.dispatcher
+
+
+def compiled(func: Any) -> Any:
+    """The numba dispatcher of a ``@jit`` function (or ``func`` itself if already compiled)."""
+    return func.dispatcher if isinstance(func, LazyFunction) else func
+
+
+def numba_module() -> Any:
+    """Import numba once, after pointing its disk cache at :func:`cache_dir`."""
+    global _numba
+    if _numba is None:
+        folder = cache_dir()
+        if folder is not None and "NUMBA_CACHE_DIR" not in os.environ:
+            os.environ["NUMBA_CACHE_DIR"] = str(folder)
+        import numba
+        from numba.extending import typeof_impl
+
+        if folder is not None:
+            # Also when numba was imported before, or NUMBA_CACHE_DIR names an unwritable folder.
+            numba.config.CACHE_DIR = str(folder)
+
+        @typeof_impl.register(LazyFunction)
+        def _typeof_lazy(value: LazyFunction, context: Any) -> Any:
+            # A @jit function referenced from compiled code is its dispatcher.
+            return numba.typeof(value.dispatcher)
+
+        _numba = numba
+    return _numba
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-", delete=True)
+        probe.close()
+    except OSError:
+        return False
+    return True
+
+
+def cache_dir() -> Path | None:
+    """The folder of numba's disk cache, or None when no candidate is writable.
+
+    Candidates, first writable wins: ``$NUMBA_CACHE_DIR`` (numba's own variable),
+    ``$QUADSIM_CACHE_DIR``, ``$XDG_CACHE_HOME/quadsim/numba``, ``~/.cache/quadsim/numba``,
+    ``<tempdir>/quadsim-<uid>/numba``. Set ``QUADSIM_CACHE_DIR=""`` (empty) to disable the
+    disk cache.
+    """
+    global _cache_dir
+    if _cache_dir is not False:
+        return _cache_dir  # type: ignore[return-value]
+    candidates: list[Path] = []
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        candidates.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    if "QUADSIM_CACHE_DIR" in os.environ:
+        value = os.environ["QUADSIM_CACHE_DIR"]
+        candidates += [Path(value)] if value else []
+        if not value:
+            _cache_dir = None
+            return None
+    if os.environ.get("XDG_CACHE_HOME"):
+        candidates.append(Path(os.environ["XDG_CACHE_HOME"]) / "quadsim" / "numba")
+    try:
+        candidates.append(Path.home() / ".cache" / "quadsim" / "numba")
+    except RuntimeError:  # no home directory can be determined
+        pass
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    candidates.append(Path(tempfile.gettempdir()) / f"quadsim-{uid}" / "numba")
+    _cache_dir = next((c for c in candidates if _writable(c)), None)
+    if _cache_dir is None:
+        print(
+            "quadsim: no writable cache folder (tried "
+            + ", ".join(map(str, candidates))
+            + "); compiling without a disk cache",
+            file=sys.stderr,
+        )
+    return _cache_dir

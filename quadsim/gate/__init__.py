@@ -1,0 +1,1 @@
+"""The regression gate: result metrics against a committed baseline and relation rules."""

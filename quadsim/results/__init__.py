@@ -1,0 +1,1 @@
+"""Results: a run's folder, reading result tables, figures and the HTML report."""
