@@ -47,7 +47,7 @@ A controller type is one subclass of :class:`Controller` in one module, register
    ``s_z``) and ``sweep_names`` (short sweep names -> spec fields, e.g. ``{"beta": "beta"}``).
 7. Test it: against a closed form or an independent implementation (the built-ins are checked
    against the numpy oracle of ``tests/oracle`` to 1e-12), and with
-   ``tests/test_registry.py``, which checks that every registered type is complete.
+   ``tests/controllers/test_registry.py``, which checks that every registered type is complete.
 
 Signals of one sample (``signals`` argument of a law)
 -----------------------------------------------------

@@ -59,7 +59,7 @@ What it guarantees here: the bound is for the reaching law itself, i.e. for the 
 (:math:`c_n` the correction): an explicit Euler step of the law, which for a decreasing law
 reaches no later than the flow, plus a term that sums to :math:`\lambda \frac{\Delta t}{2}`
 times the velocity change (the error is sampled, not integrated). The cap therefore holds up to
-that O(dt) term; ``tests/test_ft_fosmc.py`` measures 0.90 s against a 1 s bound from
+that O(dt) term; ``tests/controllers/test_fixed_time.py`` measures 0.90 s against a 1 s bound from
 :math:`|S(0)| = 50`. Near :math:`S = 0` the discrete finite-time term chatters in the band
 :math:`|S| \lesssim (\Delta t\, k_1 a / 2)^{1/(1-a)}`, where its map
 :math:`S \mapsto S - \Delta t\, k_1 |S|^a \mathrm{sgn}\, S` is expanding (2e-6 for the

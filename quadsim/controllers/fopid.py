@@ -34,7 +34,7 @@ fractional ones of orders :math:`0 < \lambda, \mu \le 1`, realised by the scenar
 
 With :math:`\lambda = \mu = 1` the law is the ``pid`` type's, term by term and in the same
 floating-point order, except that the integral is the operator's sum instead of a running sum:
-``tests/test_controllers.py`` checks the two to round-off.
+``tests/controllers/test_control_laws.py`` checks the two to round-off.
 
 State: the integral outputs of the previous sample (4). Units: :math:`K_p` [1/s^2],
 :math:`K_i` [s^-(2+λ)], :math:`K_d` [s^(μ-2)], so that every term of v is an acceleration

@@ -7,8 +7,8 @@ one lane's four channels at a time with :func:`step4`, the same sum
 .. math:: y_n = \Delta t^{-a} \sum_{j=0}^{n} w_j x_{n-j}
 
 as the numpy ``step`` of the method (the operations of a sum may be ordered differently, a
-round-off difference, see ``tests/test_backend_consistency.py``). Work that is not per sample,
-the far-field FFT blocks of the partitioned method's long segments (:func:`far_fft_blocks`,
+round-off difference, see ``tests/simulation/test_compiled_equals_oracle.py``). Work that is not per
+sample, the far-field FFT blocks of the partitioned method's long segments (:func:`far_fft_blocks`,
 numpy's FFT compiled by rocket-fft), runs between chunks of samples
 (:meth:`OnlineFractionalOperator.after_chunk`); its short segments are summed here, in the
 loop (:data:`LOOP_SEGMENT`). Once a bank has been stepped by the compiled loop, the operator's

@@ -17,7 +17,7 @@ from quadsim.fractional.weights import gl_weights
 __all__ = ["SOEOperator", "soe_tail_modes"]
 
 # Quadrature rule, tuned once against the recursion weights (orders in [-0.999, 0.999],
-# 1e2 <= N <= 1e7, see tests/test_fractional_soe.py and docs/fractional.md): the relative
+# 1e2 <= N <= 1e7, see tests/fractional/test_soe.py and docs/fractional.md): the relative
 # kernel error stays below tol with a margin of about 3.
 _PANEL_WIDTH = 2.5  # Gauss-Legendre panel width in log(s)
 _LEGENDRE_NODES_PER_DIGIT = 1.25

@@ -20,7 +20,7 @@ residual speed Omega for the gyroscopic term; and a thrust limit ``thrust_limit`
 
 The numpy reference loop this compiled loop replaced lives on as the test suite's oracle
 (``tests/oracle``): every controller, fractional method and hardware block is checked against
-it to 1e-12 (``tests/test_backend_consistency.py``).
+it to 1e-12 (``tests/simulation/test_compiled_equals_oracle.py``).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 This is quadsim's time loop as it stood before the compiled core (numpy, vectorised over the
 lanes, one class per controller), kept as the oracle the compiled loop is checked against
-(``tests/test_backend_consistency.py``). It reuses only the *construction* of a
+(``tests/simulation/test_compiled_equals_oracle.py``). It reuses only the *construction* of a
 :class:`quadsim.simulation.batch.BatchSimulation` (references, plant and design parameters, wind,
 disturbances, hardware settings) and computes everything per sample on its own: the control
 laws (``tests/oracle/*.py``), the plant and RK4 (``plant.py``), rotors and sensors.

@@ -1,0 +1,148 @@
+"""Helpers shared by the tests: short scenarios, result tables and the command runner."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from typer.testing import CliRunner
+
+from quadsim.cli.app import app
+from quadsim.gate.compare import update_baseline
+from quadsim.plant.model import INPUT_NAMES, STATE_NAMES
+from quadsim.schema import Scenario, scenario_from_dict
+
+#: The repository's root folder.
+ROOT = Path(__file__).resolve().parents[1]
+#: Broken scenario files, each refused with one message (tests/schema/test_bad_scenarios.py).
+BAD_SCENARIOS = Path(__file__).resolve().parent / "bad_scenarios"
+
+#: A level hover at 2 m with a small step in x and z at 0.2 s; 2 s at 500 Hz (1000 steps).
+SHORT_HOVER: dict[str, Any] = {
+    "name": "short_hover",
+    "duration": 2.0,
+    "dt": 0.002,
+    "vehicle": "paper_2kg",
+    "trajectory": {
+        "type": "hover",
+        "position": [0.0, 0.0, 2.0],
+        "step": {"time": 0.2, "position": [0.5, 0.0, 2.5], "transition_time": 0.5},
+    },
+    "controllers": ["fbl_paper", "fosmc_paper", "smc_classical"],
+}
+
+
+def make_scenario(base: dict[str, Any] | None = None, **overrides: Any) -> Scenario:
+    """A validated scenario: ``base`` (default :data:`SHORT_HOVER`) with top-level overrides."""
+    data = copy.deepcopy(SHORT_HOVER if base is None else base)
+    data.update(copy.deepcopy(overrides))
+    return scenario_from_dict(data, source="<test>")
+
+
+#: A short sweep base: hover with a step under the 2 kg -> 4 kg mismatch.
+SWEEP_BASE: dict[str, Any] = {
+    "name": "short",
+    "duration": 1.5,
+    "dt": 0.005,
+    "vehicle": "paper_2kg",
+    "plant": {"mass": 4.0},
+    "trajectory": {
+        "type": "hover",
+        "position": [0.0, 0.0, 2.0],
+        "step": {"time": 0.3, "position": [0.5, 0.0, 2.5], "transition_time": 0.4},
+    },
+    "disturbances": [
+        {"kind": "step", "target": "force", "axis": "z", "t_start": 1.0, "magnitude": -2.0}
+    ],
+    "controllers": ["fbl_paper", "fosmc_paper"],
+}
+
+
+#: A short run scenario for the command tests (YAML text).
+CLI_SCENARIO = """\
+name: cli_short
+duration: 0.5
+dt: 0.005
+vehicle: paper_2kg
+plant: {mass: 3.0}
+trajectory:
+  type: hover
+  position: [0.0, 0.0, 2.0]
+  step: {time: 0.1, position: [0.2, 0.0, 2.2], transition_time: 0.2}
+wind: {constant: [1.0, 0.0, 0.0]}
+controllers: [fbl_paper, fosmc_paper]
+output: {decimation: 2}
+"""
+
+REQUIRED_SUMMARY = [
+    "z_ss_error_abs", "z_ss_error_pct", "x_ss_error_abs", "y_ss_error_abs",
+    *(f"{a}_{m}" for m in ("rmse", "iae", "itae", "overshoot_pct") for a in "xyz"),
+    "z_settling_time", "u1_effort", "u1_chattering", "u_phi_chattering",
+    "u_theta_chattering", "u_psi_chattering", "u_phi_effort", "u_theta_effort",
+    "u_psi_effort", "max_tilt_deg", "diverged",
+]  # fmt: skip
+REQUIRED_TIMESERIES = [
+    "run_id", "controller", "step", "t", *STATE_NAMES,
+    "x_ref", "y_ref", "z_ref", "e_x", "e_y", "e_z", *INPUT_NAMES,
+    "wind_x", "wind_y", "wind_z",
+]  # fmt: skip
+
+
+def invoke(*args: str):
+    return CliRunner().invoke(app, list(args))
+
+
+def summary_frame(**overrides: float) -> pd.DataFrame:
+    """Two scenarios x two controllers with round-number metrics."""
+    rows = []
+    for scenario, scale in (("hover4", 1.0), ("square4", 2.0)):
+        for ctrl, err in (("fbl", 1.4), ("fosmc", 0.1)):
+            rows.append(
+                {
+                    "run_id": f"{scenario}-0",
+                    "scenario": scenario,
+                    "controller": ctrl,
+                    "controller_type": ctrl,
+                    "design_mass": 2.0,
+                    "plant_mass": 4.0,
+                    "z_ss_error_pct": err * scale,
+                    "x_overshoot_pct": (10.0 if ctrl == "fbl" else 8.0) * scale,
+                    "z_rmse": 0.05 * scale,
+                    "diverged": False,
+                }
+            )
+    frame = pd.DataFrame(rows)
+    for key, value in overrides.items():
+        scenario, ctrl, metric = key.split("__")
+        mask = (frame.scenario == scenario) & (frame.controller == ctrl)
+        frame.loc[mask, metric] = value
+    return frame
+
+
+def write_results(tmp_path: Path, frame: pd.DataFrame, name: str = "results") -> Path:
+    """One results folder per scenario below ``tmp_path/name`` (as ``quadsim run`` writes)."""
+    top = tmp_path / name
+    for scenario, rows in frame.groupby("scenario"):
+        folder = top / f"{scenario}-abc"
+        folder.mkdir(parents=True)
+        rows.to_parquet(folder / "summary.parquet", index=False)
+    return top
+
+
+def write_baseline(tmp_path: Path, frame: pd.DataFrame, rules=(), tol=None) -> Path:
+    path = tmp_path / "baseline.json"
+    path.write_text(
+        json.dumps(
+            {
+                "format": "quadsim-baseline/1",
+                "metrics": ["z_ss_error_pct", "x_overshoot_pct", "z_rmse", "diverged"],
+                "tolerances": tol or {"default": {"abs": 1e-6, "rel": 0.02}},
+                "rules": list(rules),
+            }
+        )
+    )
+    update_baseline(frame, path)
+    return path
