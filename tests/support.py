@@ -11,7 +11,7 @@ import pandas as pd
 from typer.testing import CliRunner
 
 from quadsim.cli.app import app
-from quadsim.gate.compare import update_baseline
+from quadsim.gate.baseline import update_baseline
 from quadsim.plant.model import INPUT_NAMES, STATE_NAMES
 from quadsim.schema import Scenario, scenario_from_dict
 

@@ -248,8 +248,10 @@ def compare(
     import json
 
     from ..foundation.errors import FieldProblem
-    from ..gate.compare import CompareError, load_baseline, load_summaries, update_baseline
-    from ..gate.compare import compare as run_compare
+    from ..gate.baseline import load_baseline, update_baseline
+    from ..gate.cases import CompareError
+    from ..gate.comparison import compare as run_compare
+    from ..results.tables import load_summaries
 
     try:
         summary = load_summaries(results)
@@ -267,7 +269,7 @@ def compare(
                 "compare", [FieldProblem("", "nothing to check", "--baseline and/or --rule")]
             )
         outcome = run_compare(summary, base, rule or [])
-    except CompareError as exc:
+    except InputError as exc:
         _fail(exc)
     if as_json:
         console.print_json(json.dumps(outcome.to_json()))
@@ -346,7 +348,6 @@ def plot(
     ] = None,
 ) -> None:
     """Plot publication figures from RESULTS: runs overlaid per controller, sweep statistics."""
-    from ..gate.compare import CompareError
 
     try:
         from ..results.plotting import plot_results
@@ -363,7 +364,7 @@ def plot(
             metrics=[m.strip() for m in metrics.split(",") if m.strip()] if metrics else None,
             name=name,
         )
-    except CompareError as exc:
+    except InputError as exc:
         _fail(exc)
     for f in files:
         console.print(str(f))
@@ -381,7 +382,6 @@ def report(
     ] = None,
 ) -> None:
     """Write one self-contained HTML report: what ran, metrics, statistics, figures, provenance."""
-    from ..gate.compare import CompareError
 
     try:
         from ..results.report import write_report
@@ -391,7 +391,7 @@ def report(
     try:
         chosen = [m.strip() for m in metrics.split(",") if m.strip()] if metrics else None
         path = write_report(results, out, chosen)
-    except CompareError as exc:
+    except InputError as exc:
         _fail(exc)
     console.print(f"report: {path}")
 

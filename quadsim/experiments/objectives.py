@@ -43,8 +43,7 @@ from typing import NoReturn
 import numpy as np
 
 from ..foundation.errors import FieldProblem, InputError
-from ..foundation.expressions import Expr, ExpressionParser, evaluate, leaves
-from ..gate.compare import _COMPARE
+from ..foundation.expressions import COMPARISONS, Expr, ExpressionParser, evaluate, leaves
 
 __all__ = [
     "AGGREGATES",
@@ -172,7 +171,7 @@ class Constraint:
         left, right = _value(self.left, values), _value(self.right, values)
         if math.isnan(left) or math.isnan(right):
             return left, right, math.inf
-        if _COMPARE[self.comparison](left, right):
+        if COMPARISONS[self.comparison](left, right):
             return left, right, 0.0
         with np.errstate(all="ignore"):
             if self.comparison in ("<", "<="):

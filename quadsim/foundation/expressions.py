@@ -23,13 +23,30 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-__all__ = ["MAX_DEPTH", "Expr", "ExpressionParser", "depth", "evaluate", "leaves"]
+__all__ = [
+    "COMPARISONS",
+    "MAX_DEPTH",
+    "Expr",
+    "ExpressionParser",
+    "depth",
+    "evaluate",
+    "leaves",
+]
 
 #: Deepest nesting of parentheses and signs, and longest operator chain, accepted.
 MAX_DEPTH = 100
 
 # A tree: a float, a leaf, ("neg", e) or (op, left, right).
 Expr = Any
+
+#: The comparisons of rules and constraints, by their token.
+COMPARISONS: dict[str, Callable[[float, float], bool]] = {
+    "<": lambda a, b: a < b,
+    "<=": lambda a, b: a <= b,
+    ">": lambda a, b: a > b,
+    ">=": lambda a, b: a >= b,
+    "==": lambda a, b: a == b,
+}
 
 
 class ExpressionParser:

@@ -74,18 +74,14 @@ from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from ..foundation.errors import FieldProblem
+from ..foundation.errors import FieldProblem, InputError
 from ..foundation.files import load_yaml_file
-from ..gate.compare import (
-    CompareError,
-    ResultsError,
-    check_results_folder,
-    param_columns,
-    read_parquet,
-)
+from ..simulation.columns import param_columns
 from ..simulation.metrics import metric_unit
+from .tables import ResultsError, check_results_folder, read_parquet
 
 __all__ = [
+    "PlotError",
     "SWEEP_METRICS",
     "RunData",
     "controller_color",
@@ -103,6 +99,13 @@ __all__ = [
     "sweep_figure",
     "trend_figure",
 ]
+
+
+class PlotError(InputError):
+    """Figures that cannot be drawn from the given results or options."""
+
+    heading = "cannot plot"
+
 
 #: Metrics drawn for a sweep unless ``--metrics`` says otherwise.
 SWEEP_METRICS = (
@@ -304,7 +307,7 @@ def _run_handles(runs: Sequence[RunData]) -> list[Line2D]:
 def _runs_with_timeseries(runs: Sequence[RunData]) -> list[RunData]:
     with_ts = [r for r in runs if r.timeseries is not None and not r.is_sweep]
     if not with_ts:
-        raise CompareError(
+        raise PlotError(
             ", ".join(str(r.folder) for r in runs),
             [FieldProblem("timeseries.parquet", "missing", "a run with output.timeseries: true")],
         )
@@ -784,7 +787,7 @@ def _chosen_metrics(summary: pd.DataFrame, metrics: Sequence[str] | None) -> lis
     else:
         unknown = [m for m in metrics if m not in available]
         if unknown:
-            raise CompareError(
+            raise PlotError(
                 "--metrics",
                 [FieldProblem(", ".join(unknown), "not a metric of the results",
                               ", ".join(available))],
@@ -856,7 +859,7 @@ def make_figures(
         if run.is_sweep:
             figures.update(_sweep_figures(run, metrics))
     if not figures:
-        raise CompareError(
+        raise PlotError(
             ", ".join(str(r.folder) for r in runs),
             [FieldProblem("", "nothing to plot", "a run with timeseries.parquet or a sweep")],
         )
@@ -872,9 +875,7 @@ def save_figures(
     allowed = ("png", "svg", "pdf")
     bad = [f for f in formats if f not in allowed]
     if bad:
-        raise CompareError(
-            "--format", [FieldProblem(", ".join(bad), "unknown", ", ".join(allowed))]
-        )
+        raise PlotError("--format", [FieldProblem(", ".join(bad), "unknown", ", ".join(allowed))])
     out = Path(out)
     written = []
     # A fixed hash salt and no creation date keep SVG/PDF output reproducible byte for byte.

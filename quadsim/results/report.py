@@ -21,8 +21,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from ..gate.compare import param_columns
-from ..simulation.columns import OPTIONAL_METRICS, REPORT_METRICS
+from ..simulation.columns import OPTIONAL_METRICS, REPORT_METRICS, param_columns
 from ..simulation.metrics import metric_unit
 
 __all__ = ["REPORT_METRICS", "render_report", "write_report"]

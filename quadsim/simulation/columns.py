@@ -1,11 +1,26 @@
-"""The headline metrics: what ``quadsim run`` prints side by side and the report tabulates.
+"""The columns of a summary table: which identify a row, which are metrics, which to show.
 
-Plain constants, imported by the command line at start-up (so nothing heavy here).
+The headline metrics are what ``quadsim run`` prints side by side and the report tabulates.
+Imported by the command line at start-up, so nothing heavy at import (pandas is imported by
+the functions that take a table).
 """
 
 from __future__ import annotations
 
-__all__ = ["HEADLINE_METRICS", "OPTIONAL_METRICS", "REPORT_METRICS"]
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = [
+    "HEADLINE_METRICS",
+    "ID_COLUMNS",
+    "OPTIONAL_METRICS",
+    "PARAM_PREFIX",
+    "REPORT_METRICS",
+    "metric_columns",
+    "param_columns",
+]
 
 #: Metrics shown side by side after a run (all are in summary.parquet).
 HEADLINE_METRICS = (
@@ -41,3 +56,38 @@ REPORT_METRICS = tuple(
     if metric != "diverged"
     for m in (("x_settling_time", metric) if metric == "z_settling_time" else (metric,))
 )
+
+
+#: Summary columns that identify a row rather than measure it.
+ID_COLUMNS = (
+    "run_id",
+    "scenario",
+    "run_index",
+    "controller",
+    "controller_type",
+    "design_mass",
+    "plant_mass",
+    "status",
+)
+
+
+PARAM_PREFIX = "param_"
+
+
+def param_columns(summary: pd.DataFrame) -> list[str]:
+    """The sweep parameter columns (``param_<name>``) of a summary, sorted."""
+    return sorted(c for c in summary.columns if c.startswith(PARAM_PREFIX))
+
+
+def metric_columns(summary: pd.DataFrame) -> list[str]:
+    """Columns of a summary that are metrics (numeric or boolean, not identifiers)."""
+    import pandas as pd
+
+    return [
+        c
+        for c in summary.columns
+        if c not in ID_COLUMNS
+        and c != "source"
+        and not c.startswith(PARAM_PREFIX)
+        and (pd.api.types.is_numeric_dtype(summary[c]) or pd.api.types.is_bool_dtype(summary[c]))
+    ]

@@ -29,7 +29,7 @@ from quadsim.experiments.values import MAX_POINTS, GrammarError, count_points, p
 from quadsim.foundation.errors import ScenarioError
 from quadsim.foundation.fields import MAX_NAME_LENGTH, StrictModel
 from quadsim.foundation.files import MAX_NESTING, StrictLoader
-from quadsim.gate.compare import MAX_RULE_DEPTH
+from quadsim.gate.rules import MAX_RULE_DEPTH
 from quadsim.schema import load_scenario, scenario_from_dict
 from quadsim.schema.loading import problems_from_validation
 

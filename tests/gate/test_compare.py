@@ -20,15 +20,11 @@ from support import summary_frame, write_baseline, write_results
 from typer.testing import CliRunner
 
 from quadsim.cli.app import app
-from quadsim.gate.compare import (
-    Baseline,
-    CompareError,
-    Tolerance,
-    compare,
-    load_baseline,
-    load_summaries,
-    parse_rule,
-)
+from quadsim.gate.baseline import Baseline, Tolerance, load_baseline
+from quadsim.gate.cases import CompareError
+from quadsim.gate.comparison import compare
+from quadsim.gate.rules import parse_rule
+from quadsim.results.tables import load_summaries
 
 ROOT = Path(__file__).resolve().parents[2]
 SUITE = ROOT / "scenarios" / "ci"

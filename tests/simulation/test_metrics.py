@@ -473,8 +473,8 @@ def test_every_summary_metric_has_a_unit():
     """Figures label their axes with metric_unit: no metric column of a run may lack one."""
     from support import make_scenario
 
-    from quadsim.gate.compare import ID_COLUMNS
     from quadsim.simulation.batch import simulate
+    from quadsim.simulation.columns import ID_COLUMNS
     from quadsim.simulation.metrics import metric_unit
 
     summary = simulate(make_scenario()).summary
