@@ -7,14 +7,27 @@ missing folder, a folder without tables or an unreadable Parquet file is a
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from ..foundation.errors import FieldProblem, InputError
+from ..foundation.files import load_yaml_file
+from ..simulation.columns import param_columns
 
-__all__ = ["ResultsError", "check_results_folder", "load_summaries", "read_parquet"]
+__all__ = [
+    "ResultsError",
+    "RunData",
+    "check_results_folder",
+    "load_run",
+    "load_summaries",
+    "read_parquet",
+]
 
 
 class ResultsError(InputError):
@@ -88,3 +101,112 @@ def read_parquet(path: Path) -> pd.DataFrame:
             "the file as quadsim wrote it: re-run the scenario or sweep to rewrite it",
         )
         raise ResultsError(str(path), [problem]) from None
+
+
+@dataclass
+class RunData:
+    """The tables of one results folder (a run or a sweep).
+
+    Attributes
+    ----------
+    folder : Path
+    name : str
+        The study's name: the scenario of a run, the sweep's own name for a sweep.
+    label : str
+        Short legend text, e.g. ``m = 4 kg (design 2 kg)``.
+    summary, timeseries : pandas.DataFrame
+        ``timeseries`` is None when the run wrote none (or for a sweep).
+    scenario : dict
+        The resolved scenario (``scenario.yaml``), empty if absent.
+    manifest : dict
+        ``manifest.json``, empty if absent.
+    statistics, paired : pandas.DataFrame or None
+        A sweep's ``statistics.parquet`` and ``paired.parquet``.
+    """
+
+    folder: Path
+    name: str
+    label: str
+    summary: pd.DataFrame
+    timeseries: pd.DataFrame | None
+    scenario: dict[str, Any]
+    manifest: dict[str, Any] = field(default_factory=dict)
+    statistics: pd.DataFrame | None = None
+    paired: pd.DataFrame | None = None
+
+    @property
+    def is_sweep(self) -> bool:
+        return self.manifest.get("kind") == "sweep" or bool(param_columns(self.summary))
+
+    @property
+    def controllers(self) -> list[str]:
+        return list(dict.fromkeys(self.summary["controller"].astype(str)))
+
+    @property
+    def group_columns(self) -> list[str]:
+        """Non-random parameters of a sweep: from the manifest, else every varying param."""
+        by = self.manifest.get("statistics", {}).get("by")
+        if by is not None:
+            return list(by)
+        return [
+            p
+            for p in param_columns(self.summary)
+            if p != "param_seed" and self.summary[p].nunique() > 1
+        ]
+
+    @property
+    def drawn_columns(self) -> list[str]:
+        """Parameters that vary within a group: Monte Carlo draws (the seed left out)."""
+        fixed = set(self.group_columns)
+        return [
+            p
+            for p in param_columns(self.summary)
+            if p not in fixed and p != "param_seed" and self.summary[p].nunique() > 1
+        ]
+
+
+def _read_parquet(path: Path) -> pd.DataFrame | None:
+    return read_parquet(path) if path.is_file() else None
+
+
+def load_run(folder: str | Path) -> RunData:
+    """Read one results folder (a run or a sweep) written by quadsim."""
+    folder = Path(folder)
+    check_results_folder(folder)
+    summary_path = folder / "summary.parquet"
+    if not summary_path.is_file():
+        raise ResultsError(
+            str(folder), [FieldProblem("", "no summary.parquet", "a quadsim results folder")]
+        )
+    summary = read_parquet(summary_path)
+    timeseries = _read_parquet(folder / "timeseries.parquet")
+    scenario_path = folder / "scenario.yaml"
+    scenario = load_yaml_file(scenario_path, ResultsError) if scenario_path.is_file() else {}
+    manifest_path = folder / "manifest.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {}
+    if manifest.get("kind") == "sweep" and manifest.get("name"):
+        name = str(manifest["name"])  # a sweep is named after itself, not its base scenario
+    else:
+        name = str(summary["scenario"].iloc[0]) if "scenario" in summary else folder.name
+    return RunData(
+        folder,
+        name,
+        mass_label(summary, name),
+        summary,
+        timeseries,
+        scenario or {},
+        manifest,
+        _read_parquet(folder / "statistics.parquet"),
+        _read_parquet(folder / "paired.parquet"),
+    )
+
+
+def mass_label(summary: pd.DataFrame, name: str) -> str:
+    if {"plant_mass", "design_mass"} <= set(summary.columns) and summary[
+        "plant_mass"
+    ].nunique() == 1:
+        plant, design = float(summary["plant_mass"].iloc[0]), float(summary["design_mass"].iloc[0])
+        if np.isclose(plant, design):
+            return f"m = {plant:g} kg (exact)"
+        return f"m = {plant:g} kg (design {design:g} kg)"
+    return name
