@@ -21,7 +21,10 @@ import resource
 import tempfile
 import time
 
-from quadsim.experiments.sweep import SweepSpec, chunk_plan_summary, expand, parse_memory, run_sweep
+from quadsim.cli.render import chunk_plan_summary
+from quadsim.experiments.chunks import parse_memory
+from quadsim.experiments.sweep import SweepSpec, expand
+from quadsim.experiments.sweep_run import run_sweep
 from quadsim.schema import scenario_from_dict
 
 

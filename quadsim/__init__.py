@@ -31,7 +31,7 @@ _EXPORTS = {
     "SimulationResult": ".simulation.batch",
     "load_scenario": ".schema",
     "simulate": ".simulation.batch",
-    "sweep": ".experiments.sweep",
+    "sweep": ".experiments.sweep_run",
     "write_run": ".results.folders",
 }
 

@@ -461,15 +461,10 @@ def sweep(
     from rich.progress import ProgressColumn
     from rich.text import Text
 
-    from ..experiments.sweep import (
-        build_spec,
-        chunk_plan_summary,
-        expand,
-        headline,
-        parse_memory,
-        parse_param_option,
-        run_sweep,
-    )
+    from ..experiments.chunks import parse_memory
+    from ..experiments.sweep import expand
+    from ..experiments.sweep_run import build_spec, run_sweep
+    from .render import chunk_plan_summary, headline, parse_param_option
 
     _check_out(out)
     try:
@@ -688,9 +683,10 @@ def tune(
     A file with a study: block tunes several controllers alike and compares them on held-out
     members (scenarios/studies/tuned_comparison.yaml).
     """
+    from ..experiments.chunks import parse_memory
     from ..experiments.study import load_study
-    from ..experiments.sweep import parse_memory, parse_param_option
     from ..experiments.tuning import build_tune, load_tune, merge_spec, run_tune
+    from .render import parse_param_option
 
     try:
         study = load_study(source)

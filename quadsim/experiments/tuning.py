@@ -86,6 +86,7 @@ from ..schema import Scenario, load_scenario, scenario_from_dict
 from ..schema.loading import problems_from_validation
 from ..schema.targets import Target, TargetError, resolve_target, set_path
 from ..simulation.provenance import provenance
+from .chunks import DEFAULT_MAX_MEMORY, plan_chunks
 from .objectives import (
     Aggregate,
     Constraint,
@@ -96,7 +97,7 @@ from .objectives import (
     parse_constraint,
     parse_objective,
 )
-from .sweep import DEFAULT_MAX_MEMORY, SweepSpec, expand, plan_chunks
+from .sweep import SweepSpec, expand
 
 __all__ = [
     "Bound",

@@ -183,12 +183,12 @@ def test_run_out_is_a_file_refused_before_simulating(good, tmp_path, monkeypatch
 
 @pytest.mark.parametrize("dry_run", [False, True])
 def test_sweep_out_is_a_file_refused_before_expanding(good, tmp_path, monkeypatch, dry_run):
-    import quadsim.experiments.sweep
+    import quadsim.experiments.sweep_run
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("expanded before checking --out")
 
-    monkeypatch.setattr(quadsim.experiments.sweep, "build_spec", must_not_run)
+    monkeypatch.setattr(quadsim.experiments.sweep_run, "build_spec", must_not_run)
     blocker = tmp_path / "out"
     blocker.write_text("")
     args = ["sweep", good, "-p", "mass=2,3", "-o", blocker] + (["--dry-run"] if dry_run else [])

@@ -8,7 +8,9 @@ import pandas as pd
 import pytest
 from support import SWEEP_BASE as BASE
 
-from quadsim.experiments.sweep import SweepSpec, expand, run_chunk, run_sweep
+from quadsim.experiments.chunks import run_chunk
+from quadsim.experiments.sweep import SweepSpec, expand
+from quadsim.experiments.sweep_run import run_sweep
 from quadsim.schema import scenario_from_dict
 from quadsim.simulation import loop as kernels
 

@@ -10,20 +10,14 @@ import pytest
 import yaml
 from support import SWEEP_BASE as BASE
 
-from quadsim.experiments.sweep import (
-    SweepSpec,
-    build_spec,
-    bytes_per_lane,
-    expand,
-    parse_memory,
-    plan_chunks,
-    run_sweep,
-)
+from quadsim.experiments.chunks import parse_memory, plan_chunks
+from quadsim.experiments.sweep import SweepSpec, expand
+from quadsim.experiments.sweep_run import build_spec, run_sweep
 from quadsim.foundation.errors import ScenarioError
 from quadsim.fractional.factory import bytes_per_sample
 from quadsim.schema import scenario_from_dict
 from quadsim.schema.targets import TargetError, resolve_target
-from quadsim.simulation.batch import simulate
+from quadsim.simulation.batch import bytes_per_lane, simulate
 
 #: A short step response (300 control steps) under the paper's 2 kg -> 4 kg mismatch.
 

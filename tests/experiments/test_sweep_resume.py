@@ -20,7 +20,8 @@ from support import SWEEP_BASE as BASE
 from typer.testing import CliRunner
 
 from quadsim.cli.app import app
-from quadsim.experiments.sweep import LOCK_FILE, SweepFolderError, SweepSpec, expand, run_sweep
+from quadsim.experiments.sweep import SweepSpec, expand
+from quadsim.experiments.sweep_run import LOCK_FILE, SweepFolderError, run_sweep
 from quadsim.foundation.storage import FolderLock
 from quadsim.schema import scenario_from_dict
 

@@ -185,7 +185,8 @@ def sweeps(tmp_path_factory):
     """A 1-D sweep with replicates, a 2-D grid and a Monte Carlo, short and in calm air."""
     from support import SWEEP_BASE as BASE
 
-    from quadsim.experiments.sweep import SweepSpec, expand, run_sweep
+    from quadsim.experiments.sweep import SweepSpec, expand
+    from quadsim.experiments.sweep_run import run_sweep
     from quadsim.schema import scenario_from_dict
 
     out = tmp_path_factory.mktemp("sweeps")

@@ -101,7 +101,8 @@ def test_sensor_noise_is_shared_across_masses_with_one_seed():
 
 
 def _sweep(tmp_path, masses, **kw):
-    from quadsim.experiments.sweep import SweepSpec, expand, run_sweep
+    from quadsim.experiments.sweep import SweepSpec, expand
+    from quadsim.experiments.sweep_run import run_sweep
 
     base = _windy(duration=0.6, controllers=["fbl_paper", "fosmc_paper"])
     spec = SweepSpec(name="crn", params={"mass": masses}, replicates=3)
