@@ -32,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.experiments.tuning import TuneSpec, _Evaluator, build_tune, run_tune
+from quadsim.experiments.tuning import TuneSpec, build_tune, run_tune
+from quadsim.experiments.tuning.evaluate import Evaluator
 from quadsim.schema import scenario_from_dict
 
 
@@ -84,7 +85,7 @@ def run_de(p, folder: Path) -> float:
 def run_cma(p, folder: Path, seed: int) -> float:
     import cma
 
-    evaluator = _Evaluator(p, folder, 2 * 1024**3, None)
+    evaluator = Evaluator(p, folder, 2 * 1024**3, None)
     lows, highs = np.array([q.search_bounds for q in p.parameters]).T
     es = cma.CMAEvolutionStrategy(
         np.full(len(lows), 0.5),

@@ -51,12 +51,12 @@ from .tuning import (
     TunePlan,
     TuneResult,
     TuneSpec,
-    _members,
     build_tune,
     merge_spec,
     run_tune,
     score_summary,
 )
+from .tuning.plan import _members
 
 __all__ = ["StudySpec", "load_study", "run_study"]
 
