@@ -55,7 +55,7 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     signal.signal(signal.SIGINT, on_sigint)
     try:
-        from .cli.app import app
+        from .cli import app
 
         app(args=args)  # standalone mode: always ends in SystemExit
     except KeyboardInterrupt:

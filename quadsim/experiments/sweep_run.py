@@ -169,7 +169,7 @@ def _chunk_bytes(plan: SweepPlan, points: Sequence[int]) -> int:
     )
 
 
-def _chunk_line(plan: SweepPlan, chunks: dict[int, list[int]], done: set[int], budget: int) -> str:
+def chunk_line(plan: SweepPlan, chunks: dict[int, list[int]], done: set[int], budget: int) -> str:
     """The plan that runs: points, runs, chunks (done / to run) and the largest chunk."""
     biggest = max(
         (_chunk_bytes(plan, pts) for i, pts in chunks.items() if i not in done), default=0
@@ -179,6 +179,12 @@ def _chunk_line(plan: SweepPlan, chunks: dict[int, list[int]], done: set[int], b
         f"{plan.n_points} points x controllers = {plan.n_lanes} runs in {len(chunks)} "
         f"chunk(s){state}, largest ~{biggest / 2**20:.0f} MiB (budget {budget / 2**20:.0f} MiB)"
     )
+
+
+def plan_line(plan: SweepPlan, max_memory: int, max_points: int | None = None) -> str:
+    """One line for a plan not yet run: points, runs, chunks and the largest chunk's memory."""
+    chunks = dict(enumerate(plan_chunks(plan.scenarios, max_memory, max_points)))
+    return chunk_line(plan, chunks, set(), max_memory)
 
 
 def _discard_chunk_files(folder: Path, index: int) -> None:
@@ -328,7 +334,7 @@ def _run_locked(
     write_json(manifest, folder / "manifest.json")
     entry = {c["index"]: c for c in manifest["chunks"]}
     if announce is not None:
-        line = _chunk_line(plan, chunks, set(frames), budget)
+        line = chunk_line(plan, chunks, set(frames), budget)
         if freed:
             line += f"; removed {freed / 2**20:.1f} MiB of temporary files a killed run left"
         announce(line)

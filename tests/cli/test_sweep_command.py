@@ -76,7 +76,7 @@ def test_sigkill_mid_sweep_then_rerun_equals_uninterrupted(base_file, tmp_path):
     command = [
         sys.executable,
         "-m",
-        "quadsim.cli.app",
+        "quadsim",
         "sweep",
         str(base_file),
         "-o",

@@ -143,7 +143,7 @@ def test_second_process_on_a_running_sweep_is_refused(base_file, tmp_path):
 
 def test_two_concurrent_resumes_do_not_both_compute(base_file, tmp_path):
     out = tmp_path / "o"
-    command = [sys.executable, "-m", "quadsim.cli.app", "sweep", str(base_file), "-o", str(out),
+    command = [sys.executable, "-m", "quadsim", "sweep", str(base_file), "-o", str(out),
                "-q", "-p", "beta=linspace(0.1,0.9,12)", "--chunk-points", "1"]  # fmt: skip
     first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -232,7 +232,7 @@ def _running(pid: int) -> bool:
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_workers_end_when_the_sweep_process_is_killed(base_file, tmp_path, sig):
-    command = [sys.executable, "-m", "quadsim.cli.app", "sweep", str(base_file),
+    command = [sys.executable, "-m", "quadsim", "sweep", str(base_file),
                "-o", str(tmp_path / "o"), "-q", "-p", "beta=linspace(0.05,0.95,40)",
                "--chunk-points", "1", "--workers", "2"]  # fmt: skip
     proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -1,0 +1,196 @@
+"""``quadsim sweep``: a parameter study, resumably."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.progress import (
+    TextColumn,
+)
+from rich.table import Table
+
+from ..foundation.errors import ScenarioError
+from .app import (
+    FAIL_ON_DIVERGENCE,
+    app,
+    check_out,
+    console,
+    err_console,
+    fail,
+    parse_param_option,
+    progress_bar,
+)
+from .render import format_value, headline, print_statistics, report_divergence
+
+__all__ = ["SWEEP_METRICS", "sweep"]
+
+
+#: Metrics of the final sweep table (all metric columns are in summary.parquet).
+SWEEP_METRICS = ("z_ss_error_abs", "x_rmse", "z_settling_time", "u1_chattering")
+
+
+@app.command()
+def sweep(
+    source: Annotated[
+        Path, typer.Argument(help="Sweep file, or scenario file (with or without a sweep: block).")
+    ],
+    param: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--param",
+            "-p",
+            help="NAME=VALUES, e.g. beta=linspace(0.1,0.9,9), mass=2,3,4, mass=uniform(1,6).",
+        ),
+    ] = None,
+    mode: Annotated[str | None, typer.Option(help="grid (cartesian, default) or zip.")] = None,
+    samples: Annotated[int | None, typer.Option(help="Monte Carlo draws of distributions.")] = None,
+    seed: Annotated[int | None, typer.Option(help="Seed of the draws.")] = None,
+    lhs: Annotated[bool, typer.Option("--lhs", help="Latin hypercube draws.")] = False,
+    replicates: Annotated[
+        int | None,
+        typer.Option(help="Seeds per point (s0..s0+N-1): every point sees the same N winds."),
+    ] = None,
+    sample_seeds: Annotated[
+        bool, typer.Option("--sample-seeds", help="Monte Carlo: draw i flies seed s0 + i.")
+    ] = False,
+    paired: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--paired", help="Paired comparison A-B, e.g. fosmc-fbl (default: each vs the first)."
+        ),
+    ] = None,
+    name: Annotated[str | None, typer.Option(help="Sweep name (output folder).")] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("results"),
+    max_memory: Annotated[
+        str, typer.Option(help="Memory budget of the chunks in flight, e.g. 2GiB.")
+    ] = "2GiB",
+    chunk_points: Annotated[
+        int | None, typer.Option(help="At most this many points per chunk.")
+    ] = None,
+    executor: Annotated[str, typer.Option(help="local or dask.")] = "local",
+    workers: Annotated[int, typer.Option(help="Local worker processes (1: in-process).")] = 1,
+    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
+    scheduler_file: Annotated[str | None, typer.Option(help="Dask scheduler file.")] = None,
+    timeseries: Annotated[
+        bool, typer.Option("--timeseries", help="Also write decimated time series.")
+    ] = False,
+    decimation: Annotated[
+        int | None, typer.Option(help="Time-series decimation (default: the scenario's).")
+    ] = None,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="Print the expanded points; write nothing.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    fail_on_divergence: Annotated[bool, FAIL_ON_DIVERGENCE] = False,
+) -> None:
+    """Run SOURCE over a grid, zip or random sample of parameter values, resumably."""
+    import pandas as pd
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    from ..experiments.chunks import parse_memory
+    from ..experiments.sweep import expand
+    from ..experiments.sweep_run import build_spec, plan_line, run_sweep
+
+    check_out(out)
+    try:
+        params = dict(parse_param_option(p) for p in param or [])
+        spec, base = build_spec(
+            source,
+            params,
+            mode=mode,
+            samples=samples,
+            seed=seed,
+            lhs=lhs or None,
+            name=name,
+            replicates=replicates,
+            sample_seeds=sample_seeds or None,
+            paired=paired or None,
+        )
+        plan = expand(spec, base)
+        budget = parse_memory(max_memory)
+    except ScenarioError as exc:
+        fail(exc)
+    except ValueError as exc:
+        err_console.print(f"error: {exc}", markup=False)
+        raise typer.Exit(code=2) from None
+    if executor not in ("local", "dask"):
+        err_console.print(f"error: unknown --executor {executor!r}; choose local or dask")
+        raise typer.Exit(code=2)
+    if dry_run:
+        line = plan_line(plan, budget // max(1, workers), chunk_points)
+        table = Table(title=f"{spec.name}: {plan.n_points} points")
+        for column in plan.points.columns:
+            table.add_column(column, justify="right")
+        shown = plan.points
+        if plan.n_points > 40:  # first and last 20 points
+            shown = pd.concat([plan.points.head(20), plan.points.tail(20)])
+        for row in shown.itertuples(index=False):
+            table.add_row(*(format_value(v) for v in row))
+        console.print(table)
+        console.print(line)
+        console.print(f"folder: {out / plan.folder_name()} (dry run: nothing written)")
+        return
+
+    class StepsPerSecond(ProgressColumn):
+        def render(self, task) -> Text:
+            elapsed = task.elapsed or 0.0
+            steps = task.fields.get("steps", 0) - (task.fields.get("steps0") or 0)
+            rate = steps / elapsed if elapsed > 0 else 0.0
+            return Text(f"{rate:,.0f} vehicle-steps/s")
+
+    with progress_bar(
+        TextColumn("{task.completed:.0f}/{task.total:.0f} points"), StepsPerSecond(), quiet=quiet
+    ) as bar:
+        task = bar.add_task(spec.name, total=plan.n_points, steps=0, steps0=None)
+
+        def progress(points: float, steps: int) -> None:
+            fields = bar.tasks[task].fields
+            if fields.get("steps0") is None:  # resumed work is not part of the rate
+                bar.update(task, steps0=steps)
+            bar.update(task, completed=points, steps=steps)
+
+        try:
+            result = run_sweep(
+                plan,
+                out,
+                max_memory=budget,
+                max_points=chunk_points,
+                executor=executor,  # type: ignore[arg-type]
+                workers=workers,
+                scheduler=scheduler,
+                scheduler_file=scheduler_file,
+                timeseries=timeseries,
+                decimation=decimation,
+                progress=progress,
+                # the plan that runs, which on resume is the manifest's done chunks + the rest
+                announce=lambda text: err_console.print(text, markup=False, highlight=False),
+            )
+        except ScenarioError as exc:
+            fail(exc)
+    metrics = [m for m in SWEEP_METRICS if m in result.summary]
+    # One table per controller keeps the columns readable: the parameters, then the metrics.
+    for controller, rows in headline(result.summary, metrics).groupby("controller", sort=False):
+        view = Table(title=f"{spec.name} / {controller}: {plan.n_points} points")
+        for column in rows.columns.drop("controller"):
+            view.add_column(column.removeprefix("param_"), justify="right")
+        for row in rows.drop(columns="controller").itertuples(index=False):
+            view.add_row(*(format_value(v) for v in row))
+        console.print(view)
+    statistics = result.extra.get("statistics")
+    if statistics is not None:
+        print_statistics(spec.name, statistics, metrics)
+    diverged = int(result.summary["diverged"].sum())
+    console.print(
+        f"{result.chunks_run} chunk(s) run, {result.chunks_reused} reused; "
+        f"{diverged} diverged run(s); results: {result.folder}"
+    )
+    params = [c for c in result.summary.columns if c.startswith("param_")]
+
+    def label(row: dict) -> str:
+        values = ", ".join(f"{c.removeprefix('param_')}={format_value(row[c])}" for c in params)
+        return f"point {row['point']} ({values}) / {row['controller']}"
+
+    report_divergence(result.summary, label, fail_on_divergence)

@@ -1,0 +1,205 @@
+"""``quadsim tune``: gain tuning, and tuning studies (files with a ``study:`` block)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.progress import (
+    TextColumn,
+)
+from rich.table import Table
+
+from ..foundation.errors import ScenarioError
+from .app import app, console, err_console, fail, parse_param_option, progress_bar
+from .render import format_value
+
+__all__ = ["tune"]
+
+
+@app.command()
+def tune(
+    source: Annotated[
+        Path, typer.Argument(help="Scenario file, or tuning file (with a tune: block).")
+    ],
+    controller: Annotated[
+        str | None,
+        typer.Option(help="Controller to tune: its name in the scenario, or a preset name."),
+    ] = None,
+    param: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--param", "-p", help="NAME=BOUNDS, e.g. kp.z=log(10,1000), beta=linear(0.1,0.95)."
+        ),
+    ] = None,
+    objective: Annotated[
+        str | None, typer.Option(help="To minimise, e.g. 'mean(z_itae) + mean(z_ise)'.")
+    ] = None,
+    constraint: Annotated[
+        list[str] | None,
+        typer.Option("--constraint", "-c", help="e.g. 'count(diverged) == 0'."),
+    ] = None,
+    robust: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--robust", "-r", help="Robustness set member parameter, e.g. mass=1.5,2,3,4,5."
+        ),
+    ] = None,
+    robust_samples: Annotated[
+        int | None, typer.Option(help="Draws of the robustness set's distributions.")
+    ] = None,
+    robust_seed: Annotated[int | None, typer.Option(help="Seed of those draws.")] = None,
+    robust_mode: Annotated[str | None, typer.Option(help="grid or zip.")] = None,
+    optimizer: Annotated[
+        str | None, typer.Option(help="de (differential evolution) or cma (CMA-ES, cma extra).")
+    ] = None,
+    population: Annotated[int | None, typer.Option(help="Candidates per generation.")] = None,
+    budget: Annotated[
+        int | None, typer.Option(help="Simulations (candidates x members) at most.")
+    ] = None,
+    seed: Annotated[int | None, typer.Option(help="Seed of the optimiser.")] = None,
+    tol: Annotated[
+        float | None, typer.Option(help="DE convergence tolerance (0: whole budget).")
+    ] = None,
+    name: Annotated[str | None, typer.Option(help="Tuning name (output folder).")] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("results"),
+    max_memory: Annotated[
+        str, typer.Option(help="Memory budget of one simulated batch, e.g. 2GiB.")
+    ] = "2GiB",
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Tune a controller's gains over a robustness set (batched DE), resumably.
+
+    A file with a study: block tunes several controllers alike and compares them on held-out
+    members (scenarios/studies/tuned_comparison.yaml).
+    """
+    from ..experiments.chunks import parse_memory
+    from ..experiments.study import load_study
+    from ..experiments.tuning import build_tune, load_tune, merge_spec, run_tune
+
+    try:
+        study = load_study(source)
+        if study is not None:
+            overrides = {"budget": budget, "population": population, "seed": seed, "tol": tol}
+            overrides["optimizer"] = optimizer
+            study[0].tune.update({k: v for k, v in overrides.items() if v is not None})
+            _run_study(study, out, parse_memory(max_memory), quiet)
+            return
+        spec, base = load_tune(source)
+        robustness = {}
+        if robust:
+            robustness["params"] = {
+                **spec.robustness.params,
+                **dict(parse_param_option(r) for r in robust),
+            }
+        for key, value in (("samples", robust_samples), ("seed", robust_seed)):
+            if value is not None:
+                robustness[key] = value
+        if robust_mode is not None:
+            robustness["mode"] = robust_mode
+        spec = merge_spec(
+            spec,
+            controller=controller,
+            params=dict(parse_param_option(p) for p in param or []) or None,
+            objective=objective,
+            constraints=list(constraint) if constraint else None,
+            robustness=robustness or None,
+            optimizer=optimizer,
+            population=population,
+            budget=budget,
+            seed=seed,
+            tol=tol,
+            name=name,
+        )
+        plan = build_tune(spec, base)
+        memory = parse_memory(max_memory)
+    except ScenarioError as exc:
+        fail(exc)
+    except ValueError as exc:
+        err_console.print(f"error: {exc}", markup=False)
+        raise typer.Exit(code=2) from None
+    err_console.print(
+        f"{spec.name}: {len(plan.parameters)} parameter(s), population {spec.population} x "
+        f"{plan.n_members} member(s) = {plan.sims_per_generation} simulations per generation, "
+        f"{plan.generations} generation(s) in a budget of {spec.budget}",
+        markup=False,
+        highlight=False,
+    )
+    with progress_bar(
+        TextColumn("{task.completed:.0f}/{task.total:.0f} sims"),
+        TextColumn("best {task.fields[best]}"),
+        quiet=quiet,
+    ) as bar:
+        task = bar.add_task(spec.name, total=plan.generations * plan.sims_per_generation, best="-")
+
+        def progress(done: int, best: float) -> None:
+            bar.update(
+                task, completed=done, best=format_value(best) if math.isfinite(best) else "-"
+            )
+
+        try:
+            result = run_tune(plan, out, max_memory=memory, progress=progress)
+        except ScenarioError as exc:
+            fail(exc)
+    view = Table(title=f"{spec.name}: {plan.objective.text}")
+    view.add_column("")
+    view.add_column("value", justify="right")
+    manifest = result.manifest
+    view.add_row("evaluations", str(manifest["evaluations"]))
+    view.add_row("simulations", f"{manifest['simulations']} ({result.replayed} from the folder)")
+    view.add_row("stopped", str(manifest["stopped"]))
+    if result.best is None:
+        console.print(view)
+        console.print(f"[red]no feasible candidate[/]; history: {result.folder}")
+        raise typer.Exit(code=1)
+    for key, value in result.best["values"].items():
+        view.add_row(key, f"{value:.6g}")
+    view.add_row("objective", f"{result.best['objective']:.6g}")
+    for text, c in result.best["constraints"].items():
+        view.add_row(text, f"{c['left']:.4g} (violation {c['violation']:.3g})")
+    for text, value in result.best["aggregates"].items():
+        view.add_row(text, format_value(value))
+    console.print(view)
+    console.print(f"best: {result.folder / 'best.yaml'}; results: {result.folder}")
+
+
+def _run_study(study, out: Path, memory: int, quiet: bool) -> None:
+    from ..experiments.study import run_study
+
+    spec, base = study
+    with progress_bar(
+        TextColumn("{task.completed:.0f}/{task.total:.0f} sims"),
+        TextColumn("best {task.fields[best]}"),
+        quiet=quiet,
+    ) as bar:
+
+        def progress(controller, plan):
+            task = bar.add_task(
+                controller, total=plan.generations * plan.sims_per_generation, best="-"
+            )
+
+            def update(done: int, best: float) -> None:
+                shown = format_value(best) if math.isfinite(best) else "-"
+                bar.update(task, completed=done, best=shown)
+
+            return update
+
+        table = run_study(
+            spec,
+            base,
+            out,
+            progress=progress,
+            announce=lambda line: err_console.print(line, markup=False, highlight=False),
+            max_memory=memory,
+        )
+    view = Table(title=f"{spec.name}: preset vs tuned")
+    columns = ["controller", "variant", "set", "objective", "altitude_error_m"]
+    columns += ["z_overshoot_pct", "u1_chattering", "diverged"]
+    for column in columns:
+        view.add_column(column, justify="left" if column in columns[:3] else "right")
+    for row in table.to_dict("records"):
+        view.add_row(*(format_value(row[c]) for c in columns))
+    console.print(view)
+    console.print(f"results: {out / spec.name} (comparison.md, comparison.parquet)")
