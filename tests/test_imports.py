@@ -65,21 +65,57 @@ def test_no_import_cycle_among_quadsim_modules():
     assert _cycles(_import_graph()) == []
 
 
-def test_layers_point_one_way():
-    # model -> integrators -> fractional -> controllers -> loop/simulation -> sweeps -> cli
+#: The layers of the package, lowest first: a module may import its own layer and those below.
+LAYERS = (
+    "foundation",
+    "plant",
+    "fractional",
+    "controllers",
+    "schema",
+    "simulation",
+    "experiments",
+    "results",
+    "gate",
+    "cli",
+)
+#: Public import paths kept for plugins and users; quadsim's own layers import the real modules.
+SHIMS = ("quadsim.jit", "quadsim.model", "quadsim.errors", "quadsim.io", "quadsim.schema.common")
+
+
+def _layer(module: str) -> int | None:
+    parts = module.split(".")
+    return LAYERS.index(parts[1]) if len(parts) > 1 and parts[1] in LAYERS else None
+
+
+def test_every_module_belongs_to_a_layer_or_is_public_api():
+    top = {m for m in _import_graph() if _layer(m) is None}
+    # The package itself, its command entry point, the shims and the public testing kit.
+    allowed = {"quadsim", "quadsim.__main__", "quadsim.testing", *SHIMS}
+    assert top <= allowed, f"modules outside the layer folders: {sorted(top - allowed)}"
+
+
+def test_imports_point_down_the_layers():
     graph = _import_graph()
-    lower = {
-        "quadsim.plant.model": ("integrators", "fractional", "controllers", "simulation", "sweeps"),
-        "quadsim.fractional": ("controllers", "simulation", "loop", "sweeps", "cli"),
-        "quadsim.controllers": ("simulation", "loop", "sweeps", "cli"),
-        "quadsim.simulation.loop": ("simulation", "sweeps", "cli"),
-        "quadsim.simulation.batch": ("sweeps", "cli"),
-    }
-    for prefix, above in lower.items():
-        for module, deps in graph.items():
-            if module == prefix or module.startswith(prefix + "."):
-                bad = [d for d in deps if any(d.startswith(f"quadsim.{a}") for a in above)]
-                assert not bad, f"{module} imports from a layer above it: {bad}"
+    upward = [
+        f"{module} -> {dep}"
+        for module, deps in graph.items()
+        if (here := _layer(module)) is not None and module not in SHIMS
+        for dep in deps
+        if (there := _layer(dep)) is not None and there > here
+    ]
+    assert not upward, "imports that point up a layer:\n" + "\n".join(sorted(upward))
+
+
+def test_layers_do_not_import_the_shims():
+    graph = _import_graph()
+    through = [
+        f"{module} -> {dep}"
+        for module, deps in graph.items()
+        if _layer(module) is not None and module not in SHIMS
+        for dep in deps
+        if dep in SHIMS or any(dep.startswith(s + ".") for s in SHIMS)
+    ]
+    assert not through, "import the real module, not its public path:\n" + "\n".join(through)
 
 
 def _imported_after(args: list[str]) -> set[str]:
