@@ -263,6 +263,9 @@ class Controller:
         Short sweep names -> spec field (by alias), e.g. ``{"lambda": "lambda"}``.
     preset : str or None
         Name of a shipped preset of this type (``configs/controllers``), if any.
+    color : str or None
+        Its colour in every figure, a hex RGB string such as ``"#0072B2"``; None lets the
+        figures pick one from a fixed palette (:func:`quadsim.results.plotting.controller_colors`).
     """
 
     type: ClassVar[str]
@@ -273,6 +276,7 @@ class Controller:
     diagnostics: ClassVar[tuple[str, ...]] = ()
     sweep_names: ClassVar[dict[str, str]] = {}
     preset: ClassVar[str | None] = None
+    color: ClassVar[str | None] = None
 
     @classmethod
     def params(cls, specs: list, design: VehicleParams, dt: float) -> np.ndarray:

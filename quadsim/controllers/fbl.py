@@ -118,6 +118,7 @@ class FeedbackLinearization(Controller):
     state_size = 4
     sweep_names = {"kp": "kp", "kd": "kd", "ki": "ki"}
     preset = "fbl_paper"
+    color = "#0072B2"  # blue
 
     @classmethod
     def params(cls, specs, design, dt):

@@ -196,6 +196,7 @@ class FixedTimeFractionalSlidingMode(Controller):
         "ft_b": "b",
     }
     preset = "ft_fosmc"
+    color = "#000000"  # black
 
     @classmethod
     def params(cls, specs, design, dt):

@@ -151,6 +151,7 @@ class FOPID(Controller):
         "d_order": "d_order",
     }
     preset = "fopid"
+    color = "#8C510A"  # brown
 
     @classmethod
     def params(cls, specs, design, dt):

@@ -96,6 +96,7 @@ class PID(Controller):
     state_size = 4
     sweep_names = {"kp": "kp", "kd": "kd", "ki": "ki", "integral_limit": "integral_limit"}
     preset = "pid"
+    color = "#E69F00"  # orange
 
     @classmethod
     def params(cls, specs, design, dt):

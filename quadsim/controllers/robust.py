@@ -232,6 +232,7 @@ class RobustFractionalSlidingMode(Controller):
         "eta0": "eta0",
     }
     preset = "robust_fosmc"
+    color = "#009E73"  # bluish green
 
     @classmethod
     def params(cls, specs, design, dt):
@@ -325,6 +326,7 @@ class AdaptiveFractionalSlidingMode(Controller):
     diagnostics = SURFACE_DIAGNOSTICS + tuple(f"k_{c}" for c in CHANNEL_SUFFIX)
     sweep_names = {**SLIDING_SWEEP_NAMES, "beta": "beta", "gamma": "gamma"}
     preset = "adaptive_fosmc"
+    color = "#56B4E9"  # sky blue
 
     @classmethod
     def params(cls, specs, design, dt):

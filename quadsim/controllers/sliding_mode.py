@@ -194,6 +194,7 @@ class SlidingMode(Controller):
     diagnostics = SURFACE_DIAGNOSTICS
     sweep_names = SLIDING_SWEEP_NAMES
     preset = "smc_classical"
+    color = "#CC79A7"  # reddish purple
 
     @classmethod
     def params(cls, specs, design, dt):
@@ -211,6 +212,7 @@ class FractionalSlidingMode(Controller):
     diagnostics = SURFACE_DIAGNOSTICS
     sweep_names = {**SLIDING_SWEEP_NAMES, "beta": "beta"}
     preset = "fosmc_paper"
+    color = "#D55E00"  # vermillion
 
     @classmethod
     def params(cls, specs, design, dt):
