@@ -1,17 +1,49 @@
-"""Building blocks shared by the scenario schema: strict models and vector/channel types."""
+"""Building blocks shared by the scenario schema: strict models, vector/channel types, units.
+
+Units
+-----
+Every numeric field declares its unit once, in brackets in its description
+(``Field(description="plant mass [kg], > 0")``; ``[-]`` for a dimensionless one), or, where a
+description cannot say it that way, as ``json_schema_extra={"unit": "..."}``. :func:`field_unit`
+is the one reader of that declaration: the scenario reference, figure axes and report columns
+all take a parameter's unit from it (plugins' fields included).
+"""
 
 from __future__ import annotations
 
 import operator
+import re
 from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic.fields import FieldInfo
 
 #: Longest scenario, sweep or controller name [characters]. Names become folder and file names
 #: (``<name>-<10-character hash>``, and a temporary ``.<name>-<hash>.<random>.partial`` while a
 #: result folder is written), which most file systems cap at 255 bytes: 100 leaves room for
 #: the suffixes and for any name a table or a plot legend can show.
 MAX_NAME_LENGTH = 100
+
+
+_BRACKETS = re.compile(r"\[([^\[\]]+)\]")
+_INTERVAL = re.compile(r"\s*[^\s,]+\s*,\s*[^\s,]+\s*")
+
+
+def field_unit(field: FieldInfo) -> str | None:
+    """The unit a schema field declares, or None if it declares none.
+
+    ``json_schema_extra={"unit": ...}`` if given, else the first bracketed group of the
+    description that is not an interval (two bare items and a comma, such as ``[-pi, pi]`` or
+    ``[m_min, m_max]``): ``"gain [1/s^2], in [1, 10]"`` gives ``"1/s^2"``, and
+    ``"[m/s^2 for z, rad/s^2 for angles]"`` is a unit.
+    """
+    extra = field.json_schema_extra
+    if isinstance(extra, dict) and isinstance(extra.get("unit"), str):
+        return extra["unit"]
+    for group in _BRACKETS.findall(field.description or ""):
+        if not _INTERVAL.fullmatch(group):
+            return group.strip()
+    return None
 
 
 class FieldValueError(ValueError):

@@ -3,7 +3,8 @@
 The report is one file with no external references: figures are PNGs embedded as base64
 ``data:`` URIs, so it can be attached to a review or archived next to the results. It shows,
 for every folder, the backend and the wall time; the headline metrics with their units (a
-run: one column per controller; a sweep: its rows, thinned when long); for a sweep its
+run: one column per controller; a sweep: its rows, thinned when long, its parameter columns
+with the units their schema fields declare); for a sweep its
 statistics (``statistics.parquet``, only where points repeat) and paired comparisons
 (``paired.parquet``); the figures; the resolved scenario and the provenance. A sweep is titled
 with its own name.
@@ -16,6 +17,7 @@ import html
 import io
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -93,12 +95,19 @@ def _run_metrics(summary: pd.DataFrame) -> str:
     return _html_table(table, index=True)
 
 
-def _sweep_rows(summary: pd.DataFrame) -> str:
+def _param_headers(columns: Sequence[str], scenario: Any) -> dict[str, str]:
+    """Parameter columns -> their names with the unit their schema field declares."""
+    from .plotting.style import param_label
+
+    return {p: param_label(p, scenario) for p in columns}
+
+
+def _sweep_rows(summary: pd.DataFrame, scenario: Any = None) -> str:
     metrics = _metrics(summary)
     params = param_columns(summary)
     rows = _thin(summary, ["point"])
     table = rows[["point", *params, "controller", *metrics, "status"]].rename(
-        columns={m: _label(m) for m in metrics} | {p: p.removeprefix("param_") for p in params}
+        columns={m: _label(m) for m in metrics} | _param_headers(params, scenario)
     )
     note = ""
     if len(rows) < len(summary):
@@ -107,11 +116,14 @@ def _sweep_rows(summary: pd.DataFrame) -> str:
     return note + _html_table(table)
 
 
-def _statistics_table(stats: pd.DataFrame, metrics: Sequence[str], by: Sequence[str]) -> str:
+def _statistics_table(
+    stats: pd.DataFrame, metrics: Sequence[str], by: Sequence[str], scenario: Any = None
+) -> str:
     rows = _thin(stats[stats["metric"].isin(metrics)], by, 12)
+    headers = _param_headers(by, scenario)
     table = pd.DataFrame(
         {
-            **{p.removeprefix("param_"): rows[p] for p in by},
+            **{headers[p]: rows[p] for p in by},
             "controller": rows["controller"],
             "metric": [_label(m) for m in rows["metric"]],
             "runs": rows["n_runs"],
@@ -130,11 +142,14 @@ def _statistics_table(stats: pd.DataFrame, metrics: Sequence[str], by: Sequence[
     return _html_table(table)
 
 
-def _paired_table(pairs: pd.DataFrame, metrics: Sequence[str], by: Sequence[str]) -> str:
+def _paired_table(
+    pairs: pd.DataFrame, metrics: Sequence[str], by: Sequence[str], scenario: Any = None
+) -> str:
     rows = _thin(pairs[pairs["metric"].isin(metrics)], by, 12)
+    headers = _param_headers(by, scenario)
     table = pd.DataFrame(
         {
-            **{p.removeprefix("param_"): rows[p] for p in by},
+            **{headers[p]: rows[p] for p in by},
             "A - B": rows["a"] + " - " + rows["b"],
             "metric": [_label(m) for m in rows["metric"]],
             "pairs": rows["n_pairs"],
@@ -199,6 +214,7 @@ def _figure_png(fig) -> str:
 def render_report(folders: Sequence[str | Path], metrics: Sequence[str] | None = None) -> str:
     """The HTML text of a report on ``folders`` (runs or sweeps)."""
     from .plotting import load_run, make_figures
+    from .plotting.style import run_scenario
 
     runs = [load_run(f) for f in folders]
     title = " vs ".join(dict.fromkeys(r.name for r in runs))
@@ -221,6 +237,7 @@ def render_report(folders: Sequence[str | Path], metrics: Sequence[str] | None =
         parts += [f"<h2>Sweep {html.escape(run.name)}</h2>", _facts(run)]
         headline = _metrics(run.summary)
         by = run.group_columns
+        scenario = run_scenario(run)
         if run.statistics is not None and run.statistics["n_runs"].max() > 1:
             parts.append(
                 "<h3>Statistics over repeats</h3><p class='note'>Per group of non-random "
@@ -228,7 +245,7 @@ def render_report(folders: Sequence[str | Path], metrics: Sequence[str] | None =
                 "used. 95 % Student t interval of the mean; percentiles by linear "
                 "interpolation. All metrics: statistics.parquet.</p>"
             )
-            parts.append(_statistics_table(run.statistics, headline, by))
+            parts.append(_statistics_table(run.statistics, headline, by, scenario))
         if run.paired is not None and len(run.paired) and run.paired["n_pairs"].max() > 1:
             parts.append(
                 "<h3>Paired comparisons</h3><p class='note'>Differences A - B on the same points "
@@ -236,8 +253,8 @@ def render_report(folders: Sequence[str | Path], metrics: Sequence[str] | None =
                 "t test and Wilcoxon signed-rank test (scipy.stats). All metrics: "
                 "paired.parquet.</p>"
             )
-            parts.append(_paired_table(run.paired, headline, by))
-        parts += ["<h3>Points</h3>", _sweep_rows(run.summary)]
+            parts.append(_paired_table(run.paired, headline, by, scenario))
+        parts += ["<h3>Points</h3>", _sweep_rows(run.summary, scenario)]
     parts.append("<h2>Figures</h2>")
     for name, fig in make_figures(runs, metrics).items():
         parts.append(f"<h3>{html.escape(name)}</h3>")

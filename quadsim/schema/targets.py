@@ -26,9 +26,19 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from ..controllers import sweep_names
+from pydantic import BaseModel
 
-__all__ = ["Target", "TargetError", "resolve_target", "set_path", "short_names"]
+from ..controllers import sweep_names
+from ..foundation.fields import field_unit
+
+__all__ = [
+    "Target",
+    "TargetError",
+    "resolve_target",
+    "set_path",
+    "short_names",
+    "target_unit",
+]
 
 Address = tuple[str | int, ...]
 
@@ -177,3 +187,48 @@ def set_path(data: Any, address: Address, value: Any) -> None:
     for part in address[:-1]:
         node = node[part]
     node[address[-1]] = value
+
+
+def _unit_at(model: BaseModel, address: Address) -> str | None:
+    """The innermost unit declared along ``address`` of a validated model (``lambda.z``: the
+    channel field declares none, so ``lambda``'s)."""
+    node: Any = model
+    unit = None
+    for part in address:
+        if isinstance(node, BaseModel):
+            fields = type(node).model_fields
+            name = next((n for n, f in fields.items() if (f.alias or n) == part), part)
+            if name not in fields:
+                return unit
+            unit = field_unit(fields[name]) or unit
+            node = getattr(node, name)
+        elif isinstance(node, list | tuple) and isinstance(part, int) and part < len(node):
+            node = node[part]
+        else:
+            return unit
+    return unit
+
+
+def target_unit(name: str, scenario: BaseModel) -> str | None:
+    """The unit of parameter ``name`` of ``scenario``, as its schema field declares it.
+
+    Parameters
+    ----------
+    name : str
+        A short name or dotted path, as for :func:`resolve_target`.
+    scenario : quadsim.schema.Scenario
+        The validated scenario the parameter addresses (a sweep's base scenario).
+
+    Returns
+    -------
+    str or None
+        The unit (``"kg"``, ``"1/s"``, ``"-"``); the distinct units joined by " or " when the
+        name reaches fields of several units; None when no field on the way declares one or the
+        name addresses nothing.
+    """
+    try:
+        target = resolve_target(name, scenario.resolved())
+    except TargetError:
+        return None
+    units = list(dict.fromkeys(u for a in target.addresses if (u := _unit_at(scenario, a))))
+    return " or ".join(units) if units else None

@@ -13,6 +13,8 @@ from typer.testing import CliRunner
 
 pytest.importorskip("matplotlib")
 
+from support import make_scenario  # noqa: E402
+
 from quadsim.cli.app import app  # noqa: E402
 from quadsim.results.plotting import controller_color, load_run, make_figures, sweep_figure
 
@@ -166,7 +168,7 @@ def test_sweep_figure_median_and_band():
             "z_ss_error_pct": 1e9,
         }
     )
-    fig = sweep_figure(pd.DataFrame(rows), "z_ss_error_pct", "param_mass")
+    fig = sweep_figure(pd.DataFrame(rows), "z_ss_error_pct", "param_mass", make_scenario())
     ax = fig.axes[0]
     lines = {ln.get_gid(): ln for ln in ax.get_lines()}
     np.testing.assert_allclose(lines["fbl/z_ss_error_pct/median"].get_ydata(), [0.0, 1.0, 2.0])
@@ -317,6 +319,7 @@ def test_plot_metrics_option_chooses_the_figures(sweeps, tmp_path):
 
 def test_colours_are_stable_per_controller():
     assert controller_color("fbl") == "#0072B2" and controller_color("fosmc") == "#D55E00"
+    assert controller_color("fosmc_b03", "fosmc") == "#D55E00"  # its type's colour
     assert controller_color("fosmc_b03") == controller_color("fosmc_b03")
     assert controller_color("fosmc_b03") not in (controller_color("fbl"), "#D55E00")
 

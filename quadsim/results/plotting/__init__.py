@@ -9,13 +9,18 @@ figure is asked for, so quadsim runs without matplotlib installed. Modules: :mod
 
 Conventions of every figure
 ---------------------------
-* **One colour per controller, in every figure**: :func:`controller_color` (the Okabe-Ito
-  colour-blind-safe palette for the shipped controller names, a stable hash of the name for
-  others). Several runs in one figure differ by line style.
+* **One colour per controller, in every figure**: :func:`controller_colors` gives each
+  controller its type's declared colour (:attr:`quadsim.controllers.Controller.color`, the
+  Okabe-Ito colour-blind-safe palette for the built-ins), and a controller whose type declares
+  none, or a second controller of a type, a fallback colour by a stable hash of its name.
+  Several runs in one figure differ by line style.
 * **Controllers share their axes**: they are overlaid, never split into panels of their own
   (the one exception is a heat map, one panel per controller with one shared colour scale).
-* **Units on every axis** (:func:`quadsim.simulation.metrics.metric_unit`); a logarithmic axis or
-  colour scale is used when the data span two decades or more, and it is said in the label.
+* **Units from the declarations**: a metric's from :func:`quadsim.simulation.metrics.metric_unit`,
+  a swept parameter's from the schema field it addresses
+  (:func:`quadsim.schema.targets.target_unit`, plugins' fields included); a parameter whose
+  field declares no unit (e.g. ``seed``) is labelled by its name. A logarithmic axis or colour
+  scale is used when the data span two decades or more, and it is said in the label.
 * **Legends sit outside the data** (above the axes).
 * **File names carry the study name**: ``<study>_<figure>``; the study of a sweep is its own
   name (``manifest.json``), of runs their scenario names (joined by ``_vs_``) unless given.
@@ -63,7 +68,7 @@ every metric with data).
 from ..tables import RunData, load_run
 from .figures import make_figures, plot_results, save_figures, study_name
 from .runs import errors_figure, inputs_figure, path_figure, position_figure
-from .style import SWEEP_METRICS, PlotError, controller_color
+from .style import SWEEP_METRICS, PlotError, controller_color, controller_colors
 from .sweeps import (
     distribution_figure,
     map_figure,
@@ -78,6 +83,7 @@ __all__ = [
     "PlotError",
     "RunData",
     "controller_color",
+    "controller_colors",
     "distribution_figure",
     "errors_figure",
     "inputs_figure",

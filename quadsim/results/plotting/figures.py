@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 from ...foundation.errors import FieldProblem
 from ..tables import RunData, load_run
 from .runs import errors_figure, inputs_figure, path_figure, position_figure
-from .style import SWEEP_METRICS, PlotError
+from .style import SWEEP_METRICS, PlotError, run_scenario
 from .sweeps import (
     distribution_figure,
     map_figure,
@@ -63,7 +63,7 @@ def _sweep_figures(run: RunData, metrics: Sequence[str] | None) -> dict[str, Fig
         for param in by:
             for metric in chosen:
                 name = f"{prefix}_{metric}_vs_{param.removeprefix('param_')}"
-                figures[name] = sweep_figure(run.summary, metric, param)
+                figures[name] = sweep_figure(run.summary, metric, param, run_scenario(run))
     if not by:
         for metric in chosen:
             figures[f"{prefix}_distribution_{metric}"] = distribution_figure(run, metric)

@@ -16,7 +16,7 @@ from .style import (
     REFERENCE_STYLE,
     RUN_STYLES,
     PlotError,
-    controller_color,
+    controller_colors,
     controller_handles,
     legend_above,
     run_handles,
@@ -46,9 +46,15 @@ def _all_controllers(runs: Sequence[RunData]) -> list[str]:
     return list(dict.fromkeys(c for r in runs for c in r.controllers))
 
 
+def _colors(runs: Sequence[RunData]) -> dict[str, str]:
+    """The controllers' colours, the same in every figure of these runs."""
+    return controller_colors(r.summary for r in runs)
+
+
 def position_figure(runs: Sequence[RunData], axis: str) -> Figure:
     """Position ``axis`` (x, y or z) [m] and its reference over time, controllers overlaid."""
     runs = _runs_with_timeseries(runs)
+    colors = _colors(runs)
     fig = Figure(figsize=(8.0, 4.0), layout="constrained")
     ax = fig.add_subplot()
     reference_drawn = False
@@ -62,7 +68,7 @@ def position_figure(runs: Sequence[RunData], axis: str) -> Figure:
             (line,) = ax.plot(
                 lane["t"],
                 lane[axis],
-                color=controller_color(controller),
+                color=colors[controller],
                 ls=RUN_STYLES[i % len(RUN_STYLES)],
                 lw=1.3,
             )
@@ -72,7 +78,9 @@ def position_figure(runs: Sequence[RunData], axis: str) -> Figure:
     ax.grid(alpha=0.3)
     ax.set_title(f"Position {axis} and reference")
     reference = Line2D([], [], **REFERENCE_STYLE, label="reference")
-    legend_above(fig, [reference, *controller_handles(_all_controllers(runs)), *run_handles(runs)])
+    legend_above(
+        fig, [reference, *controller_handles(colors, _all_controllers(runs)), *run_handles(runs)]
+    )
     return fig
 
 
@@ -90,6 +98,7 @@ def errors_figure(runs: Sequence[RunData]) -> Figure:
     drawn, which the log scale cannot show).
     """
     runs = _runs_with_timeseries(runs)
+    colors = _colors(runs)
     fig = Figure(figsize=(8.0, 7.0), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     for ax, axis in zip(axes, "xyz", strict=True):
@@ -102,7 +111,7 @@ def errors_figure(runs: Sequence[RunData]) -> Figure:
                 (line,) = ax.plot(
                     lane["t"],
                     error,
-                    color=controller_color(controller),
+                    color=colors[controller],
                     ls=RUN_STYLES[i % len(RUN_STYLES)],
                     lw=1.0,
                 )
@@ -114,13 +123,14 @@ def errors_figure(runs: Sequence[RunData]) -> Figure:
         ax.grid(alpha=0.3, which="both" if log else "major")
     axes[0].set_title("Tracking error |position - reference|")
     axes[-1].set_xlabel("time t [s]")
-    legend_above(fig, [*controller_handles(_all_controllers(runs)), *run_handles(runs)])
+    legend_above(fig, [*controller_handles(colors, _all_controllers(runs)), *run_handles(runs)])
     return fig
 
 
 def path_figure(runs: Sequence[RunData], view: str = "3d") -> Figure:
     """The flown path and the reference path, in 3-D (``view="3d"``) or from above ("top")."""
     runs = _runs_with_timeseries(runs)
+    colors = _colors(runs)
     fig = Figure(figsize=(6.0, 5.4), layout="constrained")
     ax = fig.add_subplot(projection="3d" if view == "3d" else None)
     first = runs[0]
@@ -134,7 +144,7 @@ def path_figure(runs: Sequence[RunData], view: str = "3d") -> Figure:
             xyz = [lane["x"], lane["y"]] + ([lane["z"]] if view == "3d" else [])
             (line,) = ax.plot(
                 *xyz,
-                color=controller_color(controller),
+                color=colors[controller],
                 ls=RUN_STYLES[i % len(RUN_STYLES)],
                 lw=1.2,
             )
@@ -150,7 +160,7 @@ def path_figure(runs: Sequence[RunData], view: str = "3d") -> Figure:
         ax.set_title("Flown path, top view (x-y)")
     reference = Line2D([], [], **REFERENCE_STYLE, label="reference")
     legend_above(
-        fig, [reference, *controller_handles(_all_controllers(runs)), *run_handles(runs)], 3
+        fig, [reference, *controller_handles(colors, _all_controllers(runs)), *run_handles(runs)], 3
     )
     return fig
 
@@ -166,6 +176,7 @@ def inputs_figure(runs: Sequence[RunData]) -> Figure:
     first, lines on top, so no band hides a signal; the y range covers both.
     """
     runs = _runs_with_timeseries(runs)
+    colors = _colors(runs)
     fig = Figure(figsize=(8.0, 8.0), layout="constrained")
     axes = fig.subplots(len(INPUTS), 1, sharex=True)
     centred = False
@@ -173,7 +184,7 @@ def inputs_figure(runs: Sequence[RunData]) -> Figure:
         for i, run in enumerate(runs):
             for controller in run.controllers:
                 lane = _lane(run, controller)
-                color = controller_color(controller)
+                color = colors[controller]
                 y = lane[signal].to_numpy(dtype=float)
                 if f"{signal}_min" in lane:
                     low, high = lane[f"{signal}_min"], lane[f"{signal}_max"]
@@ -197,5 +208,5 @@ def inputs_figure(runs: Sequence[RunData]) -> Figure:
     what = "band: range over each decimation window, line: its centre" if centred else "samples"
     axes[0].set_title(f"Control inputs ({what})")
     axes[-1].set_xlabel("time t [s]")
-    legend_above(fig, [*controller_handles(_all_controllers(runs)), *run_handles(runs)])
+    legend_above(fig, [*controller_handles(colors, _all_controllers(runs)), *run_handles(runs)])
     return fig

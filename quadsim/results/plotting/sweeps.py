@@ -5,6 +5,7 @@ distributions, draws and paired differences.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -15,11 +16,12 @@ from matplotlib.figure import Figure
 from ...simulation.metrics import metric_unit
 from ..tables import RunData
 from .style import (
-    controller_color,
+    controller_colors,
     controller_handles,
     legend_above,
     metric_label,
     param_label,
+    run_scenario,
     spans_decades,
     with_unit,
 )
@@ -27,13 +29,15 @@ from .style import (
 __all__ = ["distribution_figure", "map_figure", "paired_figure", "sweep_figure", "trend_figure"]
 
 
-def sweep_figure(summary: pd.DataFrame, metric: str, param: str) -> Figure:
+def sweep_figure(summary: pd.DataFrame, metric: str, param: str, scenario: Any = None) -> Figure:
     """``metric`` vs ``param`` per controller, aggregating every other parameter.
 
     The line is the median over the rows sharing a value of ``param`` and the band their
     min-max range; rows whose ``status`` is not ``ok`` are left out. Used when more than two
-    parameters vary (no map or interval figure applies).
+    parameters vary (no map or interval figure applies). ``scenario`` (the sweep's base
+    scenario) gives the parameter's unit.
     """
+    colors = controller_colors([summary])
     rows = summary
     if "status" in rows:
         rows = rows[rows["status"].astype(str) == "ok"]
@@ -42,7 +46,7 @@ def sweep_figure(summary: pd.DataFrame, metric: str, param: str) -> Figure:
     for controller, group in rows.groupby("controller", sort=False):
         stats = group.groupby(param)[metric].agg(["median", "min", "max", "count"]).sort_index()
         x = stats.index.to_numpy(dtype=float)
-        color = controller_color(str(controller))
+        color = colors[str(controller)]
         (line,) = ax.plot(x, stats["median"], marker="o", ms=3, color=color)
         line.set_gid(f"{controller}/{metric}/median")
         if (stats["count"] > 1).any():
@@ -50,11 +54,11 @@ def sweep_figure(summary: pd.DataFrame, metric: str, param: str) -> Figure:
     log = spans_decades(rows[metric])
     if log:
         ax.set_yscale("log")
-    ax.set_xlabel(param_label(param))
+    ax.set_xlabel(param_label(param, scenario))
     ax.set_ylabel(metric_label(metric, log))
     ax.set_title(f"{metric} vs {param.removeprefix('param_')} (median, min-max band)")
     ax.grid(alpha=0.3)
-    legend_above(fig, controller_handles([str(c) for c in rows["controller"].unique()]))
+    legend_above(fig, controller_handles(colors, [str(c) for c in rows["controller"].unique()]))
     return fig
 
 
@@ -75,6 +79,7 @@ def trend_figure(run: RunData, metric: str, param: str) -> Figure:
     """
     stats = _statistics_of(run)
     rows = stats[stats["metric"] == metric]
+    colors = controller_colors([run.summary])
     fig = Figure(figsize=(6.5, 4.4), layout="constrained")
     ax = fig.add_subplot()
     repeats = int(rows["n_runs"].max()) if len(rows) else 0
@@ -83,7 +88,7 @@ def trend_figure(run: RunData, metric: str, param: str) -> Figure:
         if group.empty:
             continue
         x = group[param].to_numpy(dtype=float)
-        color = controller_color(controller)
+        color = colors[controller]
         (line,) = ax.plot(x, group["mean"], marker="o", ms=3, color=color, lw=1.3)
         line.set_gid(f"{controller}/{metric}/mean")
         if repeats > 1:
@@ -95,12 +100,12 @@ def trend_figure(run: RunData, metric: str, param: str) -> Figure:
     log = spans_decades(values)
     if log:
         ax.set_yscale("log")
-    ax.set_xlabel(param_label(param))
+    ax.set_xlabel(param_label(param, run_scenario(run)))
     ax.set_ylabel(metric_label(metric, log))
     what = f"mean of {repeats} runs, 95 % t interval" if repeats > 1 else "one run per point"
     ax.set_title(f"{run.name}: {metric} vs {param.removeprefix('param_')} ({what})")
     ax.grid(alpha=0.3, which="both" if log else "major")
-    legend_above(fig, controller_handles(run.controllers))
+    legend_above(fig, controller_handles(colors, run.controllers))
     return fig
 
 
@@ -114,6 +119,8 @@ def map_figure(run: RunData, metric: str, row_param: str, col_param: str) -> Fig
     stats = _statistics_of(run)
     rows = stats[stats["metric"] == metric]
     controllers = [c for c in run.controllers if c in set(rows["controller"])]
+    colors = controller_colors([run.summary])
+    scenario = run_scenario(run)
     y_values = np.sort(rows[row_param].unique().astype(float))
     x_values = np.sort(rows[col_param].unique().astype(float))
     grids = {}
@@ -149,9 +156,9 @@ def map_figure(run: RunData, metric: str, row_param: str, col_param: str) -> Fig
         mesh.set_gid(f"{controller}/{metric}/map")
         missing = int(np.sum(~np.isfinite(grid)))
         title = controller + (f" ({missing} cells without a value)" if missing else "")
-        ax.set_title(title, color=controller_color(controller))
-        ax.set_xlabel(param_label(col_param))
-    axes[0].set_ylabel(param_label(row_param))
+        ax.set_title(title, color=colors[controller])
+        ax.set_xlabel(param_label(col_param, scenario))
+    axes[0].set_ylabel(param_label(row_param, scenario))
     if mesh is not None:
         bar = fig.colorbar(mesh, ax=list(axes), shrink=0.95)
         scale = "log scale" if log else "linear scale"
@@ -176,6 +183,7 @@ def distribution_figure(run: RunData, metric: str) -> Figure:
     Values of diverged runs and non-finite values are left out and counted in the title.
     """
     summary = run.summary
+    colors = controller_colors([summary])
     diverged = summary["diverged"].to_numpy(dtype=bool) if "diverged" in summary else None
     data, labels, excluded = [], [], []
     for controller in run.controllers:
@@ -199,7 +207,7 @@ def distribution_figure(run: RunData, metric: str) -> Figure:
             widths=0.8,
         )  # fmt: skip
         for i, body in zip(present, violins["bodies"], strict=True):
-            body.set_facecolor(controller_color(labels[i]))
+            body.set_facecolor(colors[labels[i]])
             body.set_alpha(0.25)
         boxes = ax.boxplot(
             [shown[i] for i in present], positions=positions[present], whis=(5, 95),
@@ -208,14 +216,14 @@ def distribution_figure(run: RunData, metric: str) -> Figure:
             medianprops={"color": "black"},
         )  # fmt: skip
         for i, box, median in zip(present, boxes["boxes"], boxes["medians"], strict=True):
-            box.set_facecolor(controller_color(labels[i]))
+            box.set_facecolor(colors[labels[i]])
             box.set_gid(f"{labels[i]}/{metric}/box")
             median.set_gid(f"{labels[i]}/{metric}/median")
         for i, mean in zip(present, boxes["means"], strict=True):
             mean.set_gid(f"{labels[i]}/{metric}/mean")
     ax.set_xticks(positions, labels)
     for tick, label in zip(ax.get_xticklabels(), labels, strict=True):
-        tick.set_color(controller_color(label))
+        tick.set_color(colors[label])
     unit = metric_unit(metric)
     ax.set_ylabel(f"log10({with_unit(metric, unit)})" if log else metric_label(metric))
     n = [d.size for d in data]
@@ -231,22 +239,23 @@ def distribution_figure(run: RunData, metric: str) -> Figure:
 def scatter_figure(run: RunData, metric: str, param: str) -> Figure:
     """Each draw's ``metric`` against the drawn parameter ``param``, controllers overlaid."""
     summary = run.summary
+    colors = controller_colors([summary])
     fig = Figure(figsize=(6.5, 4.4), layout="constrained")
     ax = fig.add_subplot()
     for controller in run.controllers:
         rows = summary[summary["controller"].astype(str) == controller]
         points = ax.scatter(
-            rows[param], rows[metric], s=6, alpha=0.5, color=controller_color(controller), lw=0
+            rows[param], rows[metric], s=6, alpha=0.5, color=colors[controller], lw=0
         )
         points.set_gid(f"{controller}/{metric}/{param}")
     log = spans_decades(summary[metric])
     if log:
         ax.set_yscale("log")
-    ax.set_xlabel(param_label(param))
+    ax.set_xlabel(param_label(param, run_scenario(run)))
     ax.set_ylabel(metric_label(metric, log))
     ax.set_title(f"{run.name}: {metric} of each draw vs {param.removeprefix('param_')}")
     ax.grid(alpha=0.3, which="both" if log else "major")
-    legend_above(fig, controller_handles(run.controllers))
+    legend_above(fig, controller_handles(colors, run.controllers))
     return fig
 
 
@@ -256,6 +265,7 @@ def paired_figure(run: RunData, metrics: Sequence[str]) -> Figure:
     table = run.paired[run.paired["metric"].isin(metrics)]
     metrics = [m for m in metrics if m in set(table["metric"])]
     pairs = list(dict.fromkeys(table["pair"]))
+    colors = controller_colors([run.summary])
     fig = Figure(figsize=(8.0, 1.0 + 0.45 * len(pairs) * len(metrics) + 0.6 * len(metrics)),
                  layout="constrained")  # fmt: skip
     axes = fig.subplots(len(metrics), 1, squeeze=False)[:, 0]
@@ -266,7 +276,7 @@ def paired_figure(run: RunData, metrics: Sequence[str]) -> Figure:
         low = rows["ci_low"].to_numpy(dtype=float)
         high = rows["ci_high"].to_numpy(dtype=float)
         for k, pair in enumerate(pairs):
-            color = controller_color(str(rows["a"].iloc[k]))
+            color = colors.get(str(rows["a"].iloc[k]), "0.3")
             bars = ax.errorbar(
                 mean[k], y[k], xerr=[[mean[k] - low[k]], [high[k] - mean[k]]], fmt="o",
                 color=color, capsize=4, ms=5,
