@@ -9,6 +9,7 @@ from typing import Any
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
+from ..foundation.fields import field_unit
 from .scenario import Scenario
 
 
@@ -75,7 +76,8 @@ def reference_markdown() -> str:
         "keeps this file in step with the code. Per-channel fields take a scalar (all four",
         "channels) or a mapping `{z, roll, pitch, yaw}`; 3-vectors of drag take a scalar too.",
         "`vehicle` and each controller entry may be a preset name or `{preset: NAME, ...}`",
-        "with overrides (presets live in `configs/`).",
+        "with overrides (presets live in `configs/`). The unit column is each field's declared",
+        "unit (`quadsim.foundation.fields.field_unit`), the one figures and reports show.",
         "",
     ]
     seen: set[type[BaseModel]] = set()
@@ -86,13 +88,15 @@ def reference_markdown() -> str:
             continue
         seen.add(model)
         doc = (model.__doc__ or "").strip().splitlines()[0] if model.__doc__ else ""
-        lines += [f"## {model.__name__}", "", doc, "", "| field | type | default | description |"]
-        lines.append("|---|---|---|---|")
+        lines += [f"## {model.__name__}", "", doc, ""]
+        lines.append("| field | type | unit | default | description |")
+        lines.append("|---|---|---|---|---|")
         for name, field in model.model_fields.items():
             key = field.alias or name
             desc = (field.description or "").replace("|", "\\|")
             type_name = _type_name(field.annotation).replace("|", "\\|")
-            lines.append(f"| `{key}` | {type_name} | {_default(field)} | {desc} |")
+            unit = (field_unit(field) or "").replace("|", "\\|")
+            lines.append(f"| `{key}` | {type_name} | {unit} | {_default(field)} | {desc} |")
             queue.extend(m for m in _models_in(field.annotation) if m not in seen)
         lines.append("")
     return "\n".join(lines)
