@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_closed_loop.py            # the issue-10 figures (below)
+    python benchmarks/bench_closed_loop.py            # the figures of docs/benchmarks.md
     python benchmarks/bench_closed_loop.py --batches 1,100,1000,4096 --steps 2000
         [--controller fosmc_paper] [--method partitioned] [--batch-repeats 3] [--threads N]
     python benchmarks/bench_closed_loop.py --paper   # wall time of scenarios/paper_square.yaml
@@ -26,6 +26,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -174,12 +175,14 @@ def _median_wall(scenarios, repeats: int) -> float:
     return statistics.median(walls)
 
 
-def figures(repeats: int) -> None:
-    """The figures of issue 10, in one run (ratios measured side by side)."""
+def figures(repeats: int) -> dict:
+    """The figures docs/benchmarks.md quotes, in one run (ratios measured side by side)."""
     print(f"kernel threads={kernels.threads()}, median of {repeats} runs after a warm-up")
+    out: dict = {"threads": kernels.threads(), "repeats": repeats, "batch": {}}
     for controller in ("fosmc_paper", "robust_fosmc"):
         scenarios = _batch(4096, 500, controller, "partitioned")
         wall = _median_wall(scenarios, repeats)
+        out["batch"][controller] = {"lanes": 4096, "steps": 500, "wall_s": wall}
         print(f"{controller:>14} 4096 lanes x 500 steps: simulate {wall:.2f} s, "
               f"{4096 * 500 / wall:.3g} vehicle-steps/s")  # fmt: skip
     base = load_scenario(ROOT / "scenarios" / "paper_square.yaml")
@@ -192,6 +195,7 @@ def figures(repeats: int) -> None:
     six = _median_wall(scenario_from_dict(data), repeats)
     print(f"paper_square FBL + FOSMC {two:.2f} s, all six built-ins {six:.2f} s: "
           f"ratio {six / two:.2f}")  # fmt: skip
+    out["paper_square"] = {"two_s": two, "six_s": six}
     os4 = load_scenario(ROOT / "scenarios" / "os4_rotors_sensors.yaml")
     from quadsim.simulation.batch import BatchSimulation as Batch
 
@@ -200,6 +204,8 @@ def figures(repeats: int) -> None:
     hardware += " + sensors" if sim.sensor_lanes.size else ", no sensors"
     wall = _median_wall(os4, repeats)
     print(f"{os4.name} ({hardware}, compiled loop): simulate {wall:.2f} s")
+    out["os4"] = {"hardware": hardware, "wall_s": wall}
+    return out
 
 
 def main() -> None:
@@ -217,6 +223,7 @@ def main() -> None:
     parser.add_argument(
         "--threads", type=int, default=None, help="kernel threads (default: usable cores)"
     )
+    parser.add_argument("--json", type=Path, help="write the default figures to this JSON file")
     args = parser.parse_args()
     kernels.set_threads(args.threads)
     if args.paper:
@@ -225,7 +232,9 @@ def main() -> None:
         batch = int((args.batches or "4096").split(",")[0])
         phases(batch, args.steps, args.controller, args.method, max(3, args.batch_repeats))
     elif args.batches is None:
-        figures(max(3, args.batch_repeats))
+        found = figures(max(3, args.batch_repeats))
+        if args.json is not None:
+            args.json.write_text(json.dumps(found, indent=1) + "\n")
     else:
         batches = [int(b) for b in args.batches.split(",")]
         throughput(batches, args.steps, args.controller, args.method, args.batch_repeats)

@@ -17,9 +17,11 @@ process pool or Dask, that of the workers as reported by the executor's processe
 from __future__ import annotations
 
 import argparse
+import json
 import resource
 import tempfile
 import time
+from pathlib import Path
 
 from quadsim.cli.render import chunk_plan_summary
 from quadsim.experiments.chunks import parse_memory
@@ -52,7 +54,9 @@ def main() -> None:
     parser.add_argument("--max-memory", default="2GiB")
     parser.add_argument("--dask", action="store_true", help="also run on a 2-worker cluster")
     parser.add_argument("--workers", type=int, default=1, help="local process-pool workers")
+    parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args()
+    found: dict = {"points": None, "steps": None, "runs": []}
 
     plan = expand(
         SweepSpec(name="bench", params={"beta": f"linspace(0.05,0.95,{args.points})"}),
@@ -61,6 +65,7 @@ def main() -> None:
     budget = parse_memory(args.max_memory)
     print(chunk_plan_summary(plan, budget // max(1, args.workers), None))
     steps = sum(s.n_steps * len(s.controllers) for s in plan.scenarios)
+    found["points"], found["steps"] = plan.n_points, plan.scenarios[0].n_steps
 
     runs = [("local", {"workers": args.workers})]
     if args.dask:
@@ -88,6 +93,19 @@ def main() -> None:
             f"{steps / wall:,.0f} vehicle-steps/s, peak RSS driver {peak:.0f} MiB, "
             f"largest child {children:.0f} MiB"
         )
+        found["runs"].append(
+            {
+                "executor": label,
+                "workers": options.get("workers", 2),
+                "chunks": result.chunks_run,
+                "wall_s": wall,
+                "vehicle_steps_per_s": steps / wall,
+                "peak_rss_driver_mib": peak,
+                "peak_rss_child_mib": children,
+            }
+        )
+    if args.json is not None:
+        args.json.write_text(json.dumps(found, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,9 @@ Run::
 from __future__ import annotations
 
 import argparse
+import json
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.stats import qmc
@@ -79,6 +81,7 @@ def main() -> None:
     parser.add_argument(
         "--per-simulation", type=int, default=4, help="candidates also flown one lane per call"
     )
+    parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args()
     p = plan(args.duration, args.dt, args.population, args.members)
     lows, highs = np.array([q.search_bounds for q in p.parameters]).T
@@ -128,6 +131,20 @@ def main() -> None:
             f"  (measured on {k} candidates, scaled to {n})"
         )
     print(f"speed-up of the batch: {t_single / t_batched:.2f}x over one call per candidate")
+    if args.json is not None:
+        figures = {
+            "population": n,
+            "members": args.members,
+            "duration_s": args.duration,
+            "dt_s": args.dt,
+            "metrics_agree_to": float(rel),
+            "batched_s": t_batched,
+            "build_s": build,
+            "per_candidate_s": t_single,
+            "per_simulation_s": t_lane if k else None,
+            "per_simulation_measured_on": k,
+        }
+        args.json.write_text(json.dumps(figures, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -121,6 +121,7 @@ def variant(base: dict, spec: dict):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--no-figure", action="store_true", help="skip the figure")
+    parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args()
 
     base = load_scenario(SCENARIO).resolved()
@@ -156,9 +157,29 @@ def main() -> None:
             f"| {per_lane / 1e3:.3g} | {shared / 1e3:.3g} | {cost * 1e6:.2f} | {loop * 1e6:.2f} |"
         )
 
+    if args.json is not None:
+        write_json(rows, args.json)
     if not args.no_figure:
         figure(rows, series)
         print(f"\nwrote {FIGURE.relative_to(ROOT)}")
+
+
+def write_json(rows: list, path: Path) -> None:
+    """The table's figures as JSON (``python -m tools.gendocs`` makes docs/results from it)."""
+    import json
+
+    variants = [
+        {
+            "label": label,
+            **{m: float(summary[m]) for m in METRICS},
+            "state_kb": per_lane / 1e3,
+            "shared_kb": shared / 1e3,
+            "operator_us": cost * 1e6,
+            "closed_loop_us": loop * 1e6,
+        }
+        for label, summary, per_lane, shared, cost, loop in rows
+    ]
+    path.write_text(json.dumps({"variants": variants}, indent=1, ensure_ascii=False) + "\n")
 
 
 def figure(rows: list, series: dict) -> None:

@@ -115,11 +115,21 @@ def test_shipped_studies_are_the_ones_the_readme_describes():
     assert grid.points["param_beta"].nunique() >= 20 and grid.points["param_mass"].nunique() >= 20
 
 
-def test_readme_sweep_short_names_match_the_registry():
+def test_readme_is_a_front_page_a_newcomer_reads():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 200
+    # The site is built with --strict: the README (docs/index.md) links only into docs/ or out.
+    for target in re.findall(r"\]\(([^)]+)\)", readme):
+        assert target.startswith(("docs/", "http://", "https://", "#")), target
+        path = target.split("#")[0]
+        assert not path.startswith("docs/") or (ROOT / path).exists(), target
+
+
+def test_sweep_short_names_table_matches_the_registry():
     from quadsim.controllers import controller_types
     from quadsim.schema.targets import _FIELD_ALIASES
 
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "sweeps.md").read_text()
     block = readme.split("<!-- sweep-short-names", 1)[1].split("<!-- /sweep-short-names -->")[0]
     listed = {}
     for row in block.splitlines():
@@ -139,4 +149,4 @@ def test_readme_sweep_short_names_match_the_registry():
         assert listed.pop(short) == f"`{field}` of every {kinds} controller", short
     for short, path in _FIELD_ALIASES.items():
         assert listed.pop(short) == f"`{path}`", short
-    assert not listed, f"README lists short names the code does not have: {sorted(listed)}"
+    assert not listed, f"docs/sweeps.md lists short names the code does not have: {sorted(listed)}"

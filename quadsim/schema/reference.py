@@ -93,7 +93,8 @@ def reference_markdown() -> str:
         lines.append("|---|---|---|---|---|")
         for name, field in model.model_fields.items():
             key = field.alias or name
-            desc = (field.description or "").replace("|", "\\|")
+            # Brackets escaped: "[0, limit] [N]" would read as a Markdown reference link.
+            desc = (field.description or "").replace("|", "\\|").replace("[", "\\[")
             type_name = _type_name(field.annotation).replace("|", "\\|")
             unit = (field_unit(field) or "").replace("|", "\\|")
             lines.append(f"| `{key}` | {type_name} | {unit} | {_default(field)} | {desc} |")

@@ -162,8 +162,8 @@ def run_handles(runs: Sequence[RunData]) -> list[Line2D]:
 def run_scenario(run: RunData) -> Any:
     """The validated scenario of a results folder (a sweep's base scenario), or None.
 
-    None when the folder has none or it no longer validates (e.g. a plugin controller that is
-    not installed): its parameters are then labelled without units.
+    None when the folder has none or it does not validate here (e.g. a plugin controller that
+    is not installed): its parameters are then labelled without units.
     """
     data = run.scenario or run.manifest.get("base_scenario")
     if not data:
