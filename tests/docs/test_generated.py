@@ -163,3 +163,12 @@ def test_the_front_page_is_the_readme():
     readme = (ROOT / "README.md").read_text()
     assert (ROOT / "docs" / "index.md").read_text() == markers.front_page(readme)
     assert "](docs/" not in markers.front_page(readme)
+
+
+def test_ci_checks_the_docs_after_the_gate():
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    gate = next(i for i, line in enumerate(ci) if "gate.sh" in line and not line.startswith("#"))
+    steps = [line for line in ci[gate:] if not line.startswith("#")]
+    assert any("python -m tools.gendocs render --check" in s for s in steps)
+    assert any("python -m tools.gendocs check --deterministic" in s for s in steps)
+    assert any("mkdocs build --strict" in s for s in steps)

@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
             measure(SOURCES[name])
         return 0
     if args.command == "render":
-        changes = render_tree(load_results(), write=not args.check)
+        changes = render_tree(load_results(), write=not args.check, skip_missing=not args.check)
         if args.check:
             return report(changes, "from the committed results files")
         for change in changes:
@@ -90,4 +90,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except (KeyError, ValueError) as exc:  # a marker without a renderer or results file
+        print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
+        sys.exit(2)

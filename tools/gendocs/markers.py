@@ -65,21 +65,28 @@ def documents(root: Path = ROOT) -> list[Path]:
 
 
 def render_text(
-    text: str, results: Results, where: str, timings: Results | None = None
+    text: str,
+    results: Results,
+    where: str,
+    timings: Results | None = None,
+    skip_missing: bool = False,
 ) -> tuple[str, list[Change]]:
     """``text`` with every marked block re-rendered, and the blocks that changed.
 
     Timing blocks are rendered from ``timings`` when given (the committed results), the
-    others from ``results``.
+    others from ``results``. A block whose results file is missing is an error, or with
+    ``skip_missing`` left as it is (``render`` of a tree still being measured).
     """
     changes: list[Change] = []
 
-    def renderer(name: str) -> Callable[[], str]:
+    def renderer(name: str) -> Callable[[], str] | None:
         if name not in BLOCKS:
             raise KeyError(f"{where}: no generator for the marked block {name!r}")
         use = timings if BLOCKS[name].timing and timings is not None else results
         missing = [s for s in BLOCKS[name].sources if s not in use]
         if missing:
+            if skip_missing:
+                return None
             raise KeyError(
                 f"{where}: block {name!r} needs docs/results/{missing[0]}.json "
                 f"(python -m tools.gendocs measure {missing[0]})"
@@ -88,7 +95,10 @@ def render_text(
 
     def replace(match: re.Match[str], inline: bool) -> str:
         name = match["name"]
-        new = renderer(name)()
+        render = renderer(name)
+        if render is None:
+            return match[0]
+        new = render()
         if inline and "\n" in new:
             raise ValueError(f"{where}: inline value {name!r} rendered more than one line")
         if not inline:
@@ -118,13 +128,14 @@ def render_tree(
     write: bool = True,
     timings: Results | None = None,
     paths: Iterable[Path] | None = None,
+    skip_missing: bool = False,
 ) -> list[Change]:
     """Re-render every document under ``root``; write them if ``write``; return the changes."""
     changes: list[Change] = []
     for path in paths if paths is not None else documents(root):
         where = path.relative_to(root).as_posix()
         old = path.read_text()
-        new, changed = render_text(old, results, where, timings)
+        new, changed = render_text(old, results, where, timings, skip_missing)
         changes += changed
         if write and new != old:
             path.write_text(new)
