@@ -23,10 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from quadsim.cli.render import chunk_plan_summary
 from quadsim.experiments.chunks import parse_memory
 from quadsim.experiments.sweep import SweepSpec, expand
-from quadsim.experiments.sweep_run import run_sweep
+from quadsim.experiments.sweep_run import plan_line, run_sweep
 from quadsim.schema import scenario_from_dict
 
 
@@ -63,7 +62,7 @@ def main() -> None:
         scenario_from_dict(base(args.duration, args.dt)),
     )
     budget = parse_memory(args.max_memory)
-    print(chunk_plan_summary(plan, budget // max(1, args.workers), None))
+    print(plan_line(plan, budget // max(1, args.workers)))
     steps = sum(s.n_steps * len(s.controllers) for s in plan.scenarios)
     found["points"], found["steps"] = plan.n_points, plan.scenarios[0].n_steps
 

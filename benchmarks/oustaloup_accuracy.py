@@ -18,6 +18,10 @@ error is the informative number there.
 
 from __future__ import annotations
 
+import argparse
+import json
+from pathlib import Path
+
 import numpy as np
 
 from quadsim.fractional import grunwald_letnikov, make_online_operator
@@ -45,13 +49,20 @@ def label(method: str, options: dict) -> str:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    args = parser.parse_args()
+    found: dict = {"inputs": [], "orders": []}
     n = int(round(DURATION / DT)) + 1
     t = np.arange(n) * DT
     signals = inputs(t)
     x = np.stack(list(signals.values()))
     late = t >= 1.0
+    found["inputs"] = list(signals)
     for order in ORDERS:
         exact = grunwald_letnikov(x, order, DT)
+        entry = {"order": order, "scale": np.abs(exact[:, late]).max(axis=1).tolist(), "rows": []}
+        found["orders"].append(entry)
         header = " | ".join(f"{name}: max / RMS error" for name in signals)
         print(f"\n### order a = {order:g}\n")
         print(f"| method | {header} |")
@@ -67,6 +78,15 @@ def main() -> None:
                 f"{error[i, late].max():.3g} / {rms[i]:.3g}" for i in range(len(signals))
             )
             print(f"| {label(method, options)} | {cells} |")
+            entry["rows"].append(
+                {
+                    "label": label(method, options),
+                    "max": error[:, late].max(axis=1).tolist(),
+                    "rms": rms.tolist(),
+                }
+            )
+    if args.json is not None:
+        args.json.write_text(json.dumps(found, indent=1, ensure_ascii=False) + "\n")
 
 
 if __name__ == "__main__":

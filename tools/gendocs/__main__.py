@@ -31,13 +31,19 @@ def _names(text: str | None, everything: bool, deterministic: bool) -> list[str]
     return names
 
 
-def check(names: list[str], root: Path = ROOT, results_dir: Path = RESULTS) -> int:
-    """Re-measure ``names`` and compare the blocks they feed with the committed text."""
+def check(
+    names: list[str], root: Path = ROOT, results_dir: Path = RESULTS, keep: Path | None = None
+) -> int:
+    """Re-measure ``names`` and compare the blocks they feed with the committed text.
+
+    ``keep``: a folder to leave the fresh results files in (else a temporary one).
+    """
     committed = load_results(results_dir)
     results = dict(committed)
     with tempfile.TemporaryDirectory(prefix="gendocs-check-") as tmp:
+        into = keep if keep is not None else Path(tmp)
         for name in names:
-            results[name] = measure(SOURCES[name], Path(tmp), log=print, checking=True)
+            results[name] = measure(SOURCES[name], into, log=print, checking=True)
     changes = render_tree(results, root, write=False, timings=committed)
     return report(changes, f"with fresh figures of {', '.join(names)}")
 
@@ -68,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     p_check = commands.add_parser("check", help="re-measure, exit 1 if a block would change")
     p_check.add_argument("--measure", dest="names", default="")
     p_check.add_argument("--deterministic", action="store_true")
+    p_check.add_argument("--keep", type=Path, help="leave the fresh results files here")
     args = parser.parse_args(argv)
 
     if args.command == "list":
@@ -86,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         for change in changes:
             print(f"rewrote {change.path}: {change.name}")
         return 0
-    return check(_names(args.names, False, args.deterministic))
+    return check(_names(args.names, False, args.deterministic), keep=args.keep)
 
 
 if __name__ == "__main__":

@@ -118,6 +118,7 @@ SOURCES: dict[str, Source] = {
         Source("tuned_comparison", "tune", "scenarios/studies/tuned_comparison.yaml"),
         Source("memory_realisation", "script", "benchmarks/memory_realisation.py",
                check_args=("--no-figure",)),
+        Source("oustaloup_accuracy", "script", "benchmarks/oustaloup_accuracy.py"),
         Source("bench_closed_loop", "script", "benchmarks/bench_closed_loop.py",
                deterministic=False),
         Source("bench_tune", "script", "benchmarks/bench_tune.py", deterministic=False),

@@ -744,3 +744,30 @@ def study_wall_times(results: Results) -> str:
             [f"`{r['command']}`", f"{num(r['wall_time_s'], 3)} s", r["date"], load, r["commit"]]
         )
     return table(["command", "wall", "date", "load average (start to end)", "commit"], rows)
+
+
+# -- the band-limited methods against exact GL (docs/fractional.md) ---------------------------
+
+
+def _accuracy(results: Results, order: float) -> str:
+    figures = results["oustaloup_accuracy"]["figures"]
+    entry = next(e for e in figures["orders"] if e["order"] == order)
+    rows = [["exact GL (largest value)", *(num(v, 4) for v in entry["scale"])]]
+    rows += [
+        [
+            r["label"],
+            *(f"{num(m, 3)} / {num(q, 3)}" for m, q in zip(r["max"], r["rms"], strict=True)),
+        ]
+        for r in entry["rows"]
+    ]
+    return table(["method", *figures["inputs"]], rows)
+
+
+@block("oustaloup_accuracy.integral", "oustaloup_accuracy")
+def accuracy_integral(results: Results) -> str:
+    return _accuracy(results, -0.5)
+
+
+@block("oustaloup_accuracy.derivative", "oustaloup_accuracy")
+def accuracy_derivative(results: Results) -> str:
+    return _accuracy(results, 0.5)
