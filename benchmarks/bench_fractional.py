@@ -20,9 +20,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable, Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 from scipy.special import gamma  # noqa: E402
@@ -38,9 +40,14 @@ WINDOW_LENGTH = 1000  # 1 s of memory at 1 ms
 METHOD_OPTIONS = {"window": {"length": WINDOW_LENGTH}}
 
 
+#: Every table printed, for ``--json``: {"title", "header", "rows"} with the printed cells.
+TABLES: list[dict] = []
+
+
 def print_table(title: str, header: Sequence[str], rows: Sequence[Sequence[object]]) -> None:
     """Print a fixed-width text table (Markdown-compatible)."""
     cells = [[str(c) for c in header]] + [[str(c) for c in row] for row in rows]
+    TABLES.append({"title": title, "header": cells[0], "rows": cells[1:]})
     widths = [max(len(row[i]) for row in cells) for i in range(len(header))]
     print(f"\n### {title}\n")
     for k, row in enumerate(cells):
@@ -272,6 +279,7 @@ def main() -> None:
         action="store_true",
         help="time the direct method for 1e5 and 1e6 steps (adds a few minutes)",
     )
+    parser.add_argument("--json", type=Path, help="also write the tables to this JSON file")
     args = parser.parse_args()
     print(
         f"# bench_fractional ({'quick' if args.quick else 'full'}): Python "
@@ -284,6 +292,9 @@ def main() -> None:
     bench_near_field(args.quick)
     bench_exactness(args.quick)
     bench_offline(args.quick)
+    if args.json is not None:
+        mode = "quick" if args.quick else "full"
+        args.json.write_text(json.dumps({"mode": mode, "tables": TABLES}, indent=1) + "\n")
 
 
 if __name__ == "__main__":

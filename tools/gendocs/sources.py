@@ -119,6 +119,8 @@ SOURCES: dict[str, Source] = {
         Source("memory_realisation", "script", "benchmarks/memory_realisation.py",
                check_args=("--no-figure",)),
         Source("oustaloup_accuracy", "script", "benchmarks/oustaloup_accuracy.py"),
+        Source("bench_fractional", "script", "benchmarks/bench_fractional.py",
+               deterministic=False, args=("--quick",)),
         Source("bench_closed_loop", "script", "benchmarks/bench_closed_loop.py",
                deterministic=False),
         Source("bench_tune", "script", "benchmarks/bench_tune.py", deterministic=False),

@@ -771,3 +771,13 @@ def accuracy_integral(results: Results) -> str:
 @block("oustaloup_accuracy.derivative", "oustaloup_accuracy")
 def accuracy_derivative(results: Results) -> str:
     return _accuracy(results, 0.5)
+
+
+@block("bench_fractional.tables", "bench_fractional", timing=True)
+def bench_fractional(results: Results) -> str:
+    """The script's own tables, as it printed them (timings and exactness checks)."""
+    record = results["bench_fractional"]
+    parts = []
+    for t in record["figures"]["tables"]:
+        parts.append(f"**{t['title']}**\n\n" + table(t["header"], t["rows"]))
+    return "\n\n".join(parts) + "\n\n" + measured_on(record)
