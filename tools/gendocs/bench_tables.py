@@ -1,0 +1,120 @@
+"""Blocks of the benchmarks: timings, labelled with the machine and date, never checked."""
+
+from __future__ import annotations
+
+from .tables import Results, block, measured_on, num, table
+
+# -- benchmarks (timings: labelled with the machine, never checked) ----------------------------
+
+
+@block("bench_closed_loop.table", "bench_closed_loop", timing=True)
+def bench_closed_loop(results: Results) -> str:
+    record = results["bench_closed_loop"]
+    f = record["figures"]
+    rows = []
+    for controller, target in (("fosmc_paper", 2e6), ("robust_fosmc", 1e6)):
+        b = f["batch"][controller]
+        rate = b["lanes"] * b["steps"] / b["wall_s"]
+        rows.append(
+            [
+                f"{controller}, {b['lanes']} lanes × {b['steps']} steps, whole `simulate()`",
+                f"≥ {num(target, 1)} vehicle-steps/s",
+                f"{num(rate, 3)} ({num(b['wall_s'], 3)} s)",
+            ]
+        )
+    p = f["paper_square"]
+    rows.append(
+        [
+            "paper_square, all six built-ins / FBL + FOSMC",
+            "≤ 2×",
+            f"{num(p['six_s'] / p['two_s'], 3)}× ({num(p['six_s'], 2)} s / {num(p['two_s'], 2)} s)",
+        ]
+    )
+    rows.append([f"OS4 with {f['os4']['hardware']}", "compiled", f"{num(f['os4']['wall_s'], 2)} s"])
+    return (
+        table(["figure", "target", "measured (median of the repeats)"], rows)
+        + "\n\n"
+        + measured_on(record)
+    )
+
+
+@block("bench_tune.table", "bench_tune", timing=True)
+def bench_tune(results: Results) -> str:
+    record = results["bench_tune"]
+    f = record["figures"]
+    n = f["population"]
+    rows = [
+        ["one `simulate()` for the generation (what `quadsim tune` does)", f["batched_s"]],
+        ["one `simulate()` per candidate (its members)", f["per_candidate_s"]],
+    ]
+    if f.get("per_simulation_s"):
+        rows.append(
+            [
+                f"one `simulate()` per simulation (measured on {f['per_simulation_measured_on']}"
+                " candidates, scaled)",
+                f["per_simulation_s"],
+            ]
+        )
+    body = [[label, f"{num(wall, 3)} s", num(n / wall, 3)] for label, wall in rows]
+    return (
+        table(["way", "wall", "candidates/s"], body)
+        + f"\n\n{n} candidates × {f['members']} members of {num(f['duration_s'], 2)} s at "
+        f"dt = {num(f['dt_s'], 1)} s; the metrics of the ways agree to "
+        f"{num(f['metrics_agree_to'], 1)} relative. " + measured_on(record)
+    )
+
+
+@block("bench_sweep.table", "bench_sweep", timing=True)
+def bench_sweep(results: Results) -> str:
+    record = results["bench_sweep"]
+    f = record["figures"]
+    rows = [
+        [
+            f"{r['executor']} ({r['workers']} worker(s))",
+            f"{f['points']} × {f['steps']}",
+            str(r["chunks"]),
+            f"{num(r['wall_s'], 3)} s",
+            num(r["vehicle_steps_per_s"], 3),
+            f"{num(r['peak_rss_driver_mib'], 3)} MiB driver, {num(r['peak_rss_child_mib'], 3)} "
+            "MiB largest child",
+        ]
+        for r in f["runs"]
+    ]
+    return (
+        table(["executor", "points × steps", "chunks", "wall", "vehicle-steps/s", "peak RSS"], rows)
+        + "\n\n"
+        + measured_on(record)
+    )
+
+
+_STUDY_TIMES = (
+    "paper_square",
+    "beta_sensitivity",
+    "mass_uncertainty",
+    "beta_mass_map",
+    "monte_carlo_mass_wind",
+    "tuned_comparison",
+    "memory_realisation",
+)
+
+
+@block("studies.wall_times", *_STUDY_TIMES, timing=True)
+def study_wall_times(results: Results) -> str:
+    rows = []
+    for name in _STUDY_TIMES:
+        r = results[name]
+        load = " to ".join(f"{x:.1f}" for x in r["machine"]["load_average"])
+        rows.append(
+            [f"`{r['command']}`", f"{num(r['wall_time_s'], 3)} s", r["date"], load, r["commit"]]
+        )
+    return table(["command", "wall", "date", "load average (start to end)", "commit"], rows)
+
+
+@block("bench_fractional.tables", "bench_fractional", timing=True)
+def bench_fractional(results: Results) -> str:
+    """The script's own tables, as it printed them (timings and exactness checks)."""
+    record = results["bench_fractional"]
+    parts = []
+    for t in record["figures"]["tables"]:
+        parts.append(f"**{t['title']}**\n\n" + table(t["header"], t["rows"]))
+    return "\n\n".join(parts) + "\n\n" + measured_on(record)
