@@ -142,13 +142,17 @@ def _git(*args: str) -> str:
         return ""
 
 
+#: What the figures depend on: a change here, uncommitted, marks the commit ``+dirty``.
+CODE_PATHS = ("quadsim/", "configs/", "scenarios/", "benchmarks/", "examples/", "pyproject.toml")
+
+
 def commit() -> str:
-    """The checkout's commit, with ``+dirty`` when tracked files outside docs/ differ."""
+    """The checkout's commit, with ``+dirty`` when tracked code or inputs differ from it."""
     head = _git("rev-parse", "--short=12", "HEAD") or "unknown"
     changed = [
         line
         for line in _git("status", "--porcelain", "--untracked-files=no").splitlines()
-        if not line[3:].startswith(("docs/", "README.md"))
+        if line[3:].startswith(CODE_PATHS)
     ]
     return head + ("+dirty" if changed else "")
 
