@@ -222,7 +222,10 @@ def validate(
 ) -> None:
     """Check SCENARIO and print it fully resolved (presets expanded, defaults filled)."""
     spec, _ = _load_with(scenario, overrides)
-    console.print(yaml.safe_dump(spec.resolved(), sort_keys=False), markup=False, end="")
+    # Plain text: rich's highlighter takes time quadratic in the length of one long token (a
+    # 100 kB description took 90 s), and wrapping would break the YAML.
+    resolved = yaml.safe_dump(spec.resolved(), sort_keys=False)
+    console.print(resolved, markup=False, highlight=False, soft_wrap=True, end="")
     console.print(f"# valid: {spec.n_steps} steps, fingerprint {spec.fingerprint()}")
 
 

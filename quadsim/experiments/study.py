@@ -36,11 +36,11 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-import yaml
 from pydantic import Field, ValidationError
 
 from ..foundation.errors import FieldProblem
 from ..foundation.fields import StrictModel
+from ..foundation.files import load_yaml_file
 from ..foundation.storage import write_json, write_parquet, write_text
 from ..schema import Scenario, scenario_from_dict
 from ..schema.loading import problems_from_validation
@@ -83,12 +83,15 @@ class StudySpec(StrictModel):
 
 
 def load_study(path: str | Path) -> tuple[StudySpec, Scenario] | None:
-    """The study of a file with a ``study:`` block, or None for any other file."""
+    """The study of a file with a ``study:`` block, or None for any other file.
+
+    Raises
+    ------
+    TuneError
+        For a file the reader refuses (:mod:`quadsim.foundation.files`) or an invalid study.
+    """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError):
-        return None
+    data = load_yaml_file(path, TuneError)  # unreadable, duplicate keys, too deep: TuneError
     if not isinstance(data, dict) or "study" not in data:
         return None
     block = data.pop("study")

@@ -74,6 +74,7 @@ from pydantic import Field, ValidationError, field_validator
 
 from ..foundation.errors import FieldProblem, ScenarioError
 from ..foundation.fields import StrictModel
+from ..foundation.files import load_yaml_file
 from ..foundation.storage import (
     FolderLock,
     FolderLockedError,
@@ -257,12 +258,7 @@ def load_tune(path: str | Path) -> tuple[TuneSpec, Scenario]:
     its own base; a plain scenario file is a base with an empty spec (from the command line).
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise TuneError(str(path), [FieldProblem("", f"cannot read: {exc.strerror}")]) from None
-    except yaml.YAMLError as exc:
-        raise TuneError(str(path), [FieldProblem("", f"YAML syntax error: {exc}")]) from None
+    data = load_yaml_file(path, TuneError)  # unreadable, duplicate keys, too deep: TuneError
     if not isinstance(data, dict):
         raise TuneError(str(path), [FieldProblem("", "the file must contain a mapping")])
     block = data.pop("tune", None) or {}

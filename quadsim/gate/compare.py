@@ -49,7 +49,7 @@ import pandas as pd
 
 from ..foundation.errors import FieldProblem, InputError
 from ..foundation.expressions import MAX_DEPTH, Expr, ExpressionParser, evaluate, leaves
-from ..foundation.files import MAX_NESTING, read_text_file
+from ..foundation.files import check_text, load_json_file
 
 __all__ = [
     "BASELINE_FORMAT",
@@ -346,6 +346,7 @@ def parse_rule(text: str, source: str = "rule") -> Rule:
     CompareError
         If the text does not follow the grammar.
     """
+    check_text(text, source, CompareError, "rule")  # e.g. a non-UTF-8 byte in an argument
     scope = None
     body = text
     match = _SCOPE.match(text)
@@ -452,54 +453,9 @@ def _from_json(value: Any) -> Any:
     return value
 
 
-class _DuplicateKey(ValueError):
-    pass
-
-
-def _refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    # json keeps the last of two equal keys silently: a baseline value nobody reviewed.
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise _DuplicateKey(key)
-        out[key] = value
-    return out
-
-
 def _read_json(path: Path) -> Any:
     """A baseline file's JSON, or :class:`CompareError` naming the file and what to fix."""
-    text = read_text_file(path, CompareError, "JSON")
-    source = str(path)
-    too_deep = FieldProblem(
-        "", f"nested more than {MAX_NESTING} levels deep", "a quadsim baseline (4 levels)"
-    )
-    try:
-        data = json.loads(text, object_pairs_hook=_refuse_duplicates)
-    except json.JSONDecodeError as exc:
-        raise CompareError(
-            source, [FieldProblem(f"line {exc.lineno}", f"not valid JSON: {exc.msg}", "JSON")]
-        ) from None
-    except _DuplicateKey as exc:
-        key = exc.args[0]
-        pattern = re.compile(r'"' + re.escape(json.dumps(key)[1:-1]) + r'"\s*:')
-        lines = sorted({text.count("\n", 0, m.start()) + 1 for m in pattern.finditer(text)})
-        where = f" (the key is at lines {', '.join(map(str, lines))})" if lines else ""
-        problem = f"key {key!r} given twice in one object{where}; keep one of them"
-        allowed = "each key once per object"
-        raise CompareError(source, [FieldProblem("", problem, allowed)]) from None
-    except RecursionError:
-        raise CompareError(source, [too_deep]) from None
-    # json parses some depths its callers could not print or walk: refuse those as well.
-    stack = [(data, 1)]
-    while stack:
-        node, level = stack.pop()
-        if level > MAX_NESTING:
-            raise CompareError(source, [too_deep])
-        if isinstance(node, dict):
-            stack.extend((v, level + 1) for v in node.values())
-        elif isinstance(node, list):
-            stack.extend((v, level + 1) for v in node)
-    return data
+    return load_json_file(path, CompareError)
 
 
 def load_baseline(path: str | Path) -> Baseline:

@@ -13,7 +13,7 @@ from typing import Any
 
 from pydantic import BaseModel, Tag, ValidationError
 
-from ..foundation.errors import FieldProblem, ScenarioError
+from ..foundation.errors import FieldProblem, InputError, ScenarioError
 from ..foundation.fields import FieldValueError
 from ..foundation.files import load_yaml_file
 from .scenario import Scenario
@@ -60,6 +60,15 @@ def problems_from_validation(exc: ValidationError, model: type[BaseModel]) -> li
         if isinstance(cause, FieldValueError):
             # A cross-field check names the field it blames, relative to the failing model.
             loc += cause.field
+        if isinstance(cause, InputError):
+            # A file read while validating (a preset file): its own problems, under the field.
+            where = _dotted(model, loc)
+            problems += [
+                FieldProblem(where, f"{cause.source}{at}: {p.problem}", p.allowed)
+                for p in cause.problems
+                for at in [f", {p.location}" if p.location else ""]
+            ]
+            continue
         if error["type"] == "union_tag_invalid":
             # The tag itself is the bad field; say which tags exist.
             tag_field = error["ctx"]["discriminator"].strip("'")

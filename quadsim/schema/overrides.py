@@ -3,7 +3,8 @@
 A path is written in the target grammar of sweeps (:mod:`quadsim.schema.targets`): a short name
 (``mass``, ``beta``, ``beta.z``, ``kp``, ...) or a dotted path into the resolved scenario
 (``plant.mass``, ``controllers.fosmc.beta``, ``disturbances[0].magnitude``). The value is read
-as YAML (``3.5``, ``[1, 0, 0]``, ``tanh``, ``true``, ``{intensity: severe}``). The overrides
+as YAML by the one reader, :mod:`quadsim.foundation.files` (``3.5``, ``1e-2``, ``[1, 0, 0]``,
+``tanh``, ``true``, ``{intensity: severe}``; YAML 1.2 numbers, so ``010`` is ten). The overrides
 are written into a copy of the resolved scenario in the order given, and the result is
 validated by the schema exactly like a file, so a rejected value is reported with the field,
 the problem and what is allowed.
@@ -20,9 +21,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import yaml
-
 from ..foundation.errors import FieldProblem, ScenarioError
+from ..foundation.files import check_text, parse_yaml
 from . import Scenario, scenario_from_dict
 from .targets import TargetError, resolve_target, set_path
 
@@ -49,15 +49,24 @@ def _problem(text: str, problem: str, allowed: str = "", source: str = "--set") 
 
 def parse_override(text: str) -> tuple[str, Any]:
     """``"plant.mass=3.5"`` -> ``("plant.mass", 3.5)``; the value is read as YAML."""
+    # The one reader (quadsim.foundation.files): a byte that is not UTF-8 in the argument, a
+    # duplicate key, deep nesting or an oversized value is refused like in a file.
+    check_text(text, "--set")
     path, sep, raw = text.partition("=")
     if not sep or not path.strip() or not raw.strip():
         raise _problem(text, "expected PATH=VALUE", "e.g. plant.mass=3.5, beta=0.7")
     try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise _problem(text, f"the value is not valid YAML: {exc}") from None
-    # Plain JSON data only (YAML dates and the like are not scenario values).
-    return path.strip(), json.loads(json.dumps(value, default=str))
+        value = parse_yaml(raw, "--set")
+    except ScenarioError as exc:
+        problems = []
+        for p in exc.problems:
+            syntax = p.problem.removeprefix("YAML syntax error: ")
+            what = "the value is not valid YAML" if syntax != p.problem else "the value"
+            where = f", {p.location}" if p.location else ""
+            problems.append(FieldProblem(f"--set {text}", f"{what}{where}: {syntax}", p.allowed))
+        raise ScenarioError("--set", problems) from None
+    # A copy, so that aliases in the value do not share one list between two fields.
+    return path.strip(), json.loads(json.dumps(value))
 
 
 def _addresses(

@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import (
     Field,
     PrivateAttr,
@@ -18,6 +17,7 @@ from pydantic import (
 
 from ..controllers import registry as controller_registry
 from ..controllers import spec_union
+from ..foundation.errors import ScenarioError
 from ..foundation.fields import (
     MAX_NAME_LENGTH,
     FieldValueError,
@@ -26,6 +26,7 @@ from ..foundation.fields import (
     StrictModel,
     Vector3,
 )
+from ..foundation.files import load_yaml_file
 from . import presets
 from .controllers import ControllerSpec
 from .hardware import RotorSpec, SensorSpec
@@ -461,14 +462,11 @@ def _resolve_preset(kind: str, value: Any, folder: str | Path | None = None) -> 
 
 def _preset_file(path: Path) -> dict[str, Any]:
     """A controller preset read from a YAML file: one controller mapping."""
+    # A ScenarioError naming the preset file; problems_from_validation passes its problems on.
     try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ValueError(
-            f"cannot read controller preset file {str(path)!r}: {exc.strerror}"
-        ) from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f"controller preset file {str(path)!r} is not valid YAML: {exc}") from None
+        data = load_yaml_file(path, ScenarioError)
+    except ScenarioError as exc:
+        raise ScenarioError(f"controller preset file {exc.source}", exc.problems) from None
     if not isinstance(data, dict) or "type" not in data:
         raise ValueError(
             f"controller preset file {str(path)!r} must hold one controller mapping with a type"

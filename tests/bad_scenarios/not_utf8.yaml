@@ -1,4 +1,4 @@
-# expect: <top level>
+# expect: line 2, column 42
 # A Latin-1 file (as some editors save): é is not UTF-8.
 name: café
 duration: 1.0

@@ -388,7 +388,7 @@ def test_controller_preset_from_file(tmp_path):
     scenario = load_scenario(path)  # relative to the scenario file, not the working directory
     kp = [c.kp for c in scenario.controllers]
     assert kp[0].z == 50.0 and kp[1].z == 3.0 and scenario.controllers[1].kd.z == 10.0
-    with pytest.raises(Exception, match="cannot read controller preset"):
+    with pytest.raises(Exception, match="controller preset file missing.yaml: cannot read file"):
         scenario_from_dict({**BASE, "controllers": ["missing.yaml"]})
 
 
