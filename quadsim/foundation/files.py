@@ -546,8 +546,8 @@ def parse_json(text: str, source: str, error: type[InputError] = ScenarioError) 
         key = exc.args[0]
         pattern = re.compile(r'"' + re.escape(json.dumps(key)[1:-1]) + r'"\s*:')
         lines = sorted({text.count("\n", 0, m.start()) + 1 for m in pattern.finditer(text)})
-        where = f" (the key is at lines {', '.join(map(str, lines))})" if lines else ""
-        problem = f"key {key!r} given twice in one object{where}; keep one of them"
+        where = f" (at lines {', '.join(map(str, lines))})" if lines else ""
+        problem = f"duplicate key {key!r} in one object{where}; keep one of them"
         raise error(source, [FieldProblem("", problem, "each key once per object")]) from None
     except RecursionError:
         raise error(source, [too_deep]) from None

@@ -51,7 +51,18 @@ def parse_override(text: str) -> tuple[str, Any]:
     """``"plant.mass=3.5"`` -> ``("plant.mass", 3.5)``; the value is read as YAML."""
     # The one reader (quadsim.foundation.files): a byte that is not UTF-8 in the argument, a
     # duplicate key, deep nesting or an oversized value is refused like in a file.
-    check_text(text, "--set")
+    try:
+        check_text(text, "--set")
+    except ScenarioError as exc:
+        # Not the text itself: it may hold what the terminal cannot print, or megabytes.
+        shown = _shown(text)
+        raise ScenarioError(
+            "--set",
+            [
+                FieldProblem(f"--set {shown}, {p.location or 'value'}", p.problem, p.allowed)
+                for p in exc.problems
+            ],
+        ) from None
     path, sep, raw = text.partition("=")
     if not sep or not path.strip() or not raw.strip():
         raise _problem(text, "expected PATH=VALUE", "e.g. plant.mass=3.5, beta=0.7")
@@ -67,6 +78,12 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ScenarioError("--set", problems) from None
     # A copy, so that aliases in the value do not share one list between two fields.
     return path.strip(), json.loads(json.dumps(value))
+
+
+def _shown(text: str, width: int = 60) -> str:
+    """``text`` as it can be printed: non-UTF-8 bytes escaped, at most ``width`` characters."""
+    printable = text.encode("utf-8", "backslashreplace").decode("utf-8")
+    return printable if len(printable) <= width else printable[: width - 3] + "..."
 
 
 def _addresses(

@@ -282,7 +282,7 @@ def test_compare_baseline_duplicate_key(results, tmp_path, baseline_dir):
     path = tmp_path / "baseline.json"
     path.write_text(text)
     code, out, exc = invoke("compare", results, "-b", path)
-    assert_refused(code, out, exc, str(path), "key 'z_rmse' given twice")
+    assert_refused(code, out, exc, str(path), "duplicate key 'z_rmse'")
 
 
 @pytest.mark.parametrize(
