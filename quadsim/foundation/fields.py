@@ -70,18 +70,24 @@ class _Channels(StrictModel):
         return _CHANNEL_VALUES(self)
 
 
+#: Largest per-channel gain [SI units of the gain]. A gain of 1e6 already commands the
+#: largest thrust of any quadrotor for an error of micrometres; far larger ones overflow
+#: squared inputs (effort metrics) to infinity before the state leaves the envelope.
+MAX_GAIN = 1e6
+
+
 class NonNegativeChannels(_Channels):
-    z: float = Field(ge=0, description="altitude channel")
-    roll: float = Field(ge=0, description="roll channel")
-    pitch: float = Field(ge=0, description="pitch channel")
-    yaw: float = Field(ge=0, description="yaw channel")
+    z: float = Field(ge=0, le=MAX_GAIN, description="altitude channel, in [0, 1e6]")
+    roll: float = Field(ge=0, le=MAX_GAIN, description="roll channel, in [0, 1e6]")
+    pitch: float = Field(ge=0, le=MAX_GAIN, description="pitch channel, in [0, 1e6]")
+    yaw: float = Field(ge=0, le=MAX_GAIN, description="yaw channel, in [0, 1e6]")
 
 
 class PositiveChannels(_Channels):
-    z: float = Field(gt=0, description="altitude channel")
-    roll: float = Field(gt=0, description="roll channel")
-    pitch: float = Field(gt=0, description="pitch channel")
-    yaw: float = Field(gt=0, description="yaw channel")
+    z: float = Field(gt=0, le=MAX_GAIN, description="altitude channel, in (0, 1e6]")
+    roll: float = Field(gt=0, le=MAX_GAIN, description="roll channel, in (0, 1e6]")
+    pitch: float = Field(gt=0, le=MAX_GAIN, description="pitch channel, in (0, 1e6]")
+    yaw: float = Field(gt=0, le=MAX_GAIN, description="yaw channel, in (0, 1e6]")
 
 
 class OrderChannels(_Channels):

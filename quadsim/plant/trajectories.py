@@ -252,7 +252,9 @@ class SetpointSequence(Trajectory):
             sigma, dsigma, d2sigma = minimum_jerk(elapsed / duration)
             pos = self.initial + sigma @ jumps
             vel = (dsigma / duration) @ jumps
-            acc = (d2sigma / duration**2) @ jumps
+            # Divided twice, not by duration**2, which overflows (T > 1e154 s) or underflows
+            # to zero (T < 1e-154 s) where the quotient itself is representable.
+            acc = (d2sigma / duration / duration) @ jumps
         return Reference(t, pos, vel, acc, *_constant_yaw(t, self.yaw))
 
     def step_segments(self, duration: float) -> list[StepSegment]:

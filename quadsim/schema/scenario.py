@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import (
+    BeforeValidator,
     Field,
     PrivateAttr,
     ValidationInfo,
@@ -21,20 +22,46 @@ from ..foundation.errors import ScenarioError
 from ..foundation.fields import (
     MAX_NAME_LENGTH,
     FieldValueError,
-    NonNegative3,
-    Positive3,
     StrictModel,
     Vector3,
+    _broadcast3,
 )
 from ..foundation.files import load_yaml_file
 from . import presets
 from .controllers import ControllerSpec
 from .hardware import RotorSpec, SensorSpec
-from .trajectory import TrajectorySpec
+from .trajectory import HoverSpec, SquareSpec, TrajectorySpec
 from .vehicle import PlantSpec, VehicleSpec
 
 MAX_STEPS = 10_000_000
+#: Shortest sample time [s] (1 MHz). Delays, transitions and holds are checked against dt,
+#: and t / dt must stay a finite number of samples for every time of a run.
+MIN_DT = 1e-6
 AXES = ("x", "y", "z")
+
+#: Fastest air-relative speed of the turbulence model [m/s]: below the speed of sound (343 m/s
+#: at sea level), where the linear drag and the Dryden model apply. With the length scales
+#: >= 1 m it bounds the filter rate V/L to 300 1/s, so a step of dt <= 0.1 s is exp(-30), not
+#: an overflow of the matrix exponential.
+MAX_AIRSPEED = 300.0
+_Airspeed = Annotated[float, Field(ge=-MAX_AIRSPEED, le=MAX_AIRSPEED)]
+Airspeed3 = tuple[_Airspeed, _Airspeed, _Airspeed]
+TurbulenceSigma3 = Annotated[
+    tuple[
+        Annotated[float, Field(ge=0, le=100)],
+        Annotated[float, Field(ge=0, le=100)],
+        Annotated[float, Field(ge=0, le=100)],
+    ],
+    BeforeValidator(_broadcast3),
+]
+LengthScale3 = Annotated[
+    tuple[
+        Annotated[float, Field(ge=1, le=1e4)],
+        Annotated[float, Field(ge=1, le=1e4)],
+        Annotated[float, Field(ge=1, le=1e4)],
+    ],
+    BeforeValidator(_broadcast3),
+]
 
 
 class TurbulenceSpec(StrictModel):
@@ -52,37 +79,53 @@ class TurbulenceSpec(StrictModel):
     w20: float | None = Field(
         None, gt=0, le=100, description="wind speed at 20 ft [m/s]; overrides intensity"
     )
-    sigma: NonNegative3 | None = Field(
-        None, description="explicit RMS (sigma_u, sigma_v, sigma_w) [m/s]; overrides W20"
+    sigma: TurbulenceSigma3 | None = Field(
+        None,
+        description="explicit RMS (sigma_u, sigma_v, sigma_w) [m/s], in [0, 100] (severe "
+        "MIL-F-8785C turbulence is below 10 m/s); overrides W20",
     )
-    length_scale: Positive3 | None = Field(
-        None, description="explicit (L_u, L_v, L_w) [m]; overrides the altitude formulas"
+    length_scale: LengthScale3 | None = Field(
+        None,
+        description="explicit (L_u, L_v, L_w) [m], in [1, 1e4] (MIL-F-8785C spans 3 m at 10 ft "
+        "to 533 m; eddies below 1 m are not rigid-body turbulence); overrides the altitude "
+        "formulas",
     )
     altitude: float | None = Field(
         None,
         gt=0,
-        description="height for the length scales [m] (default: mean reference altitude; "
-        "clamped to 10-1000 ft)",
+        le=1e5,
+        description="height for the length scales [m], in (0, 1e5] (default: mean reference "
+        "altitude; clamped to 10-1000 ft)",
     )
     airspeed: float | None = Field(
         None,
         gt=0,
-        description="frozen-turbulence speed V [m/s] (default: horizontal constant-wind speed)",
+        le=MAX_AIRSPEED,
+        description="frozen-turbulence speed V [m/s], in (0, 300] (below the speed of sound, "
+        "where the drag model holds) (default: horizontal constant-wind speed)",
     )
     airspeed_floor: float | None = Field(
         None,
         gt=0,
-        description="lower bound on V [m/s] near hover (default: sigma_u, the eddy-turnover "
-        "bound; see quadsim.plant.wind)",
+        le=MAX_AIRSPEED,
+        description="lower bound on V [m/s] near hover, in (0, 300] (default: sigma_u, the "
+        "eddy-turnover bound; see quadsim.plant.wind)",
     )
 
 
 class GustSpec(StrictModel):
     """A discrete 1 - cos gust of the wind velocity."""
 
-    t_start: float = Field(ge=0, description="start time [s], >= 0")
-    duration: float = Field(gt=0, description="length T of the 1 - cos shape [s], > 0")
-    amplitude: Vector3 = Field(description="peak wind velocity (x, y, z) [m/s]")
+    t_start: float = Field(ge=0, le=1e5, description="start time [s], in [0, 1e5]")
+    duration: float = Field(
+        ge=MIN_DT,
+        le=1e5,
+        description="length T of the 1 - cos shape [s], in [1e-6, 1e5] (the shortest sample "
+        "time, the longest run)",
+    )
+    amplitude: Airspeed3 = Field(
+        description="peak wind velocity (x, y, z) [m/s], each in [-300, 300] (MAX_AIRSPEED)"
+    )
     hold: bool = Field(
         False,
         description="false: rise and return over T; true: rise over T and hold (MIL-F-8785C)",
@@ -95,7 +138,11 @@ class WindSpec(StrictModel):
     The sum of a constant wind, optional Dryden turbulence and optional discrete gusts.
     """
 
-    constant: Vector3 = Field((0.0, 0.0, 0.0), description="constant wind velocity [m/s]")
+    constant: Airspeed3 = Field(
+        (0.0, 0.0, 0.0),
+        description="constant wind velocity [m/s], each in [-300, 300] (below the speed of "
+        "sound, where the drag and turbulence models apply)",
+    )
     turbulence: TurbulenceSpec | None = Field(None, description="Dryden turbulence (none: off)")
     gusts: list[GustSpec] = Field(default_factory=list, description="discrete 1 - cos gusts")
 
@@ -251,7 +298,11 @@ class Scenario(StrictModel):
     description: str = Field("", description="free text")
     duration: float = Field(gt=0, le=1e5, description="simulated time [s], in (0, 1e5]")
     dt: float = Field(
-        0.001, gt=0, le=0.1, description="control sample time and RK4 step [s], in (0, 0.1]"
+        0.001,
+        ge=MIN_DT,
+        le=0.1,
+        description="control sample time and RK4 step [s], in [1e-6, 0.1] (1 MHz is beyond "
+        "any flight controller, and keeps every time of the run a whole number of samples)",
     )
     substeps: int = Field(1, ge=1, le=100, description="RK4 substeps per control sample [-]")
     seed: int = Field(0, ge=0, description="seed of every random stream of the scenario")
@@ -334,6 +385,7 @@ class Scenario(StrictModel):
             raise FieldValueError(
                 ("duration",), f"duration/dt = {round(ratio)} steps exceeds the limit {MAX_STEPS}"
             )
+        self._transition_fits_a_sample()
         names = [c.name for c in self.controllers]
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
@@ -350,6 +402,27 @@ class Scenario(StrictModel):
                     f"({self.duration} s)",
                 )
         return self
+
+    def _transition_fits_a_sample(self) -> None:
+        """A minimum-jerk transition shorter than one sample dt would fall between samples:
+        the controllers would see a jump with a sampled acceleration of up to 5.8 x step / T^2
+        (or nothing), not the smooth transition asked for."""
+        trajectory = self.trajectory
+        where: tuple[str, ...] = ()
+        transition = 0.0
+        if isinstance(trajectory, HoverSpec) and trajectory.step is not None:
+            where, transition = (
+                ("trajectory", "step", "transition_time"),
+                trajectory.step.transition_time,
+            )
+        elif isinstance(trajectory, SquareSpec) and trajectory.smoothing == "quintic":
+            where, transition = ("trajectory", "transition_time"), trajectory.transition_time
+        if 0.0 < transition < self.dt:
+            raise FieldValueError(
+                where,
+                f"transition_time ({transition} s) is shorter than one sample dt ({self.dt} s), "
+                "so it would fall between samples; give 0 for an ideal step or at least dt",
+            )
 
     @model_validator(mode="after")
     def _fractional_options(self) -> Scenario:

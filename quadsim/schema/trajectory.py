@@ -24,6 +24,14 @@ __all__ = [
     "TrajectorySpec",
 ]
 
+#: Latest time anything in a trajectory may happen [s]: the longest run (Scenario.duration).
+#: Later events could never be flown, and times near 1e16 s lose the spacing of doubles
+#: that separates one switch from the next.
+MAX_TIME = 1e5
+#: Shortest hold of a square corner [s]: the shortest sample time (Scenario.dt). Corner times
+#: t_climb + k hold must stay distinct in floating point.
+MIN_HOLD = 1e-6
+
 Vector2 = tuple[float, float]
 Vector3 = tuple[float, float, float]
 Yaw = Annotated[float, Field(ge=-math.pi, le=math.pi)]
@@ -36,10 +44,16 @@ class _Spec(BaseModel):
 class HoverStepSpec(_Spec):
     """A step of the hover setpoint to a second position."""
 
-    time: float = Field(ge=0, description="time of the step [s], >= 0")
+    time: float = Field(
+        ge=0, le=MAX_TIME, description="time of the step [s], in [0, 1e5] (the longest run)"
+    )
     position: Vector3 = Field(description="position commanded from `time` on (x, y, z) [m]")
     transition_time: float = Field(
-        0.0, ge=0, description="0 = ideal step, else minimum-jerk transition duration [s], >= 0"
+        0.0,
+        ge=0,
+        le=MAX_TIME,
+        description="0 = ideal step, else minimum-jerk transition duration [s], at least one "
+        "sample dt (a shorter one falls between samples) and at most 1e5 (the longest run)",
     )
 
 
@@ -77,9 +91,20 @@ class SquareSpec(_Spec):
     type: Literal["square"] = "square"
     start: Vector3 = Field((0.0, 0.0, 0.0), description="initial position (x, y, z) [m]")
     altitude: float = Field(7.0, gt=0, le=1000, description="altitude of the square [m], (0, 1000]")
-    t_climb: float = Field(1.0, ge=0, description="time of the climb to `altitude` [s], >= 0")
+    t_climb: float = Field(
+        1.0,
+        ge=0,
+        le=MAX_TIME,
+        description="time of the climb to `altitude` [s], in [0, 1e5] (the longest run)",
+    )
     side: float = Field(2.0, gt=0, le=1000, description="side length of the square [m], (0, 1000]")
-    hold: float = Field(10.0, gt=0, description="time between corner changes [s], > 0")
+    hold: float = Field(
+        10.0,
+        ge=MIN_HOLD,
+        le=MAX_TIME,
+        description="time between corner changes [s], in [1e-6, 1e5] (the shortest sample "
+        "time, the longest run)",
+    )
     yaw: Yaw = Field(0.0, description="desired yaw [rad], in [-pi, pi]")
     smoothing: Literal["none", "quintic"] = Field(
         "none",
@@ -88,7 +113,9 @@ class SquareSpec(_Spec):
     transition_time: float = Field(
         2.0,
         gt=0,
-        description="duration of each quintic move [s], in (0, hold]; ignored for 'none'",
+        le=MAX_TIME,
+        description="duration of each quintic move [s], in [dt, hold] (a shorter one falls "
+        "between samples); ignored for 'none'",
     )
 
     @model_validator(mode="after")

@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
-from pydantic import Field, model_validator
+from typing import Annotated
 
-from ..foundation.fields import FieldValueError, NonNegative3, Positive3, StrictModel
+from pydantic import BeforeValidator, Field, model_validator
+
+from ..foundation.fields import FieldValueError, NonNegative3, StrictModel, _broadcast3
+
+#: Lightest vehicle [kg]: 1 g. Lighter ones make m g, the hover thrust every controller
+#: divides by, underflow towards zero.
+MIN_MASS = 1e-3
+_Moment = Annotated[float, Field(ge=1e-9, le=1e5)]
+#: Principal moments of inertia [kg m^2]: the controllers divide by them.
+Inertia3 = Annotated[tuple[_Moment, _Moment, _Moment], BeforeValidator(_broadcast3)]
 
 
 class VehicleSpec(StrictModel):
@@ -12,8 +21,15 @@ class VehicleSpec(StrictModel):
 
     name: str = Field("custom", description="label of this parameter set")
     source: str = Field("", description="where the numbers come from (citation)")
-    mass: float = Field(gt=0, le=1000, description="mass m [kg], in (0, 1000]")
-    inertia: Positive3 = Field(description="principal moments of inertia Ix, Iy, Iz [kg m^2], > 0")
+    mass: float = Field(
+        ge=MIN_MASS,
+        le=1000,
+        description="mass m [kg], in [1e-3, 1000] (a 1 g micro air vehicle to a 1 t drone)",
+    )
+    inertia: Inertia3 = Field(
+        description="principal moments of inertia Ix, Iy, Iz [kg m^2], in [1e-9, 1e5] (a 1 g "
+        "vehicle of 1 mm size to a 1 t one of 10 m)"
+    )
     drag: NonNegative3 = Field(
         0.0, description="linear translational drag Kt per axis [N s/m], >= 0; scalar = all axes"
     )
@@ -28,7 +44,13 @@ class VehicleSpec(StrictModel):
     torque_coeff: float | None = Field(
         None, gt=0, description="rotor drag-torque coefficient d [N m s^2], > 0"
     )
-    gravity: float = Field(9.81, gt=0, le=30, description="gravitational acceleration g [m/s^2]")
+    gravity: float = Field(
+        9.81,
+        ge=0.1,
+        le=30,
+        description="gravitational acceleration g [m/s^2], in [0.1, 30] (Ceres' 0.28 to "
+        "beyond Jupiter's 24.8; hover thrust m g must not vanish)",
+    )
 
 
 class PlantSpec(StrictModel):
@@ -38,11 +60,13 @@ class PlantSpec(StrictModel):
     Unset fields equal the design model.
     """
 
-    mass: float | None = Field(None, gt=0, le=1000, description="plant mass [kg], in (0, 1000]")
+    mass: float | None = Field(
+        None, ge=MIN_MASS, le=1000, description="plant mass [kg], in [1e-3, 1000]"
+    )
     mass_scale: float | None = Field(
         None, gt=0, le=100, description="plant mass / design mass [-], in (0, 100]"
     )
-    inertia: Positive3 | None = Field(None, description="plant Ix, Iy, Iz [kg m^2], > 0")
+    inertia: Inertia3 | None = Field(None, description="plant Ix, Iy, Iz [kg m^2], in [1e-9, 1e5]")
     inertia_scale: float | None = Field(
         None, gt=0, le=100, description="plant inertia / design inertia [-], in (0, 100]"
     )
