@@ -40,8 +40,12 @@ MAX_N = 64
 #: Xue's recommended weights of the refined filter (Xue, Zhao & Chen 2006).
 REFINED_B, REFINED_D = 10.0, 9.0
 #: Worst relative error of the modal realisation's frequency response against the product
-#: form of the zpk accepted at construction (measured ~1e-13 for N <= 16; see zoh_modal).
-_REALISATION_TOL = 1e-9
+#: form of the zpk accepted at construction, within the band [w_b, w_h] (see zoh_modal).
+#: The partial-fraction sum loses eps x (sum of |terms|) / |G| to cancellation; over orders in
+#: (-1, 1), N <= 16 and bands of 1 to 8 decades that is at most 3e-8 (plain) and 6.5e-6
+#: (refined, whose quadratic factor puts a pole near b w_h / (d (1 - a)), far above the band,
+#: for orders near 1). Nearly coincident poles make it of order 1.
+_REALISATION_TOL = 1e-5
 
 Zpk = tuple[NDArray[np.float64], NDArray[np.float64], float]
 
@@ -282,7 +286,13 @@ class DiscreteModal(NamedTuple):
     d: float
 
 
-def zoh_modal(zeros: ArrayLike, poles: ArrayLike, gain: float, dt: float) -> DiscreteModal:
+def zoh_modal(
+    zeros: ArrayLike,
+    poles: ArrayLike,
+    gain: float,
+    dt: float,
+    band: tuple[float, float] | None = None,
+) -> DiscreteModal:
     r"""The zero-order-hold discretisation of a proper real zpk in modal form.
 
     The continuous filter :math:`G(s) = k \prod (s - z_i) / \prod (s - p_m)` is written as
@@ -297,7 +307,11 @@ def zoh_modal(zeros: ArrayLike, poles: ArrayLike, gain: float, dt: float) -> Dis
     :func:`scipy.signal.residue`: that routine works on the expanded polynomials and treats
     roots closer than an absolute 1e-3 as repeated, which the poles of a low band (e.g.
     1e-4 and 3e-4 rad/s) are. The realisation is checked against the product form of the zpk
-    on a frequency grid; a relative error above 1e-9 (nearly coincident poles) raises.
+    on a frequency grid over ``band`` (default: a decade beyond the outermost poles); a
+    relative error above ``_REALISATION_TOL`` (nearly coincident poles) raises. Outside the
+    band the check would measure only the cancellation of a sum whose value is small there
+    (a filter of positive order tends to 0 as s^a below the band, from terms of order 1), not
+    an error of the realisation where it approximates s^a.
 
     Parameters
     ----------
@@ -307,6 +321,8 @@ def zoh_modal(zeros: ArrayLike, poles: ArrayLike, gain: float, dt: float) -> Dis
         :math:`k`.
     dt : float
         Step [s].
+    band : (float, float), optional
+        The frequencies [rad/s] at which the realisation is used and checked.
 
     Returns
     -------
@@ -329,7 +345,8 @@ def zoh_modal(zeros: ArrayLike, poles: ArrayLike, gain: float, dt: float) -> Dis
     # The realisation must reproduce the zpk; nearly equal poles would make the residues large
     # and of alternating sign, and the sum would cancel.
     scale = np.abs(poles)
-    w = np.geomspace(scale.min() / 10, scale.max() * 10, 200)
+    low, high = band if band is not None else (scale.min() / 10, scale.max() * 10)
+    w = np.geomspace(low, high, 200)
     s = 1j * w
     product = gain * np.prod(s[:, None] - zeros, axis=1) / np.prod(s[:, None] - poles, axis=1)
     modal = direct + np.sum(residues / (s[:, None] - poles), axis=1)
@@ -471,9 +488,8 @@ class _BandLimitedOperator(OnlineFractionalOperator):
     def _discrete(self, order: float) -> DiscreteModal:
         if order in (-1.0, 0.0, 1.0):
             return _integer_order_modal(order, self.dt)
-        return zoh_modal(
-            *type(self)._zpk(order, self.approximation_order, self.w_b, self.w_h), self.dt
-        )
+        zpk = type(self)._zpk(order, self.approximation_order, self.w_b, self.w_h)
+        return zoh_modal(*zpk, self.dt, band=(self.w_b, self.w_h))
 
     def zpk(self, order: float) -> Zpk:
         """The continuous filter of one order in (-1, 1) with this operator's band and N."""

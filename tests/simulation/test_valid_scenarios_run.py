@@ -57,7 +57,7 @@ def check_runs_or_is_refused(data: dict, steps: int) -> None:
         assert np.isfinite(states.to_numpy(dtype=float)).all()
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=200, **SETTINGS)
 @given(data=model_data(Scenario), steps=st.integers(2, 6))
 def test_schema_valid_scenarios_run_or_are_refused(data, steps):
     check_runs_or_is_refused(data, steps)
