@@ -23,7 +23,8 @@ from quadsim.experiments.sweep import load_sweep
 from quadsim.experiments.tuning import load_tune
 from quadsim.foundation.errors import InputError
 from quadsim.foundation.files import MAX_FILE_BYTES, MAX_NESTING
-from quadsim.gate.compare import load_baseline, parse_rule
+from quadsim.gate.baseline import load_baseline
+from quadsim.gate.rules import parse_rule
 from quadsim.schema import load_scenario, presets, scenario_from_dict
 from quadsim.schema.overrides import apply_overrides
 

@@ -70,7 +70,7 @@ def test_short_names_and_blocks_that_are_off(scenario_file):
 @pytest.mark.parametrize(
     "item, fragment",
     [
-        ("plant.mass=-1", "plant.mass: Input should be greater than 0"),
+        ("plant.mass=-1", "plant.mass: Input should be greater than or equal to 0.001"),
         ("controllers.fosmc.beta=1.5", r"controllers\[1\]\.beta: Input should be less than 1"),
         ("plant.mas=3", "unknown key 'mas'"),
         ("bta=1", "no field 'bta'.*short names: altitude, beta"),
