@@ -32,6 +32,7 @@ from ..foundation.expressions import (
     evaluate,
     leaves,
 )
+from ..foundation.files import check_text
 from .cases import CompareError
 
 __all__ = ["MAX_RULE_DEPTH", "Ref", "Rule", "parse_rule"]
@@ -131,6 +132,7 @@ def parse_rule(text: str, source: str = "rule") -> Rule:
     CompareError
         If the text does not follow the grammar.
     """
+    check_text(text, source, CompareError, "rule")  # e.g. a non-UTF-8 byte in an argument
     scope = None
     body = text
     match = _SCOPE.match(text)

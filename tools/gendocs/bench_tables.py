@@ -118,3 +118,19 @@ def bench_fractional(results: Results) -> str:
     for t in record["figures"]["tables"]:
         parts.append(f"**{t['title']}**\n\n" + table(t["header"], t["rows"]))
     return "\n\n".join(parts) + "\n\n" + measured_on(record)
+
+
+@block("reader_scaling.table", "reader_scaling", timing=True)
+def reader_scaling(results: Results) -> str:
+    record = results["reader_scaling"]
+    rows = [
+        [
+            f"{r['size'] // 1000} kB" if r["size"] < 10**6 else f"{r['size'] // 10**6} MB",
+            f"{num(min(r['reader_s']), 2)}–{num(max(r['reader_s']), 2)}",
+            f"{num(min(r['validate_s']), 2)}–{num(max(r['validate_s']), 2)}",
+        ]
+        for r in record["figures"]["sizes"]
+    ]
+    return (
+        table(["token", "reader [s]", "quadsim validate [s]"], rows) + "\n\n" + measured_on(record)
+    )

@@ -124,6 +124,8 @@ SOURCES: dict[str, Source] = {
         Source("bench_closed_loop", "script", "benchmarks/bench_closed_loop.py",
                deterministic=False),
         Source("bench_tune", "script", "benchmarks/bench_tune.py", deterministic=False),
+        Source("reader_scaling", "script", "benchmarks/reader_scaling.py", deterministic=False,
+               args=("--repeats", "2")),
         Source("bench_sweep", "script", "benchmarks/bench_sweep.py", deterministic=False,
                args=("--points", "1000", "--duration", "20", "--dask")),
     ]

@@ -10,11 +10,11 @@ import re
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import Field, ValidationError, field_validator
 
 from ...foundation.errors import FieldProblem, ScenarioError
 from ...foundation.fields import StrictModel
+from ...foundation.files import load_yaml_file
 from ...schema import Scenario, load_scenario, scenario_from_dict
 from ...schema.loading import problems_from_validation
 
@@ -151,12 +151,7 @@ def load_tune(path: str | Path) -> tuple[TuneSpec, Scenario]:
     its own base; a plain scenario file is a base with an empty spec (from the command line).
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise TuneError(str(path), [FieldProblem("", f"cannot read: {exc.strerror}")]) from None
-    except yaml.YAMLError as exc:
-        raise TuneError(str(path), [FieldProblem("", f"YAML syntax error: {exc}")]) from None
+    data = load_yaml_file(path, TuneError)  # unreadable, duplicate keys, too deep: TuneError
     if not isinstance(data, dict):
         raise TuneError(str(path), [FieldProblem("", "the file must contain a mapping")])
     block = data.pop("tune", None) or {}
