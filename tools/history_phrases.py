@@ -30,8 +30,8 @@ PATTERNS = {
 #: table's numbers moved) and is not reported.
 ALLOW_START, ALLOW_END = "<!-- history:", "<!-- /history -->"
 
-#: Files the checker does not read (this file names the phrases it looks for).
-SKIP = {"tools/history_phrases.py"}
+#: Files the checker does not read (they name the phrases it looks for).
+SKIP = {"tools/history_phrases.py", "tests/docs/test_history.py"}
 
 
 def _files(paths: Iterable[Path]) -> Iterator[Path]:
