@@ -4,6 +4,7 @@ exit-2 path for input errors, and reading a scenario with its ``--set`` override
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated
 
@@ -16,6 +17,7 @@ from rich.progress import (
     TimeElapsedColumn,
     TimeRemainingColumn,
 )
+from typer.core import TyperGroup
 
 from .. import __version__
 from ..foundation.errors import FieldProblem, InputError, ScenarioError
@@ -31,7 +33,20 @@ __all__ = [
 ]
 
 
+class _Commands(TyperGroup):
+    """The command group: an :class:`InputError` that leaves any command is exit 2 with its
+    message (a path quadsim cannot write, a missing extra, a table without its columns),
+    wherever in the command it was raised."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except InputError as exc:
+            fail(exc)
+
+
 app = typer.Typer(
+    cls=_Commands,
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -79,12 +94,14 @@ def fail(exc: InputError) -> None:
     raise typer.Exit(code=2)
 
 
-def check_out(out: Path) -> None:
-    """Refuse an unusable output folder before any work (not after simulating)."""
+def check_out(out: Path, names: Sequence[str] = (), suffix: int = 0) -> None:
+    """Refuse an unusable ``--out`` before any work (not after simulating): see
+    :func:`quadsim.foundation.storage.check_output_folder` (``names``: the folders the command
+    creates in it; ``suffix``: bytes still appended to each)."""
     from ..foundation.storage import check_output_folder
 
     try:
-        check_output_folder(out)
+        check_output_folder(out, "--out", names, suffix)
     except InputError as exc:
         fail(exc)
 

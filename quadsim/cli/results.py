@@ -8,10 +8,20 @@ from typing import Annotated
 import typer
 
 from ..foundation.errors import InputError
-from .app import app, check_out, console, err_console, fail
+from ..foundation.extras import require_extra
+from .app import app, console, fail
 from .render import print_comparison
 
 __all__ = ["compare", "plot", "report"]
+
+
+#: ``--overwrite`` of plot and report: the one way to replace an existing output file.
+OverwriteOption = Annotated[
+    bool,
+    typer.Option(
+        "--overwrite", help="Replace output files that exist (refused without it: exit 2)."
+    ),
+]
 
 
 @app.command()
@@ -29,22 +39,31 @@ def compare(
         bool, typer.Option("--update-baseline", help="Rewrite the baseline with these results.")
     ] = False,
 ) -> None:
-    """Gate RESULTS on a baseline and relation rules: exit 0 pass, 1 fail, 2 bad input."""
+    """Gate RESULTS on a baseline and relation rules.
+
+    Exit status: 0 when every check passes; 1 when the gate fails (a metric moved beyond its
+    tolerance, a rule does not hold, a baseline case is missing from RESULTS); 2 for bad
+    input (a missing results folder, an unreadable Parquet file, a table without the columns
+    quadsim writes, a bad baseline or rule, an unknown metric or controller), with one
+    message and nothing written.
+    """
     import json
 
     from ..foundation.errors import FieldProblem
-    from ..gate.baseline import load_baseline, update_baseline
+    from ..gate.baseline import check_baseline_output, load_baseline, update_baseline
     from ..gate.cases import CompareError
     from ..gate.comparison import compare as run_compare
     from ..results.tables import load_summaries
 
     try:
-        summary = load_summaries(results)
         if update:
             if baseline is None:
                 raise CompareError(
                     "--update-baseline", [FieldProblem("--baseline", "missing", "a file")]
                 )
+            check_baseline_output(baseline)
+        summary = load_summaries(results)
+        if update:
             written = update_baseline(summary, baseline)
             console.print(f"baseline written: {baseline} ({len(written.values)} case(s))")
             return
@@ -89,26 +108,25 @@ def plot(
         str | None,
         typer.Option("--name", help="Study name that prefixes the run figures' file names."),
     ] = None,
+    overwrite: OverwriteOption = False,
 ) -> None:
-    """Plot publication figures from RESULTS: runs overlaid per controller, sweep statistics."""
+    """Plot publication figures from RESULTS: runs overlaid per controller, sweep statistics.
 
-    try:
-        from ..results.plotting import plot_results
-    except ImportError as exc:  # matplotlib missing: a clear message, not a traceback
-        err_console.print(f"quadsim plot needs matplotlib: {exc}")
-        raise typer.Exit(code=2) from None
-    check_out(out)
-    try:
-        files = plot_results(
-            results,
-            out,
-            formats=[f.strip() for f in formats.split(",")],
-            dpi=dpi,
-            metrics=[m.strip() for m in metrics.split(",") if m.strip()] if metrics else None,
-            name=name,
-        )
-    except InputError as exc:
-        fail(exc)
+    Figures go to OUT as <study>_<figure>.<format>; a figure file that exists is refused
+    unless --overwrite.
+    """
+    require_extra("plot", "quadsim plot")
+    from ..results.plotting import plot_results
+
+    files = plot_results(
+        results,
+        out,
+        formats=[f.strip() for f in formats.split(",")],
+        dpi=dpi,
+        metrics=[m.strip() for m in metrics.split(",") if m.strip()] if metrics else None,
+        name=name,
+        replace=overwrite,
+    )
     for f in files:
         console.print(str(f))
 
@@ -123,17 +141,15 @@ def report(
         str | None,
         typer.Option("--metrics", "-m", help="Comma-separated metrics of the sweep figures."),
     ] = None,
+    overwrite: OverwriteOption = False,
 ) -> None:
-    """Write one self-contained HTML report: what ran, metrics, statistics, figures, provenance."""
+    """Write one self-contained HTML report: what ran, metrics, statistics, figures, provenance.
 
-    try:
-        from ..results.report import write_report
-    except ImportError as exc:
-        err_console.print(f"quadsim report needs matplotlib: {exc}")
-        raise typer.Exit(code=2) from None
-    try:
-        chosen = [m.strip() for m in metrics.split(",") if m.strip()] if metrics else None
-        path = write_report(results, out, chosen)
-    except InputError as exc:
-        fail(exc)
+    A report file that exists is refused unless --overwrite.
+    """
+    require_extra("plot", "quadsim report")
+    from ..results.report import write_report
+
+    chosen = [m.strip() for m in metrics.split(",") if m.strip()] if metrics else None
+    path = write_report(results, out, chosen, replace=overwrite)
     console.print(f"report: {path}")

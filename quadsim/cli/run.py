@@ -36,11 +36,11 @@ def run(
     overrides: SetOption = None,
 ) -> None:
     """Simulate every controller of SCENARIO and write Parquet results to OUT."""
-    from ..results.folders import write_run
+    from ..results.folders import run_folder_name, write_run
     from ..simulation.batch import simulate
 
     spec, applied = load_with_overrides(scenario, overrides)
-    check_out(out)
+    check_out(out, [run_folder_name(spec)])
     with progress_bar(TextColumn("{task.percentage:>5.1f}%"), quiet=quiet) as bar:
         task = bar.add_task(f"{spec.name}", total=spec.n_steps)
         try:

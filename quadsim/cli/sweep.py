@@ -12,6 +12,7 @@ from rich.progress import (
 from rich.table import Table
 
 from ..foundation.errors import ScenarioError
+from ..foundation.extras import require_extra
 from .app import (
     FAIL_ON_DIVERGENCE,
     app,
@@ -119,6 +120,9 @@ def sweep(
     if executor not in ("local", "dask"):
         err_console.print(f"error: unknown --executor {executor!r}; choose local or dask")
         raise typer.Exit(code=2)
+    if executor == "dask":
+        require_extra("distributed", "quadsim sweep --executor dask")
+    check_out(out, [plan.folder_name()])
     if dry_run:
         line = plan_line(plan, budget // max(1, workers), chunk_points)
         table = Table(title=f"{spec.name}: {plan.n_points} points")

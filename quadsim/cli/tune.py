@@ -12,8 +12,8 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from ..foundation.errors import ScenarioError
-from .app import app, console, err_console, fail, parse_param_option, progress_bar
+from ..foundation.errors import InputError, ScenarioError
+from .app import app, check_out, console, err_console, fail, parse_param_option, progress_bar
 from .render import format_value
 
 __all__ = ["tune"]
@@ -79,12 +79,14 @@ def tune(
     from ..experiments.study import load_study
     from ..experiments.tuning import build_tune, load_tune, merge_spec, run_tune
 
+    check_out(out)
     try:
         study = load_study(source)
         if study is not None:
             overrides = {"budget": budget, "population": population, "seed": seed, "tol": tol}
             overrides["optimizer"] = optimizer
             study[0].tune.update({k: v for k, v in overrides.items() if v is not None})
+            _check_study_outputs(study[0], out)
             _run_study(study, out, parse_memory(max_memory), quiet)
             return
         spec, base = load_tune(source)
@@ -115,11 +117,12 @@ def tune(
         )
         plan = build_tune(spec, base)
         memory = parse_memory(max_memory)
-    except ScenarioError as exc:
+    except InputError as exc:  # a scenario or spec, or a missing extra (optimizer: cma)
         fail(exc)
     except ValueError as exc:
         err_console.print(f"error: {exc}", markup=False)
         raise typer.Exit(code=2) from None
+    check_out(out, [plan.folder_name()])
     err_console.print(
         f"{spec.name}: {len(plan.parameters)} parameter(s), population {spec.population} x "
         f"{plan.n_members} member(s) = {plan.sims_per_generation} simulations per generation, "
@@ -163,6 +166,15 @@ def tune(
         view.add_row(text, format_value(value))
     console.print(view)
     console.print(f"best: {result.folder / 'best.yaml'}; results: {result.folder}")
+
+
+def _check_study_outputs(spec, out: Path) -> None:
+    """A study's folder, and one tuning folder per controller inside it, before any work."""
+    from ..experiments.tuning.plan import FOLDER_SUFFIX_BYTES
+
+    check_out(out, [spec.name])
+    tunings = [f"{spec.name}-{preset}" for preset in spec.controllers]
+    check_out(out / spec.name, tunings, FOLDER_SUFFIX_BYTES)
 
 
 def _run_study(study, out: Path, memory: int, quiet: bool) -> None:

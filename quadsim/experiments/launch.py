@@ -8,6 +8,7 @@ from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Any
 
 from ..foundation.errors import FieldProblem, ScenarioError
+from ..foundation.extras import require_extra
 from ..simulation.loop import set_threads
 from ..simulation.loop import threads as kernel_threads
 from .workers import tie_to_parent
@@ -40,17 +41,9 @@ def executor_for(
         return pool, True, None
     if kind != "dask":
         raise ValueError(f"unknown executor {kind!r}; choose local or dask")
-    try:
-        from distributed import Client
-    except ImportError:
-        raise ScenarioError(
-            "sweep",
-            [
-                FieldProblem(
-                    "--executor dask", "needs dask.distributed: pip install quadsim[distributed]"
-                )
-            ],
-        ) from None
+    require_extra("distributed", "quadsim sweep --executor dask")
+    from distributed import Client
+
     if scheduler_file:
         client = Client(scheduler_file=scheduler_file)
     elif scheduler:

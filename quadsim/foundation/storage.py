@@ -1,4 +1,9 @@
-"""Writing files safely: atomic writes, Parquet columns, folder locks and result folders.
+"""The one writer of quadsim: atomic writes, Parquet columns, folder locks and result folders.
+
+Everything quadsim writes goes through this module, and every command checks its outputs
+first with the rules of :mod:`quadsim.foundation.paths` (re-exported here). A failure while
+writing (a full disk, a quota, a refused permission) is a :class:`StorageError` naming the
+path and the fix; the temporary is removed first, so nothing is left half-written.
 
 Every file is written to a temporary name in its final folder and renamed into place
 (``os.replace`` is atomic on POSIX), and a result folder itself is assembled under a temporary
@@ -15,13 +20,15 @@ process holding the sweep's lock (:class:`FolderLock`, :func:`remove_abandoned_t
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
 import re
 import shutil
 import socket
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -31,6 +38,15 @@ except ImportError:  # pragma: no cover - not POSIX: folders are not locked
     fcntl = None  # type: ignore[assignment]
 
 import numpy as np
+
+from .errors import FieldProblem
+from .paths import (  # noqa: F401 (the output checks are part of the writer's API)
+    StorageError,
+    check_name,
+    check_output_files,
+    check_output_folder,
+    write_error,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -46,50 +62,109 @@ def _umask() -> int:
 FILE_MODE = 0o666 & ~_umask()
 
 
-def check_output_folder(out: str | Path, option: str = "--out") -> Path:
-    """Check, before any work, that results can be written to the folder ``out``.
+def _make_folders(folder: Path) -> list[Path]:
+    """Create ``folder`` and missing parents; returns those created, outermost first."""
+    missing = []
+    for candidate in (folder, *folder.parents):
+        if candidate.is_dir():
+            break
+        missing.append(candidate)
+    folder.mkdir(parents=True, exist_ok=True)
+    return missing[::-1]
 
-    ``out`` may exist (as a folder) or not (its nearest existing ancestor must be a folder
-    quadsim may write in). Checking first means a bad ``--out`` costs no simulation time.
+
+def _remove_empty(folders: Sequence[Path]) -> None:
+    """Remove ``folders`` (innermost last in the list) where they are empty."""
+    for folder in reversed(folders):
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+
+
+def make_folder(folder: str | Path, option: str = "--out") -> Path:
+    """Create ``folder`` (and its parents) or raise :class:`StorageError` saying why not."""
+    folder = Path(folder)
+    try:
+        _make_folders(folder)
+    except OSError as exc:
+        raise write_error(folder, exc, option) from None
+    return folder
+
+
+def atomic_write(path: Path, write: Callable[[Path], None], *, replace: bool = True) -> None:
+    """Call ``write(tmp)`` for a temporary sibling of ``path``, then rename it to ``path``.
+
+    Parameters
+    ----------
+    path : Path
+        The final file.
+    write : callable
+        Writes the file's content to the path it is given.
+    replace : bool
+        Replace ``path`` if it exists (a file this job writes again: a sweep's manifest). If
+        False, ``path`` is created only if it does not exist, without a window in which
+        another process's file of the same name could be replaced (a hard link, which fails
+        if the name is taken).
 
     Raises
     ------
-    InputError
-        Naming ``out`` and ``option`` when ``out`` or an ancestor is a file, or the folder
-        that would hold the results is not writable.
+    StorageError
+        For an ``OSError`` while writing (:func:`write_error`): the temporary is removed and
+        ``path`` is as it was; so are folders this call created, where they are empty.
     """
-    from .errors import FieldProblem, InputError
-
-    out = Path(out)
-    # A dangling symlink does not "exist" but blocks mkdir all the same.
-    existing = next((p for p in (out, *out.parents) if p.exists() or p.is_symlink()), Path("."))
-    if not existing.is_dir():
-        where = "exists" if existing == out else f"is inside {existing}, which exists"
-        problem = FieldProblem(
-            option, f"{where} and is not a folder", "a folder (created if missing); choose another"
-        )
-        raise InputError(str(out), [problem])
-    if not os.access(existing, os.W_OK | os.X_OK):
-        problem = FieldProblem(option, f"{existing} is not writable", "a folder you may write in")
-        raise InputError(str(out), [problem])
-    return out
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp)`` for a temporary sibling of ``path``, then rename it to ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    try:
+        created = _make_folders(path.parent)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+    except OSError as exc:
+        raise write_error(path, exc) from None
     tmp = Path(tmp_name)
     try:
         write(tmp)
         os.chmod(tmp, FILE_MODE)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
+        if replace:
+            os.replace(tmp, path)
+        else:
+            _place_new(tmp, path)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        _remove_empty(created)
+        if isinstance(exc, OSError):
+            raise write_error(path, exc) from None
         raise
+
+
+def _place_new(tmp: Path, path: Path) -> None:
+    """Give ``tmp`` the name ``path`` unless that name is taken; ``tmp`` is gone after."""
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise _taken(path) from None
+    except OSError as exc:
+        # No hard links on this file system (e.g. FAT, some network file systems): the
+        # name was free when checked, so take it the ordinary way.
+        no_links = (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK, errno.EXDEV)
+        if exc.errno not in no_links:
+            raise
+        if path.exists() or path.is_symlink():
+            raise _taken(path) from None
+        os.replace(tmp, path)
+        return
+    tmp.unlink()
+
+
+def _taken(path: Path) -> StorageError:
+    problem = FieldProblem(
+        "file",
+        "exists already (it appeared while quadsim wrote it); quadsim never overwrites a file "
+        "it did not write for this job",
+        "remove it, or choose another name",
+    )
+    return StorageError(str(path), [problem])
 
 
 def write_parquet(frame: pd.DataFrame, path: Path) -> None:
@@ -149,8 +224,9 @@ def arrow_array(values: np.ndarray | list) -> Any:
     raise TypeError(f"no Parquet column for values of dtype {array.dtype}")
 
 
-def write_text(text: str, path: Path) -> None:
-    atomic_write(path, lambda tmp: tmp.write_text(text))
+def write_text(text: str, path: Path, *, replace: bool = True) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically (``replace``: see :func:`atomic_write`)."""
+    atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), replace=replace)
 
 
 def write_json(data: Any, path: Path) -> None:
@@ -301,16 +377,23 @@ class FolderLock:
     def __enter__(self) -> FolderLock:
         if fcntl is None:  # pragma: no cover
             return self
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as exc:
+            raise write_error(self.path, exc) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 200, 0).decode(errors="replace").strip()
             os.close(fd)
             raise FolderLockedError(self.path, holder or "another process") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"quadsim pid {os.getpid()} on {socket.gethostname()}\n".encode(), 0)
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"quadsim pid {os.getpid()} on {socket.gethostname()}\n".encode(), 0)
+        except OSError as exc:  # e.g. a full disk: the lock would be held, but say why not
+            os.close(fd)
+            raise write_error(self.path, exc) from None
         self._fd = fd
         return self
 
@@ -327,9 +410,12 @@ def publish_folder(final: Path, fill: Callable[[Path], None]) -> Path:
     numeric suffix: results already written are never overwritten. Temporary folders that
     killed runs left in the same parent are removed first (:func:`clean_abandoned_partials`).
     """
-    final.parent.mkdir(parents=True, exist_ok=True)
-    clean_abandoned_partials(final.parent)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".partial", dir=final.parent))
+    try:
+        created = _make_folders(final.parent)
+        clean_abandoned_partials(final.parent)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".partial", dir=final.parent))
+    except OSError as exc:
+        raise write_error(final, exc) from None
     try:
         os.chmod(tmp, 0o777 & ~_umask())
         # First, so a folder of this process is never without its owner for longer than
@@ -347,8 +433,11 @@ def publish_folder(final: Path, fill: Callable[[Path], None]) -> Path:
                     raise
                 n += 1
                 target = final.with_name(f"{final.name}.{n}")
-    except BaseException:
+    except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
+        _remove_empty(created)
+        if isinstance(exc, OSError):
+            raise write_error(final, exc) from None
         raise
     # After the rename the folder is no longer temporary; the owner file has done its job.
     (target / OWNER_FILE).unlink(missing_ok=True)

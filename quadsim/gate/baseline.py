@@ -37,6 +37,7 @@ __all__ = [
     "DEFAULT_METRICS",
     "Tolerance",
     "baseline_from_summary",
+    "check_baseline_output",
     "load_baseline",
     "update_baseline",
 ]
@@ -307,6 +308,29 @@ def _plain_metric(value: Any) -> Any:
     if isinstance(value, np.generic):
         value = value.item()
     return value if isinstance(value, bool) else float(value)
+
+
+def check_baseline_output(path: str | Path) -> Path:
+    """Check, before any work, that the baseline file ``path`` may be written.
+
+    It must be a file name in a folder quadsim may write in; an existing file must be a
+    baseline (it is read, and its metrics, tolerances and rules are kept), so
+    ``--update-baseline`` never overwrites a file that is not one.
+
+    Raises
+    ------
+    StorageError
+        For a path that cannot be written (a folder, under a file, read-only, too long).
+    CompareError
+        For an existing file that is not a valid baseline.
+    """
+    from ..foundation.storage import check_output_files
+
+    path = Path(path)
+    check_output_files(path.parent, [path.name], "--baseline", replace=True)
+    if path.exists():
+        load_baseline(path)
+    return path
 
 
 def update_baseline(summary: pd.DataFrame, path: str | Path) -> Baseline:

@@ -11,6 +11,12 @@ from ..foundation.storage import publish_folder, write_columns, write_json, writ
 from ..simulation.provenance import provenance
 
 
+def run_folder_name(scenario) -> str:
+    """The name of a run's folder: ``<scenario name>-<fingerprint>`` (``.2``, ... appended if
+    it exists: a run never overwrites results)."""
+    return f"{scenario.name}-{scenario.fingerprint()}"
+
+
 def write_run(result, out_dir: Path, overrides: list[dict[str, Any]] | None = None) -> Path:
     """Write a :class:`~quadsim.simulation.SimulationResult` of one scenario.
 
@@ -22,7 +28,7 @@ def write_run(result, out_dir: Path, overrides: list[dict[str, Any]] | None = No
     already include them).
     """
     scenario = result.scenarios[0]
-    final = Path(out_dir) / f"{scenario.name}-{scenario.fingerprint()}"
+    final = Path(out_dir) / run_folder_name(scenario)
     resolved = scenario.resolved()
     header = "".join(
         f"# --set {o['set']}  ->  {', '.join(o['addresses'])}\n" for o in overrides or []

@@ -267,10 +267,30 @@ def write_report(
     folders: Sequence[str | Path],
     out: str | Path | None = None,
     metrics: Sequence[str] | None = None,
+    *,
+    replace: bool = False,
 ) -> Path:
-    """Write the report (atomically) to ``out``, by default ``<first folder>/report.html``."""
-    from ..foundation.storage import write_text
+    """Write the report (atomically) to ``out``, by default ``<first folder>/report.html``.
 
+    The path is checked before anything is loaded or drawn: it must be a new file (or, with
+    ``replace``, i.e. ``--overwrite``, an existing file) in a folder quadsim may write in, so
+    a report never overwrites a file by accident (the run's own ``summary.parquet``, say).
+
+    Raises
+    ------
+    StorageError
+        For a path quadsim may not write (the CLI exits 2).
+    ResultsError
+        For a folder that is not a readable results folder.
+    """
+    from ..foundation.storage import check_output_files, write_text
+    from .tables import check_results_folder
+
+    for folder in folders:
+        check_results_folder(Path(folder))
     path = Path(out) if out is not None else Path(folders[0]) / "report.html"
-    write_text(render_report(folders, metrics), path)
+    check_output_files(
+        path.parent, [path.name], "--out", replace=replace, how_to_replace="--overwrite"
+    )
+    write_text(render_report(folders, metrics), path, replace=replace)
     return path

@@ -1,8 +1,11 @@
-"""Reading result tables: ``summary.parquet`` of run and sweep folders, or one clear error.
+"""Reading result folders and tables, checked: the tables of run and sweep folders, or one
+clear error.
 
 The readers of :mod:`quadsim.results`, :mod:`quadsim.gate` and the report share these: a
-missing folder, a folder without tables or an unreadable Parquet file is a
-:class:`ResultsError` naming the path, never a traceback.
+missing folder, a folder without tables, an unreadable Parquet file, a table without the
+columns its readers use (or with text where a metric should be, see
+:mod:`quadsim.results.layout`) and a ``manifest.json`` that is empty, truncated or not a
+run's or sweep's are each a :class:`ResultsError` naming the file, never a traceback.
 """
 
 from __future__ import annotations
@@ -17,8 +20,17 @@ import numpy as np
 import pandas as pd
 
 from ..foundation.errors import FieldProblem, InputError
-from ..foundation.files import load_yaml_file
-from ..simulation.columns import param_columns
+from ..foundation.files import load_yaml_file, read_text_file
+from ..simulation.columns import PARAM_PREFIX, param_columns
+from .layout import (
+    PAIRED,
+    RUN_SUMMARY,
+    STATISTICS,
+    SWEEP_SUMMARY,
+    TIMESERIES,
+    TableLayout,
+    manifest_problems,
+)
 
 __all__ = [
     "ResultsError",
@@ -26,7 +38,9 @@ __all__ = [
     "check_results_folder",
     "load_run",
     "load_summaries",
+    "read_manifest",
     "read_parquet",
+    "summary_layout",
 ]
 
 
@@ -64,6 +78,7 @@ def load_summaries(results: str | Path | Sequence[str | Path]) -> pd.DataFrame:
             )
         for f in files:
             frame = read_parquet(f)
+            check_table(frame, summary_layout(frame), f)
             frame["source"] = str(f.parent)
             frames.append(frame)
     return pd.concat(frames, ignore_index=True)
@@ -83,16 +98,71 @@ def check_results_folder(folder: Path) -> None:
         raise ResultsError(str(folder), [FieldProblem("", "not a folder", allowed)])
 
 
-def read_parquet(path: Path) -> pd.DataFrame:
-    """Read a Parquet file quadsim wrote; a truncated or corrupt one gives one clear error.
+def summary_layout(summary: pd.DataFrame, manifest: dict[str, Any] | None = None) -> TableLayout:
+    """The layout of a summary: a sweep's (by its manifest, or its point and parameter
+    columns) or a run's."""
+    if (manifest or {}).get("kind") == "sweep" or "point" in summary.columns:
+        return SWEEP_SUMMARY
+    if any(str(c).startswith(PARAM_PREFIX) for c in summary.columns):
+        return SWEEP_SUMMARY
+    return RUN_SUMMARY
+
+
+def check_table(frame: pd.DataFrame, layout: TableLayout, path: Path) -> pd.DataFrame:
+    """Refuse a table that does not fit ``layout``, naming the file and the columns.
 
     Raises
     ------
     ResultsError
-        Naming the file, with the reader's reason.
+    """
+    problems = layout.problems(frame)
+    if problems:
+        raise ResultsError(str(path), problems)
+    return frame
+
+
+def read_manifest(path: Path) -> dict[str, Any]:
+    """A results folder's ``manifest.json``, checked to be a run's or a sweep's.
+
+    Raises
+    ------
+    ResultsError
+        Naming the file when it is not UTF-8 JSON (empty or truncated, say), not an object,
+        of another kind (a tuning run's, a foreign file's), or has a field of the wrong type.
+    """
+    text = read_text_file(path, ResultsError, "JSON")
+    allowed = "the manifest.json quadsim wrote: re-run the scenario or sweep to rewrite it"
+    if not text.strip():
+        raise ResultsError(str(path), [FieldProblem("", "is empty", allowed)])
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        problem = FieldProblem(f"line {exc.lineno}", f"not valid JSON: {exc.msg}", allowed)
+        raise ResultsError(str(path), [problem]) from None
+    except RecursionError:
+        raise ResultsError(str(path), [FieldProblem("", "nested too deeply", allowed)]) from None
+    problems = manifest_problems(data)
+    if problems:
+        raise ResultsError(str(path), problems)
+    return data
+
+
+def read_parquet(path: Path, layout: TableLayout | None = None) -> pd.DataFrame:
+    """Read a Parquet file quadsim wrote; a truncated or corrupt one gives one clear error.
+
+    Parameters
+    ----------
+    path : Path
+    layout : TableLayout, optional
+        The columns the table must hold (:mod:`quadsim.results.layout`).
+
+    Raises
+    ------
+    ResultsError
+        Naming the file, with the reader's reason, or the columns that do not fit ``layout``.
     """
     try:
-        return pd.read_parquet(path)
+        frame = pd.read_parquet(path)
     except Exception as exc:  # pyarrow raises several types (ArrowInvalid, OSError, ...)
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         problem = FieldProblem(
@@ -101,6 +171,7 @@ def read_parquet(path: Path) -> pd.DataFrame:
             "the file as quadsim wrote it: re-run the scenario or sweep to rewrite it",
         )
         raise ResultsError(str(path), [problem]) from None
+    return frame if layout is None else check_table(frame, layout, path)
 
 
 @dataclass
@@ -165,8 +236,8 @@ class RunData:
         ]
 
 
-def _read_parquet(path: Path) -> pd.DataFrame | None:
-    return read_parquet(path) if path.is_file() else None
+def _read_parquet(path: Path, layout: TableLayout) -> pd.DataFrame | None:
+    return read_parquet(path, layout) if path.is_file() else None
 
 
 def load_run(folder: str | Path) -> RunData:
@@ -178,16 +249,17 @@ def load_run(folder: str | Path) -> RunData:
         raise ResultsError(
             str(folder), [FieldProblem("", "no summary.parquet", "a quadsim results folder")]
         )
+    manifest_path = folder / "manifest.json"
+    manifest = read_manifest(manifest_path) if manifest_path.is_file() else {}
     summary = read_parquet(summary_path)
-    timeseries = _read_parquet(folder / "timeseries.parquet")
+    check_table(summary, summary_layout(summary, manifest), summary_path)
+    timeseries = _read_parquet(folder / "timeseries.parquet", TIMESERIES)
     scenario_path = folder / "scenario.yaml"
     scenario = load_yaml_file(scenario_path, ResultsError) if scenario_path.is_file() else {}
-    manifest_path = folder / "manifest.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {}
-    if manifest.get("kind") == "sweep" and manifest.get("name"):
+    if manifest.get("kind") == "sweep":
         name = str(manifest["name"])  # a sweep is named after itself, not its base scenario
     else:
-        name = str(summary["scenario"].iloc[0]) if "scenario" in summary else folder.name
+        name = str(summary["scenario"].iloc[0])
     return RunData(
         folder,
         name,
@@ -196,8 +268,8 @@ def load_run(folder: str | Path) -> RunData:
         timeseries,
         scenario or {},
         manifest,
-        _read_parquet(folder / "statistics.parquet"),
-        _read_parquet(folder / "paired.parquet"),
+        _read_parquet(folder / "statistics.parquet", STATISTICS),
+        _read_parquet(folder / "paired.parquet", PAIRED),
     )
 
 

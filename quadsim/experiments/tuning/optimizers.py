@@ -6,10 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from ...foundation.errors import FieldProblem
+from ...foundation.extras import require_extra
 from .evaluate import Evaluator
 from .plan import TunePlan
-from .spec import TuneError
 
 __all__ = []
 
@@ -75,13 +74,9 @@ def run_cma(plan: TunePlan, evaluator: Evaluator) -> str:
     candidate by its objective, any infeasible one after every feasible one of its generation,
     by its total violation.
     """
-    try:
-        import cma
-    except ImportError:
-        raise TuneError(
-            "tune",
-            [FieldProblem("optimizer", "cma needs the cma package", "pip install quadsim[cma]")],
-        ) from None
+    require_extra("cma", "quadsim tune (optimizer: cma)")
+    import cma
+
     spec = plan.spec
     lows, highs = np.array([p.search_bounds for p in plan.parameters]).T
     rng = _GlobalRandomState()

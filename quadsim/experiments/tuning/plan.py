@@ -15,6 +15,7 @@ import pandas as pd
 from pydantic import ValidationError
 
 from ...foundation.errors import FieldProblem
+from ...foundation.extras import require_extra
 from ...schema import Scenario
 from ...schema.loading import problems_from_validation
 from ...schema.targets import Target, TargetError, resolve_target, set_path
@@ -111,6 +112,7 @@ class TunePlan:
         return spec
 
     def folder_name(self) -> str:
+        """``<name>-<hash>``: :data:`FOLDER_SUFFIX_BYTES` more than the tuning's name."""
         return f"{self.spec.name}-{_digest(self.definition())}"
 
     def fingerprint(self) -> str:
@@ -177,6 +179,10 @@ class TunePlan:
         return out
 
 
+#: Bytes a tuning folder's name adds to the tuning's name: ``-`` and the 10-character hash.
+FOLDER_SUFFIX_BYTES = 11
+
+
 def _digest(data: Any) -> str:
     text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:10]
@@ -226,7 +232,12 @@ def build_tune(spec: TuneSpec, base: Scenario) -> TunePlan:
         Naming the field for an unknown controller or parameter, bad bounds, bounds the schema
         rejects, a parameter that the robustness set also sets, an unparsable objective or
         constraint, and a budget smaller than one generation.
+    MissingExtraError
+        For ``optimizer: cma`` without the ``cma`` extra (before any work, not when the
+        optimiser starts).
     """
+    if spec.optimizer == "cma":
+        require_extra("cma", "quadsim tune (optimizer: cma)")
     controller = _pick_controller(base, spec.controller)
     data = base.resolved()
     data["controllers"] = [controller]

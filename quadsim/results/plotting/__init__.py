@@ -61,7 +61,7 @@ every metric with data).
 """
 
 from ..tables import RunData, load_run
-from .figures import make_figures, plot_results, save_figures, study_name
+from .figures import figure_plan, make_figures, plot_results, save_figures, study_name
 from .runs import errors_figure, inputs_figure, path_figure, position_figure
 from .style import SWEEP_METRICS, PlotError, controller_color
 from .sweeps import (
@@ -80,6 +80,7 @@ __all__ = [
     "controller_color",
     "distribution_figure",
     "errors_figure",
+    "figure_plan",
     "inputs_figure",
     "load_run",
     "make_figures",

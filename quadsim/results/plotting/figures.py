@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 
 import matplotlib
@@ -10,7 +11,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ...foundation.errors import FieldProblem
-from ..tables import RunData, load_run
+from ...plant.model import INPUT_NAMES
+from ..tables import RunData, check_results_folder, load_run
 from .runs import errors_figure, inputs_figure, path_figure, position_figure
 from .style import SWEEP_METRICS, PlotError
 from .sweeps import (
@@ -22,7 +24,15 @@ from .sweeps import (
     trend_figure,
 )
 
-__all__ = ["make_figures", "plot_results", "save_figures"]
+__all__ = [
+    "FORMATS",
+    "RUN_FIGURES",
+    "check_figure_files",
+    "figure_plan",
+    "make_figures",
+    "plot_results",
+    "save_figures",
+]
 
 
 def _chosen_metrics(summary: pd.DataFrame, metrics: Sequence[str] | None) -> list[str]:
@@ -45,33 +55,36 @@ def _chosen_metrics(summary: pd.DataFrame, metrics: Sequence[str] | None) -> lis
     return [m for m in wanted if m in summary and summary[m].notna().any()]
 
 
-def _sweep_figures(run: RunData, metrics: Sequence[str] | None) -> dict[str, Figure]:
-    figures: dict[str, Figure] = {}
+Draw = Callable[[], Figure]
+
+
+def _sweep_figures(run: RunData, metrics: Sequence[str] | None) -> dict[str, Draw]:
+    figures: dict[str, Draw] = {}
     chosen = _chosen_metrics(run.summary, metrics)
     by = [p for p in run.group_columns if run.summary[p].nunique() > 1]
     drawn = run.drawn_columns
     prefix = run.name
     if len(by) == 1:
         for metric in chosen:
-            figures[f"{prefix}_{metric}_vs_{by[0].removeprefix('param_')}"] = trend_figure(
-                run, metric, by[0]
+            figures[f"{prefix}_{metric}_vs_{by[0].removeprefix('param_')}"] = partial(
+                trend_figure, run, metric, by[0]
             )
     elif len(by) == 2:
         for metric in chosen:
-            figures[f"{prefix}_map_{metric}"] = map_figure(run, metric, by[0], by[1])
+            figures[f"{prefix}_map_{metric}"] = partial(map_figure, run, metric, by[0], by[1])
     elif len(by) > 2:
         for param in by:
             for metric in chosen:
                 name = f"{prefix}_{metric}_vs_{param.removeprefix('param_')}"
-                figures[name] = sweep_figure(run.summary, metric, param)
+                figures[name] = partial(sweep_figure, run.summary, metric, param)
     if not by:
         for metric in chosen:
-            figures[f"{prefix}_distribution_{metric}"] = distribution_figure(run, metric)
+            figures[f"{prefix}_distribution_{metric}"] = partial(distribution_figure, run, metric)
             for param in drawn:
                 name = f"{prefix}_{metric}_vs_{param.removeprefix('param_')}"
-                figures[name] = scatter_figure(run, metric, param)
+                figures[name] = partial(scatter_figure, run, metric, param)
         if run.paired is not None and len(run.paired):
-            figures[f"{prefix}_paired"] = paired_figure(run, chosen)
+            figures[f"{prefix}_paired"] = partial(paired_figure, run, chosen)
     return figures
 
 
@@ -80,10 +93,29 @@ def study_name(runs: Sequence[RunData]) -> str:
     return "_vs_".join(dict.fromkeys(r.name for r in runs))
 
 
-def make_figures(
+#: The run figures, by file-name suffix: how each is drawn, and the time-series columns it
+#: reads (alternatives: any one set will do). A run whose ``output.signals`` leave columns
+#: out gets the figures it has the columns for.
+RUN_FIGURES: dict[str, tuple[Callable[[Sequence[RunData]], Figure], tuple[tuple[str, ...], ...]]]
+RUN_FIGURES = {
+    **{
+        f"position_{axis}": (partial(position_figure, axis=axis), (("t", axis, f"{axis}_ref"),))
+        for axis in ("z", "x", "y")
+    },
+    "tracking_error": (
+        errors_figure,
+        (("t", "e_x", "e_y", "e_z"), ("t", "x", "y", "z", "x_ref", "y_ref", "z_ref")),
+    ),
+    "path_3d": (partial(path_figure, view="3d"), (("x", "y", "z", "x_ref", "y_ref", "z_ref"),)),
+    "path_top": (partial(path_figure, view="top"), (("x", "y", "x_ref", "y_ref"),)),
+    "inputs": (inputs_figure, (("t", *INPUT_NAMES),)),
+}
+
+
+def figure_plan(
     runs: Sequence[RunData], metrics: Sequence[str] | None = None, name: str | None = None
-) -> dict[str, Figure]:
-    """Every figure that the runs support, by file stem ``<study>_<figure>``.
+) -> dict[str, Draw]:
+    """Every figure that the runs support, by file stem ``<study>_<figure>``, not yet drawn.
 
     Parameters
     ----------
@@ -93,17 +125,38 @@ def make_figures(
         Metrics of the sweep figures (default :data:`SWEEP_METRICS`; ``["all"]``: every one).
     name : str, optional
         Study name of the run figures (default :func:`study_name`).
+
+    Returns
+    -------
+    dict
+        File stem -> a function of no arguments that draws the figure.
+
+    Raises
+    ------
+    PlotError
+        If no figure can be drawn: naming the folders, and for time series without the
+        columns of any run figure, those columns.
     """
-    figures: dict[str, Figure] = {}
+    figures: dict[str, Draw] = {}
     plain = [r for r in runs if r.timeseries is not None and not r.is_sweep]
     if plain:
         prefix = name or study_name(plain)
-        for axis in ("z", "x", "y"):
-            figures[f"{prefix}_position_{axis}"] = position_figure(plain, axis)
-        figures[f"{prefix}_tracking_error"] = errors_figure(plain)
-        figures[f"{prefix}_path_3d"] = path_figure(plain, "3d")
-        figures[f"{prefix}_path_top"] = path_figure(plain, "top")
-        figures[f"{prefix}_inputs"] = inputs_figure(plain)
+        shared = set.intersection(*(set(r.timeseries.columns) for r in plain))
+        for suffix, (draw, needs) in RUN_FIGURES.items():
+            if any(set(columns) <= shared for columns in needs):
+                figures[f"{prefix}_{suffix}"] = partial(draw, plain)
+        if not figures:
+            needed = sorted({c for _, needs in RUN_FIGURES.values() for c in needs[0]})
+            raise PlotError(
+                ", ".join(str(r.folder / "timeseries.parquet") for r in plain),
+                [
+                    FieldProblem(
+                        "columns",
+                        "none of the columns of a run figure",
+                        ", ".join(needed) + " (output.signals: state, reference, input)",
+                    )
+                ],
+            )
     for run in runs:
         if run.is_sweep:
             figures.update(_sweep_figures(run, metrics))
@@ -115,32 +168,80 @@ def make_figures(
     return figures
 
 
-def save_figures(
-    figures: dict[str, Figure], out: str | Path, formats: Sequence[str] = ("png",), dpi: int = 100
-) -> list[Path]:
-    """Write each figure as ``out/<name>.<format>`` (atomically); returns the paths."""
+def make_figures(
+    runs: Sequence[RunData], metrics: Sequence[str] | None = None, name: str | None = None
+) -> dict[str, Figure]:
+    """Every figure that the runs support, drawn, by file stem (see :func:`figure_plan`)."""
+    return {stem: draw() for stem, draw in figure_plan(runs, metrics, name).items()}
+
+
+#: The formats figures are saved in.
+FORMATS = ("png", "svg", "pdf")
+
+
+def _check_formats(formats: Sequence[str]) -> None:
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise PlotError(
+            "--format", [FieldProblem(", ".join(bad) or "(none)", "unknown", ", ".join(FORMATS))]
+        )
+
+
+def _save(fig: Figure, path: Path, fmt: str, dpi: int, replace: bool) -> None:
     from ...foundation.storage import atomic_write
 
-    allowed = ("png", "svg", "pdf")
-    bad = [f for f in formats if f not in allowed]
-    if bad:
-        raise PlotError("--format", [FieldProblem(", ".join(bad), "unknown", ", ".join(allowed))])
-    out = Path(out)
-    written = []
+    metadata = {"Date": None} if fmt in ("svg", "pdf") else {"Software": None}
     # A fixed hash salt and no creation date keep SVG/PDF output reproducible byte for byte.
     with matplotlib.rc_context({"svg.hashsalt": "quadsim"}):
-        for name, fig in figures.items():
-            for fmt in formats:
-                path = out / f"{name}.{fmt}"
-                metadata = {"Date": None} if fmt in ("svg", "pdf") else {"Software": None}
-                atomic_write(
-                    path,
-                    lambda tmp, fig=fig, fmt=fmt, metadata=metadata: fig.savefig(
-                        tmp, format=fmt, dpi=dpi, metadata=metadata
-                    ),
-                )
-                written.append(path)
-    return written
+        atomic_write(
+            path,
+            lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi, metadata=metadata),
+            replace=replace,
+        )
+
+
+def save_figures(
+    figures: dict[str, Figure],
+    out: str | Path,
+    formats: Sequence[str] = ("png",),
+    dpi: int = 100,
+    *,
+    replace: bool = False,
+) -> list[Path]:
+    """Write each figure as ``out/<name>.<format>`` (atomically); returns the paths.
+
+    Every path is checked before the first is written (:func:`check_figure_files`).
+    """
+    _check_formats(formats)
+    paths = check_figure_files(out, list(figures), formats, replace=replace)
+    for (fig, fmt), path in zip(
+        ((fig, fmt) for fig in figures.values() for fmt in formats), paths, strict=True
+    ):
+        _save(fig, path, fmt, dpi, replace)
+    return paths
+
+
+def check_figure_files(
+    out: str | Path, stems: Sequence[str], formats: Sequence[str], *, replace: bool = False
+) -> list[Path]:
+    """The figure files ``out/<stem>.<format>``, checked before any is drawn or written.
+
+    A stem is built from the study name (``--name``, else the scenario or sweep names), so a
+    stem that is no single file name, or too long, is refused naming ``--name``; an existing
+    file is refused unless ``replace`` (``--overwrite``).
+
+    Raises
+    ------
+    StorageError
+    """
+    from ...foundation.paths import StorageError, check_output_files, name_problems
+
+    out = Path(out)
+    names = [f"{stem}.{fmt}" for stem in stems for fmt in formats]
+    problems = [p for n in dict.fromkeys(names) for p in name_problems(n, "--name", out)]
+    if problems:  # the first few: every figure of a long name is too long alike
+        raise StorageError(f"figure names in {out}", problems[:6])
+    return check_output_files(out, names, "--out", replace=replace, how_to_replace="--overwrite")
 
 
 def plot_results(
@@ -150,7 +251,36 @@ def plot_results(
     dpi: int = 100,
     metrics: Sequence[str] | None = None,
     name: str | None = None,
+    *,
+    replace: bool = False,
 ) -> list[Path]:
-    """Load results folders, build their figures and save them to ``out``."""
+    """Load results folders, draw their figures and save them to ``out``; returns the paths.
+
+    Every output is checked before anything is loaded or drawn (the folder, ``--name``,
+    ``--format``) and every figure's file before the first is drawn: a bad path costs nothing
+    and leaves nothing behind. Figures are drawn and written one at a time.
+
+    Parameters
+    ----------
+    replace : bool
+        Replace figure files that exist (``--overwrite``); without it they are refused.
+    """
+    from ...foundation.paths import check_name, check_output_folder
+
+    _check_formats(formats)
+    check_output_folder(out)
+    if name is not None:
+        check_name(name, "--name", Path(out))
+    for folder in folders:
+        check_results_folder(Path(folder))
     runs = [load_run(f) for f in folders]
-    return save_figures(make_figures(runs, metrics, name), out, formats, dpi)
+    plan = figure_plan(runs, metrics, name)
+    paths = iter(check_figure_files(out, list(plan), formats, replace=replace))
+    written = []
+    for draw in plan.values():
+        fig = draw()
+        for fmt in formats:
+            path = next(paths)
+            _save(fig, path, fmt, dpi, replace)
+            written.append(path)
+    return written
