@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -146,3 +148,53 @@ def write_baseline(tmp_path: Path, frame: pd.DataFrame, rules=(), tol=None) -> P
     )
     update_baseline(frame, path)
     return path
+
+
+@contextlib.contextmanager
+def read_only_folder(path: Path):
+    """A folder no file can be created in, for this user, removed after the block.
+
+    An ordinary user gets a folder without write permission; root writes there anyway, so
+    root gets a read-only tmpfs mount (EROFS), or where mounting is not allowed an immutable
+    folder (``chattr +i``); the test is skipped if neither is possible.
+    """
+    import subprocess
+
+    import pytest
+
+    path.mkdir(parents=True)
+    if os.geteuid() != 0:
+        path.chmod(0o555)
+        try:
+            yield path
+        finally:
+            path.chmod(0o755)
+        return
+    mount = ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "quadsim-test", str(path)]
+    if subprocess.run(mount, capture_output=True).returncode == 0:
+        try:
+            yield path
+        finally:
+            subprocess.run(["umount", str(path)], capture_output=True)
+        return
+    if subprocess.run(["chattr", "+i", str(path)], capture_output=True).returncode == 0:
+        try:
+            yield path
+        finally:
+            subprocess.run(["chattr", "-i", str(path)], capture_output=True)
+        return
+    pytest.skip("running as root without mount or chattr: no folder is read-only for root")
+
+
+def snapshot(root: Path) -> dict[str, tuple[int, int, bytes] | None]:
+    """Every file (size, mtime, content) and folder (None) below ``root``, by relative path."""
+    state: dict[str, tuple[int, int, bytes] | None] = {}
+    for path in sorted(root.rglob("*")):
+        key = str(path.relative_to(root))
+        if path.is_dir() and not path.is_symlink():
+            state[key] = None
+        else:
+            info = path.lstat()
+            content = path.read_bytes() if path.is_file() else b""
+            state[key] = (info.st_size, info.st_mtime_ns, content)
+    return state

@@ -20,6 +20,7 @@ from ..foundation.errors import FieldProblem, ScenarioError
 from ..foundation.storage import (
     FolderLock,
     FolderLockedError,
+    make_folder,
     remove_abandoned_temps,
     write_json,
     write_parquet,
@@ -261,8 +262,7 @@ def run_sweep(
     budget = max_memory // max(1, workers if executor == "local" else 1)
     every = (decimation or plan.base.output.decimation) if timeseries else None
     options = _output_options(timeseries, every)
-    folder = Path(out) / plan.folder_name()
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = make_folder(Path(out) / plan.folder_name())
     lock = _lock(folder)
     try:
         return _run_locked(

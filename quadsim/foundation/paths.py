@@ -42,7 +42,7 @@ __all__ = [
 class StorageError(InputError):
     """A path quadsim may not or cannot write: the path, what is wrong, and the fix."""
 
-    heading = "cannot write here"
+    heading = "cannot write"
 
 
 #: Bytes a temporary name adds to the name it stands for: :func:`atomic_write` writes
@@ -160,9 +160,9 @@ def name_problems(
         problems.append("contains a control character")
     if _size(name) > longest:
         problems.append(
-            f"{_shown(name)} is {_size(name)} bytes; quadsim adds up to {name_max - longest} "
-            f"bytes to it (a hash, a temporary suffix) and the file system allows {name_max} "
-            "bytes a name"
+            f"{_shown(name)} is {_size(name)} bytes; with the up to {name_max - longest} bytes "
+            "quadsim adds (a hash, a temporary suffix) it exceeds the file system's limit of "
+            f"{name_max} bytes per name"
         )
     return [FieldProblem(option, problem, rule) for problem in problems]
 
@@ -223,7 +223,7 @@ def _folder_problems(
                 FieldProblem(
                     option,
                     f"the name {_shown(part)} is {_size(part)} bytes; the file system allows "
-                    f"{name_max} bytes a name",
+                    f"{name_max} bytes per name",
                     "shorter folder names",
                 )
             )
@@ -351,9 +351,10 @@ def check_output_files(
             shown = ", ".join(str(p) for p in taken[:5])
             if len(taken) > 5:
                 shown += f" and {len(taken) - 5} more"
-            fix = "remove it, or choose another name or folder"
+            them = "it" if len(taken) == 1 else "them"
+            fix = f"remove {them}, or choose another name or folder"
             if how_to_replace:
-                fix += f", or pass {how_to_replace} to replace it"
+                fix += f", or pass {how_to_replace} to replace {them}"
             problems.append(
                 FieldProblem(
                     option,

@@ -438,6 +438,10 @@ def publish_folder(final: Path, fill: Callable[[Path], None]) -> Path:
         _remove_empty(created)
         if isinstance(exc, OSError):
             raise write_error(final, exc) from None
+        if isinstance(exc, StorageError) and exc.source.startswith(str(tmp)):
+            # Name the file where the user will look for it, not the temporary folder.
+            where = str(final) + exc.source[len(str(tmp)) :]
+            raise StorageError(where, exc.problems) from None
         raise
     # After the rename the folder is no longer temporary; the owner file has done its job.
     (target / OWNER_FILE).unlink(missing_ok=True)

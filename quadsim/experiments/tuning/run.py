@@ -15,6 +15,7 @@ from ...foundation.errors import FieldProblem
 from ...foundation.storage import (
     FolderLock,
     FolderLockedError,
+    make_folder,
     remove_abandoned_temps,
     write_json,
     write_parquet,
@@ -118,8 +119,7 @@ def run_tune(
         another process is tuning into it now.
     """
     start = time.perf_counter()
-    folder = Path(out) / plan.folder_name()
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = make_folder(Path(out) / plan.folder_name())
     lock = FolderLock(folder, LOCK_FILE)
     try:
         lock.__enter__()
