@@ -159,7 +159,7 @@ RUN_SUMMARY = TableLayout(
     "summary.parquet",
     "quadsim run or quadsim sweep",
     {c: _ID_KINDS.get(c, "flag") for c in _SUMMARY_REQUIRED},
-    {**_ID_KINDS, "point": "integer", "chunk": "integer", "controller_index": "integer"},
+    {**_ID_KINDS, "point": "integer", "chunk": "integer"},
     metrics=True,
 )
 

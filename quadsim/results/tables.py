@@ -165,6 +165,7 @@ def read_parquet(path: Path, layout: TableLayout | None = None) -> pd.DataFrame:
         frame = pd.read_parquet(path)
     except Exception as exc:  # pyarrow raises several types (ArrowInvalid, OSError, ...)
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        reason = reason if len(reason) <= 200 else reason[:197] + "..."
         problem = FieldProblem(
             "",
             f"not a readable Parquet file ({reason})",
