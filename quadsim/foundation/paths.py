@@ -50,8 +50,8 @@ class StorageError(InputError):
 TEMP_NAME_ROOM = 18
 
 #: Bytes left below a folder quadsim creates for the paths inside it. The deepest is a sweep's
-#: ``timeseries/controller=<name>/.chunk-00000.parquet.<8>.tmp``: 71 bytes and a controller name
-#: of at most 64; 160 holds that with room to spare.
+#: ``/timeseries/controller=<name>/.chunk-00000.parquet.<8>.tmp``: 57 bytes and a controller
+#: name of at most 64 (121 in all); 160 holds that with room to spare.
 INNER_PATH_ROOM = 160
 
 #: Free space below which a disk counts as full before any work starts [bytes]. Any result
@@ -93,7 +93,7 @@ def _shown(text: str, limit: int = 60) -> str:
 
 
 def _error_number(exc: OSError) -> int | None:
-    """The errno of an OSError; pyarrow's name it only in the message (``[errno 28] ...``)."""
+    """The errno of an OSError; pyarrow's errors carry it in the message (``[errno 28] ...``)."""
     if exc.errno is not None:
         return exc.errno
     found = re.search(r"\[errno (\d+)\]", str(exc), re.IGNORECASE)
@@ -104,9 +104,10 @@ def write_error(path: str | Path, exc: OSError, option: str = "--out") -> Storag
     """The :class:`StorageError` of an ``OSError`` raised while writing ``path``.
 
     A full disk (ENOSPC), a quota (EDQUOT) and a file-size limit (EFBIG) say to free space;
-    a refusal (EACCES, EPERM, EROFS) to choose a writable folder. Every writer of this module
-    removes its temporary before raising it, so nothing is left half-written, and what a
-    command completed before (sweep chunks, tuning batches) stays valid for a resume.
+    a refusal (EACCES, EPERM, EROFS) to choose a writable folder. Every writer of
+    :mod:`quadsim.foundation.storage` removes its temporary before raising it, so nothing is
+    left half-written, and what a command completed before (sweep chunks, tuning batches)
+    stays valid for a resume.
     """
     number = _error_number(exc)
     reason = exc.strerror or str(exc).strip().splitlines()[0] or type(exc).__name__
