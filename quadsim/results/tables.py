@@ -10,7 +10,6 @@ run's or sweep's are each a :class:`ResultsError` naming the file, never a trace
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ..foundation.errors import FieldProblem, InputError
-from ..foundation.files import load_yaml_file, read_text_file
+from ..foundation.files import decode_text, load_yaml_file, parse_json, read_bytes
 from ..simulation.columns import PARAM_PREFIX, param_columns
 from .layout import (
     PAIRED,
@@ -42,6 +41,12 @@ __all__ = [
     "read_parquet",
     "summary_layout",
 ]
+
+
+#: Largest manifest.json read [bytes]. quadsim writes it, so it is refused only to bound a
+#: mistaken file: a sweep of MAX_POINTS (10^6) points, one chunk each, lists about 134 bytes
+#: per chunk (130 MB); the user-file reader's 8 MiB would refuse a genuine large sweep's.
+MANIFEST_MAX_BYTES = 256 * 2**20
 
 
 class ResultsError(InputError):
@@ -130,17 +135,12 @@ def read_manifest(path: Path) -> dict[str, Any]:
         Naming the file when it is not UTF-8 JSON (empty or truncated, say), not an object,
         of another kind (a tuning run's, a foreign file's), or has a field of the wrong type.
     """
-    text = read_text_file(path, ResultsError, "JSON")
-    allowed = "the manifest.json quadsim wrote: re-run the scenario or sweep to rewrite it"
+    raw = read_bytes(path, ResultsError, "JSON", MANIFEST_MAX_BYTES)
+    text = decode_text(raw, str(path), ResultsError, "JSON")
     if not text.strip():
+        allowed = "the manifest.json quadsim wrote: re-run the scenario or sweep to rewrite it"
         raise ResultsError(str(path), [FieldProblem("", "is empty", allowed)])
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        problem = FieldProblem(f"line {exc.lineno}", f"not valid JSON: {exc.msg}", allowed)
-        raise ResultsError(str(path), [problem]) from None
-    except RecursionError:
-        raise ResultsError(str(path), [FieldProblem("", "nested too deeply", allowed)]) from None
+    data = parse_json(text, str(path), ResultsError)
     problems = manifest_problems(data)
     if problems:
         raise ResultsError(str(path), problems)
