@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+import yaml
 from typer.testing import CliRunner
 
 from quadsim.cli.app import app
@@ -78,6 +79,21 @@ wind: {constant: [1.0, 0.0, 0.0]}
 controllers: [fbl_paper, fosmc_paper]
 output: {decimation: 2}
 """
+
+#: A short tuning file for the command tests: two generations of five candidates on two
+#: members (the CLI_SCENARIO with a ``tune:`` block).
+CLI_TUNE: dict[str, Any] = {
+    **yaml.safe_load(CLI_SCENARIO),
+    "name": "tune_short",
+    "tune": {
+        "controller": "fbl_paper",
+        "params": {"kp.z": "log(30, 300)"},
+        "objective": "mean(z_ss_error_abs)",
+        "robustness": {"params": {"mass": "3, 4"}},
+        "population": 5,
+        "budget": 20,
+    },
+}
 
 REQUIRED_SUMMARY = [
     "z_ss_error_abs", "z_ss_error_pct", "x_ss_error_abs", "y_ss_error_abs",

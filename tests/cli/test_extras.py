@@ -73,13 +73,19 @@ def test_plot_and_report_without_matplotlib(command, run_folder, tmp_path, monke
     assert not out.exists()
 
 
+def tripwire(monkeypatch, module, name: str) -> None:
+    """``module.name`` fails the test if called: the extra must be checked before it."""
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError(f"{name} started before its extra was checked")
+
+    monkeypatch.setattr(module, name, must_not_run)
+
+
 def test_sweep_on_dask_without_distributed(tmp_path, monkeypatch):
     import quadsim.experiments.sweep_run
 
-    def must_not_run(*args, **kwargs):
-        raise AssertionError("the sweep started before its executor was checked")
-
-    monkeypatch.setattr(quadsim.experiments.sweep_run, "run_sweep", must_not_run)
+    tripwire(monkeypatch, quadsim.experiments.sweep_run, "run_sweep")
     missing(monkeypatch, "distributed")
     scenario = tmp_path / "s.yaml"
     scenario.write_text(CLI_SCENARIO)
@@ -92,10 +98,7 @@ def test_sweep_on_dask_without_distributed(tmp_path, monkeypatch):
 def test_tune_with_cma_without_cma(tmp_path, monkeypatch):
     import quadsim.experiments.tuning
 
-    def must_not_run(*args, **kwargs):
-        raise AssertionError("tuning started before its optimiser was checked")
-
-    monkeypatch.setattr(quadsim.experiments.tuning, "run_tune", must_not_run)
+    tripwire(monkeypatch, quadsim.experiments.tuning, "run_tune")
     missing(monkeypatch, "cma")
     path = tmp_path / "t.yaml"
     path.write_text(yaml.safe_dump(TUNE))

@@ -22,7 +22,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 import yaml
-from support import CLI_SCENARIO
+from support import CLI_SCENARIO, CLI_TUNE
 from typer.testing import CliRunner
 
 from quadsim.cli.app import app
@@ -33,26 +33,13 @@ QUADSIM = Path(sys.executable).with_name("quadsim")
 #: run's summary, a sweep's chunk or a tuning batch (20-50 kB each, measured).
 LIMIT = 16_000
 
-TUNE = {
-    **yaml.safe_load(CLI_SCENARIO),
-    "name": "tune_short",
-    "tune": {
-        "controller": "fbl_paper",
-        "params": {"kp.z": "log(30, 300)"},
-        "objective": "mean(z_ss_error_abs)",
-        "robustness": {"params": {"mass": "3, 4"}},
-        "population": 5,
-        "budget": 20,
-    },
-}
-
 
 @pytest.fixture
 def files(tmp_path) -> dict[str, Path]:
     scenario = tmp_path / "cli_short.yaml"
     scenario.write_text(CLI_SCENARIO)
     tune = tmp_path / "tune_short.yaml"
-    tune.write_text(yaml.safe_dump(TUNE))
+    tune.write_text(yaml.safe_dump(CLI_TUNE))
     return {"scenario": scenario, "tune": tune}
 
 

@@ -21,26 +21,13 @@ from pathlib import Path
 
 import pytest
 import yaml
-from support import CLI_SCENARIO, ROOT, make_scenario, read_only_folder, snapshot
+from support import CLI_SCENARIO, CLI_TUNE, ROOT, make_scenario, read_only_folder, snapshot
 from typer.testing import CliRunner
 
 from quadsim.cli.app import app
 from quadsim.foundation import paths, storage
 from quadsim.results.folders import run_folder_name, write_run
 from quadsim.simulation.batch import simulate
-
-TUNE = {
-    **yaml.safe_load(CLI_SCENARIO),
-    "name": "tune_short",
-    "tune": {
-        "controller": "fbl_paper",
-        "params": {"kp.z": "log(30, 300)"},
-        "objective": "mean(z_ss_error_abs)",
-        "robustness": {"params": {"mass": "3, 4"}},
-        "population": 5,
-        "budget": 20,
-    },
-}
 
 #: A name longer than any file system's NAME_MAX (255 bytes on Linux).
 LONG = "n" * 300
@@ -76,7 +63,7 @@ def inputs(tmp_path_factory) -> Inputs:
     scenario = root / "cli_short.yaml"
     scenario.write_text(CLI_SCENARIO)
     tune = root / "tune_short.yaml"
-    tune.write_text(yaml.safe_dump(TUNE))
+    tune.write_text(yaml.safe_dump(CLI_TUNE))
     study = ROOT / "scenarios" / "studies" / "tuned_comparison.yaml"
     spec = make_scenario(yaml.safe_load(CLI_SCENARIO))
     results = write_run(simulate(spec), root / "results")
