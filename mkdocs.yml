@@ -51,6 +51,7 @@ nav:
       - Comparing and the CI gate: compare.md
       - Figures and reports: plotting.md
       - Reading results with pandas: reading_results.md
+      - What quadsim writes and checks: outputs.md
       - Random streams: random_streams.md
       - Scenario reference: scenario_reference.md
   - Controller authors:
