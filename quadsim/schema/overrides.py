@@ -9,9 +9,9 @@ are written into a copy of the resolved scenario in the order given, and the res
 validated by the schema exactly like a file, so a rejected value is reported with the field,
 the problem and what is allowed.
 
-A block that is off is left out of the resolved scenario (``wind.turbulence``, ``sensors``);
-it can be switched on by setting the whole block, e.g.
-``--set 'wind.turbulence={intensity: moderate}'``.
+A field of a block that is off (``sensors.delay``, ``rotors.max_speed``) switches the block on
+with its defaults plus that field, as for sweeps and tuning (:mod:`quadsim.schema.targets`); a
+whole block is written as given: ``--set 'wind.turbulence={intensity: moderate}'``.
 """
 
 from __future__ import annotations
@@ -92,24 +92,7 @@ def _addresses(
     try:
         return list(resolve_target(path, data).addresses)
     except TargetError as exc:
-        parent, _, last = path.rpartition(".")
-        # A block that is off is absent from the resolved scenario: allow setting it whole
-        # under an existing mapping; the schema then judges the key and its value.
-        if parent and last and not last.endswith("]"):
-            try:
-                parents = resolve_target(parent, data).addresses
-            except TargetError:
-                parents = ()
-            if parents and all(_is_mapping(data, a) for a in parents):
-                return [(*a, last) for a in parents]
         raise _problem(text, str(exc), source=source) from None
-
-
-def _is_mapping(data: Any, address: tuple[str | int, ...]) -> bool:
-    node = data
-    for part in address:
-        node = node[part]
-    return isinstance(node, dict)
 
 
 def apply_overrides(

@@ -72,7 +72,7 @@ def test_short_names_and_blocks_that_are_off(scenario_file):
     [
         ("plant.mass=-1", "plant.mass: Input should be greater than or equal to 0.001"),
         ("controllers.fosmc.beta=1.5", r"controllers\[1\]\.beta: Input should be less than 1"),
-        ("plant.mas=3", "unknown key 'mas'"),
+        ("plant.mas=3", "plant has no field 'mas'; nearest: mass \\(valid there: drag"),
         ("bta=1", "no field 'bta'.*short names: altitude, beta"),
         ("controllers.pid.kp=3", "no item named 'pid'"),
         ("mass", "expected PATH=VALUE"),
