@@ -266,10 +266,12 @@ def _template(key: str, annotation: Any) -> str:
     if not models:
         return _placeholder(key, annotation)
     model, tag = models[0], _tag(models[0])
-    parts = [f"{tag[0]}: {tag[1]}"] if tag is not None and len(models) > 1 else []
+    # The tag of a union member first: it says which member the placeholders belong to.
+    tagged = tag is not None and len(models) > 1
+    parts = [f"{tag[0]}: {tag[1]}"] if tagged else []  # type: ignore[index]
     for name, info in model.model_fields.items():
         field_key = info.alias or name
-        if info.is_required() and not (parts and field_key == tag[0]):  # type: ignore[index]
+        if info.is_required() and not (tagged and field_key == tag[0]):  # type: ignore[index]
             parts.append(f"{field_key}: {_placeholder(field_key, info.annotation)}")
     return "{" + ", ".join(parts) + "}"
 
