@@ -130,6 +130,23 @@ def test_a_block_given_whole_as_advised_can_then_be_set_field_by_field():
     assert changed.wind.gusts[0].hold
 
 
+def test_an_open_mapping_takes_new_keys_and_the_schema_judges_them():
+    # fractional.options has no fixed fields: its keys are the method's options.
+    changed = _set("fractional.method=window", "fractional.options.length=200")
+    edited = _scenario(fractional={"method": "window", "options": {"length": 200}})
+    assert changed.resolved() == edited.resolved()
+    with pytest.raises(ScenarioError, match="fractional.options.*lenght"):
+        _set("fractional.method=window", "fractional.options.lenght=200")
+    # The default method's option near_field, absent from the empty options of the base.
+    plan = expand(
+        SweepSpec(name="t", params={"fractional.options.near_field": [32, 128]}), _scenario()
+    )
+    assert [s.fractional.options for s in plan.scenarios] == [
+        {"near_field": 32},
+        {"near_field": 128},
+    ]
+
+
 # -- misspelt names ---------------------------------------------------------------------------
 
 
@@ -218,6 +235,18 @@ def test_a_plugins_fields_are_leaves_and_reachable(reach_registered):
     data = {"controllers": [changed.resolved()["controllers"][0] | {"extra": None}]}
     set_path(data, ("controllers", 0, "extra", "gain"), 2.0)
     assert data["controllers"][0]["extra"] == {"enabled": True, "gain": 2.0}
+    tune = TuneSpec.model_validate(
+        {
+            "params": {"controllers.toy_reach.extra.gain": "linear(1, 5)"},
+            "objective": "mean(z_ss_error_abs)",
+            "population": 8,
+            "budget": 100,
+        }
+    )
+    plan = build_tune(tune, _scenario(controllers=[{"type": "toy_reach"}]))
+    spec = plan.controller_spec({"controllers.toy_reach.extra.gain": 2.5})
+    assert spec["extra"] == {"enabled": True, "gain": 2.5}
+    assert plan.read_values(spec) == {"controllers.toy_reach.extra.gain": 2.5}
 
 
 # -- through the command line -----------------------------------------------------------------
