@@ -280,7 +280,7 @@ def _give_whole(name: str, address: Address, annotation: Any, why: str) -> Targe
     path = _format(address)
     key = str(next((p for p in reversed(address) if isinstance(p, str)), "value"))
     return TargetError(
-        f"unknown parameter {name!r}: {path} {why}; give it whole, e.g. "
+        f"unknown parameter {name!r}: {path} {why}; give it whole in the scenario or with "
         f"--set '{path}={_template(key, annotation)}'"
     )
 

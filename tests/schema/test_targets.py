@@ -90,17 +90,19 @@ def test_sweep_and_tuning_switch_blocks_on_by_the_same_rule():
         (
             "trajectory.step.time",
             "trajectory.step is not set in this scenario, and time, position have no default; "
-            "give it whole, e.g. --set 'trajectory.step={time: <time>, position: [<x>, <y>, <z>]}'",
+            "give it whole in the scenario or with "
+            "--set 'trajectory.step={time: <time>, position: [<x>, <y>, <z>]}'",
         ),
         (
             "initial.position[0]",
-            "initial.position is not set in this scenario; give it whole, e.g. "
+            "initial.position is not set in this scenario; give it whole in the scenario or with "
             "--set 'initial.position=[<x>, <y>, <z>]'",
         ),
         (
             "wind.gusts[0].t_start",
-            "wind.gusts is empty, it has no item 0; give it whole, e.g. --set 'wind.gusts="
-            "[{t_start: <t_start>, duration: <duration>, amplitude: [<x>, <y>, <z>]}]'",
+            "wind.gusts is empty, it has no item 0; give it whole in the scenario or with "
+            "--set 'wind.gusts=[{t_start: <t_start>, duration: <duration>, "
+            "amplitude: [<x>, <y>, <z>]}]'",
         ),
         (
             "disturbances.0.magnitude",
@@ -266,7 +268,7 @@ def scenario_file(tmp_path):
         (["validate", "--set", "plant.mas=3"], "plant has no field 'mas'; nearest: mass"),
         (
             ["validate", "--set", "trajectory.step.time=1"],
-            "give it whole, e.g. --set 'trajectory.step={time: <time>, position:",
+            "give it whole in the scenario or with --set 'trajectory.step={time: <time>, position:",
         ),
         (["sweep", "--param", "rotors.max_sped=1,2"], "rotors has no field 'max_sped'"),
         (["sweep", "--param", "wind.gusts.0.t_start=1,2"], "--set 'wind.gusts=[{t_start:"),
