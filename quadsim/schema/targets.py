@@ -471,8 +471,12 @@ def set_path(data: Any, address: Address, value: Any) -> None:
     """
     node = data
     for i, part in enumerate(address[:-1]):
-        if isinstance(node, dict) and node.get(part) is None:
+        try:
+            child = node[part]
+        except KeyError:
+            child = None
+        if child is None:
             where = address[: i + 1]
-            node[part] = _opened(_annotation_at(data, where), _format(address), where)
-        node = node[part]
+            child = node[part] = _opened(_annotation_at(data, where), _format(address), where)
+        node = child
     node[address[-1]] = value
