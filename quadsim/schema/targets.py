@@ -24,15 +24,15 @@ Every field of the schema can be addressed, also in a block the resolved scenari
 or holds as null because it is off. The rule is one, whoever writes the value:
 
 - **A block that is off is switched on with its defaults plus the given field.** A block that
-  is absent or null (``sensors``, ``rotors``, ``ground``, ``wind.turbulence``) and whose fields
-  all have defaults is written as its defaults, then the field is set:
+  is absent or null (``sensors``, ``rotors``, ``wind.turbulence``, a controller's optional
+  block) and whose fields all have defaults is written as its defaults, then the field is set:
   ``--set sensors.delay=0.01`` is the file's ``sensors: {delay: 0.01}``. A block with an
   ``enabled`` switch is switched on: ``--set rotors.max_speed=800`` is the file's
   ``rotors: {enabled: true, max_speed: 800}``. A sweep ``--param sensors.delay=0,0.01``
   switches the sensors on at every point, the value 0 included.
 - **A block with required fields, a vector that is unset, a list item that does not exist:
   refused**, with the ``--set`` that gives it whole (``trajectory.step`` needs ``time`` and
-  ``position``: ``--set 'trajectory.step={time: <time>, position: <position>}'``;
+  ``position``: ``--set 'trajectory.step={time: <time>, position: [<x>, <y>, <z>]}'``;
   ``initial.position`` is unset: ``--set 'initial.position=[<x>, <y>, <z>]'``; an empty
   ``wind.gusts`` has no item 0). Made up values would be results nobody asked for.
 - A whole block or list given as a value is written as given, exactly as in a file
