@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import difflib
 import re
-import types
 import typing
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -58,6 +57,8 @@ from pydantic import BaseModel, ValidationError
 from pydantic.fields import FieldInfo
 
 from ..controllers import sweep_names
+from .loading import _candidates
+from .scenario import Scenario
 
 __all__ = ["Target", "TargetError", "resolve_target", "set_path", "short_names"]
 
@@ -128,20 +129,9 @@ def _format(address: Address) -> str:
 # -- the schema along a path ------------------------------------------------------------------
 
 
-def _root() -> Any:
-    from .scenario import Scenario  # the scenario imports the controllers, as this module does
-
-    return Scenario
-
-
 def _members(annotation: Any) -> list[Any]:
     """``annotation`` without ``Annotated`` and ``None``: the alternatives it allows."""
-    origin = typing.get_origin(annotation)
-    if origin is typing.Annotated:
-        return _members(typing.get_args(annotation)[0])
-    if origin in (typing.Union, types.UnionType):
-        return [m for a in typing.get_args(annotation) for m in _members(a)]
-    return [] if annotation is type(None) else [annotation]
+    return [c for c in _candidates(annotation) if c is not type(None)]
 
 
 def _is_model(annotation: Any) -> bool:
@@ -216,7 +206,7 @@ def _child(annotation: Any, node: Any, part: str | int) -> tuple[str | int, Any]
 
 def _annotation_at(data: Any, address: Address) -> Any:
     """The schema annotation of the node at ``address`` of scenario data ``data``."""
-    annotation, node = _root(), data
+    annotation, node = Scenario, data
     for part in address:
         _, annotation = _child(annotation, node, part)
         if isinstance(node, dict):
@@ -365,7 +355,7 @@ def _walk(data: Any, parts: list[str | int], name: str) -> Address:
     """
     address: list[str | int] = []
     node = data
-    annotation = _root()
+    annotation = Scenario
     for i, part in enumerate(parts):
         where = _format(tuple(address)) or "the scenario"
         if isinstance(node, dict):
