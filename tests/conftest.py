@@ -9,8 +9,15 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
 
 from quadsim.plant.model import VehicleParams  # noqa: E402
+
+# Property tests draw the same examples on every run (a test suite must not pass or fail by
+# chance); QUADSIM_HYPOTHESIS_PROFILE=explore draws new ones, to hunt for failures.
+settings.register_profile("deterministic", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("QUADSIM_HYPOTHESIS_PROFILE", "deterministic"))
 
 
 @pytest.fixture

@@ -40,6 +40,22 @@ def _broadcast3(value: Any) -> Any:
 
 
 Vector3 = tuple[float, float, float]
+
+#: Largest coordinate of a position, a reference or an altitude [m]. Quadrotor experiments span
+#: metres to kilometres; beyond 10 km the squared tracking errors and their integrals over the
+#: longest run (1e8 samples) would leave the range of doubles for no physical reason.
+MAX_COORDINATE = 1e4
+#: Largest speed of the vehicle or its reference [m/s]: below the speed of sound, as for wind.
+MAX_SPEED = 300.0
+#: Largest body rate [rad/s]: about 16 revolutions per second, beyond any rate gyro's range.
+MAX_RATE = 100.0
+Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
+Speed = Annotated[float, Field(ge=-MAX_SPEED, le=MAX_SPEED)]
+Rate = Annotated[float, Field(ge=-MAX_RATE, le=MAX_RATE)]
+Position2 = tuple[Coordinate, Coordinate]
+Position3 = tuple[Coordinate, Coordinate, Coordinate]
+Velocity3 = tuple[Speed, Speed, Speed]
+Rates3 = tuple[Rate, Rate, Rate]
 NonNegative3 = Annotated[
     tuple[
         Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]

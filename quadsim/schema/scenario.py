@@ -22,8 +22,10 @@ from ..foundation.errors import ScenarioError
 from ..foundation.fields import (
     MAX_NAME_LENGTH,
     FieldValueError,
+    Position3,
+    Rates3,
     StrictModel,
-    Vector3,
+    Velocity3,
     _broadcast3,
 )
 from ..foundation.files import load_yaml_file
@@ -45,6 +47,7 @@ AXES = ("x", "y", "z")
 #: an overflow of the matrix exponential.
 MAX_AIRSPEED = 300.0
 _Airspeed = Annotated[float, Field(ge=-MAX_AIRSPEED, le=MAX_AIRSPEED)]
+_Degrees = Annotated[float, Field(ge=-180.0, le=180.0)]
 Airspeed3 = tuple[_Airspeed, _Airspeed, _Airspeed]
 TurbulenceSigma3 = Annotated[
     tuple[
@@ -194,12 +197,19 @@ DisturbanceSpec = Annotated[StepDisturbance | SinusoidDisturbance, Field(discrim
 class InitialStateSpec(StrictModel):
     """Initial state; by default the vehicle rests at the reference's starting point."""
 
-    position: Vector3 | None = Field(None, description="x, y, z [m] (default: reference at t=0)")
-    velocity: Vector3 = Field((0.0, 0.0, 0.0), description="vx, vy, vz [m/s]")
-    attitude_deg: Vector3 | None = Field(
-        None, description="roll, pitch, yaw [deg] (default: 0, 0, reference yaw)"
+    position: Position3 | None = Field(
+        None, description="x, y, z [m], each in [-1e4, 1e4] (default: reference at t=0)"
     )
-    rates: Vector3 = Field((0.0, 0.0, 0.0), description="body rates p, q, r [rad/s]")
+    velocity: Velocity3 = Field(
+        (0.0, 0.0, 0.0), description="vx, vy, vz [m/s], each in [-300, 300]"
+    )
+    attitude_deg: tuple[_Degrees, _Degrees, _Degrees] | None = Field(
+        None,
+        description="roll, pitch, yaw [deg], each in [-180, 180] (default: 0, 0, reference yaw)",
+    )
+    rates: Rates3 = Field(
+        (0.0, 0.0, 0.0), description="body rates p, q, r [rad/s], each in [-100, 100]"
+    )
 
 
 SIGNAL_GROUPS = ("state", "reference", "error", "input", "wind", "diagnostics")

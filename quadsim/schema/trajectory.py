@@ -12,7 +12,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from quadsim.plant.trajectories import Circle, FigureEight, Hover, Square, Trajectory, Waypoints
+from ..foundation.fields import MAX_COORDINATE, MAX_SPEED, Coordinate, Position2, Position3
+from ..plant.trajectories import Circle, FigureEight, Hover, Square, Trajectory, Waypoints
 
 __all__ = [
     "HoverStepSpec",
@@ -32,8 +33,10 @@ MAX_TIME = 1e5
 #: t_climb + k hold must stay distinct in floating point.
 MIN_HOLD = 1e-6
 
-Vector2 = tuple[float, float]
-Vector3 = tuple[float, float, float]
+#: Fastest revolution of a circle [rad/s] (period >= 2 pi / 1000 s): beyond it the reference's
+#: acceleration r w^2 exceeds any vehicle's, and the phase w t loses its digits over a long run.
+MAX_ANGULAR_SPEED = 1e3
+MIN_PERIOD = 2 * math.pi / MAX_ANGULAR_SPEED
 Yaw = Annotated[float, Field(ge=-math.pi, le=math.pi)]
 
 
@@ -47,7 +50,9 @@ class HoverStepSpec(_Spec):
     time: float = Field(
         ge=0, le=MAX_TIME, description="time of the step [s], in [0, 1e5] (the longest run)"
     )
-    position: Vector3 = Field(description="position commanded from `time` on (x, y, z) [m]")
+    position: Position3 = Field(
+        description="position commanded from `time` on (x, y, z) [m], each in [-1e4, 1e4]"
+    )
     transition_time: float = Field(
         0.0,
         ge=0,
@@ -61,7 +66,9 @@ class HoverSpec(_Spec):
     """Hold a position and yaw, optionally with one step (a step-response test)."""
 
     type: Literal["hover"] = "hover"
-    position: Vector3 = Field((0.0, 0.0, 7.0), description="hover position (x, y, z) [m]")
+    position: Position3 = Field(
+        (0.0, 0.0, 7.0), description="hover position (x, y, z) [m], each in [-1e4, 1e4]"
+    )
     yaw: Yaw = Field(0.0, description="desired yaw [rad], in [-pi, pi]")
     step: HoverStepSpec | None = Field(None, description="optional step to a second position")
 
@@ -89,7 +96,9 @@ class SquareSpec(_Spec):
     """
 
     type: Literal["square"] = "square"
-    start: Vector3 = Field((0.0, 0.0, 0.0), description="initial position (x, y, z) [m]")
+    start: Position3 = Field(
+        (0.0, 0.0, 0.0), description="initial position (x, y, z) [m], each in [-1e4, 1e4]"
+    )
     altitude: float = Field(7.0, gt=0, le=1000, description="altitude of the square [m], (0, 1000]")
     t_climb: float = Field(
         1.0,
@@ -146,24 +155,45 @@ class CircleSpec(_Spec):
     """
 
     type: Literal["circle"] = "circle"
-    center: Vector2 = Field((0.0, 0.0), description="center (x, y) [m]")
+    center: Position2 = Field((0.0, 0.0), description="center (x, y) [m], each in [-1e4, 1e4]")
     radius: float = Field(1.0, gt=0, le=1000, description="radius [m], (0, 1000]")
-    period: float | None = Field(None, gt=0, description="time per revolution [s], > 0")
+    period: float | None = Field(
+        None,
+        ge=MIN_PERIOD,
+        le=MAX_TIME,
+        description="time per revolution [s], in [2 pi / 1000, 1e5]",
+    )
     angular_speed: float | None = Field(
-        None, gt=0, description="angular speed 2 pi / period [rad/s], > 0"
+        None,
+        ge=2 * math.pi / MAX_TIME,
+        le=MAX_ANGULAR_SPEED,
+        description="angular speed 2 pi / period [rad/s], in [2 pi / 1e5, 1000]",
     )
     direction: Literal["ccw", "cw"] = Field(
         "ccw", description="direction of travel seen from above (z up)"
     )
-    altitude: float = Field(7.0, description="altitude at the start [m]")
-    climb_rate: float = Field(0.0, description="vertical speed [m/s]; nonzero gives a helix")
-    phase: float = Field(0.0, description="polar angle of the start point about the center [rad]")
+    altitude: Coordinate = Field(7.0, description="altitude at the start [m], in [-1e4, 1e4]")
+    climb_rate: float = Field(
+        0.0,
+        ge=-MAX_SPEED,
+        le=MAX_SPEED,
+        description="vertical speed [m/s], in [-300, 300]; nonzero gives a helix",
+    )
+    phase: float = Field(
+        0.0,
+        ge=-2 * math.pi,
+        le=2 * math.pi,
+        description="polar angle of the start point about the center [rad], in [-2 pi, 2 pi]",
+    )
     yaw_mode: Literal["fixed", "tangent"] = Field(
         "fixed", description="'fixed' holds `yaw`; 'tangent' faces along the path (plus `yaw`)"
     )
     yaw: Yaw = Field(0.0, description="fixed yaw, or offset from the path heading [rad]")
     ramp_time: float = Field(
-        0.0, ge=0, description="duration of a smooth start from rest [s], >= 0; 0 = full speed"
+        0.0,
+        ge=0,
+        le=MAX_TIME,
+        description="duration of a smooth start from rest [s], in [0, 1e5]; 0 = full speed",
     )
 
     @model_validator(mode="after")
@@ -192,14 +222,24 @@ class FigureEightSpec(_Spec):
     """A figure-eight: x = a sin(2 pi t/P), y = b sin(4 pi t/P) about a center, at an altitude."""
 
     type: Literal["figure_eight"] = "figure_eight"
-    center: Vector2 = Field((0.0, 0.0), description="center (crossing point) (x, y) [m]")
+    center: Position2 = Field(
+        (0.0, 0.0), description="center (crossing point) (x, y) [m], each in [-1e4, 1e4]"
+    )
     amplitude_x: float = Field(2.0, gt=0, le=1000, description="half-width along x [m], > 0")
     amplitude_y: float = Field(1.0, gt=0, le=1000, description="half-width along y [m], > 0")
-    period: float = Field(20.0, gt=0, description="time for one full eight [s], > 0")
-    altitude: float = Field(7.0, description="altitude [m]")
+    period: float = Field(
+        20.0,
+        ge=MIN_PERIOD,
+        le=MAX_TIME,
+        description="time for one full eight [s], in [2 pi / 1000, 1e5]",
+    )
+    altitude: Coordinate = Field(7.0, description="altitude [m], in [-1e4, 1e4]")
     yaw: Yaw = Field(0.0, description="desired yaw [rad], in [-pi, pi]")
     ramp_time: float = Field(
-        0.0, ge=0, description="duration of a smooth start from rest [s], >= 0; 0 = full speed"
+        0.0,
+        ge=0,
+        le=MAX_TIME,
+        description="duration of a smooth start from rest [s], in [0, 1e5]; 0 = full speed",
     )
 
     def build(self) -> Trajectory:
@@ -244,6 +284,17 @@ class WaypointsSpec(_Spec):
         times = [k[0] for k in knots]
         if times[0] < 0:
             raise ValueError(f"waypoints times must be >= 0, got {times[0]}")
+        if times[-1] > MAX_TIME:
+            raise ValueError(f"waypoints times must be <= {MAX_TIME:g} s, got {times[-1]}")
+        for i, knot in enumerate(knots):
+            far = [v for v in knot[1:4] if abs(v) > MAX_COORDINATE]
+            if far:
+                raise ValueError(
+                    f"knot {i}: coordinates must be in [-{MAX_COORDINATE:g}, "
+                    f"{MAX_COORDINATE:g}] m, got {far[0]}"
+                )
+            if len(knot) == 5 and abs(knot[4]) > MAX_TIME:
+                raise ValueError(f"knot {i}: yaw must be in [-1e5, 1e5] rad, got {knot[4]}")
         for i, (earlier, later) in enumerate(zip(times, times[1:], strict=False)):
             if later <= earlier:
                 raise ValueError(
