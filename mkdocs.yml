@@ -46,6 +46,7 @@ nav:
       - Scenarios: scenarios.md
       - Running and what a run writes: running.md
       - Sweeps: sweeps.md
+      - Naming any field (--set, sweeps, tuning): targets.md
       - Tuning: tuning.md
       - Studies: studies.md
       - Comparing and the CI gate: compare.md
