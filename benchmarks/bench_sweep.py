@@ -22,7 +22,7 @@ import tempfile
 import time
 
 from quadsim.cli.render import chunk_plan_summary
-from quadsim.experiments.chunks import parse_memory
+from quadsim.experiments.run_options import parse_memory
 from quadsim.experiments.sweep import SweepSpec, expand
 from quadsim.experiments.sweep_run import run_sweep
 from quadsim.schema import scenario_from_dict

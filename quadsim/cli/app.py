@@ -1,11 +1,19 @@
 """The ``quadsim`` typer app and what every command shares: consoles, progress bars, the
-exit-2 path for input errors, and reading a scenario with its ``--set`` overrides.
+exit-2 path for input errors, reading a scenario with its ``--set`` overrides, and the parsers
+that check an option's value against the library's range for it.
+
+An option's parser runs while typer reads the command line, before the command does anything,
+so a bad value ends the command with typer's usage error (exit 2) naming the option, the value
+and what is allowed. The ranges are the library's (a schema field's bounds or a table next to
+the code that uses the value, :mod:`quadsim.foundation.ranges`), read when the option is given,
+so that the command line's start-up imports no schema and nothing heavy.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -19,14 +27,21 @@ from rich.progress import (
 
 from .. import __version__
 from ..foundation.errors import FieldProblem, InputError, ScenarioError
+from ..foundation.ranges import Choices, Range
 
 __all__ = [
     "FAIL_ON_DIVERGENCE",
     "SetOption",
     "app",
+    "choice_of",
     "console",
     "err_console",
+    "field_choice",
+    "field_number",
     "main",
+    "memory_size",
+    "number_in",
+    "parse_with",
     "progress_bar",
 ]
 
@@ -103,16 +118,62 @@ FAIL_ON_DIVERGENCE = typer.Option(
 )
 
 
-#: ``--set`` of run and validate.
+#: ``--set`` of every command that reads a scenario.
 SetOption = Annotated[
     list[str] | None,
     typer.Option(
         "--set",
         "-s",
-        help="PATH=VALUE override in the sweep target grammar, e.g. plant.mass=3.5, "
-        "controllers.fosmc.beta=0.7, beta.z=0.6 (repeatable; validated like the file).",
+        help="PATH=VALUE override of the (base) scenario in the sweep target grammar, e.g. "
+        "plant.mass=3.5, controllers.fosmc.beta=0.7, beta.z=0.6 (repeatable; validated like "
+        "the file).",
     ),
 ]
+
+
+def parse_with(read: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    """Parser of an option read by the library's ``read``: its ValueError becomes typer's
+    usage error (exit 2, no traceback), so its message should say the value and what is
+    allowed."""
+
+    def parse(value: Any) -> Any:
+        try:
+            return read(value)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc)) from None
+
+    return parse
+
+
+def number_in(limits: Callable[[], Range]) -> Callable[[Any], int | float]:
+    """Parser of a number option within ``limits()`` (read when the option is parsed)."""
+    return parse_with(lambda value: limits().parse(value))
+
+
+def choice_of(choices: Callable[[], Choices]) -> Callable[[Any], str]:
+    """Parser of an option with one of ``choices()`` (read when the option is parsed)."""
+    return parse_with(lambda value: choices().parse(value))
+
+
+def field_number(model: Callable[[], type], name: str) -> Callable[[Any], int | float]:
+    """Parser of a number option within the bounds of field ``name`` of ``model()``."""
+    return number_in(lambda: Range.of_field(model(), name))
+
+
+def field_choice(model: Callable[[], type], name: str) -> Callable[[Any], str]:
+    """Parser of an option with one of the ``Literal`` values of field ``name`` of ``model()``."""
+    return choice_of(lambda: Choices.of_field(model(), name))
+
+
+def _memory(value: Any) -> int:
+    from ..experiments.run_options import parse_memory
+
+    return parse_memory(value)
+
+
+#: Parser of ``--max-memory``: a size within
+#: :data:`~quadsim.experiments.run_options.MEMORY`.
+memory_size = parse_with(_memory)
 
 
 def load_with_overrides(path: Path, overrides: list[str] | None):

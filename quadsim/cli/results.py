@@ -8,7 +8,9 @@ from typing import Annotated
 import typer
 
 from ..foundation.errors import InputError
-from .app import app, check_out, console, err_console, fail
+from ..results.figure_files import DPI, FORMATS, parse_formats
+from ..simulation.columns import SWEEP_METRICS
+from .app import app, check_out, console, err_console, fail, number_in, parse_with
 from .render import print_comparison
 
 __all__ = ["compare", "plot", "report"]
@@ -72,17 +74,30 @@ def plot(
         "figures"
     ),
     formats: Annotated[
-        str, typer.Option("--format", "-f", help="Comma-separated: png, svg, pdf.")
-    ] = "png",
-    dpi: Annotated[int, typer.Option("--dpi", help="Resolution of raster formats.")] = 100,
+        str,
+        typer.Option(
+            "--format",
+            "-f",
+            parser=parse_with(parse_formats),
+            metavar="FORMATS",
+            help=f"Comma-separated: {', '.join(FORMATS.values)}.",
+        ),
+    ] = "png",  # type: ignore[assignment]  (the parser reads it)
+    dpi: Annotated[
+        int,
+        typer.Option(
+            "--dpi",
+            parser=number_in(lambda: DPI),
+            help=f"Resolution of raster formats, {DPI.describe().removeprefix('an integer ')}.",
+        ),
+    ] = 100,
     metrics: Annotated[
         str | None,
         typer.Option(
             "--metrics",
             "-m",
             help="Comma-separated metrics of the sweep figures, or 'all' "
-            "(default: z_ss_error_abs, z_rmse, z_settling_time, z_overshoot_pct, x_rmse, "
-            "u1_chattering).",
+            f"(default: {', '.join(SWEEP_METRICS)}).",
         ),
     ] = None,
     name: Annotated[
@@ -102,7 +117,7 @@ def plot(
         files = plot_results(
             results,
             out,
-            formats=[f.strip() for f in formats.split(",")],
+            formats=formats,
             dpi=dpi,
             metrics=[m.strip() for m in metrics.split(",") if m.strip()] if metrics else None,
             name=name,

@@ -12,23 +12,57 @@ from rich.progress import (
 from rich.table import Table
 
 from ..foundation.errors import ScenarioError
+from ..foundation.ranges import Choices, Range
+from ..simulation.columns import SWEEP_METRICS
 from .app import (
     FAIL_ON_DIVERGENCE,
+    SetOption,
     app,
     check_out,
+    choice_of,
     console,
     err_console,
     fail,
+    field_choice,
+    field_number,
+    memory_size,
+    number_in,
     parse_param_option,
     progress_bar,
 )
 from .render import format_value, headline, print_statistics, report_divergence
 
-__all__ = ["SWEEP_METRICS", "sweep"]
+__all__ = ["sweep"]
 
 
-#: Metrics of the final sweep table (all metric columns are in summary.parquet).
-SWEEP_METRICS = ("z_ss_error_abs", "x_rmse", "z_settling_time", "u1_chattering")
+def _sweep_spec() -> type:
+    from ..experiments.sweep import SweepSpec
+
+    return SweepSpec
+
+
+def _decimation() -> Range:
+    from ..experiments.run_options import decimation_range
+
+    return decimation_range()
+
+
+def _chunk_points() -> Range:
+    from ..experiments.run_options import CHUNK_POINTS
+
+    return CHUNK_POINTS
+
+
+def _executors() -> Choices:
+    from ..experiments.run_options import EXECUTORS
+
+    return EXECUTORS
+
+
+def _workers() -> Range:
+    from ..experiments.run_options import WORKERS
+
+    return WORKERS
 
 
 @app.command()
@@ -44,13 +78,29 @@ def sweep(
             help="NAME=VALUES, e.g. beta=linspace(0.1,0.9,9), mass=2,3,4, mass=uniform(1,6).",
         ),
     ] = None,
-    mode: Annotated[str | None, typer.Option(help="grid (cartesian, default) or zip.")] = None,
-    samples: Annotated[int | None, typer.Option(help="Monte Carlo draws of distributions.")] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed of the draws.")] = None,
+    mode: Annotated[
+        str | None,
+        typer.Option(
+            parser=field_choice(_sweep_spec, "mode"), help="grid (cartesian, default) or zip."
+        ),
+    ] = None,
+    samples: Annotated[
+        int | None,
+        typer.Option(
+            parser=field_number(_sweep_spec, "samples"), help="Monte Carlo draws of distributions."
+        ),
+    ] = None,
+    seed: Annotated[
+        int | None,
+        typer.Option(parser=field_number(_sweep_spec, "seed"), help="Seed of the draws."),
+    ] = None,
     lhs: Annotated[bool, typer.Option("--lhs", help="Latin hypercube draws.")] = False,
     replicates: Annotated[
         int | None,
-        typer.Option(help="Seeds per point (s0..s0+N-1): every point sees the same N winds."),
+        typer.Option(
+            parser=field_number(_sweep_spec, "replicates"),
+            help="Seeds per point (s0..s0+N-1): every point sees the same N winds.",
+        ),
     ] = None,
     sample_seeds: Annotated[
         bool, typer.Option("--sample-seeds", help="Monte Carlo: draw i flies seed s0 + i.")
@@ -64,42 +114,71 @@ def sweep(
     name: Annotated[str | None, typer.Option(help="Sweep name (output folder).")] = None,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("results"),
     max_memory: Annotated[
-        str, typer.Option(help="Memory budget of the chunks in flight, e.g. 2GiB.")
-    ] = "2GiB",
+        int,
+        typer.Option(
+            parser=memory_size,
+            metavar="SIZE",
+            help="Memory budget of the chunks in flight, e.g. 2GiB, 512MiB.",
+        ),
+    ] = "2GiB",  # type: ignore[assignment]  (the parser reads it)
     chunk_points: Annotated[
-        int | None, typer.Option(help="At most this many points per chunk.")
+        int | None,
+        typer.Option(parser=number_in(_chunk_points), help="At most this many points per chunk."),
     ] = None,
-    executor: Annotated[str, typer.Option(help="local or dask.")] = "local",
-    workers: Annotated[int, typer.Option(help="Local worker processes (1: in-process).")] = 1,
+    executor: Annotated[
+        str, typer.Option(parser=choice_of(_executors), help="local or dask.")
+    ] = "local",
+    workers: Annotated[
+        int,
+        typer.Option(parser=number_in(_workers), help="Local worker processes (1: in-process)."),
+    ] = 1,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
     scheduler_file: Annotated[str | None, typer.Option(help="Dask scheduler file.")] = None,
     timeseries: Annotated[
         bool, typer.Option("--timeseries", help="Also write decimated time series.")
     ] = False,
     decimation: Annotated[
-        int | None, typer.Option(help="Time-series decimation (default: the scenario's).")
+        int | None,
+        typer.Option(
+            parser=number_in(_decimation),
+            help="Time-series decimation, with --timeseries (default: the scenario's "
+            "output.decimation, and the same range).",
+        ),
     ] = None,
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="Print the expanded points; write nothing.")
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     fail_on_divergence: Annotated[bool, FAIL_ON_DIVERGENCE] = False,
+    overrides: SetOption = None,
 ) -> None:
     """Run SOURCE over a grid, zip or random sample of parameter values, resumably."""
     import pandas as pd
     from rich.progress import ProgressColumn
     from rich.text import Text
 
-    from ..experiments.chunks import parse_memory
+    from ..experiments.run_options import run_options_problems
     from ..experiments.sweep import expand
     from ..experiments.sweep_run import build_spec, plan_line, run_sweep
 
     check_out(out)
+    run_options = {
+        "max_memory": max_memory,
+        "max_points": chunk_points,
+        "executor": executor,
+        "workers": workers,
+        "timeseries": timeseries,
+        "decimation": decimation,
+    }
     try:
+        problems = run_options_problems(**run_options)
+        if problems:
+            raise ScenarioError("sweep", problems)
         params = dict(parse_param_option(p) for p in param or [])
-        spec, base = build_spec(
+        spec, base, applied = build_spec(
             source,
             params,
+            overrides=overrides or [],
             mode=mode,
             samples=samples,
             seed=seed,
@@ -109,18 +188,11 @@ def sweep(
             sample_seeds=sample_seeds or None,
             paired=paired or None,
         )
-        plan = expand(spec, base)
-        budget = parse_memory(max_memory)
+        plan = expand(spec, base, applied)
     except ScenarioError as exc:
         fail(exc)
-    except ValueError as exc:
-        err_console.print(f"error: {exc}", markup=False)
-        raise typer.Exit(code=2) from None
-    if executor not in ("local", "dask"):
-        err_console.print(f"error: unknown --executor {executor!r}; choose local or dask")
-        raise typer.Exit(code=2)
     if dry_run:
-        line = plan_line(plan, budget // max(1, workers), chunk_points)
+        line = plan_line(plan, max_memory, chunk_points, executor, workers)
         table = Table(title=f"{spec.name}: {plan.n_points} points")
         for column in plan.points.columns:
             table.add_column(column, justify="right")
@@ -156,14 +228,9 @@ def sweep(
             result = run_sweep(
                 plan,
                 out,
-                max_memory=budget,
-                max_points=chunk_points,
-                executor=executor,  # type: ignore[arg-type]
-                workers=workers,
+                **run_options,
                 scheduler=scheduler,
                 scheduler_file=scheduler_file,
-                timeseries=timeseries,
-                decimation=decimation,
                 progress=progress,
                 # the plan that runs, which on resume is the manifest's done chunks + the rest
                 announce=lambda text: err_console.print(text, markup=False, highlight=False),

@@ -13,10 +13,33 @@ from rich.progress import (
 from rich.table import Table
 
 from ..foundation.errors import ScenarioError
-from .app import app, console, err_console, fail, parse_param_option, progress_bar
+from .app import (
+    SetOption,
+    app,
+    console,
+    err_console,
+    fail,
+    field_choice,
+    field_number,
+    memory_size,
+    parse_param_option,
+    progress_bar,
+)
 from .render import format_value
 
 __all__ = ["tune"]
+
+
+def _tune_spec() -> type:
+    from ..experiments.tuning.spec import TuneSpec
+
+    return TuneSpec
+
+
+def _robustness_spec() -> type:
+    from ..experiments.tuning.spec import RobustnessSpec
+
+    return RobustnessSpec
 
 
 @app.command()
@@ -48,78 +71,99 @@ def tune(
         ),
     ] = None,
     robust_samples: Annotated[
-        int | None, typer.Option(help="Draws of the robustness set's distributions.")
+        int | None,
+        typer.Option(
+            parser=field_number(_robustness_spec, "samples"),
+            help="Draws of the robustness set's distributions.",
+        ),
     ] = None,
-    robust_seed: Annotated[int | None, typer.Option(help="Seed of those draws.")] = None,
-    robust_mode: Annotated[str | None, typer.Option(help="grid or zip.")] = None,
+    robust_seed: Annotated[
+        int | None,
+        typer.Option(parser=field_number(_robustness_spec, "seed"), help="Seed of those draws."),
+    ] = None,
+    robust_mode: Annotated[
+        str | None,
+        typer.Option(parser=field_choice(_robustness_spec, "mode"), help="grid or zip."),
+    ] = None,
     optimizer: Annotated[
-        str | None, typer.Option(help="de (differential evolution) or cma (CMA-ES, cma extra).")
+        str | None,
+        typer.Option(
+            parser=field_choice(_tune_spec, "optimizer"),
+            help="de (differential evolution) or cma (CMA-ES, cma extra).",
+        ),
     ] = None,
-    population: Annotated[int | None, typer.Option(help="Candidates per generation.")] = None,
+    population: Annotated[
+        int | None,
+        typer.Option(
+            parser=field_number(_tune_spec, "population"), help="Candidates per generation."
+        ),
+    ] = None,
     budget: Annotated[
-        int | None, typer.Option(help="Simulations (candidates x members) at most.")
+        int | None,
+        typer.Option(
+            parser=field_number(_tune_spec, "budget"),
+            help="Simulations (candidates x members) at most.",
+        ),
     ] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed of the optimiser.")] = None,
+    seed: Annotated[
+        int | None,
+        typer.Option(parser=field_number(_tune_spec, "seed"), help="Seed of the optimiser."),
+    ] = None,
     tol: Annotated[
-        float | None, typer.Option(help="DE convergence tolerance (0: whole budget).")
+        float | None,
+        typer.Option(
+            parser=field_number(_tune_spec, "tol"),
+            help="DE convergence tolerance (0: whole budget).",
+        ),
     ] = None,
     name: Annotated[str | None, typer.Option(help="Tuning name (output folder).")] = None,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("results"),
     max_memory: Annotated[
-        str, typer.Option(help="Memory budget of one simulated batch, e.g. 2GiB.")
-    ] = "2GiB",
+        int,
+        typer.Option(
+            parser=memory_size,
+            metavar="SIZE",
+            help="Memory budget of one simulated batch, e.g. 2GiB, 512MiB.",
+        ),
+    ] = "2GiB",  # type: ignore[assignment]  (the parser reads it)
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    overrides: SetOption = None,
 ) -> None:
     """Tune a controller's gains over a robustness set (batched DE), resumably.
 
     A file with a study: block tunes several controllers alike and compares them on held-out
     members (scenarios/studies/tuned_comparison.yaml).
     """
-    from ..experiments.chunks import parse_memory
-    from ..experiments.study import load_study
-    from ..experiments.tuning import build_tune, load_tune, merge_spec, run_tune
+    from ..experiments.study import build_study
+    from ..experiments.tuning import build_spec, build_tune, run_tune
 
     try:
-        study = load_study(source)
+        fields = {
+            "controller": controller,
+            "params": dict(parse_param_option(p) for p in param or []) or None,
+            "objective": objective,
+            "constraints": list(constraint) if constraint else None,
+            "robustness": {
+                "params": dict(parse_param_option(r) for r in robust or []) or None,
+                "samples": robust_samples,
+                "seed": robust_seed,
+                "mode": robust_mode,
+            },
+            "optimizer": optimizer,
+            "population": population,
+            "budget": budget,
+            "seed": seed,
+            "tol": tol,
+            "name": name,
+        }
+        study = build_study(source, overrides=overrides or [], **fields)
         if study is not None:
-            overrides = {"budget": budget, "population": population, "seed": seed, "tol": tol}
-            overrides["optimizer"] = optimizer
-            study[0].tune.update({k: v for k, v in overrides.items() if v is not None})
-            _run_study(study, out, parse_memory(max_memory), quiet)
+            _run_study(study, out, max_memory, quiet)
             return
-        spec, base = load_tune(source)
-        robustness = {}
-        if robust:
-            robustness["params"] = {
-                **spec.robustness.params,
-                **dict(parse_param_option(r) for r in robust),
-            }
-        for key, value in (("samples", robust_samples), ("seed", robust_seed)):
-            if value is not None:
-                robustness[key] = value
-        if robust_mode is not None:
-            robustness["mode"] = robust_mode
-        spec = merge_spec(
-            spec,
-            controller=controller,
-            params=dict(parse_param_option(p) for p in param or []) or None,
-            objective=objective,
-            constraints=list(constraint) if constraint else None,
-            robustness=robustness or None,
-            optimizer=optimizer,
-            population=population,
-            budget=budget,
-            seed=seed,
-            tol=tol,
-            name=name,
-        )
-        plan = build_tune(spec, base)
-        memory = parse_memory(max_memory)
+        spec, base, applied = build_spec(source, overrides=overrides or [], **fields)
+        plan = build_tune(spec, base, applied)
     except ScenarioError as exc:
         fail(exc)
-    except ValueError as exc:
-        err_console.print(f"error: {exc}", markup=False)
-        raise typer.Exit(code=2) from None
     err_console.print(
         f"{spec.name}: {len(plan.parameters)} parameter(s), population {spec.population} x "
         f"{plan.n_members} member(s) = {plan.sims_per_generation} simulations per generation, "
@@ -140,7 +184,7 @@ def tune(
             )
 
         try:
-            result = run_tune(plan, out, max_memory=memory, progress=progress)
+            result = run_tune(plan, out, max_memory=max_memory, progress=progress)
         except ScenarioError as exc:
             fail(exc)
     view = Table(title=f"{spec.name}: {plan.objective.text}")
@@ -168,7 +212,7 @@ def tune(
 def _run_study(study, out: Path, memory: int, quiet: bool) -> None:
     from ..experiments.study import run_study
 
-    spec, base = study
+    spec, base, applied = study
     with progress_bar(
         TextColumn("{task.completed:.0f}/{task.total:.0f} sims"),
         TextColumn("best {task.fields[best]}"),
@@ -192,6 +236,7 @@ def _run_study(study, out: Path, memory: int, quiet: bool) -> None:
             out,
             progress=progress,
             announce=lambda line: err_console.print(line, markup=False, highlight=False),
+            overrides=applied,
             max_memory=memory,
         )
     view = Table(title=f"{spec.name}: preset vs tuned")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -15,22 +14,10 @@ from ..plant.model import INPUT_NAMES, STATE_NAMES
 from ..schema import Scenario
 from ..simulation.batch import BatchSimulation, bytes_per_lane, summarize
 
-__all__ = ["DEFAULT_MAX_MEMORY", "parse_memory"]
+__all__ = ["DEFAULT_MAX_MEMORY"]
 
 
 DEFAULT_MAX_MEMORY = 2 * 1024**3  # bytes; leaves room for two chunks in flight on 8 GiB
-
-
-def parse_memory(text: str | int | float) -> int:
-    """``"2GiB"``, ``"512MB"``, ``"1.5G"`` or a number of bytes -> bytes."""
-    if isinstance(text, int | float):
-        return int(text)
-    match = re.fullmatch(r"\s*(\d+(?:\.\d*)?)\s*([kKmMgGtT]?)(i?)[bB]?\s*", text)
-    if match is None:
-        raise ValueError(f"cannot read memory size {text!r}; e.g. 2GiB, 512MB, 1.5G")
-    number, unit, binary = float(match.group(1)), match.group(2).upper(), match.group(3)
-    base = 1024 if (binary or unit) else 1
-    return int(number * base ** " KMGT".index(unit or " "))
 
 
 def plan_chunks(

@@ -10,6 +10,7 @@ from typing import Any
 from ..foundation.errors import FieldProblem, ScenarioError
 from ..simulation.loop import set_threads
 from ..simulation.loop import threads as kernel_threads
+from .run_options import executor_problems
 from .workers import tie_to_parent
 
 __all__ = []
@@ -30,6 +31,9 @@ def _init_worker(threads: int, creator: int) -> None:
 def executor_for(
     kind: str, workers: int, scheduler: str | None, scheduler_file: str | None
 ) -> tuple[Executor, bool, Any]:
+    problems = executor_problems(kind, workers)
+    if problems:
+        raise ScenarioError("sweep", problems)
     if kind == "local":
         # Each worker process gets its share of the cores for the compiled kernels' threads:
         # `workers` processes of all-core thread pools would oversubscribe the machine.
@@ -38,8 +42,6 @@ def executor_for(
             max_workers=workers, initializer=_init_worker, initargs=(share, os.getpid())
         )
         return pool, True, None
-    if kind != "dask":
-        raise ValueError(f"unknown executor {kind!r}; choose local or dask")
     try:
         from distributed import Client
     except ImportError:

@@ -19,6 +19,12 @@ A study file is a scenario with a ``study:`` block (``quadsim tune STUDY.yaml`` 
         samples: 16
         seed: 99
 
+``quadsim tune STUDY.yaml`` may change the shared tuning spec (``--objective``,
+``--constraint``, ``--robust...``, ``--optimizer``, ``--population``, ``--budget``, ``--seed``,
+``--tol``), the study's name (``--name``) and its base scenario (``--set``):
+:func:`build_study`. The controllers and their parameters are the study's own, so
+``--controller`` and ``--param`` are refused.
+
 Each controller is tuned by :func:`quadsim.experiments.tuning.run_tune` with the same objective,
 constraints, robustness set, population, budget and seed, so none gets more search than
 another. Every preset and its tuned controller are then flown on the tuning members and on the
@@ -31,7 +37,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +50,7 @@ from ..foundation.fields import StrictModel
 from ..foundation.storage import write_json, write_parquet, write_text
 from ..schema import Scenario, scenario_from_dict
 from ..schema.loading import problems_from_validation
+from ..schema.overrides import Override, apply_overrides
 from ..simulation.provenance import provenance
 from .tuning import (
     RobustnessSpec,
@@ -56,9 +63,9 @@ from .tuning import (
     run_tune,
     score_summary,
 )
-from .tuning.plan import _members
+from .tuning.plan import _members, _on_tuned
 
-__all__ = ["StudySpec", "load_study", "run_study"]
+__all__ = ["StudySpec", "build_study", "load_study", "merge_study", "run_study"]
 
 #: Columns of the comparison table: (column, aggregate) over the members of a set.
 TABLE = (
@@ -103,6 +110,97 @@ def load_study(path: str | Path) -> tuple[StudySpec, Scenario] | None:
     return spec, base
 
 
+#: Options of ``quadsim tune`` that a study does not take: it names its own controllers and
+#: their parameters (``study.controllers``).
+NOT_FOR_STUDIES = {"controller": "--controller", "params": "--param"}
+
+
+def merge_study(spec: StudySpec, *, name: str | None = None, **fields: Any) -> StudySpec:
+    """The study with the caller's options merged (a new StudySpec; ``spec`` is left as is).
+
+    Parameters
+    ----------
+    spec : StudySpec
+        The study as read.
+    name : str, optional
+        A new study name (its folder).
+    **fields
+        Fields of the shared tuning spec, merged by
+        :func:`~quadsim.experiments.tuning.merge_spec` (``None`` keeps the study's).
+
+    Raises
+    ------
+    TuneError
+        For ``controller`` or ``params`` (a study's own), and for values the schema rejects.
+    """
+    refused = [
+        FieldProblem(option, "a study tunes the controllers and parameters of its "
+                     "study.controllers block", "no " + option)
+        for key, option in NOT_FOR_STUDIES.items()
+        if fields.get(key)
+    ]  # fmt: skip
+    if refused:
+        raise TuneError("study", refused)
+    # Validated as run_study reads it, so a bad value is refused before any tuning starts.
+    merged = merge_spec(_shared(spec), **fields)
+    # Only what was given: the study's tune block stays as written, with these changes.
+    given = {
+        k
+        for k, v in fields.items()
+        if v is not None and not (isinstance(v, dict) and all(x is None for x in v.values()))
+    }
+    tune = {**spec.tune, **merged.model_dump(mode="json", include=given)}
+    data = {**spec.model_dump(), "tune": tune}
+    if name is not None:
+        data["name"] = name
+    try:
+        return StudySpec.model_validate(data)
+    except ValidationError as exc:
+        problems = problems_from_validation(exc, StudySpec)
+        raise TuneError(
+            "study", [FieldProblem(f"study.{p.location}", p.problem, p.allowed) for p in problems]
+        ) from None
+
+
+def build_study(
+    source: str | Path, *, overrides: Sequence[str] = (), **fields: Any
+) -> tuple[StudySpec, Scenario, list[Override]] | None:
+    """The study of ``source`` with the caller's options merged, or None if it is no study.
+
+    Parameters
+    ----------
+    source : path
+        A file; a study is a file with a ``study:`` block (:func:`load_study`).
+    overrides : sequence of str
+        ``PATH=VALUE`` items (``--set``) applied to the base scenario, validated like the file.
+    **fields
+        Merged by :func:`merge_study`.
+
+    Returns
+    -------
+    (spec, base, applied) or None
+        The merged study, its base scenario with the overrides applied and what each override
+        changed (for :func:`run_study`).
+    """
+    study = load_study(source)
+    if study is None:
+        return None
+    spec, base = study
+    base, applied = apply_overrides(base, overrides, source=str(source))
+    return merge_study(spec, **fields), base, applied
+
+
+def _shared(spec: StudySpec) -> TuneSpec:
+    """The tuning spec every controller of the study shares (without parameters)."""
+    try:
+        return TuneSpec.model_validate({**spec.tune, "params": {}})
+    except ValidationError as exc:
+        problems = problems_from_validation(exc, TuneSpec)
+        raise TuneError(
+            "study.tune", [FieldProblem(p.location, p.problem, p.allowed) for p in problems]
+        ) from None
+
+
 def _flights(plan: TunePlan, controller: dict[str, Any], members: list[Scenario]) -> pd.DataFrame:
     """One ``simulate()`` per member, as ``quadsim run`` flies a scenario file."""
     from ..simulation.batch import simulate
@@ -121,6 +219,7 @@ def run_study(
     *,
     progress: Callable[[str, TunePlan], Callable[[int, float], None] | None] | None = None,
     announce: Callable[[str], None] | None = None,
+    overrides: Sequence[Override] = (),
     **options: Any,
 ) -> pd.DataFrame:
     """Tune every controller of the study alike, evaluate presets and tuned controllers.
@@ -128,7 +227,7 @@ def run_study(
     Parameters
     ----------
     spec, base
-        From :func:`load_study`.
+        From :func:`load_study` or :func:`build_study`.
     out : path
         Parent folder; the study goes to ``out/<study name>/`` (one tuning folder per
         controller inside, each resumable as ``quadsim tune`` runs are).
@@ -136,6 +235,10 @@ def run_study(
         ``progress(controller, plan)`` returns the progress callback of that tuning run.
     announce : callable, optional
         Called with a line as each controller starts.
+    overrides : sequence of Override
+        The ``--set`` items applied to ``base`` (:func:`build_study`): recorded in the study's
+        manifest and in every tuning folder, and refused where a tuned, a robustness or a
+        holdout parameter sets the same field.
     **options
         Passed to :func:`quadsim.experiments.tuning.run_tune` (``max_memory``).
 
@@ -147,13 +250,9 @@ def run_study(
     folder = Path(out) / spec.name
     rows: list[dict[str, Any]] = []
     tuned_runs: dict[str, TuneResult] = {}
-    try:
-        shared = TuneSpec.model_validate({**spec.tune, "params": {}})
-    except ValidationError as exc:
-        problems = problems_from_validation(exc, TuneSpec)
-        raise TuneError(
-            "study.tune", [FieldProblem(p.location, p.problem, p.allowed) for p in problems]
-        ) from None
+    shared = _shared(spec)
+    # Every controller's plan and holdout set first: a bad spec is refused before any tuning.
+    plans: dict[str, tuple[TunePlan, list[Scenario]]] = {}
     for preset, params in spec.controllers.items():
         tune_spec = merge_spec(shared, name=f"{spec.name}-{preset}", controller=preset)
         try:
@@ -164,7 +263,11 @@ def run_study(
                 f"study.controllers.{preset}",
                 [FieldProblem(p.location, p.problem, p.allowed) for p in problems],
             ) from None
-        plan = build_tune(tune_spec, base)
+        plan = build_tune(tune_spec, base, overrides)
+        on_tuned = _on_tuned(overrides, base, plan.controller)
+        holdout, _ = _members(spec.holdout, plan.base, on_tuned, "holdout")
+        plans[preset] = plan, holdout
+    for preset, (plan, holdout) in plans.items():
         if announce is not None:
             announce(
                 f"{preset}: {len(plan.parameters)} parameter(s), "
@@ -173,7 +276,6 @@ def run_study(
         callback = progress(preset, plan) if progress is not None else None
         result = run_tune(plan, folder, progress=callback, **options)
         tuned_runs[preset] = result
-        holdout, _ = _members(spec.holdout, plan.base)
         variants = {"preset": plan.controller}
         if result.best is not None:
             variants["tuned"] = result.best["controller"]
@@ -204,6 +306,7 @@ def run_study(
             "kind": "tune_study",
             "name": spec.name,
             "study": spec.model_dump(mode="json"),
+            "overrides": [o.record() for o in overrides],
             "base_scenario": base.resolved(),
             "tuning_folders": {k: str(v.folder) for k, v in tuned_runs.items()},
             "best": {k: (v.best or {}).get("values") for k, v in tuned_runs.items()},

@@ -62,9 +62,10 @@ from pydantic import Field, ValidationError, model_serializer
 from ..foundation.errors import FieldProblem, ScenarioError
 from ..foundation.fields import MAX_NAME_LENGTH, StrictModel
 from ..foundation.files import load_yaml_file
-from ..foundation.streams import stream_seed_sequence
+from ..foundation.streams import MAX_SEED, stream_seed_sequence
 from ..schema import Scenario, load_scenario, scenario_from_dict
 from ..schema.loading import problems_from_validation
+from ..schema.overrides import Override, conflicts, effects
 from ..schema.targets import Target, TargetError, resolve_target, set_path
 from .values import Distribution, GrammarError, Scalar, count_points, parse_values
 
@@ -88,7 +89,7 @@ class SweepSpec(StrictModel):
     )
     mode: Literal["grid", "zip"] = Field("grid", description="grid (cartesian) or zip")
     samples: int | None = Field(None, ge=1, le=10_000_000, description="Monte Carlo draws")
-    seed: int = Field(0, ge=0, description="seed of the draws")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the draws")
     lhs: bool = Field(False, description="Latin hypercube instead of plain Monte Carlo draws")
     replicates: int | None = Field(
         None,
@@ -141,6 +142,8 @@ class SweepPlan:
     parameters: list[Parameter]
     points: pd.DataFrame  # one row per point: point index and param_<name> columns
     scenarios: list[Scenario]
+    #: The ``--set`` items applied to ``base`` before it was expanded.
+    overrides: list[Override] = field(default_factory=list)
 
     @property
     def n_points(self) -> int:
@@ -174,14 +177,16 @@ class SweepPlan:
         return f"{self.spec.name}-{_digest(self.definition())}"
 
     def fingerprint(self) -> str:
-        """Hash of the definition and every expanded point (changes if the base changes)."""
-        return _digest(
-            {
-                "definition": self.definition(),
-                "base": self.base.fingerprint(),
-                "points": [s.fingerprint() for s in self.scenarios],
-            }
-        )
+        """Hash of the definition, the ``--set`` items and every expanded point (changes if
+        the base changes)."""
+        data: dict[str, Any] = {
+            "definition": self.definition(),
+            "base": self.base.fingerprint(),
+            "points": [s.fingerprint() for s in self.scenarios],
+        }
+        if self.overrides:  # left out when there are none: older folders keep theirs
+            data["overrides"] = effects(self.overrides)
+        return _digest(data)
 
 
 @dataclass
@@ -345,17 +350,32 @@ def _apply(resolved: dict[str, Any], parameters: Sequence[Parameter], values: di
     return data
 
 
-def expand(spec: SweepSpec, base: Scenario) -> SweepPlan:
+def expand(spec: SweepSpec, base: Scenario, overrides: Sequence[Override] = ()) -> SweepPlan:
     """Expand a sweep into validated point scenarios.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        What to sweep.
+    base : Scenario
+        The base scenario, with ``overrides`` already applied
+        (:func:`~quadsim.experiments.sweep_run.build_spec` applies them).
+    overrides : sequence of Override
+        The ``--set`` items applied to ``base``: recorded in the plan (its manifest and
+        fingerprint), and refused where a swept parameter sets the same field.
 
     Raises
     ------
     ScenarioError
         Naming the parameter for unknown names, malformed values, empty ranges, zip of unequal
-        lengths and values the schema rejects.
+        lengths, values the schema rejects and a ``--set`` of a swept field.
     """
     resolved = base.resolved()
     parameters = _parameters(spec, resolved)
+    varied = {f"the sweep parameter {p.name!r}": p.target.addresses for p in parameters}
+    clashes = conflicts(overrides, varied)
+    if clashes:
+        raise ScenarioError("sweep", clashes)
     if spec.paired:
         from .statistics import StatisticsError, parse_pair
 
@@ -390,7 +410,7 @@ def expand(spec: SweepSpec, base: Scenario) -> SweepPlan:
     table = pd.DataFrame(
         {"point": np.arange(len(rows)), **{p.column: [r[p.name] for r in rows] for p in parameters}}
     )
-    return SweepPlan(spec, base, parameters, table, scenarios)
+    return SweepPlan(spec, base, parameters, table, scenarios, list(overrides))
 
 
 #: The parameter name that carries a point's scenario seed (replicates and sample seeds).

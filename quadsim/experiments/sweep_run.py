@@ -26,13 +26,15 @@ from ..foundation.storage import (
 )
 from ..schema import Scenario
 from ..schema.loading import problems_from_validation
+from ..schema.overrides import Override, apply_overrides, describe, effects
 from ..simulation.batch import bytes_per_lane
 from ..simulation.provenance import provenance
 from .chunks import DEFAULT_MAX_MEMORY, plan_chunks, run_chunk
 from .launch import executor_for
+from .run_options import chunk_budget, run_options_problems
 from .sweep import SweepPlan, SweepResult, SweepSpec, expand, load_sweep
 
-__all__ = ["run_sweep", "sweep"]
+__all__ = ["build_spec", "run_sweep", "sweep"]
 
 
 SweepProgress = Callable[[float, int], None]  # (points done, vehicle-steps done)
@@ -106,6 +108,20 @@ def _open_folder(plan: SweepPlan, folder: Path, options: dict[str, Any]) -> dict
     if not manifest_path.exists():
         return None
     manifest = json.loads(manifest_path.read_text())
+    before = manifest.get("overrides", [])
+    if effects(before) != effects(plan.overrides):
+        raise SweepFolderError(
+            str(folder),
+            [
+                FieldProblem(
+                    "--set",
+                    f"this sweep was started with {describe(before)}, now "
+                    f"{describe(plan.overrides)}; resuming would mix results of both",
+                    f"the first run's ({describe(before)}), or another --out or --name for a "
+                    "new sweep",
+                )
+            ],
+        )
     if manifest.get("fingerprint") != fingerprint:
         raise SweepFolderError(
             str(folder),
@@ -130,6 +146,7 @@ def _new_manifest(plan: SweepPlan, options: dict[str, Any]) -> dict:
         "spec": plan.spec.model_dump(mode="json"),
         "definition": plan.definition(),
         "fingerprint": plan.fingerprint(),
+        "overrides": [o.record() for o in plan.overrides],
         "base_scenario": plan.base.resolved(),
         "base_fingerprint": plan.base.fingerprint(),
         "n_points": plan.n_points,
@@ -181,10 +198,17 @@ def chunk_line(plan: SweepPlan, chunks: dict[int, list[int]], done: set[int], bu
     )
 
 
-def plan_line(plan: SweepPlan, max_memory: int, max_points: int | None = None) -> str:
+def plan_line(
+    plan: SweepPlan,
+    max_memory: int,
+    max_points: int | None = None,
+    executor: str = "local",
+    workers: int = 1,
+) -> str:
     """One line for a plan not yet run: points, runs, chunks and the largest chunk's memory."""
-    chunks = dict(enumerate(plan_chunks(plan.scenarios, max_memory, max_points)))
-    return chunk_line(plan, chunks, set(), max_memory)
+    budget = chunk_budget(max_memory, executor, workers)
+    chunks = dict(enumerate(plan_chunks(plan.scenarios, budget, max_points)))
+    return chunk_line(plan, chunks, set(), budget)
 
 
 def _discard_chunk_files(folder: Path, index: int) -> None:
@@ -242,9 +266,14 @@ def run_sweep(
 
     Raises
     ------
+    ScenarioError
+        For options out of their ranges
+        (:func:`~quadsim.experiments.run_options.run_options_problems`), before anything is
+        written.
     SweepFolderError
-        If the folder holds a sweep of another fingerprint, was started with another
-        ``timeseries`` or ``decimation``, or another process is running this sweep now.
+        If the folder holds a sweep of another fingerprint, was started with other ``--set``
+        items, another ``timeseries`` or ``decimation``, or another process is running this
+        sweep now.
 
     Notes
     -----
@@ -258,8 +287,17 @@ def run_sweep(
     once the first finishes, running it again resumes with nothing lost.
     """
     start = time.perf_counter()
-    budget = max_memory // max(1, workers if executor == "local" else 1)
-    every = (decimation or plan.base.output.decimation) if timeseries else None
+    problems = run_options_problems(
+        max_memory=max_memory, max_points=max_points, executor=executor, workers=workers,
+        timeseries=timeseries, decimation=decimation,
+    )  # fmt: skip
+    if problems:
+        raise ScenarioError("sweep", problems)
+    budget = chunk_budget(max_memory, executor, workers)
+    if not timeseries:
+        every = None
+    else:
+        every = plan.base.output.decimation if decimation is None else decimation
     options = _output_options(timeseries, every)
     folder = Path(out) / plan.folder_name()
     folder.mkdir(parents=True, exist_ok=True)
@@ -472,6 +510,7 @@ def sweep(
     params: dict[str, Any] | None = None,
     *,
     out: str | Path = "results",
+    overrides: Sequence[str] = (),
     mode: Literal["grid", "zip"] | None = None,
     samples: int | None = None,
     seed: int | None = None,
@@ -487,6 +526,8 @@ def sweep(
         A sweep file, a scenario file (with or without a ``sweep:`` block) or a scenario.
     params : dict, optional
         Parameter name -> values, added to (and overriding) the file's ``params``.
+    overrides : sequence of str
+        ``PATH=VALUE`` items (``--set``) applied to the base scenario before expansion.
     mode, samples, seed, lhs, name
         Override the file's sweep settings when given.
     **options
@@ -497,22 +538,54 @@ def sweep(
     >>> result = quadsim.sweep("scenarios/hover.yaml", {"beta": "linspace(0.1,0.9,9)"})
     ... # doctest: +SKIP
     """
-    spec = build_spec(source, params, mode=mode, samples=samples, seed=seed, lhs=lhs, name=name)
-    return run_sweep(expand(*spec), out, **options)
+    spec, base, applied = build_spec(
+        source, params, overrides=overrides, mode=mode, samples=samples, seed=seed, lhs=lhs,
+        name=name,
+    )  # fmt: skip
+    return run_sweep(expand(spec, base, applied), out, **options)
 
 
 def build_spec(
-    source: str | Path | Scenario, params: dict[str, Any] | None = None, **overrides: Any
-) -> tuple[SweepSpec, Scenario]:
-    """The sweep spec and base scenario of ``source`` with ``params`` and overrides merged."""
+    source: str | Path | Scenario,
+    params: dict[str, Any] | None = None,
+    *,
+    overrides: Sequence[str] = (),
+    **fields: Any,
+) -> tuple[SweepSpec, Scenario, list[Override]]:
+    """The sweep spec and base scenario of ``source``, with the caller's options merged.
+
+    Parameters
+    ----------
+    source : path or Scenario
+        A sweep file, a scenario file (with or without a ``sweep:`` block) or a scenario.
+    params : dict, optional
+        Parameter name -> values, added to (and overriding) the file's ``params``.
+    overrides : sequence of str
+        ``PATH=VALUE`` items (``--set``, :mod:`quadsim.schema.overrides`) applied to the base
+        scenario in order and validated like the file.
+    **fields
+        :class:`~quadsim.experiments.sweep.SweepSpec` fields; ``None`` keeps the file's.
+
+    Returns
+    -------
+    spec, base, applied
+        The merged spec, the base scenario with the overrides applied, and what each override
+        changed (for :func:`~quadsim.experiments.sweep.expand`).
+
+    Raises
+    ------
+    ScenarioError
+        For an unreadable file, a bad override or a spec field the schema rejects.
+    """
     if isinstance(source, Scenario):
-        spec, base = SweepSpec(name=source.name), source
+        spec, base, where = SweepSpec(name=source.name), source, source.name
     else:
-        spec, base = load_sweep(source)
-    update = {k: v for k, v in overrides.items() if v is not None}
+        (spec, base), where = load_sweep(source), str(source)
+    base, applied = apply_overrides(base, overrides, source=where)
+    update = {k: v for k, v in fields.items() if v is not None}
     update["params"] = {**spec.params, **(params or {})}
     try:
         spec = SweepSpec.model_validate({**spec.model_dump(), **update})
     except ValidationError as exc:
         raise ScenarioError("sweep", problems_from_validation(exc, SweepSpec)) from None
-    return spec, base
+    return spec, base, applied

@@ -26,7 +26,20 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["SENSORS", "TURBULENCE", "RunNormals", "stream_key", "stream_seed_sequence"]
+__all__ = [
+    "MAX_SEED",
+    "SENSORS",
+    "TURBULENCE",
+    "RunNormals",
+    "stream_key",
+    "stream_seed_sequence",
+]
+
+#: Largest seed of a sweep's or a tuning run's draws and of its optimiser: the top of numpy's
+#: legacy seed range (``numpy.random.seed`` takes 0 .. 2**32 - 1), which ``cma`` seeds. A
+#: ``SeedSequence`` would take more, but one range for every such seed keeps them
+#: interchangeable, and a seed past 32 bits is a typo far more often than a choice.
+MAX_SEED = 2**32 - 1
 
 #: Stream name of the Dryden turbulence of a run (:mod:`quadsim.plant.wind`).
 TURBULENCE = "turbulence"

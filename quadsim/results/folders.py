@@ -8,6 +8,7 @@ from typing import Any
 import yaml
 
 from ..foundation.storage import publish_folder, write_columns, write_json, write_text
+from ..schema.overrides import header_lines
 from ..simulation.provenance import provenance
 
 
@@ -17,16 +18,14 @@ def write_run(result, out_dir: Path, overrides: list[dict[str, Any]] | None = No
     Layout: ``out_dir/<name>-<fingerprint>/`` with ``timeseries.parquet``,
     ``summary.parquet``, ``manifest.json`` and the resolved ``scenario.yaml``.
 
-    ``overrides`` are the ``--set`` items applied to the file (:mod:`quadsim.overrides`); they
-    are recorded in the manifest and as a comment heading ``scenario.yaml`` (whose values
-    already include them).
+    ``overrides`` are the ``--set`` items applied to the file
+    (:mod:`quadsim.schema.overrides`); they are recorded in the manifest and as a comment
+    heading ``scenario.yaml`` (whose values already include them).
     """
     scenario = result.scenarios[0]
     final = Path(out_dir) / f"{scenario.name}-{scenario.fingerprint()}"
     resolved = scenario.resolved()
-    header = "".join(
-        f"# --set {o['set']}  ->  {', '.join(o['addresses'])}\n" for o in overrides or []
-    )
+    header = "".join(f"{line}\n" for line in header_lines(overrides or []))
     if header:
         header = "# Resolved scenario, with these command-line overrides applied:\n" + header
 

@@ -11,6 +11,12 @@ the problem and what is allowed.
 A block that is off is left out of the resolved scenario (``wind.turbulence``, ``sensors``);
 it can be switched on by setting the whole block, e.g.
 ``--set 'wind.turbulence={intensity: moderate}'``.
+
+Sweeps and tuning runs apply their ``--set`` items to the base scenario the same way, before
+the points or members are built. What each item changed is recorded (:meth:`Override.record`)
+in the manifest and as comment lines heading a written scenario (:func:`header_lines`); a
+resume compares those changes (:func:`effects`), and a parameter that the sweep or the tuning
+run also sets is refused (:func:`conflicts`).
 """
 
 from __future__ import annotations
@@ -26,7 +32,15 @@ from ..foundation.errors import FieldProblem, ScenarioError
 from . import Scenario, scenario_from_dict
 from .targets import TargetError, resolve_target, set_path
 
-__all__ = ["Override", "apply_overrides", "parse_override"]
+__all__ = [
+    "Override",
+    "apply_overrides",
+    "conflicts",
+    "describe",
+    "effects",
+    "header_lines",
+    "parse_override",
+]
 
 
 @dataclass(frozen=True)
@@ -37,10 +51,99 @@ class Override:
     path: str
     value: Any
     addresses: tuple[str, ...]
+    #: The same addresses as keys into the resolved scenario's data.
+    keys: tuple[tuple[str | int, ...], ...] = ()
 
     def record(self) -> dict[str, Any]:
         """What the manifest stores."""
         return {"set": self.text, "value": self.value, "addresses": list(self.addresses)}
+
+
+def effects(overrides: Sequence[Override | dict[str, Any]]) -> list[dict[str, Any]]:
+    """What ``--set`` items change, whatever names they were written with.
+
+    ``mass=3.5`` and ``plant.mass=3.5`` have the same effect: a resume compares effects, and
+    the fingerprints of sweeps and tuning runs include them. Takes :class:`Override` objects
+    or their :meth:`~Override.record` (as a manifest stores them).
+    """
+    records = [o.record() if isinstance(o, Override) else o for o in overrides]
+    return [{"addresses": list(r["addresses"]), "value": r["value"]} for r in records]
+
+
+def describe(overrides: Sequence[Override | dict[str, Any]]) -> str:
+    """``--set a=1 --set b=2`` (or ``no --set``), for messages."""
+    records = [o.record() if isinstance(o, Override) else o for o in overrides]
+    return " ".join(f"--set {r['set']}" for r in records) or "no --set"
+
+
+def header_lines(overrides: Sequence[Override | dict[str, Any]]) -> list[str]:
+    """``# --set PATH=VALUE  ->  addresses`` for each item: the head of a written scenario."""
+    records = [o.record() if isinstance(o, Override) else o for o in overrides]
+    return [f"# --set {r['set']}  ->  {', '.join(r['addresses'])}" for r in records]
+
+
+def _touches(key: tuple[str | int, ...], value: Any, other: tuple[str | int, ...]) -> bool:
+    """Whether setting ``value`` at ``key`` sets the field at ``other`` too.
+
+    It does if ``other`` is ``key`` or contains it, and if ``other`` lies below ``key`` and
+    ``value`` reaches it: through keys (or indices) the value holds, or a scalar set for a whole
+    block (``beta=0.7`` sets ``beta.z``). A block set as a mapping leaves what it does not name
+    to the defaults, so ``wind.turbulence={intensity: severe}`` does not set
+    ``wind.turbulence.w20``.
+    """
+    n = min(len(key), len(other))
+    if key[:n] != other[:n]:
+        return False
+    node = value
+    for part in other[len(key) :]:
+        if isinstance(node, dict):
+            if part not in node:
+                return False
+            node = node[part]
+        elif isinstance(node, list):
+            if not isinstance(part, int) or not -len(node) <= part < len(node):
+                return False
+            node = node[part]
+        else:
+            return True
+    return True
+
+
+def conflicts(
+    overrides: Sequence[Override],
+    varied: dict[str, Sequence[tuple[str | int, ...]]],
+) -> list[FieldProblem]:
+    """A problem for each ``--set`` item that sets a field one of ``varied`` also sets
+    (:func:`_touches`).
+
+    Parameters
+    ----------
+    overrides : sequence of Override
+        The applied ``--set`` items.
+    varied : dict
+        What else sets fields of the same scenario: a label (e.g. ``the sweep parameter
+        'mass'``) -> its addresses.
+
+    The value a sweep or a tuning run writes would silently replace the ``--set`` one (or a
+    part of it), so the pair is refused, naming both.
+    """
+    problems = []
+    for o in overrides:
+        for key, dotted in zip(o.keys, o.addresses, strict=True):
+            hit = [
+                label
+                for label, keys in varied.items()
+                if any(_touches(key, o.value, k) for k in keys)
+            ]
+            problems += [
+                FieldProblem(
+                    f"--set {o.text}",
+                    f"sets {dotted}, which {label} also sets",
+                    "one of the two: drop the --set, or the parameter",
+                )
+                for label in hit
+            ]
+    return problems
 
 
 def _problem(text: str, problem: str, allowed: str = "", source: str = "--set") -> ScenarioError:
@@ -117,7 +220,7 @@ def apply_overrides(
         for address in addresses:
             set_path(data, address, value)
         dotted = tuple(_dotted(a) for a in addresses)
-        applied.append(Override(text, path, value, dotted))
+        applied.append(Override(text, path, value, dotted, tuple(tuple(a) for a in addresses)))
     if not applied:
         return scenario, []
     given = " ".join(f"--set {o.text}" for o in applied)

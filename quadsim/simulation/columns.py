@@ -1,6 +1,7 @@
 """The columns of a summary table: which identify a row, which are metrics, which to show.
 
-The headline metrics are what ``quadsim run`` prints side by side and the report tabulates.
+The headline metrics are what ``quadsim run`` prints side by side and the report tabulates;
+the sweep metrics are what ``quadsim sweep`` prints and ``quadsim plot`` draws for a sweep.
 Imported by the command line at start-up, so nothing heavy at import (pandas is imported by
 the functions that take a table).
 """
@@ -18,6 +19,7 @@ __all__ = [
     "OPTIONAL_METRICS",
     "PARAM_PREFIX",
     "REPORT_METRICS",
+    "SWEEP_METRICS",
     "metric_columns",
     "param_columns",
 ]
@@ -55,6 +57,18 @@ REPORT_METRICS = tuple(
     for metric in HEADLINE_METRICS
     if metric != "diverged"
     for m in (("x_settling_time", metric) if metric == "z_settling_time" else (metric,))
+)
+
+
+#: Metrics of a sweep: the tables ``quadsim sweep`` prints at the end and the figures
+#: ``quadsim plot`` draws unless ``--metrics`` says otherwise (all are in summary.parquet).
+SWEEP_METRICS = (
+    "z_ss_error_abs",
+    "z_rmse",
+    "z_settling_time",
+    "z_overshoot_pct",
+    "x_rmse",
+    "u1_chattering",
 )
 
 

@@ -10,7 +10,8 @@ import pytest
 import yaml
 from support import SWEEP_BASE as BASE
 
-from quadsim.experiments.chunks import parse_memory, plan_chunks
+from quadsim.experiments.chunks import plan_chunks
+from quadsim.experiments.run_options import parse_memory
 from quadsim.experiments.sweep import SweepSpec, expand
 from quadsim.experiments.sweep_run import build_spec, run_sweep
 from quadsim.foundation.errors import ScenarioError
@@ -246,10 +247,10 @@ def test_sweep_file_with_base_and_cli_overrides(tmp_path):
     (sweeps / "s.yaml").write_text(
         "sweep:\n  name: s\n  base: ../base.yaml\n  params:\n    beta: linspace(0.1,0.5,3)\n"
     )
-    spec, base = build_spec(sweeps / "s.yaml", {"mass": "2,3"})
+    spec, base, _ = build_spec(sweeps / "s.yaml", {"mass": "2,3"})
     assert spec.name == "s" and base.name == "short"
     assert expand(spec, base).n_points == 6
     inline = tmp_path / "inline.yaml"
     inline.write_text(yaml.safe_dump({**BASE, "sweep": {"params": {"mass": [2, 3]}}}))
-    spec, base = build_spec(inline)
+    spec, base, _ = build_spec(inline)
     assert spec.name == "inline" and expand(spec, base).n_points == 2

@@ -63,7 +63,16 @@ from .evaluate import TuneProgress
 from .outputs import evaluate_preset, score_summary
 from .plan import REPORTED, TunedParameter, TunePlan, build_tune
 from .run import LOCK_FILE, TuneResult, run_tune, tune
-from .spec import Bound, RobustnessSpec, TuneError, TuneSpec, load_tune, merge_spec, parse_bound
+from .spec import (
+    Bound,
+    RobustnessSpec,
+    TuneError,
+    TuneSpec,
+    build_spec,
+    load_tune,
+    merge_spec,
+    parse_bound,
+)
 
 __all__ = [
     "LOCK_FILE",
@@ -76,6 +85,7 @@ __all__ = [
     "TuneResult",
     "TuneSpec",
     "TunedParameter",
+    "build_spec",
     "build_tune",
     "evaluate_preset",
     "load_tune",

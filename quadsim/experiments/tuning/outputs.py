@@ -16,6 +16,7 @@ from ...foundation.storage import (
     write_text,
 )
 from ...schema import Scenario
+from ...schema.overrides import header_lines
 from ..objectives import (
     Param,
     aggregate_values,
@@ -96,6 +97,10 @@ def write_best(plan: TunePlan, folder: Path, best: dict[str, Any]) -> None:
         f"# tuned: {', '.join(f'{k} = {v!r}' for k, v in best['values'].items())}",
         "# A controller preset: list it in a scenario's controllers as the file's path.",
     ]
+    overridden = header_lines(plan.overrides)
+    if overridden:
+        overridden.insert(0, "# Tuned on the base scenario with these command-line overrides:")
+    header += overridden
     ordered = {"type": controller["type"], "name": controller["name"], **controller}
     text = "\n".join(header) + "\n" + yaml.safe_dump(ordered, sort_keys=False)
     write_text(text, folder / "best.yaml")
@@ -106,6 +111,7 @@ def write_best(plan: TunePlan, folder: Path, best: dict[str, Any]) -> None:
             f"{k.removeprefix('param_')}={v}" for k, v in values.items() if k != "member"
         )
         text = f"# member {m} of the robustness set of {plan.spec.name}: {note or 'the base'}\n"
+        text += "".join(f"{line}\n" for line in overridden)
         write_text(
             text + yaml.safe_dump(member, sort_keys=False),
             folder / "members" / f"member-{m:03d}.yaml",

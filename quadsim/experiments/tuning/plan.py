@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,6 +18,7 @@ from pydantic import ValidationError
 from ...foundation.errors import FieldProblem
 from ...schema import Scenario
 from ...schema.loading import problems_from_validation
+from ...schema.overrides import Override, conflicts, effects
 from ...schema.targets import Target, TargetError, resolve_target, set_path
 from ..objectives import (
     Aggregate,
@@ -79,6 +81,8 @@ class TunePlan:
     objective: Objective
     constraints: list[Constraint]
     member_data: list[dict[str, Any]] = field(default_factory=list)
+    #: The ``--set`` items applied to the base scenario before planning.
+    overrides: list[Override] = field(default_factory=list)
 
     @property
     def n_members(self) -> int:
@@ -114,14 +118,16 @@ class TunePlan:
         return f"{self.spec.name}-{_digest(self.definition())}"
 
     def fingerprint(self) -> str:
-        """Hash of the spec, the tuned controller and every member (changes if a preset does)."""
-        return _digest(
-            {
-                "definition": self.definition(),
-                "controller": self.controller,
-                "members": [m.fingerprint() for m in self.members],
-            }
-        )
+        """Hash of the spec, the ``--set`` items, the tuned controller and every member
+        (changes if a preset does)."""
+        data: dict[str, Any] = {
+            "definition": self.definition(),
+            "controller": self.controller,
+            "members": [m.fingerprint() for m in self.members],
+        }
+        if self.overrides:  # left out when there are none: older folders keep theirs
+            data["overrides"] = effects(self.overrides)
+        return _digest(data)
 
     def param_values(self, u: np.ndarray) -> dict[Param, float]:
         """The ``param(name)`` terms of the objective and constraints for vector ``u``."""
@@ -217,17 +223,54 @@ def _pick_controller(base: Scenario, name: str | None) -> dict[str, Any]:
     return probe.resolved()["controllers"][0]
 
 
-def build_tune(spec: TuneSpec, base: Scenario) -> TunePlan:
+def _on_tuned(
+    overrides: Sequence[Override], base: Scenario, controller: dict[str, Any]
+) -> list[Override]:
+    """``overrides`` with their addresses as in the tuned scenario, which flies only the tuned
+    controller (as ``controllers[0]``); addresses of the other controllers are left out."""
+    names = [c["name"] for c in base.resolved()["controllers"]]
+    index = names.index(controller["name"]) if controller["name"] in names else None
+    out = []
+    for o in overrides:
+        pairs = []
+        for key, dotted in zip(o.keys, o.addresses, strict=True):
+            if key[:1] == ("controllers",) and len(key) > 1:
+                if key[1] != index:
+                    continue
+                key = ("controllers", 0, *key[2:])
+            pairs.append((key, dotted))
+        out.append(
+            Override(
+                o.text, o.path, o.value, tuple(d for _, d in pairs), tuple(k for k, _ in pairs)
+            )
+        )
+    return out
+
+
+def build_tune(spec: TuneSpec, base: Scenario, overrides: Sequence[Override] = ()) -> TunePlan:
     """Resolve the controller, parameters, robustness set and objective of a tuning run.
+
+    Parameters
+    ----------
+    spec : TuneSpec
+        What to tune.
+    base : Scenario
+        The base scenario, with ``overrides`` already applied
+        (:func:`~quadsim.experiments.tuning.spec.build_spec` applies them).
+    overrides : sequence of Override
+        The ``--set`` items applied to ``base``: recorded in the plan (manifest, fingerprint,
+        member files), and refused where a tuned or a robustness parameter sets the same field.
 
     Raises
     ------
     TuneError
         Naming the field for an unknown controller or parameter, bad bounds, bounds the schema
-        rejects, a parameter that the robustness set also sets, an unparsable objective or
-        constraint, and a budget smaller than one generation.
+        rejects, a parameter that the robustness set also sets, a ``--set`` of a tuned or
+        robustness field, an unparsable objective or constraint, and a budget smaller than one
+        generation.
     """
     controller = _pick_controller(base, spec.controller)
+    tuned_overrides = _on_tuned(overrides, base, controller)
     data = base.resolved()
     data["controllers"] = [controller]
     data["output"] = {**data["output"], "timeseries": False}
@@ -256,6 +299,13 @@ def build_tune(spec: TuneSpec, base: Scenario) -> TunePlan:
                         ],
                     )
         parameters.append(TunedParameter(name, bound, targets))
+    varied = {
+        f"the tuned parameter {p.name!r}": [a for t in p.targets for a in t.addresses]
+        for p in parameters
+    }
+    clashes = conflicts(tuned_overrides, varied)
+    if clashes:
+        raise TuneError("tune", clashes)
     try:
         objective = parse_objective(spec.objective, "tune.objective") if spec.objective else None
         constraints = [parse_constraint(c, "tune.constraints") for c in spec.constraints]
@@ -276,9 +326,10 @@ def build_tune(spec: TuneSpec, base: Scenario) -> TunePlan:
                 for n in unknown
             ],
         )
-    members, table = _members(spec.robustness, tuned)
+    members, table = _members(spec.robustness, tuned, tuned_overrides)
     plan = TunePlan(spec, tuned, controller, parameters, members, table, objective, constraints)
     plan.member_data = [m.resolved() for m in members]
+    plan.overrides = list(overrides)
     _check_metrics(plan)
     # every corner of the box must be a valid controller: checked now, not mid-run
     for p in parameters:
@@ -310,11 +361,25 @@ def build_tune(spec: TuneSpec, base: Scenario) -> TunePlan:
     return plan
 
 
-def _members(robust: RobustnessSpec, tuned: Scenario) -> tuple[list[Scenario], pd.DataFrame]:
+def _members(
+    robust: RobustnessSpec,
+    tuned: Scenario,
+    overrides: Sequence[Override] = (),
+    where: str = "robustness",
+) -> tuple[list[Scenario], pd.DataFrame]:
+    """The member scenarios of a robustness set (``where``: its block, for messages) and
+    their table; ``overrides`` (addressed as in ``tuned``) may not set what a member
+    parameter sets."""
     if not robust.params:
         return [tuned], pd.DataFrame({"member": [0]})
     sweep_spec = SweepSpec(name="robustness", **robust.model_dump())
     sweep_plan = expand(sweep_spec, tuned)
+    varied = {
+        f"the {where} parameter {p.name!r}": p.target.addresses for p in sweep_plan.parameters
+    }
+    clashes = conflicts(overrides, varied)
+    if clashes:
+        raise TuneError("tune", clashes)
     table = sweep_plan.points.rename(columns={"point": "member"})
     for p in sweep_plan.parameters:
         for address in p.target.addresses:
@@ -323,7 +388,7 @@ def _members(robust: RobustnessSpec, tuned: Scenario) -> tuple[list[Scenario], p
                     "tune",
                     [
                         FieldProblem(
-                            f"robustness.params.{p.name}",
+                            f"{where}.params.{p.name}",
                             "sets the tuned controller; members vary the plant and environment",
                             "mass, inertia_scale, seed, wind..., disturbances...",
                         )

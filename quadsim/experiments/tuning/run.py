@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,13 +21,15 @@ from ...foundation.storage import (
     write_parquet,
 )
 from ...schema import Scenario
+from ...schema.overrides import describe, effects
 from ...simulation.provenance import provenance
 from ..chunks import DEFAULT_MAX_MEMORY
+from ..run_options import MEMORY
 from .evaluate import Evaluator, TuneProgress
 from .optimizers import run_cma, run_de
 from .outputs import best_candidate, evaluate_preset, plot_convergence, write_best
 from .plan import TunePlan, build_tune
-from .spec import TuneError, TuneSpec, load_tune, merge_spec
+from .spec import TuneError, build_spec
 
 __all__ = ["TuneResult", "run_tune", "tune"]
 
@@ -57,7 +60,17 @@ def _open(plan: TunePlan, folder: Path, options: dict[str, Any]) -> dict[str, An
         return None
     manifest = json.loads(path.read_text())
     problems = []
-    if manifest.get("fingerprint") != plan.fingerprint():
+    before = manifest.get("overrides", [])
+    if effects(before) != effects(plan.overrides):
+        problems.append(
+            FieldProblem(
+                "--set",
+                f"this run was started with {describe(before)}, now {describe(plan.overrides)}"
+                "; resuming would mix evaluations of both",
+                f"the first run's ({describe(before)}), or another --out or --name",
+            )
+        )
+    elif manifest.get("fingerprint") != plan.fingerprint():
         problems.append(
             FieldProblem(
                 "fingerprint",
@@ -114,10 +127,14 @@ def run_tune(
     Raises
     ------
     TuneError
-        If the folder holds another tuning run, was started with another ``max_memory``, or
-        another process is tuning into it now.
+        For a ``max_memory`` out of :data:`~quadsim.experiments.run_options.MEMORY`, if the folder
+        holds another tuning run, was started with other ``--set`` items or another
+        ``max_memory``, or another process is tuning into it now.
     """
     start = time.perf_counter()
+    problem = MEMORY.field_problem("--max-memory", max_memory)
+    if problem is not None:
+        raise TuneError("tune", [problem])
     folder = Path(out) / plan.folder_name()
     folder.mkdir(parents=True, exist_ok=True)
     lock = FolderLock(folder, LOCK_FILE)
@@ -210,6 +227,7 @@ def _new_manifest(plan: TunePlan, options: dict[str, Any]) -> dict[str, Any]:
         "constraints": [c.text for c in plan.constraints],
         "members": json.loads(plan.member_table.to_json(orient="records")),
         "member_fingerprints": [m.fingerprint() for m in plan.members],
+        "overrides": [o.record() for o in plan.overrides],
         "base_scenario": plan.base.resolved(),
         "budget": {
             "simulations": plan.spec.budget,
@@ -226,21 +244,21 @@ def _new_manifest(plan: TunePlan, options: dict[str, Any]) -> dict[str, Any]:
 def tune(
     source: str | Path | Scenario,
     out: str | Path = "results",
-    **overrides: Any,
+    *,
+    overrides: Sequence[str] = (),
+    **fields: Any,
 ) -> TuneResult:
-    """Load, plan and run a tuning run in one call (``overrides``: :class:`TuneSpec` fields).
+    """Load, plan and run a tuning run in one call.
+
+    ``overrides`` are ``--set`` items applied to the base scenario; ``fields`` are
+    :class:`~.spec.TuneSpec` fields (merged by :func:`~.spec.merge_spec`) and the options of
+    :func:`run_tune` (``max_memory``, ``progress``, ``plot``).
 
     Examples
     --------
     >>> quadsim.experiments.tuning.tune("scenarios/hover.yaml", controller="fbl",
     ...     params={"kp.z": "log(10, 1000)"}, objective="mean(z_ise)")  # doctest: +SKIP
     """
-    run_options = {
-        k: overrides.pop(k) for k in ("max_memory", "progress", "plot") if k in overrides
-    }
-    if isinstance(source, Scenario):
-        spec, base = TuneSpec(name=source.name), source
-    else:
-        spec, base = load_tune(source)
-    spec = merge_spec(spec, **overrides)
-    return run_tune(build_tune(spec, base), out, **run_options)
+    run_options = {k: fields.pop(k) for k in ("max_memory", "progress", "plot") if k in fields}
+    spec, base, applied = build_spec(source, overrides=overrides, **fields)
+    return run_tune(build_tune(spec, base, applied), out, **run_options)

@@ -1,12 +1,13 @@
 """What a tuning run is asked to do (:class:`TuneSpec`): parameters with bounds, objective,
-constraints, robustness set, optimiser and budget; read from a tuning file or merged from the
-command line.
+constraints, robustness set, optimiser and budget; read from a tuning file, with the command
+line's options merged in (:func:`merge_spec`, :func:`build_spec`).
 """
 
 from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -15,18 +16,26 @@ from pydantic import Field, ValidationError, field_validator
 
 from ...foundation.errors import FieldProblem, ScenarioError
 from ...foundation.fields import StrictModel
+from ...foundation.streams import MAX_SEED
 from ...schema import Scenario, load_scenario, scenario_from_dict
 from ...schema.loading import problems_from_validation
+from ...schema.overrides import Override, apply_overrides
 
 __all__ = [
     "Bound",
     "RobustnessSpec",
     "TuneError",
     "TuneSpec",
+    "build_spec",
     "load_tune",
     "merge_spec",
     "parse_bound",
 ]
+
+
+#: Largest simulation budget of a tuning run: a typo guard. A billion simulations of even a
+#: short run (1000 steps) are 1e12 vehicle-steps, days of this machine at ~2e6 steps/s.
+MAX_BUDGET = 1_000_000_000
 
 
 class TuneError(ScenarioError):
@@ -53,7 +62,7 @@ class RobustnessSpec(StrictModel):
     )
     mode: Literal["grid", "zip"] = Field("grid", description="grid (cartesian) or zip")
     samples: int | None = Field(None, ge=1, le=100_000, description="draws of distributions")
-    seed: int = Field(0, ge=0, description="seed of the draws")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the draws")
     lhs: bool = Field(False, description="Latin hypercube instead of plain Monte Carlo draws")
 
 
@@ -88,8 +97,11 @@ class TuneSpec(StrictModel):
         0.3, gt=0, le=1, description="CMA-ES initial step, a fraction of the box's width"
     )
     population: int = Field(16, ge=5, le=100_000, description="candidates per generation")
-    budget: int = Field(4000, ge=1, description="simulations (candidates x members) at most")
-    seed: int = Field(0, ge=0, description="seed of the optimiser")
+    budget: int = Field(
+        4000, ge=1, le=MAX_BUDGET, description="simulations (candidates x members) at most"
+    )
+    # cma is seeded with seed + 1 (it reads 0 as "draw a seed"), within numpy's seed range.
+    seed: int = Field(0, ge=0, le=MAX_SEED - 1, description="seed of the optimiser")
     tol: float = Field(
         0.01, ge=0, description="DE's relative convergence tolerance (0: use the whole budget)"
     )
@@ -182,14 +194,62 @@ def load_tune(path: str | Path) -> tuple[TuneSpec, Scenario]:
     return spec, base
 
 
-def merge_spec(spec: TuneSpec, **overrides: Any) -> TuneSpec:
-    """``spec`` with the given (non-None) fields replaced; ``params`` are merged."""
-    update = {k: v for k, v in overrides.items() if v is not None}
+def merge_spec(spec: TuneSpec, **fields: Any) -> TuneSpec:
+    """``spec`` with the given fields replaced (a new spec; ``spec`` is left as it is).
+
+    Parameters
+    ----------
+    spec : TuneSpec
+        The spec as read.
+    **fields
+        :class:`TuneSpec` fields; ``None`` keeps the spec's. ``params`` are merged into the
+        spec's (a name given again takes the new bounds). ``robustness`` may be a partial
+        mapping: its ``None`` values keep the spec's, and its ``params`` are merged into the
+        robustness set's the same way.
+
+    Raises
+    ------
+    TuneError
+        For a field the schema rejects.
+    """
+    update = {k: v for k, v in fields.items() if v is not None}
     if "params" in update:
         update["params"] = {**spec.params, **update["params"]}
-    if "robustness" in update and isinstance(update["robustness"], dict):
-        update["robustness"] = {**spec.robustness.model_dump(), **update["robustness"]}
+    if isinstance(update.get("robustness"), dict):
+        partial = {k: v for k, v in update["robustness"].items() if v is not None}
+        if "params" in partial:
+            partial["params"] = {**spec.robustness.params, **partial["params"]}
+        update["robustness"] = {**spec.robustness.model_dump(), **partial}
     try:
         return TuneSpec.model_validate({**spec.model_dump(), **update})
     except ValidationError as exc:
         raise TuneError("tune", problems_from_validation(exc, TuneSpec)) from None
+
+
+def build_spec(
+    source: str | Path | Scenario, *, overrides: Sequence[str] = (), **fields: Any
+) -> tuple[TuneSpec, Scenario, list[Override]]:
+    """The tuning spec and base scenario of ``source``, with the caller's options merged.
+
+    Parameters
+    ----------
+    source : path or Scenario
+        A tuning file, a scenario file (with or without a ``tune:`` block) or a scenario.
+    overrides : sequence of str
+        ``PATH=VALUE`` items (``--set``, :mod:`quadsim.schema.overrides`) applied to the base
+        scenario in order and validated like the file.
+    **fields
+        Merged by :func:`merge_spec`.
+
+    Returns
+    -------
+    spec, base, applied
+        The merged spec, the base scenario with the overrides applied, and what each override
+        changed (for :func:`~quadsim.experiments.tuning.plan.build_tune`).
+    """
+    if isinstance(source, Scenario):
+        spec, base, where = TuneSpec(name=source.name), source, source.name
+    else:
+        (spec, base), where = load_tune(source), str(source)
+    base, applied = apply_overrides(base, overrides, source=where)
+    return merge_spec(spec, **fields), base, applied

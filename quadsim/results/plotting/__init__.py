@@ -60,10 +60,11 @@ Figures of sweeps (``summary``, ``statistics`` and ``paired.parquet``)
 every metric with data).
 """
 
+from ...simulation.columns import SWEEP_METRICS
 from ..tables import RunData, load_run
 from .figures import make_figures, plot_results, save_figures, study_name
 from .runs import errors_figure, inputs_figure, path_figure, position_figure
-from .style import SWEEP_METRICS, PlotError, controller_color
+from .style import PlotError, controller_color
 from .sweeps import (
     distribution_figure,
     map_figure,

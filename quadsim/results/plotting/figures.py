@@ -10,9 +10,11 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ...foundation.errors import FieldProblem
+from ...simulation.columns import SWEEP_METRICS
+from ..figure_files import figure_problems
 from ..tables import RunData, load_run
 from .runs import errors_figure, inputs_figure, path_figure, position_figure
-from .style import SWEEP_METRICS, PlotError
+from .style import PlotError
 from .sweeps import (
     distribution_figure,
     map_figure,
@@ -90,7 +92,8 @@ def make_figures(
     runs : sequence of RunData
         Runs (their time series are overlaid) and sweeps (each gets its own figures).
     metrics : sequence of str, optional
-        Metrics of the sweep figures (default :data:`SWEEP_METRICS`; ``["all"]``: every one).
+        Metrics of the sweep figures (default
+        :data:`~quadsim.simulation.columns.SWEEP_METRICS`; ``["all"]``: every one).
     name : str, optional
         Study name of the run figures (default :func:`study_name`).
     """
@@ -121,10 +124,9 @@ def save_figures(
     """Write each figure as ``out/<name>.<format>`` (atomically); returns the paths."""
     from ...foundation.storage import atomic_write
 
-    allowed = ("png", "svg", "pdf")
-    bad = [f for f in formats if f not in allowed]
-    if bad:
-        raise PlotError("--format", [FieldProblem(", ".join(bad), "unknown", ", ".join(allowed))])
+    problems = figure_problems(formats, dpi)
+    if problems:
+        raise PlotError("plot", problems)
     out = Path(out)
     written = []
     # A fixed hash salt and no creation date keep SVG/PDF output reproducible byte for byte.
@@ -152,5 +154,8 @@ def plot_results(
     name: str | None = None,
 ) -> list[Path]:
     """Load results folders, build their figures and save them to ``out``."""
+    problems = figure_problems(formats, dpi)  # before reading anything
+    if problems:
+        raise PlotError("plot", problems)
     runs = [load_run(f) for f in folders]
     return save_figures(make_figures(runs, metrics, name), out, formats, dpi)

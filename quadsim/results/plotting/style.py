@@ -16,24 +16,13 @@ from ...foundation.errors import InputError
 from ...simulation.metrics import metric_unit
 from ..tables import RunData
 
-__all__ = ["PlotError", "SWEEP_METRICS", "controller_color"]
+__all__ = ["PlotError", "controller_color"]
 
 
 class PlotError(InputError):
     """Figures that cannot be drawn from the given results or options."""
 
     heading = "cannot plot"
-
-
-#: Metrics drawn for a sweep unless ``--metrics`` says otherwise.
-SWEEP_METRICS = (
-    "z_ss_error_abs",
-    "z_rmse",
-    "z_settling_time",
-    "z_overshoot_pct",
-    "x_rmse",
-    "u1_chattering",
-)
 
 
 #: Okabe & Ito (2008) colour-blind-safe colours of the shipped controllers.
