@@ -172,3 +172,36 @@ def test_unknown_paired_controller_exits_2(base_file, tmp_path):
     )
     assert result.exit_code == 2 and "pid-fbl" in result.output
     assert not (tmp_path / "o").exists()
+
+
+def test_the_printed_metrics_are_the_plotted_ones(base_file, tmp_path):
+    """One list of sweep metrics: the tables the sweep prints and the figures plot draws."""
+    import ast
+    from pathlib import Path
+
+    import quadsim
+    from quadsim.results.plotting.figures import _chosen_metrics
+    from quadsim.simulation.columns import SWEEP_METRICS
+
+    package = Path(quadsim.__file__).parent
+    defined = [
+        str(path.relative_to(package))
+        for path in package.rglob("*.py")
+        for node in ast.walk(ast.parse(path.read_text()))
+        if isinstance(node, ast.Assign)
+        and any(getattr(t, "id", None) == "SWEEP_METRICS" for t in node.targets)
+    ]
+    assert defined == ["simulation/columns.py"]
+    out = tmp_path / "o"
+    result = CliRunner().invoke(
+        app, ["sweep", str(base_file), "-o", str(out), "-q", "-p", "mass=3,4"],
+        env={"COLUMNS": "400"},
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    header = next(line for line in result.output.splitlines() if "point" in line and "┃" in line)
+    printed = [cell.strip() for cell in header.split("┃") if cell.strip()]
+    summary = pd.read_parquet(next(out.iterdir()) / "summary.parquet")
+    assert printed == ["point", "mass", *SWEEP_METRICS]
+    # the figures leave out a metric without any value (here the settling time)
+    drawn = [m for m in SWEEP_METRICS if summary[m].notna().any()]
+    assert _chosen_metrics(summary, None) == drawn and len(drawn) >= 5
