@@ -140,3 +140,42 @@ def test_readme_sweep_short_names_match_the_registry():
     for short, path in _FIELD_ALIASES.items():
         assert listed.pop(short) == f"`{path}`", short
     assert not listed, f"README lists short names the code does not have: {sorted(listed)}"
+
+
+def _option_rows() -> list[tuple[list[str], str, str, str]]:
+    """(commands, option, allowed, source) of the table in docs/command_line.md."""
+    text = (ROOT / "docs" / "command_line.md").read_text()
+    rows = []
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 4 and cells[1].startswith("`--"):
+            commands, option, allowed, source = cells
+            rows.append(([c.strip() for c in commands.split(",")], option.strip("`"), allowed,
+                         source.strip("`")))  # fmt: skip
+    return rows
+
+
+def test_command_line_doc_states_the_librarys_ranges():
+    import importlib
+
+    import typer.main
+
+    from quadsim.cli.app import app
+    from quadsim.foundation.ranges import Choices, Range
+
+    rows = _option_rows()
+    assert len(rows) >= 19
+    commands = typer.main.get_command(app).commands
+    for names, option, allowed, source in rows:
+        module, _, attribute = source.partition(":")
+        owner = importlib.import_module(module)
+        if "." in attribute:  # Model.field: the field's bounds or Literal values
+            model, field = attribute.split(".")
+            annotation = str(getattr(owner, model).model_fields[field].annotation)
+            kind = Choices if "Literal" in annotation else Range
+            limits = kind.of_field(getattr(owner, model), field)
+        else:
+            limits = getattr(owner, attribute)
+        assert allowed.startswith(limits.describe()), (option, allowed, limits.describe())
+        for name in names:
+            assert option in {p.opts[0] for p in commands[name].params}, (name, option)
