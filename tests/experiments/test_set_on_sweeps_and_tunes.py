@@ -133,8 +133,11 @@ def test_set_of_a_block_does_not_claim_the_fields_it_leaves_to_defaults(files, t
 def test_sweep_set_is_validated_like_the_file(files, tmp_path):
     base, _ = files
     code, text = invoke("sweep", base, *SWEEP, "-o", tmp_path / "o", "--set", "plant.mass=-1")
-    assert code == 2
-    assert str(base) in text and "plant.mass: Input should be greater than 0" in text
+    assert code == 2 and str(base) in text
+    # The same message as the file's own check of the value, through run's --set.
+    _, run_text = invoke("run", base, "-o", tmp_path / "o", "--set", "plant.mass=-1")
+    (problem,) = {line for line in run_text.splitlines() if line.startswith("  - plant.mass")}
+    assert problem in text.splitlines()
     assert not (tmp_path / "o").exists()
 
 
