@@ -11,7 +11,7 @@ so that the command line's start-up imports no schema and nothing heavy.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -24,6 +24,7 @@ from rich.progress import (
     TimeElapsedColumn,
     TimeRemainingColumn,
 )
+from typer.core import TyperGroup
 
 from .. import __version__
 from ..foundation.errors import FieldProblem, InputError, ScenarioError
@@ -46,7 +47,20 @@ __all__ = [
 ]
 
 
+class _Commands(TyperGroup):
+    """The command group: an :class:`InputError` that leaves any command is exit 2 with its
+    message (a path quadsim cannot write, a missing extra, a table without its columns),
+    wherever in the command it was raised."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except InputError as exc:
+            fail(exc)
+
+
 app = typer.Typer(
+    cls=_Commands,
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -94,12 +108,14 @@ def fail(exc: InputError) -> None:
     raise typer.Exit(code=2)
 
 
-def check_out(out: Path) -> None:
-    """Refuse an unusable output folder before any work (not after simulating)."""
+def check_out(out: Path, names: Sequence[str] = (), suffix: int = 0) -> None:
+    """Refuse an unusable ``--out`` before any work (not after simulating): see
+    :func:`quadsim.foundation.storage.check_output_folder` (``names``: the folders the command
+    creates in it; ``suffix``: bytes still appended to each)."""
     from ..foundation.storage import check_output_folder
 
     try:
-        check_output_folder(out)
+        check_output_folder(out, "--out", names, suffix)
     except InputError as exc:
         fail(exc)
 

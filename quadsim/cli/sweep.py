@@ -12,6 +12,7 @@ from rich.progress import (
 from rich.table import Table
 
 from ..foundation.errors import ScenarioError
+from ..foundation.extras import require_extra
 from ..foundation.ranges import Choices, Range
 from ..simulation.columns import SWEEP_METRICS
 from .app import (
@@ -191,6 +192,9 @@ def sweep(
         plan = expand(spec, base, applied)
     except ScenarioError as exc:
         fail(exc)
+    if executor == "dask":
+        require_extra("distributed", "quadsim sweep --executor dask")
+    check_out(out, [plan.folder_name()])
     if dry_run:
         line = plan_line(plan, max_memory, chunk_points, executor, workers)
         table = Table(title=f"{spec.name}: {plan.n_points} points")

@@ -12,10 +12,11 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from ..foundation.errors import ScenarioError
+from ..foundation.errors import InputError, ScenarioError
 from .app import (
     SetOption,
     app,
+    check_out,
     console,
     err_console,
     fail,
@@ -137,6 +138,7 @@ def tune(
     from ..experiments.study import build_study
     from ..experiments.tuning import build_spec, build_tune, run_tune
 
+    check_out(out)
     try:
         fields = {
             "controller": controller,
@@ -158,12 +160,14 @@ def tune(
         }
         study = build_study(source, overrides=overrides or [], **fields)
         if study is not None:
+            _check_study_outputs(study[0], out)
             _run_study(study, out, max_memory, quiet)
             return
         spec, base, applied = build_spec(source, overrides=overrides or [], **fields)
         plan = build_tune(spec, base, applied)
-    except ScenarioError as exc:
+    except InputError as exc:  # a scenario or spec, or a missing extra (optimizer: cma)
         fail(exc)
+    check_out(out, [plan.folder_name()])
     err_console.print(
         f"{spec.name}: {len(plan.parameters)} parameter(s), population {spec.population} x "
         f"{plan.n_members} member(s) = {plan.sims_per_generation} simulations per generation, "
@@ -207,6 +211,15 @@ def tune(
         view.add_row(text, format_value(value))
     console.print(view)
     console.print(f"best: {result.folder / 'best.yaml'}; results: {result.folder}")
+
+
+def _check_study_outputs(spec, out: Path) -> None:
+    """A study's folder, and one tuning folder per controller inside it, before any work."""
+    from ..experiments.tuning.plan import FOLDER_SUFFIX_BYTES
+
+    check_out(out, [spec.name])
+    tunings = [f"{spec.name}-{preset}" for preset in spec.controllers]
+    check_out(out / spec.name, tunings, FOLDER_SUFFIX_BYTES)
 
 
 def _run_study(study, out: Path, memory: int, quiet: bool) -> None:

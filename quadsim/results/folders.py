@@ -12,6 +12,12 @@ from ..schema.overrides import header_lines
 from ..simulation.provenance import provenance
 
 
+def run_folder_name(scenario) -> str:
+    """The name of a run's folder: ``<scenario name>-<fingerprint>`` (``.2``, ... appended if
+    it exists: a run never overwrites results)."""
+    return f"{scenario.name}-{scenario.fingerprint()}"
+
+
 def write_run(result, out_dir: Path, overrides: list[dict[str, Any]] | None = None) -> Path:
     """Write a :class:`~quadsim.simulation.SimulationResult` of one scenario.
 
@@ -23,7 +29,7 @@ def write_run(result, out_dir: Path, overrides: list[dict[str, Any]] | None = No
     heading ``scenario.yaml`` (whose values already include them).
     """
     scenario = result.scenarios[0]
-    final = Path(out_dir) / f"{scenario.name}-{scenario.fingerprint()}"
+    final = Path(out_dir) / run_folder_name(scenario)
     resolved = scenario.resolved()
     header = "".join(f"{line}\n" for line in header_lines(overrides or []))
     if header:

@@ -16,6 +16,7 @@ import pandas as pd
 from pydantic import ValidationError
 
 from ...foundation.errors import FieldProblem
+from ...foundation.extras import require_extra
 from ...schema import Scenario
 from ...schema.loading import problems_from_validation
 from ...schema.overrides import Override, conflicts, effects
@@ -115,6 +116,7 @@ class TunePlan:
         return spec
 
     def folder_name(self) -> str:
+        """``<name>-<hash>``: :data:`FOLDER_SUFFIX_BYTES` more than the tuning's name."""
         return f"{self.spec.name}-{_digest(self.definition())}"
 
     def fingerprint(self) -> str:
@@ -181,6 +183,10 @@ class TunePlan:
                     problems_from_validation(exc, Scenario),
                 ) from None
         return out
+
+
+#: Bytes a tuning folder's name adds to the tuning's name: ``-`` and the 10-character hash.
+FOLDER_SUFFIX_BYTES = 11
 
 
 def _digest(data: Any) -> str:
@@ -268,7 +274,12 @@ def build_tune(spec: TuneSpec, base: Scenario, overrides: Sequence[Override] = (
         rejects, a parameter that the robustness set also sets, a ``--set`` of a tuned or
         robustness field, an unparsable objective or constraint, and a budget smaller than one
         generation.
+    MissingExtraError
+        For ``optimizer: cma`` without the ``cma`` extra (before any work, not when the
+        optimiser starts).
     """
+    if spec.optimizer == "cma":
+        require_extra("cma", "quadsim tune (optimizer: cma)")
     controller = _pick_controller(base, spec.controller)
     tuned_overrides = _on_tuned(overrides, base, controller)
     data = base.resolved()

@@ -16,6 +16,7 @@ from ...foundation.errors import FieldProblem
 from ...foundation.storage import (
     FolderLock,
     FolderLockedError,
+    make_folder,
     remove_abandoned_temps,
     write_json,
     write_parquet,
@@ -135,8 +136,7 @@ def run_tune(
     problem = MEMORY.field_problem("--max-memory", max_memory)
     if problem is not None:
         raise TuneError("tune", [problem])
-    folder = Path(out) / plan.folder_name()
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = make_folder(Path(out) / plan.folder_name())
     lock = FolderLock(folder, LOCK_FILE)
     try:
         lock.__enter__()
