@@ -1,6 +1,9 @@
 """Running a sweep into its folder, resumably: chunks, the manifest, statistics.
 
-See :mod:`quadsim.experiments.sweep` for what a sweep is and the folder it writes.
+See :mod:`quadsim.experiments.sweep` for what a sweep is and the folder it writes. The module
+is longer than most (about 600 lines) because the folder's life is one protocol here: the
+resume checks, the manifest and the chunk plan read one another; the entry points that build a
+sweep from a file and the caller's options (:func:`build_spec`, :func:`sweep`) come last.
 """
 
 from __future__ import annotations
