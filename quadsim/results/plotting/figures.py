@@ -12,9 +12,11 @@ from matplotlib.figure import Figure
 
 from ...foundation.errors import FieldProblem
 from ...plant.model import INPUT_NAMES
+from ...simulation.columns import SWEEP_METRICS
+from ..figure_files import figure_problems
 from ..tables import RunData, check_results_folder, load_run
 from .runs import errors_figure, inputs_figure, path_figure, position_figure
-from .style import SWEEP_METRICS, PlotError
+from .style import PlotError
 from .sweeps import (
     distribution_figure,
     map_figure,
@@ -25,7 +27,6 @@ from .sweeps import (
 )
 
 __all__ = [
-    "FORMATS",
     "RUN_FIGURES",
     "check_figure_files",
     "figure_plan",
@@ -122,7 +123,8 @@ def figure_plan(
     runs : sequence of RunData
         Runs (their time series are overlaid) and sweeps (each gets its own figures).
     metrics : sequence of str, optional
-        Metrics of the sweep figures (default :data:`SWEEP_METRICS`; ``["all"]``: every one).
+        Metrics of the sweep figures (default
+        :data:`~quadsim.simulation.columns.SWEEP_METRICS`; ``["all"]``: every one).
     name : str, optional
         Study name of the run figures (default :func:`study_name`).
 
@@ -175,16 +177,11 @@ def make_figures(
     return {stem: draw() for stem, draw in figure_plan(runs, metrics, name).items()}
 
 
-#: The formats figures are saved in.
-FORMATS = ("png", "svg", "pdf")
-
-
-def _check_formats(formats: Sequence[str]) -> None:
-    bad = [f for f in formats if f not in FORMATS]
-    if bad or not formats:
-        raise PlotError(
-            "--format", [FieldProblem(", ".join(bad) or "(none)", "unknown", ", ".join(FORMATS))]
-        )
+def _check_formats(formats: Sequence[str], dpi: int) -> None:
+    """The formats and resolution of :mod:`quadsim.results.figure_files`, or PlotError."""
+    problems = figure_problems(formats, dpi)
+    if problems:
+        raise PlotError("plot", problems)
 
 
 def _save(fig: Figure, path: Path, fmt: str, dpi: int, replace: bool) -> None:
@@ -212,7 +209,7 @@ def save_figures(
 
     Every path is checked before the first is written (:func:`check_figure_files`).
     """
-    _check_formats(formats)
+    _check_formats(formats, dpi)
     paths = check_figure_files(out, list(figures), formats, replace=replace)
     for (fig, fmt), path in zip(
         ((fig, fmt) for fig in figures.values() for fmt in formats), paths, strict=True
@@ -257,8 +254,8 @@ def plot_results(
     """Load results folders, draw their figures and save them to ``out``; returns the paths.
 
     Every output is checked before anything is loaded or drawn (the folder, ``--name``,
-    ``--format``) and every figure's file before the first is drawn: a bad path costs nothing
-    and leaves nothing behind. Figures are drawn and written one at a time.
+    ``--format``, ``--dpi``) and every figure's file before the first is drawn: a bad path
+    costs nothing and leaves nothing behind. Figures are drawn and written one at a time.
 
     Parameters
     ----------
@@ -267,7 +264,7 @@ def plot_results(
     """
     from ...foundation.paths import check_name, check_output_folder
 
-    _check_formats(formats)
+    _check_formats(formats, dpi)
     check_output_folder(out)
     if name is not None:
         check_name(name, "--name", Path(out))
