@@ -47,6 +47,7 @@ nav:
       - Running and what a run writes: running.md
       - Sweeps: sweeps.md
       - Naming any field (--set, sweeps, tuning): targets.md
+      - Command-line options: command_line.md
       - Tuning: tuning.md
       - Studies: studies.md
       - Comparing and the CI gate: compare.md

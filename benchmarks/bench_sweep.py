@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from quadsim.experiments.chunks import parse_memory
+from quadsim.experiments.run_options import parse_memory
 from quadsim.experiments.sweep import SweepSpec, expand
 from quadsim.experiments.sweep_run import plan_line, run_sweep
 from quadsim.schema import scenario_from_dict

@@ -24,24 +24,13 @@ from ...schema.targets import target_unit
 from ...simulation.metrics import metric_unit
 from ..tables import RunData
 
-__all__ = ["PlotError", "SWEEP_METRICS", "controller_color", "controller_colors"]
+__all__ = ["PlotError", "controller_color", "controller_colors"]
 
 
 class PlotError(InputError):
     """Figures that cannot be drawn from the given results or options."""
 
     heading = "cannot plot"
-
-
-#: Metrics drawn for a sweep unless ``--metrics`` says otherwise.
-SWEEP_METRICS = (
-    "z_ss_error_abs",
-    "z_rmse",
-    "z_settling_time",
-    "z_overshoot_pct",
-    "x_rmse",
-    "u1_chattering",
-)
 
 
 #: Colours for controllers whose type declares none, and for a second controller of a type in
