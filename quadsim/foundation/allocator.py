@@ -151,8 +151,8 @@ class ArrayPool:
 
     def _take(self, shape: tuple[int, ...], dtype: type) -> np.ndarray | None:
         """An idle array of the byte size of ``shape`` x ``dtype``, viewed as such, or None."""
-        dtype = np.dtype(dtype)
-        size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        kind = np.dtype(dtype)
+        size = int(np.prod(shape, dtype=np.int64)) * kind.itemsize
         with self._lock:
             arrays = self._idle.get(size)
             if not arrays:
@@ -162,7 +162,7 @@ class ArrayPool:
                 del self._idle[size]
             self.reused += 1
         # A view: the owner lives as long as it (and any view of it) does.
-        return held.reshape(-1).view(dtype).reshape(shape)
+        return held.reshape(-1).view(kind).reshape(shape)
 
     def full(self, shape: tuple[int, ...], value: float) -> np.ndarray:
         """As :meth:`empty` (float64), filled with ``value``."""

@@ -38,8 +38,9 @@ def field_unit(field: FieldInfo) -> str | None:
     ``"[m/s^2 for z, rad/s^2 for angles]"`` is a unit.
     """
     extra = field.json_schema_extra
-    if isinstance(extra, dict) and isinstance(extra.get("unit"), str):
-        return extra["unit"]
+    unit = extra.get("unit") if isinstance(extra, dict) else None
+    if isinstance(unit, str):
+        return unit
     for group in _BRACKETS.findall(field.description or ""):
         if not _INTERVAL.fullmatch(group):
             return group.strip()

@@ -300,7 +300,9 @@ class _CoreConstructor(SafeConstructor):
             try:
                 value = value.encode("utf-16", "surrogatepass").decode("utf-16")
             except UnicodeDecodeError:
-                code = ord(_SURROGATE.search(value).group())
+                lone = _SURROGATE.search(value)
+                assert lone is not None  # searched above
+                code = ord(lone.group())
                 raise _StrictYAMLError(
                     f"a lone surrogate U+{code:04X} (half of a UTF-16 pair) is not text",
                     node.start_mark,

@@ -226,7 +226,11 @@ def arrow_array(values: np.ndarray | list) -> Any:
 
 def write_text(text: str, path: Path, *, replace: bool = True) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically (``replace``: see :func:`atomic_write`)."""
-    atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), replace=replace)
+
+    def write(tmp: Path) -> None:
+        tmp.write_text(text, encoding="utf-8")
+
+    atomic_write(path, write, replace=replace)
 
 
 def write_json(data: Any, path: Path) -> None:
@@ -306,7 +310,7 @@ def clean_abandoned_partials(parent: Path) -> list[Path]:
     dead process are removed; anything else (a folder without owner file, e.g. of an older
     quadsim, or of a process still running) is left alone. Returns the folders removed.
     """
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(Path(parent).iterdir())
     except OSError:

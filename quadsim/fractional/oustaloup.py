@@ -436,7 +436,7 @@ class _BandLimitedOperator(OnlineFractionalOperator):
         *,
         w_b: float | None = None,
         w_h: float | None = None,
-        n: int | None = None,
+        n: int | float | None = None,
         **options: Any,
     ) -> None:
         super().__init__(order, dt, shape, n_steps, **options)
@@ -457,7 +457,9 @@ class _BandLimitedOperator(OnlineFractionalOperator):
                 f"w_h = {self.w_h:g} rad/s must lie below the Nyquist rate pi/dt = "
                 f"{nyquist:g} rad/s (a sampled operator cannot shape higher frequencies)"
             )
-        if isinstance(n, float) and n.is_integer():
+        if isinstance(n, float):
+            if not n.is_integer():
+                raise ValueError(f"n must be an integer, got {n!r}")
             n = int(n)  # a YAML 4.0
         try:
             self.approximation_order = operator.index(n)
@@ -488,8 +490,8 @@ class _BandLimitedOperator(OnlineFractionalOperator):
     def _discrete(self, order: float) -> DiscreteModal:
         if order in (-1.0, 0.0, 1.0):
             return _integer_order_modal(order, self.dt)
-        zpk = type(self)._zpk(order, self.approximation_order, self.w_b, self.w_h)
-        return zoh_modal(*zpk, self.dt, band=(self.w_b, self.w_h))
+        zeros, poles, gain = type(self)._zpk(order, self.approximation_order, self.w_b, self.w_h)
+        return zoh_modal(zeros, poles, gain, self.dt, band=(self.w_b, self.w_h))
 
     def zpk(self, order: float) -> Zpk:
         """The continuous filter of one order in (-1, 1) with this operator's band and N."""

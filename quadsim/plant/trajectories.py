@@ -151,10 +151,10 @@ def minimum_jerk(u: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         :math:`\sigma`, :math:`d\sigma/du` and :math:`d^2\sigma/du^2` at the clipped `u`
         (derivatives with respect to `u`; divide by `T` and `T**2` for time derivatives).
     """
-    u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
-    sigma = u**3 * (10.0 + u * (-15.0 + 6.0 * u))
-    dsigma = 30.0 * u**2 * (1.0 - u) ** 2
-    d2sigma = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u)
+    x = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+    sigma = x**3 * (10.0 + x * (-15.0 + 6.0 * x))
+    dsigma = 30.0 * x**2 * (1.0 - x) ** 2
+    d2sigma = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x)
     return sigma, dsigma, d2sigma
 
 
@@ -311,7 +311,8 @@ class Hover(SetpointSequence):
         if step_position is None:
             super().__init__(position, [], np.empty((0, 3)), yaw, transition_time)
         else:
-            super().__init__(position, [step_time], [step_position], yaw, transition_time)
+            steps = np.asarray(step_position, dtype=float).reshape(1, 3)
+            super().__init__(position, [step_time], steps, yaw, transition_time)
 
 
 class Square(SetpointSequence):
