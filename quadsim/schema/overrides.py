@@ -116,6 +116,9 @@ def conflicts(
     """A problem for each ``--set`` item that sets a field one of ``varied`` also sets
     (:func:`_touches`).
 
+    The value a sweep or a tuning run writes would silently replace the ``--set`` one (or a
+    part of it), so the pair is refused, naming both.
+
     Parameters
     ----------
     overrides : sequence of Override
@@ -123,9 +126,6 @@ def conflicts(
     varied : dict
         What else sets fields of the same scenario: a label (e.g. ``the sweep parameter
         'mass'``) -> its addresses.
-
-    The value a sweep or a tuning run writes would silently replace the ``--set`` one (or a
-    part of it), so the pair is refused, naming both.
     """
     problems = []
     for o in overrides:
