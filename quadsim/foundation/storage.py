@@ -281,7 +281,7 @@ def owner_record() -> dict[str, Any]:
 
 
 def owner_gone(record: dict[str, Any]) -> bool:
-    """True only if the process of an owner ``record`` provably no longer runs.
+    """True only if the process of an owner ``record`` provably has ended.
 
     A record from another host cannot be checked from here (the folder may be on a shared
     file system) and counts as running, as does a process that exists but belongs to another
@@ -447,6 +447,6 @@ def publish_folder(final: Path, fill: Callable[[Path], None]) -> Path:
             where = str(final) + exc.source[len(str(tmp)) :]
             raise StorageError(where, exc.problems) from None
         raise
-    # After the rename the folder is no longer temporary; the owner file has done its job.
+    # After the rename the folder is the result; the owner file has done its job.
     (target / OWNER_FILE).unlink(missing_ok=True)
     return target

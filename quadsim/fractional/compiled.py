@@ -19,8 +19,8 @@ Reproducibility: the near field (:func:`_near4`) and the loop's far-field segmen
 partial sums; how many depends on the vector width it picks for the CPU. So results are
 bitwise the same from run to run, thread count to thread count and batch to batch on one
 machine, and agree to round-off (about 1e-16 relative) between machines of different vector
-widths. Without it the loop was 1.5x slower (FOSMC, 2048 lanes x 500 steps: 941-971 against
-608-641 ns CPU per vehicle-step, same run).
+widths. Strict left-to-right sums make the loop about 1.5x slower (FOSMC, 2048 lanes x 500
+steps, CPU per vehicle-step; ``python benchmarks/bench_loop_cpu.py``).
 
 A bank holds the rows ``r = 4 j + c`` (lane j, channel c). Fields a method does not use are
 1 x 1 placeholders, so every bank has the same numba type and one compiled loop serves every
@@ -64,7 +64,7 @@ LOOP_SEGMENT = 256
 
 #: Target size (doubles) of the zero-padded input block of one far-field FFT: a few hundred
 #: rows per transform keep the block and its spectrum in cache; one transform over thousands
-#: of lanes made temporaries of tens of MB and was 2x slower. Each row's transform is the same
+#: of lanes makes temporaries of tens of MB and is about 2x slower. Each row's transform is the same
 #: whatever the rows around it, so the blocking changes no value.
 FFT_VALUES = 2**18
 

@@ -212,7 +212,7 @@ class SetpointSequence(Trajectory):
     transition_time : float, optional
         Duration of each smoothed transition [s]; 0 for ideal steps. When it exceeds the gap
         between two switches the transitions overlap and still sum exactly, but the hold
-        segments then no longer reach their final value.
+        segments then stop short of their final value.
     """
 
     def __init__(

@@ -1,4 +1,4 @@
-"""A diverged run is reported by the CLI, and fails it on request (issue 11, item 4)."""
+"""A diverged run is reported by the CLI, and fails it on request."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""Result folders: what a killed run leaves is cleaned up, and provenance names the commit
-(issue 11, items 6 and 8)."""
+"""Result folders: what a killed run leaves is cleaned up, and provenance names the commit."""
 
 from __future__ import annotations
 
@@ -96,7 +95,7 @@ def test_next_run_removes_the_partial_folder_of_a_killed_run_only(tmp_path):
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 def test_a_built_wheel_records_its_commit(tmp_path):
-    """Issue 11: after a non-editable install, runs recorded git_commit: null."""
+    """A run from a wheel built in a checkout records the checkout's commit."""
     head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True)
     if head.returncode != 0:
         pytest.skip("not a git checkout")

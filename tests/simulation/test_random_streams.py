@@ -1,7 +1,7 @@
 """Common random numbers: every random stream is keyed by an explicit seed and a stream name.
 
-The first test is the defect of issue 12: before named streams, turbulence was seeded from the
-scenario's fingerprint, so the same ``seed`` with another plant mass flew different gusts.
+The first test: the same ``seed`` with another plant mass flies the same gusts (a stream seeded
+from the scenario's fingerprint would give every plant mass its own turbulence).
 """
 
 from __future__ import annotations
