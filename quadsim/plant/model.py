@@ -187,6 +187,27 @@ def plant_derivative(y, u, m, inertia, drag, rot_drag, g, jr_omega, wind, force,
     dx[11] = ((ix - iy) * p * q - rot_drag[2] * r + u[3] + torque[2]) / iz
 
 
+@jit(inline="always")
+def ground_contact(y, height):
+    r"""The opt-in ground: keep the state ``y`` (12,) on or above the plane z = ``height`` [m].
+
+    A unilateral constraint enforced after each RK4 step by projection: a state below the
+    plane is put on it, and its downward velocity removed,
+
+    .. math::
+
+        z < z_g \;\Rightarrow\; z \leftarrow z_g,\quad \dot z \leftarrow \max(\dot z, 0),
+
+    a perfectly inelastic, frictionless contact (no bounce, no penetration; horizontal motion,
+    attitude and rates are left to the equations of motion). A vehicle resting on the ground
+    with less thrust than weight stays there; one with more lifts off in the next step.
+    """
+    if y[2] < height:
+        y[2] = height
+        if y[5] < 0.0:
+            y[5] = 0.0
+
+
 @jit
 def _derivative_batch(state, inputs, mass, inertia, drag, rot_drag, gravity, jr_omega, exo, out):
     wind, force, torque = exo

@@ -225,6 +225,16 @@ class FractionalSpec(StrictModel):
         check_options(self.method, self.options, dt)
 
 
+class GroundSpec(StrictModel):
+    """An opt-in ground plane the vehicle cannot go below (``quadsim.plant.model.ground_contact``:
+    a perfectly inelastic, frictionless contact enforced after every RK4 step)."""
+
+    enabled: bool = Field(False, description="put the ground plane in the plant (off: none)")
+    height: float = Field(
+        0.0, ge=-1e4, le=1e4, description="height z of the ground plane [m], in [-1e4, 1e4]"
+    )
+
+
 class EnvelopeSpec(StrictModel):
     """Sanity envelope: a run leaving it is flagged ``diverged`` and frozen."""
 
@@ -298,6 +308,10 @@ class Scenario(StrictModel):
     )
     sensors: SensorSpec | None = Field(
         None, description="measurement noise, bias and delay (none: controllers see the truth)"
+    )
+    ground: GroundSpec = Field(
+        default_factory=GroundSpec,
+        description="ground plane the plant cannot go below (off by default: free flight)",
     )
 
     _fingerprint_token: str = PrivateAttr("")
@@ -398,10 +412,11 @@ class Scenario(StrictModel):
     def resolved(self) -> dict[str, Any]:
         """The fully resolved scenario (presets expanded, defaults filled) as plain data.
 
-        The hardware models are left out while they are off, and the wind's unused extensions
-        (:meth:`WindSpec.omit_unused`), so that the fingerprints of scenarios written before
-        they existed do not change. (Done here rather than in a pydantic wrap serializer,
-        which would call back into Python on every dump, ``model_dump_json`` included.)
+        The hardware models and the ground are left out while they are off, and the wind's
+        unused extensions (:meth:`WindSpec.omit_unused`), so that the fingerprints of
+        scenarios written before they existed do not change. (Done here rather than in a
+        pydantic wrap serializer, which would call back into Python on every dump,
+        ``model_dump_json`` included.)
         """
         data = self.model_dump(mode="json", by_alias=True)
         if not self.rotors.enabled:
@@ -410,6 +425,8 @@ class Scenario(StrictModel):
             data.pop("sensors", None)
         if self.thrust_limit is None:
             data.pop("thrust_limit", None)
+        if not self.ground.enabled:
+            data.pop("ground", None)
         WindSpec.omit_unused(data["wind"])
         return data
 

@@ -12,6 +12,12 @@ is frozen at the last good value, its inputs are zeroed, its recorded signals af
 are NaN and its metrics are NaN; the other lanes are unaffected, because every lane runs its
 own arithmetic.
 
+The loop computes every metric online (:mod:`quadsim.simulation.online_metrics`) and keeps a
+lane's samples only when they are asked for (:mod:`quadsim.simulation.records`): for a time
+series to write, at its decimation, or as the full-rate records of :meth:`BatchSimulation.run`.
+The summary (:mod:`quadsim.simulation.summary`) and time-series (:mod:`.timeseries`) tables are
+made from them; :mod:`.memory` says what a batch needs.
+
 Optional blocks sit in the loop only for the lanes whose scenarios ask for them: sensors
 (:mod:`quadsim.plant.sensors`) between the plant state and the controllers, which then see a noisy,
 biased, delayed measurement; rotors (:mod:`quadsim.plant.rotors`) between the controllers and the
@@ -25,7 +31,6 @@ it to 1e-12 (``tests/simulation/test_compiled_equals_oracle.py``).
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -37,31 +42,41 @@ import numpy as np
 from ..controllers import registry
 from ..controllers.base import N_CASCADE_STATE, cascade_params
 from ..foundation.allocator import POOL, owner, tune_allocator
-from ..foundation.errors import FieldProblem, ScenarioError
 from ..fractional import make_online_operator
-from ..fractional.factory import bytes_per_sample
 from ..plant.integrators import RK4
-from ..plant.model import INPUT_NAMES, PHI, PSI, STATE_NAMES, THETA, VehicleParams
+from ..plant.model import PHI, THETA, VehicleParams
 from ..plant.sensors import STATE_GROUPS, SensorNoise, sensor_seed_sequence
 from ..plant.wind import scenario_wind_series
 from ..schema import Scenario, VehicleSpec
 from ..schema.scenario import SinusoidDisturbance, StepDisturbance
 from . import loop
-from . import metrics as metric_fns
+from . import online_metrics as online
+from . import records as kept
+from .memory import MEMORY_SHARE, SeriesRequest, bytes_per_lane, check_memory, series_of
+from .metrics import MetricSettings
+from .records import RunOutput
+from .summary import summarize, summary_columns
+from .timeseries import timeseries_columns, timeseries_frame
 
 if TYPE_CHECKING:
     import pandas as pd
 
+__all__ = [
+    "MEMORY_SHARE",
+    "BatchSimulation",
+    "Lane",
+    "RunOutput",
+    "SimulationResult",
+    "bytes_per_lane",
+    "simulate",
+    "summarize",
+    "summary_columns",
+    "timeseries_columns",
+    "timeseries_frame",
+]
+
 ProgressCallback = Callable[[int, int], None]
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-#: Per sample and lane, the doubles every lane holds: 12 states, 4 inputs, the cascade's
-#: diagnostics (phi_d, theta_d, guard), and about 8 of the summary's temporaries (tilt, guard,
-#: broadcast references, error signals of a block).
-RECORD_DOUBLES = 12 + 4 + len(loop.STANDARD_DIAGNOSTICS) + 8
-#: What one run may hold in memory at most, as a share of the memory available when it starts.
-MEMORY_SHARE = 0.8
-#: Samples x lanes of one block of :func:`summarize` (2**19 doubles, 4 MiB: an L2 cache).
-_SUMMARY_BLOCK_VALUES = 2**19
 
 
 _PARAM_FIELDS = ("mass", "inertia", "drag", "rot_drag", "rotor_inertia", "gravity")
@@ -145,8 +160,19 @@ class BatchSimulation:
     controllers : list of (type of Controller, ndarray of lane ids)
         One group per controller type present.
     diagnostic_names : tuple of str
-        Every per-sample diagnostic recorded: the cascade's, then the laws' (NaN on the lanes
+        Every per-sample diagnostic kept: the cascade's, then the laws' (NaN on the lanes
         of a type that does not produce it).
+    controller_specs : list of ControllerSpec
+        Each lane's controller.
+    metric_settings : MetricSettings
+        The settings the lanes share (the steady-state window and settling band are each
+        run's own, in :attr:`metric_plan`).
+    metric_plan : MetricPlan
+        What the online metrics need (:func:`quadsim.simulation.online_metrics.metric_plan`).
+
+    The constructor refuses a batch whose time series (the scenarios' ``output``) cannot fit
+    in memory (:func:`quadsim.simulation.memory.check_memory`); :meth:`integrate` and
+    :meth:`run` check again for the samples they are asked to keep.
     """
 
     def __init__(self, scenarios: Sequence[Scenario]):
@@ -171,7 +197,10 @@ class BatchSimulation:
         run_of_lane = np.array([lane.run for lane in self.lanes])
         self.run_of_lane = run_of_lane
         self.backend = "numba"
-        _check_memory(self.scenarios)
+        check_memory(self.scenarios, "output")
+        self.controller_specs = [
+            self.scenarios[lane.run].controllers[lane.controller] for lane in self.lanes
+        ]
 
         self.design = vehicle_params([self.scenarios[lane.run].vehicle for lane in self.lanes])
         plants = [s.plant.updates(s.vehicle) for s in self.scenarios]
@@ -193,6 +222,8 @@ class BatchSimulation:
         bounds[:, 8] = np.inf  # yaw is not wrapped and may grow on a circle
         bounds[:, 9:12] = np.array([e.rate for e in env])[:, None]
         self.envelope = bounds
+        self.metric_settings = MetricSettings()
+        self.metric_plan = self._metric_plan()
 
     # -- construction -------------------------------------------------------------------------
 
@@ -347,32 +378,71 @@ class BatchSimulation:
             else:
                 state[i, 8] = self.ref_yaw[0, idx[i]]
             state[i, 9:12] = init.rates
+        # A start below the ground is put on it (quadsim.plant.model.ground_contact).
+        ground = self._ground_height(-np.inf)
+        below = state[:, 2] < ground
+        state[below, 2] = ground[below]
+        state[below, 5] = np.maximum(state[below, 5], 0.0)
         return state
 
     # -- the loop -----------------------------------------------------------------------------
 
-    def run(self, progress: ProgressCallback | None = None) -> dict[str, np.ndarray]:
-        """Integrate every lane over the whole time grid; returns the full-rate records.
+    def _metric_plan(self) -> online.MetricPlan:
+        runs = self.run_of_lane
+        specs = [s.metrics for s in self.scenarios]
+        window = np.array([m.ss_window for m in specs])[runs]
+        band = np.array([m.settling_band for m in specs])[runs]
+        duration = self.scenarios[0].duration
+        segments = [trajectory.step_segments(duration) for trajectory in self.trajectories]
+        return online.metric_plan(self.t, segments, window, band, self._ground_height(0.0),
+                                  self.metric_settings)  # fmt: skip
 
-        Every record is indexed (sample, lane, ...): ``states`` (N+1, L, 12), ``inputs``
-        (N+1, L, 4), one (N+1, L) array per diagnostic (:attr:`diagnostic_names`),
-        ``diverged_at`` (L,), the first sample outside the envelope or -1, and with rotors
-        ``rotor_speed`` (N+1, L, 4) and ``rotor_saturated``, with sensors ``measured``
-        (N+1, L, 12). They are views of component-major arrays, so index them, don't rely on
-        strides.
+    def _ground_height(self, without: float) -> np.ndarray:
+        """Each lane's ground height [m]; ``without`` for the lanes without a ground."""
+        heights = [s.ground.height if s.ground.enabled else without for s in self.scenarios]
+        return np.array(heights, dtype=float)[self.run_of_lane]
+
+    def _series_every(self, request: SeriesRequest) -> tuple[np.ndarray, bool]:
+        """Each lane's decimation (0: no series) and whether the input extremes are kept."""
+        per_run = [series_of(s, request) for s in self.scenarios]
+        every = np.array([d for d, _ in per_run], dtype=np.int64)[self.run_of_lane]
+        return every, any(x for _, x in per_run)
+
+    def integrate(
+        self, progress: ProgressCallback | None = None, series: SeriesRequest = "output"
+    ) -> RunOutput:
+        """Integrate every lane over the whole time grid, computing its metrics online.
+
+        Parameters
+        ----------
+        progress : callable, optional
+            ``progress(step, n_steps)``, about 200 times per run.
+        series : {"output", "full"}, int or None
+            The samples to keep (:mod:`quadsim.simulation.records`): those of each scenario's
+            time series (default), every sample of every lane (the full-rate records, see
+            :meth:`run`), every ``series``-th sample of every lane, or none.
+
+        Returns
+        -------
+        RunOutput
+            The accumulators of the online metrics (:func:`quadsim.simulation.summary.summarize`
+            makes the summary of them), each lane's divergence sample and the series.
         """
+        if series != "output":
+            check_memory(self.scenarios, series)
         tune_allocator()  # mid-sized temporaries from reused memory, not fresh pages
         n_lanes, n_samples = len(self.lanes), self.n_steps + 1
-        rotors, sensors = self.rotor_lanes.size > 0, self.sensor_lanes.size > 0
         names = self.diagnostic_names
-        records = loop.Records(
-            states=POOL.empty((12, n_lanes, n_samples)),
-            inputs=POOL.empty((4, n_lanes, n_samples)),
-            diag=POOL.empty((len(names), n_lanes, n_samples)),
-            rotor_speed=POOL.full((4, n_lanes, n_samples), np.nan) if rotors else _EMPTY[4],
-            rotor_saturated=POOL.full((1, n_lanes, n_samples), np.nan) if rotors else _EMPTY[1],
-            measured=POOL.full((12, n_lanes, n_samples), np.nan) if sensors else _EMPTY[12],
-        )
+        every, extremes = self._series_every(series)
+        with_series = every > 0
+        buffers = kept.allocate_series(
+            every, n_samples, len(names),
+            rotors=bool(np.any(self.hardware.rotor_on & with_series)),
+            sensors=bool(np.any(self.hardware.sensor_on & with_series)),
+            extremes=extremes,
+        )  # fmt: skip
+        plan = self.metric_plan
+        acc, seg = online.new_accumulators(n_lanes, plan)
         status = loop.Status(
             state=np.ascontiguousarray(self.initial_state, dtype=float).copy(),
             alive=np.ones(n_lanes, dtype=np.bool_),
@@ -384,8 +454,8 @@ class BatchSimulation:
             slots = np.array([names.index(n) for n in cls.diagnostics], dtype=np.int64)
             missing = [i for i in range(len(loop.STANDARD_DIAGNOSTICS), len(names))
                        if i not in slots]  # fmt: skip
-            if missing:
-                records.diag[np.ix_(missing, ids)] = np.nan
+            for i in ids[with_series[ids]] if missing else ():
+                buffers.diag[missing, kept.lane_columns(buffers, i, n_samples)] = np.nan
             for op in operators:
                 op.reset()
             start = status.state[ids]
@@ -412,7 +482,7 @@ class BatchSimulation:
 
         chunks = {op.chunk_length for _, _, _, _, ops in self._groups for op in ops}
         chunks.discard(None)
-        chunk = min(chunks) if chunks else 256
+        chunk = min(chunks) if chunks else 512
         if any(c % chunk for c in chunks):
             raise RuntimeError("fractional operators of one batch must share near_field")
         rk = RK4()
@@ -420,8 +490,9 @@ class BatchSimulation:
                          np.ascontiguousarray(rk.A, dtype=float),
                          np.ascontiguousarray(rk.b, dtype=float),
                          np.ascontiguousarray(rk.c, dtype=float))  # fmt: skip
+        metrics = loop.Metrics(plan, acc, seg)
         shared = (grid, self._refs(), self._plant(), self._exo(n_samples), self.hardware,
-                  records, status)  # fmt: skip
+                  buffers, metrics, status)  # fmt: skip
         noise = self._sensor_noise
 
         def before_chunk(k0: int, k1: int) -> loop.Hardware:
@@ -429,23 +500,23 @@ class BatchSimulation:
 
         loop.run_chunks(runs, n_samples, chunk, shared,
                         before_chunk if noise is not None else None, progress)  # fmt: skip
-
         diverged_at = status.diverged_at
-        states = records.states.transpose(2, 1, 0)
-        inputs = records.inputs.transpose(2, 1, 0)
-        diag = records.diag.transpose(0, 2, 1)
-        out = {"states": states, "inputs": inputs, "diverged_at": diverged_at}
-        out.update({name: diag[i] for i, name in enumerate(names)})
-        if rotors:
-            out["rotor_speed"] = records.rotor_speed.transpose(2, 1, 0)
-            out["rotor_saturated"] = records.rotor_saturated[0].T
-        if sensors:
-            out["measured"] = records.measured.transpose(2, 1, 0)
-        for i in np.flatnonzero(diverged_at >= 0):
-            for values in out.values():
-                if values is not diverged_at:
-                    values[diverged_at[i] :, i] = np.nan
-        return out
+        kept.mask_after_divergence(buffers, diverged_at, n_samples)
+        return RunOutput(plan, acc, seg, diverged_at, buffers if with_series.any() else None)
+
+    def run(self, progress: ProgressCallback | None = None) -> dict[str, np.ndarray]:
+        """Integrate every lane over the whole time grid; returns the full-rate records.
+
+        Every record is indexed (sample, lane, ...): ``states`` (N+1, L, 12), ``inputs``
+        (N+1, L, 4), one (N+1, L) array per diagnostic (:attr:`diagnostic_names`),
+        ``diverged_at`` (L,), the first sample outside the envelope or -1, and with rotors
+        ``rotor_speed`` (N+1, L, 4) and ``rotor_saturated``, with sensors ``measured``
+        (N+1, L, 12). They are views of component-major arrays, so index them, don't rely on
+        strides. They cost (27 + diagnostics) doubles per lane and sample; :meth:`integrate`
+        keeps only what is asked for. ``summarize(sim, records)`` gives their summary.
+        """
+        result = self.integrate(progress, series="full")
+        return full_records(self, result)
 
     def release_buffers(self) -> list[np.ndarray]:
         """Detach the fractional operators' large buffers (see
@@ -470,7 +541,8 @@ class BatchSimulation:
     def _plant(self) -> loop.Plant:
         p = self.plant
         return loop.Plant(*(np.ascontiguousarray(a, dtype=float) for a in (
-            p.mass, p.inertia, p.drag, p.rot_drag, p.rotor_inertia, p.gravity)))  # fmt: skip
+            p.mass, p.inertia, p.drag, p.rot_drag, p.rotor_inertia, p.gravity,
+            self._ground_height(np.nan))))  # fmt: skip
 
     def _exo(self, n_samples: int) -> loop.Exo:
         n_lanes, n_dist = len(self.lanes), len(self.disturbances)
@@ -498,84 +570,12 @@ class BatchSimulation:
         )
 
 
-#: Placeholder records of absent hardware (same rank and dtype, never written).
-_EMPTY = {n: np.zeros((n, 1, 1)) for n in (1, 4, 12)}
-
-
-def bytes_per_lane(scenario: Scenario, controller_type: str) -> int:
-    """Estimated peak bytes of one lane: full-rate records plus fractional operator state.
-
-    Derived from the controller's declaration: its diagnostics (recorded per sample) and its
-    fractional operators (four channels each, at the scenario's method's cost).
-    """
-    cls = registry.get(controller_type)
-    samples = scenario.n_steps + 1
-    doubles = RECORD_DOUBLES + len(cls.diagnostics)
-    if scenario.rotors.enabled:
-        doubles += 5
-    if scenario.sensors is not None:
-        doubles += 12
-    total = 8 * samples * doubles
-    per_channel = bytes_per_sample(scenario.fractional.method, samples, scenario.fractional.options)
-    return int(total + cls.n_fractional * 4 * per_channel * samples)
-
-
-def _available_memory() -> int | None:
-    """Bytes of memory available to a new allocation (MemAvailable), None if unknown."""
-    try:
-        with open("/proc/meminfo") as meminfo:
-            for line in meminfo:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def _check_memory(scenarios: Sequence[Scenario]) -> None:
-    """Refuse, before allocating anything, a batch whose records cannot fit in memory."""
-    need = sum(bytes_per_lane(s, c.type) for s in scenarios for c in s.controllers)
-    available = _available_memory()
-    if available is not None and need > MEMORY_SHARE * available and POOL.idle_bytes:
-        POOL.clear()  # the idle arrays of earlier batches go back to the system first
-        available = _available_memory()
-    if available is None or need <= MEMORY_SHARE * available:
-        return
-    first = scenarios[0]
-    raise ScenarioError(
-        first.name,
-        [
-            FieldProblem(
-                "duration",
-                f"the run needs about {need / 2**30:.1f} GiB for its full-rate records "
-                f"({first.n_steps + 1} samples of {len(scenarios)} run(s)), more than "
-                f"{MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB available",
-                "a shorter duration, a larger dt, fewer controllers, or a sweep "
-                "(quadsim sweep --max-memory) that runs the points in chunks",
-            )
-        ],
-    )
-
-
 def _per_state(groups) -> np.ndarray:
     """A sensor noise/bias spec as one value per state component, shape (12,)."""
     out = np.empty(12)
     for name, columns in STATE_GROUPS.items():
         out[columns] = getattr(groups, name)
     return out
-
-
-def _lane_selector(ids: np.ndarray, shared: bool = False) -> slice | np.ndarray:
-    """``ids`` as a slice when they are consecutive (basic indexing gives views); with
-    ``shared``, a length-1 slice when all ids are equal (its rows broadcast over the lanes)."""
-    if shared and ids.size and np.all(ids == ids[0]):
-        return slice(int(ids[0]), int(ids[0]) + 1)
-    if ids.size and np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size)):
-        return slice(int(ids[0]), int(ids[0]) + ids.size)
-    return ids
 
 
 def disturbance_value(d: StepDisturbance | SinusoidDisturbance, t: float) -> float:
@@ -590,238 +590,29 @@ def disturbance_value(d: StepDisturbance | SinusoidDisturbance, t: float) -> flo
 # -- results ---------------------------------------------------------------------------------
 
 
-def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFrame:
-    """The summary table: one row per lane with its metrics."""
-    import pandas as pd
+def full_records(sim: BatchSimulation, result: RunOutput) -> dict[str, np.ndarray]:
+    """The full-rate records of a run with ``series="full"``, as :meth:`BatchSimulation.run`
+    returns them: views (sample, lane, ...) of the component-major series."""
+    series = result.series
+    n_lanes, n_samples = len(sim.lanes), sim.n_steps + 1
+    if series is None or not np.all(series.every == 1) or np.any(series.offset < 0):
+        raise ValueError("full-rate records need a run that kept every sample of every lane")
 
-    return pd.DataFrame(summary_columns(sim, records))
+    def per_lane(values: np.ndarray) -> np.ndarray:
+        return values.reshape(values.shape[0], n_lanes, n_samples)
 
-
-def summary_columns(
-    sim: BatchSimulation, records: dict[str, np.ndarray]
-) -> dict[str, np.ndarray | list]:
-    """The columns of :func:`summarize`'s table."""
-    t = sim.t
-    states, inputs = records["states"], records["inputs"]
-    n_lanes = len(sim.lanes)
-    columns: dict[str, np.ndarray | list] = {}
-    # One fingerprint per run, not per lane: each is a JSON dump and a hash of the scenario.
-    fingerprints = [s.fingerprint() for s in sim.scenarios]
-    columns["run_id"] = [fingerprints[lane.run] for lane in sim.lanes]
-    columns["scenario"] = [sim.scenarios[lane.run].name for lane in sim.lanes]
-    columns["run_index"] = np.array([lane.run for lane in sim.lanes])
-    specs = [sim.scenarios[lane.run].controllers[lane.controller] for lane in sim.lanes]
-    columns["controller"] = [s.name for s in specs]
-    columns["controller_type"] = [s.type for s in specs]
-    columns["design_mass"] = sim.design.mass
-    columns["plant_mass"] = sim.plant.mass
-
-    metric_rows: dict[str, np.ndarray] = {}
-    # Metrics are per lane, so they are computed a block of lanes at a time: each block's
-    # temporaries (a few per metric, N x block doubles each) stay in cache and are recycled by
-    # the allocator, where whole-batch temporaries of hundreds of MB are fresh pages at every
-    # operation (at 4096 lanes x 2000 steps, blocks took summarize from 2.6 s to 1.7-1.9 s).
-    block = max(8, _SUMMARY_BLOCK_VALUES // t.size)
-    blocks = []
-    for u_traj in range(len(sim.trajectories)):
-        ids = np.flatnonzero(sim.traj_of_lane == u_traj)
-        blocks += [(u_traj, ids[i : i + block]) for i in range(0, ids.size, block)]
-
-    def tracking_block(
-        item: tuple[int, np.ndarray, tuple[str, ...]],
-    ) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        u_traj, lane_ids, axes = item
-        rows = _lane_selector(lane_ids)  # a slice when consecutive: views, not gathers
-        run0 = sim.scenarios[sim.lanes[lane_ids[0]].run]
-        settings = metric_fns.MetricSettings(
-            ss_window=run0.metrics.ss_window, settling_band=run0.metrics.settling_band
-        )
-        segments = sim.trajectories[u_traj].step_segments(run0.duration)
-        out = []
-        for axis in axes:
-            if axis in ("x", "y", "z"):
-                j = "xyz".index(axis)
-                output, reference = states[:, rows, j], sim.ref_pos[:, u_traj, j][:, None]
-            elif axis == "psi":
-                output, reference = states[:, rows, PSI], sim.ref_yaw[:, u_traj][:, None]
-            else:
-                angle = PHI if axis == "phi" else THETA
-                output, reference = states[:, rows, angle], records[f"{axis}_d"][:, rows]
-            reference = np.broadcast_to(reference, output.shape)
-            axis_segments = [s for s in segments if s.axis == AXIS_INDEX.get(axis, -1)]
-            values = metric_fns.tracking_metrics(t, output, reference, axis_segments, settings)
-            out += [(f"{axis}_{name}", lane_ids, v) for name, v in values.items()]
-        return out
-
-    max_tilt, guard_fraction = np.empty(n_lanes), np.empty(n_lanes)
-
-    def lane_block(start: int) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        rows = slice(start, min(n_lanes, start + block))
-        lane_ids = np.arange(rows.start, rows.stop)
-        out = []
-        for j, name in enumerate(INPUT_NAMES):
-            values = metric_fns.input_metrics(t, inputs[:, rows, j])
-            out += [(f"{name}_{metric}", lane_ids, v) for metric, v in values.items()]
-        with np.errstate(invalid="ignore"):
-            cos_tilt = np.cos(states[:, rows, PHI])
-            cos_tilt *= np.cos(states[:, rows, THETA])
-            # The tilt arccos(cos_tilt) is non-finite exactly where cos_tilt is NaN (a
-            # non-finite attitude), and arccos decreases, so the largest tilt is that of the
-            # smallest cos_tilt: one arccos per lane instead of one per sample.
-            finite = ~np.isnan(cos_tilt).any(axis=0)
-            smallest = cos_tilt.min(axis=0)
-            tilt = np.degrees(np.arccos(np.clip(smallest, -1.0, 1.0)))
-        max_tilt[rows] = np.where(finite, tilt, np.nan)
-        guard_fraction[rows] = np.where(
-            finite, np.nan_to_num(records["guard"][:, rows]).mean(axis=0), np.nan
-        )
-        return out
-
-    # The blocks are independent and their numpy work releases the GIL: they run on the
-    # loop's threads (results merged here, in block order, so the table is the same).
-    # With fewer blocks than threads (a handful of lanes is one block), one task per block
-    # and tracked signal, so that the threads share its six signals; otherwise one per block
-    # (its signals one after the other: fewer, larger tasks, measured 0.01 s faster at 4096).
-    if len(blocks) < loop.threads():
-        tasks = [(tracking_block, (u, ids, TRACKED[i:i + 1])) for u, ids in blocks
-                 for i in range(len(TRACKED))]  # fmt: skip
-    else:
-        tasks = [(tracking_block, (u, ids, TRACKED)) for u, ids in blocks]
-    tasks += [(lane_block, start) for start in range(0, n_lanes, block)]
-    for result in loop.map_on_threads(lambda task: task[0](task[1]), tasks):
-        for key, lane_ids, v in result:
-            _put(metric_rows, key, lane_ids, v, n_lanes)
-    # The paper's model has no actuator limit: a thrust below zero is what the law commands
-    # and the plant receives unless ``thrust_limit`` (or the rotor model) clips it.
-    u1 = inputs[:, :, 0]
-    with np.errstate(invalid="ignore"):
-        negative = (u1 < 0).mean(axis=0)
-    metric_rows["thrust_negative_fraction"] = np.where(
-        np.isfinite(u1).all(axis=0), negative, np.nan
-    )
-    metric_rows["max_tilt_deg"] = max_tilt
-    metric_rows["guard_fraction"] = guard_fraction
-    if "rotor_saturated" in records:
-        # Fraction of samples with any rotor clipped; NaN without rotors or after divergence.
-        saturated = records["rotor_saturated"]
-        metric_rows["rotor_saturation_fraction"] = np.where(
-            np.isfinite(saturated).all(axis=0), np.nan_to_num(saturated).mean(axis=0), np.nan
-        )
-    diverged_at = records["diverged_at"]
-    metric_rows["diverged"] = diverged_at >= 0
-    metric_rows["t_diverged"] = np.where(diverged_at >= 0, diverged_at * sim.dt, np.nan)
-    columns.update(metric_rows)
-    return columns
-
-
-#: The signals whose tracking metrics the summary holds, in its column order.
-TRACKED = ("x", "y", "z", "phi", "theta", "psi")
-
-
-def _put(rows: dict[str, np.ndarray], key: str, ids: np.ndarray, v: np.ndarray, n: int) -> None:
-    if key not in rows:
-        rows[key] = np.full(n, np.nan)
-    rows[key][ids] = v
-
-
-def timeseries_frame(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFrame:
-    """The long time-series table, decimated as each run's ``output`` asks."""
-    import pandas as pd
-
-    return pd.DataFrame(timeseries_columns(sim, records))
-
-
-def timeseries_columns(
-    sim: BatchSimulation, records: dict[str, np.ndarray]
-) -> dict[str, np.ndarray | list]:
-    """The columns of :func:`timeseries_frame`'s table: each lane's block of rows, one after
-    the other; a column some lanes lack (sensors or rotors on some runs only) is NaN there."""
-    states, inputs = records["states"], records["inputs"]
-    lanes = [i for i, lane in enumerate(sim.lanes) if sim.scenarios[lane.run].output.timeseries]
-    if not lanes:
-        return {"run_id": [], "controller": [], "step": [], "t": []}
-    # Once per run with a time series, in this thread (a fingerprint is Python work).
-    runs = {sim.lanes[i].run for i in lanes}
-    fingerprints = {r: sim.scenarios[r].fingerprint() for r in sorted(runs)}
-
-    def lane_columns(i: int) -> dict[str, np.ndarray | str]:
-        lane = sim.lanes[i]
-        scenario = sim.scenarios[lane.run]
-        out = scenario.output
-        keep = np.arange(0, sim.n_steps + 1, out.decimation)
-        u_traj = sim.traj_of_lane[i]
-        cols: dict[str, np.ndarray | str] = {
-            "run_id": fingerprints[lane.run],
-            "controller": scenario.controllers[lane.controller].name,
-            "step": keep,
-            "t": sim.t[keep],
-        }
-        groups = set(out.signals)
-        ref_pos = sim.ref_pos[keep, u_traj]
-        ref_att = np.column_stack(
-            [records["phi_d"][keep, i], records["theta_d"][keep, i], sim.ref_yaw[keep, u_traj]]
-        )
-        if "state" in groups:
-            for j, name in enumerate(STATE_NAMES):
-                cols[name] = states[keep, i, j]
-            if scenario.sensors is not None:  # what the controllers saw
-                for j, name in enumerate(STATE_NAMES):
-                    cols[f"{name}_meas"] = records["measured"][keep, i, j]
-        if "reference" in groups:
-            for j, name in enumerate(("x", "y", "z")):
-                cols[f"{name}_ref"] = ref_pos[:, j]
-            for j, name in enumerate(("phi", "theta", "psi")):
-                cols[f"{name}_ref"] = ref_att[:, j]
-        if "error" in groups:
-            for j, name in enumerate(("x", "y", "z")):
-                cols[f"e_{name}"] = ref_pos[:, j] - states[keep, i, j]
-            for j, name in enumerate(("phi", "theta", "psi")):
-                cols[f"e_{name}"] = ref_att[:, j] - states[keep, i, 6 + j]
-        if "input" in groups:
-            # Each kept sample k also carries the extremes of the inputs over the samples it
-            # stands for, [k, k + decimation): a switching law chatters from sample to sample,
-            # and the kept sample alone aliases that into a constant-looking offset.
-            low = np.minimum.reduceat(inputs[:, i, :], keep, axis=0)
-            high = np.maximum.reduceat(inputs[:, i, :], keep, axis=0)
-            for j, name in enumerate(INPUT_NAMES):
-                cols[name] = inputs[keep, i, j]
-                cols[f"{name}_min"] = low[:, j]
-                cols[f"{name}_max"] = high[:, j]
-            if scenario.rotors.enabled:
-                for j in range(4):
-                    cols[f"w{j + 1}"] = records["rotor_speed"][keep, i, j]
-                cols["rotor_saturated"] = records["rotor_saturated"][keep, i]
-        if "wind" in groups:
-            for j, name in enumerate(("x", "y", "z")):
-                cols[f"wind_{name}"] = (
-                    np.full(keep.size, sim.wind[i, j])
-                    if sim.wind_series is None
-                    else sim.wind_series[keep, lane.run, j]
-                )
-        if "diagnostics" in groups:
-            for name in sim.diagnostic_names:
-                cols[name] = records[name][keep, i]
-        return cols
-
-    # Each lane's gathers and reductions release the GIL: a few lanes share the loop's threads.
-    return _stack_blocks(loop.map_on_threads(lane_columns, lanes))
-
-
-def _stack_blocks(blocks: list[dict[str, np.ndarray | str]]) -> dict[str, np.ndarray | list]:
-    """One table of the blocks' rows, as ``pandas.concat`` of their frames would give: the
-    columns in order of first appearance; a string value stands for its whole block; a
-    column missing from a block is NaN there (every optional column holds floats)."""
-    lengths = [len(block["step"]) for block in blocks]
-    names = list(dict.fromkeys(name for block in blocks for name in block))
-    out: dict[str, np.ndarray | list] = {}
-    for name in names:
-        if all(isinstance(block.get(name), str) for block in blocks):
-            out[name] = [v for block, n in zip(blocks, lengths, strict=True)
-                         for v in [block[name]] * n]  # fmt: skip
-            continue
-        parts = [np.full(n, np.nan) if name not in block else np.asarray(block[name])
-                 for block, n in zip(blocks, lengths, strict=True)]  # fmt: skip
-        out[name] = np.concatenate(parts)
+    out = {
+        "states": per_lane(series.states).transpose(2, 1, 0),
+        "inputs": per_lane(series.inputs).transpose(2, 1, 0),
+        "diverged_at": result.diverged_at,
+    }
+    diag = per_lane(series.diag).transpose(0, 2, 1)
+    out.update({name: diag[i] for i, name in enumerate(sim.diagnostic_names)})
+    if sim.rotor_lanes.size:
+        out["rotor_speed"] = per_lane(series.rotor_speed).transpose(2, 1, 0)
+        out["rotor_saturated"] = per_lane(series.rotor_saturated)[0].T
+    if sim.sensor_lanes.size:
+        out["measured"] = per_lane(series.measured).transpose(2, 1, 0)
     return out
 
 
@@ -844,13 +635,13 @@ def simulate(
     batch = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
     start = time.perf_counter()
     sim = BatchSimulation(batch)
-    records = sim.run(progress)
-    summary = summary_columns(sim, records)
-    timeseries = timeseries_columns(sim, records)
-    # The large arrays go back to the pool for the next batch (quadsim.foundation.allocator): the
-    # records' own arrays once their views are dropped, and the operators' buffers.
-    owners = list({id(owner(v)): owner(v) for v in records.values()}.values())
-    del records
+    result = sim.integrate(progress)
+    summary = summary_columns(sim, result)
+    timeseries = timeseries_columns(sim, result)
+    # The large arrays go back to the pool for the next batch (quadsim.foundation.allocator):
+    # the series' own arrays, and the operators' buffers.
+    owners = [] if result.series is None else [owner(a) for a in kept.arrays(result.series)]
+    result.series = None
     owners += sim.release_buffers()
     POOL.give(owners)
     return SimulationResult(

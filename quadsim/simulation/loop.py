@@ -28,14 +28,18 @@ Chunks, threads and the far field
     forks after a parallel region aborts, and sweeps fork process pools. :func:`set_threads` (or
     ``QUADSIM_NUM_THREADS``) sets the number.
 
-Records are written component-major, (component, lane, sample): a lane's chunk of each
-component is one contiguous run, and every signal the metrics read, (sample, lane) of one
-component, is a Fortran-ordered view they use without a copy.
+Metrics and records
+    After each chunk, a lane's samples of it (:mod:`quadsim.simulation.records`: a small
+    sample-major buffer) go to the online metrics
+    (:func:`quadsim.simulation.online_metrics.accumulate`) and, for a lane with a series, every
+    ``every``-th of them into that series. Nothing else of a sample is kept, so without series
+    the memory does not grow with the number of steps.
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import re
 import sys
@@ -49,6 +53,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..controllers.base import (
+    COS_PHI,
+    COS_THETA,
     DT,
     MASS,
     N_SIGNALS,
@@ -61,9 +67,11 @@ from ..controllers.base import (
 from ..foundation.jit import bind_dispatchers, numba_module, source_digest
 from ..fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
 from ..plant.integrators import combine, stage_state
-from ..plant.model import plant_derivative
+from ..plant.model import ground_contact, plant_derivative
 from ..plant.rotors import mix_one, rotor_command, rotor_speed_at
 from ..plant.sensors import sensor_measure
+from .online_metrics import N_ACC, accumulate
+from .records import COS_TILT, DIAG, GUARD, INPUT, PHI_D, STATE, THETA_D, Series, chunk_width
 
 __all__ = [
     "MIN_LANES_PER_THREAD",
@@ -73,8 +81,8 @@ __all__ = [
     "Group",
     "Hardware",
     "Plant",
-    "Records",
     "Refs",
+    "Series",
     "Status",
     "compiled_loop",
     "set_threads",
@@ -111,7 +119,8 @@ class Refs(NamedTuple):
 
 
 class Plant(NamedTuple):
-    """The simulated plant of every lane (``quadsim.plant.model.VehicleParams`` fields)."""
+    """The simulated plant of every lane (``quadsim.plant.model.VehicleParams`` fields) and the
+    height of its ground plane [m] (NaN: no ground, :func:`quadsim.plant.model.ground_contact`)."""
 
     mass: np.ndarray
     inertia: np.ndarray
@@ -119,6 +128,7 @@ class Plant(NamedTuple):
     rot_drag: np.ndarray
     rotor_inertia: np.ndarray
     gravity: np.ndarray
+    ground: np.ndarray
 
 
 class Exo(NamedTuple):
@@ -170,15 +180,13 @@ class Group(NamedTuple):
     diag_slot: np.ndarray
 
 
-class Records(NamedTuple):
-    """Component-major records (component, lane, sample)."""
+class Metrics(NamedTuple):
+    """The online metrics: their plan (:class:`quadsim.simulation.online_metrics.MetricPlan`)
+    and accumulators, (L, N_ACC) and (L, S, N_SEG)."""
 
-    states: np.ndarray
-    inputs: np.ndarray
-    diag: np.ndarray
-    rotor_speed: np.ndarray
-    rotor_saturated: np.ndarray
-    measured: np.ndarray
+    plan: Any
+    acc: np.ndarray
+    seg: np.ndarray
 
 
 class Status(NamedTuple):
@@ -197,6 +205,7 @@ class Scratch(NamedTuple):
     flat: np.ndarray
     ks: np.ndarray
     chunk_rec: np.ndarray
+    part: np.ndarray
 
 
 #: Floats of :attr:`Scratch.flat`.
@@ -206,11 +215,15 @@ SCRATCH_SIZE = 12 * 4 + 4 * 7 + N_SIGNALS + N_WORK + 3 * 3 + 64
 def make_scratch(n_stages: int, chunk: int, n_diag: int) -> Scratch:
     """Scratch for a loop call over ``chunk`` samples with ``n_diag`` law diagnostics."""
     return Scratch(
-        np.zeros(SCRATCH_SIZE + n_diag), np.zeros((n_stages, 12)), np.zeros((chunk, 36 + n_diag))
+        np.zeros(SCRATCH_SIZE + n_diag),
+        np.zeros((n_stages, 12)),
+        np.zeros((chunk, chunk_width(n_diag))),
+        np.zeros(N_ACC),
     )
 
 
-def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1, scratch):  # noqa: C901
+def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, series, metrics, status, j0, j1,  # noqa: C901
+             scratch):  # fmt: skip
     """Advance lanes j0 <= j < j1 of one controller group over samples k0 <= k < k1.
 
     A template: :func:`compiled_loop` binds ``controller_step`` to a controller's law.
@@ -255,12 +268,16 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
         group.cascade_state,
     )
     g_design, diag_slot = group.design, group.diag_slot
-    rec_states, rec_inputs, rec_diag = rec.states, rec.inputs, rec.diag
-    rec_rotor_speed, rec_rotor_saturated, rec_measured = (
-        rec.rotor_speed,
-        rec.rotor_saturated,
-        rec.measured,
+    s_states, s_inputs, s_diag = series.states, series.inputs, series.diag
+    s_rotor_speed, s_rotor_saturated, s_measured = (
+        series.rotor_speed,
+        series.rotor_saturated,
+        series.measured,
     )
+    s_low, s_high, s_offset, s_every = series.low, series.high, series.offset, series.every
+    extremes = series.extremes
+    m_plan, m_acc, m_seg = metrics.plan, metrics.acc, metrics.seg
+    ground_of = plant.ground
     lane_state, lane_alive, diverged_at, envelope = (
         status.state,
         status.alive,
@@ -281,9 +298,13 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
     w_l, f_l, t_l = flat[at : at + 3], flat[at + 3 : at + 6], flat[at + 6 : at + 9]
     diag = flat[SCRATCH_SIZE : SCRATCH_SIZE + n_diag]
     ks = scratch.ks
-    # One lane's records of this chunk, sample-major, copied out a component at a time.
+    # One lane's samples of this chunk, sample-major (quadsim.simulation.records columns).
     n_std = 3
     chunk_rec = scratch.chunk_rec
+    part = scratch.part
+    rotor_col = DIAG + n_diag
+    saturated_col = rotor_col + 4
+    measured_col = saturated_col + 1
     for j in range(j0, j1):
         gl = lanes[j]
         for i in range(12):
@@ -291,6 +312,7 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
         m_p, g_p = plant.mass[gl], plant.gravity[gl]
         inertia_p, drag_p, kr_p = plant.inertia[gl], plant.drag[gl], plant.rot_drag[gl]
         jr = plant.rotor_inertia[gl]
+        ground = ground_of[gl]
         for i in range(11):
             sig[MASS + i] = g_design[j, i]
         sig[DT] = dt
@@ -324,11 +346,17 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
             sig[TIME] = k * dt
             controller_step(params, cstate, sig, ops, j, k, u, diag, work)  # noqa: F821
             attitude_command(seen, u[0], ref_pos, ref_vel, ref_acc, k, tr, cp, cs, sig)
-            chunk_rec[row, 16] = cs[0]
-            chunk_rec[row, 17] = cs[1]
-            chunk_rec[row, 18] = 1.0 if guard else 0.0
+            chunk_rec[row, PHI_D] = cs[0]
+            chunk_rec[row, THETA_D] = cs[1]
+            chunk_rec[row, GUARD] = 1.0 if guard else 0.0
+            # cos(phi) cos(theta) of the true attitude: the cascade's, unless a sensor
+            # stands between the two.
+            if sensor:
+                chunk_rec[row, COS_TILT] = math.cos(y[6]) * math.cos(y[7])
+            else:
+                chunk_rec[row, COS_TILT] = sig[COS_PHI] * sig[COS_THETA]
             for c in range(n_diag):
-                chunk_rec[row, 19 + c] = diag[c]
+                chunk_rec[row, DIAG + c] = diag[c]
             filter_update(cp, cs)
 
             # --- what the plant receives ---
@@ -353,15 +381,15 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
                     for c in range(4):
                         u[c] = 0.0
                 for i in range(4):
-                    chunk_rec[row, 19 + n_diag + i] = speed[i]
-                chunk_rec[row, 23 + n_diag] = 1.0 if saturated else 0.0
+                    chunk_rec[row, rotor_col + i] = speed[i]
+                chunk_rec[row, saturated_col] = 1.0 if saturated else 0.0
             if sensor:
                 for i in range(12):
-                    chunk_rec[row, 24 + n_diag + i] = seen[i]
+                    chunk_rec[row, measured_col + i] = seen[i]
             for i in range(12):
-                chunk_rec[row, i] = y[i]
+                chunk_rec[row, STATE + i] = y[i]
             for c in range(4):
-                chunk_rec[row, 12 + c] = u[c]
+                chunk_rec[row, INPUT + c] = u[c]
             if k == n_steps:
                 break
 
@@ -403,6 +431,8 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
                 combine(y, ks, h, rk_b, ys)
                 for i in range(12):
                     y[i] = ys[i]
+                if ground == ground:
+                    ground_contact(y, ground)
             if rotor:
                 rotor_speed_at(command, held, rate, dt, speed)
                 for i in range(4):
@@ -423,29 +453,59 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, rec, status, j0, j1
             rotor_cmd[gl, i] = command[i]
             rotor_spd[gl, i] = held[i]
         n_done = k1 - k0
+        # --- the online metrics (a diverged lane's are NaN whatever they hold) ---
+        if lane_alive[gl]:
+            accumulate(chunk_rec, n_done, k0, gl, tr, ref_pos, ref_yaw, m_plan, m_acc, m_seg,
+                       part, saturated_col if rotor else -1)  # fmt: skip
+        # --- the kept samples of a lane with a series ---
+        off = s_offset[gl]
+        if off < 0:
+            continue
+        every = s_every[gl]
+        first = ((k0 + every - 1) // every) * every
         for i in range(12):
-            for kk in range(n_done):
-                rec_states[i, gl, k0 + kk] = chunk_rec[kk, i]
+            for k in range(first, k1, every):
+                s_states[i, off + k // every] = chunk_rec[k - k0, STATE + i]
         for c in range(4):
-            for kk in range(n_done):
-                rec_inputs[c, gl, k0 + kk] = chunk_rec[kk, 12 + c]
+            for k in range(first, k1, every):
+                s_inputs[c, off + k // every] = chunk_rec[k - k0, INPUT + c]
         for c in range(n_std):
-            for kk in range(n_done):
-                rec_diag[c, gl, k0 + kk] = chunk_rec[kk, 16 + c]
+            for k in range(first, k1, every):
+                s_diag[c, off + k // every] = chunk_rec[k - k0, PHI_D + c]
         for c in range(n_diag):
             slot = diag_slot[c]
-            for kk in range(n_done):
-                rec_diag[slot, gl, k0 + kk] = chunk_rec[kk, 19 + c]
-        if rotor:  # rotor records are full-lane arrays whenever any lane has rotors
+            for k in range(first, k1, every):
+                s_diag[slot, off + k // every] = chunk_rec[k - k0, DIAG + c]
+        if rotor:  # rotor series are full-width arrays whenever any lane has rotors
             for i in range(4):
-                for kk in range(n_done):
-                    rec_rotor_speed[i, gl, k0 + kk] = chunk_rec[kk, 19 + n_diag + i]
-            for kk in range(n_done):
-                rec_rotor_saturated[0, gl, k0 + kk] = chunk_rec[kk, 23 + n_diag]
+                for k in range(first, k1, every):
+                    s_rotor_speed[i, off + k // every] = chunk_rec[k - k0, rotor_col + i]
+            for k in range(first, k1, every):
+                s_rotor_saturated[0, off + k // every] = chunk_rec[k - k0, saturated_col]
         if sensor:
             for i in range(12):
+                for k in range(first, k1, every):
+                    s_measured[i, off + k // every] = chunk_rec[k - k0, measured_col + i]
+        if extremes:
+            # The extremes of the inputs over the samples each kept one stands for; NaN
+            # propagates, as in numpy's minimum and maximum.
+            for c in range(4):
+                index = off + k0 // every
+                phase = k0 % every
                 for kk in range(n_done):
-                    rec_measured[i, gl, k0 + kk] = chunk_rec[kk, 24 + n_diag + i]
+                    v = chunk_rec[kk, INPUT + c]
+                    if phase == 0:
+                        s_low[c, index] = v
+                        s_high[c, index] = v
+                    else:
+                        if v < s_low[c, index] or v != v:
+                            s_low[c, index] = v
+                        if v > s_high[c, index] or v != v:
+                            s_high[c, index] = v
+                    phase += 1
+                    if phase == every:
+                        phase = 0
+                        index += 1
 
 
 # -- one compiled loop per controller type ------------------------------------------------------
@@ -620,13 +680,13 @@ def run_chunks(
         Samples per chunk; must be a multiple-compatible length for every operator's
         ``chunk_length``.
     shared : tuple
-        ``(grid, refs, plant, exo, hardware, records, status)``.
+        ``(grid, refs, plant, exo, hardware, series, metrics, status)``.
     before_chunk : callable, optional
         ``before_chunk(k0, k1) -> hardware``: per-chunk inputs drawn in Python (sensor noise).
     progress : callable, optional
         ``progress(step, n_steps)``, about 200 times per run.
     """
-    grid, refs, plant, exo, hardware, records, status = shared
+    grid, refs, plant, exo, hardware, series, metrics, status = shared
     n_steps = n_samples - 1
     n_lanes = status.state.shape[0]
     n_threads = max(1, min(threads(), n_lanes // MIN_LANES_PER_THREAD))
@@ -644,8 +704,8 @@ def run_chunks(
             j0, j1 = lane_range[part]
             if j0 == j1:
                 continue
-            g.loop(k0, k1, grid, refs, plant, exo, hw, g.group, g.banks, records, status, j0,
-                   j1, own[part])  # fmt: skip
+            g.loop(k0, k1, grid, refs, plant, exo, hw, g.group, g.banks, series, metrics,
+                   status, j0, j1, own[part])  # fmt: skip
             due += [(op, (4 * j0, 4 * j1)) for op in g.operators]
         # The far-field work of every group's operators (their own rows of this lane range).
         for op, rows in due:
@@ -715,12 +775,12 @@ def _run_groups_concurrently(
     """:func:`run_chunks` for batches with too few lanes to split: each thread takes whole
     controller groups through every chunk, the costliest groups first.
 
-    Groups share nothing but disjoint lanes of the records and status, so no thread waits for
-    another between chunks (a barrier per chunk, with one lane per group, measured slower than
-    one thread: each chunk handed the GIL back and forth). Each group's values are bitwise
-    those of the serial loop: the same calls in the same order on its own lanes.
+    Groups share nothing but disjoint lanes of the series, metrics and status, so no thread
+    waits for another between chunks (a barrier per chunk, with one lane per group, measured
+    slower than one thread: each chunk handed the GIL back and forth). Each group's values are
+    bitwise those of the serial loop: the same calls in the same order on its own lanes.
     """
-    grid, refs, plant, exo, hardware, records, status = shared
+    grid, refs, plant, exo, hardware, series, metrics, status = shared
     n_steps = n_samples - 1
     n_stages = grid.b.shape[0]
     bounds = [(k0, min(n_samples, k0 + chunk)) for k0 in range(0, n_samples, chunk)]
@@ -735,8 +795,8 @@ def _run_groups_concurrently(
         for c, (k0, k1) in enumerate(bounds):
             if stop.is_set():
                 return
-            g.loop(k0, k1, grid, refs, plant, exo, inputs.get(c), g.group, g.banks, records,
-                   status, 0, n_group, scratch)  # fmt: skip
+            g.loop(k0, k1, grid, refs, plant, exo, inputs.get(c), g.group, g.banks, series,
+                   metrics, status, 0, n_group, scratch)  # fmt: skip
             for op in g.operators:  # all of an operator's rows are this group's lanes
                 op.after_chunk(k1)
                 op.advance_to(k1)

@@ -1,9 +1,11 @@
-r"""Performance metrics over recorded signals of a batch of runs.
+r"""The performance metrics of the summary: definitions, settings, names and units.
 
-Every function takes signals sampled at times ``t`` of shape ``(N,)`` (strictly increasing,
-normally uniform, :math:`t_k = k\,\Delta t`) with the batch on the second axis, shape
-``(N, B)``, and returns one value per run, shape ``(B,)``. Nothing here simulates; these are
-pure reductions along the time axis, vectorised over the batch.
+The compiled loop computes every metric online, from one sample at a time
+(:mod:`quadsim.simulation.online_metrics`); :func:`tracking_metrics` and
+:func:`input_metrics` apply the same computation to recorded signals sampled at times ``t`` of
+shape ``(N,)`` (strictly increasing, normally uniform, :math:`t_k = k\,\Delta t`) with the
+batch on the second axis, shape ``(N, B)``, and return one value per run, shape ``(B,)``.
+The record-based implementation the online one is checked against is ``tests/oracle/metrics.py``.
 
 Conventions
 -----------
@@ -19,6 +21,12 @@ Conventions
 * NaN safety: a run whose signals contain a non-finite sample (a diverged simulation) gets NaN
   for every metric; the other runs of the batch are unaffected and no floating-point warning
   escapes.
+
+Besides the tracking and input metrics, every run's summary row holds ``z_min``, the lowest
+altitude of the run [m], and ``ground_contact_time``, :math:`\int [z \le z_g]\,dt` by the
+trapezoidal rule [s]: the time at or below the ground plane :math:`z_g` (the scenario's
+``ground.height`` with the ground on, else 0). With the ground on it is the time spent on the
+ground; without it, the time spent where the ground would be.
 """
 
 from __future__ import annotations
@@ -31,12 +39,29 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "INPUT_METRICS",
+    "TRACKING_METRICS",
     "MetricSettings",
     "StepLike",
-    "divergence",
     "input_metrics",
+    "metric_unit",
     "tracking_metrics",
 ]
+
+#: The metrics of each tracked signal, in the summary's column order.
+TRACKING_METRICS = (
+    "ss_error_abs",
+    "ss_error_pct",
+    "rmse",
+    "iae",
+    "ise",
+    "itae",
+    "overshoot_pct",
+    "rise_time",
+    "settling_time",
+)
+#: The metrics of each input, in the summary's column order.
+INPUT_METRICS = ("effort", "chattering")
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -136,106 +161,6 @@ def _as_signal(x: ArrayLike, n: int, name: str) -> FloatArray:
     return x
 
 
-def _compact(x: FloatArray) -> FloatArray:
-    """``x`` itself if its elements are contiguous in C or Fortran order, else a C-ordered copy.
-
-    A signal of the compiled backend's records, (N, B) with time contiguous, is used as it is:
-    the elementwise passes follow its memory order and the reductions along axis 0 run along
-    contiguous time. (A C-ordered copy of it would be a transpose, the costliest copy there is.)
-    """
-    if x.flags.c_contiguous or x.flags.f_contiguous:
-        return x
-    return np.ascontiguousarray(x)
-
-
-def _trapezoid_weights(t: FloatArray) -> FloatArray:
-    r"""Weights :math:`w` with :math:`\sum_k w_k f_k` = the composite trapezoidal rule on ``t``.
-
-    :math:`w_k = (t_{k+1} - t_{k-1}) / 2` inside, half a step at the ends. One dot product
-    with these weights is one pass over the signal, where :func:`scipy.integrate.trapezoid`
-    makes several temporaries of its size; the two differ only by the order of the sum
-    (round-off).
-    """
-    half = 0.5 * np.diff(t)
-    w = np.zeros(t.size)
-    w[:-1] += half
-    w[1:] += half
-    return w
-
-
-def _integrate(w: FloatArray, f: FloatArray) -> FloatArray:
-    """Trapezoidal integral along axis 0 of ``f`` (any trailing shape) with weights ``w``."""
-    return np.tensordot(w, f, axes=(0, 0))
-
-
-def _time_slice(t: FloatArray, start: float, stop: float = np.inf) -> slice:
-    """The samples with ``start <= t_k <= stop``: ``t`` is increasing, so they are one slice
-    (basic indexing gives views, where a boolean mask would copy)."""
-    return slice(
-        int(np.searchsorted(t, start, side="left")), int(np.searchsorted(t, stop, side="right"))
-    )
-
-
-def _time_tolerance(t: FloatArray) -> float:
-    # Segment and window edges are given as floats that should coincide with grid points;
-    # k*dt rounds differently from the edge, so compare with a slack far below one step.
-    return 1e-9 * float(np.min(np.diff(t)))
-
-
-def _crossing_time(t: FloatArray, x: FloatArray, level: float, k: NDArray[np.intp]) -> FloatArray:
-    r"""Time at which ``x`` reaches ``level`` between samples ``k - 1`` and ``k``.
-
-    ``k`` (per run) is the first sample at or past the level; when ``k = 0`` the signal is
-    already past the level at the first sample and that sample's time is returned. The
-    crossing is located by linear interpolation,
-    :math:`t^* = t_{k-1} + (L - x_{k-1}) (t_k - t_{k-1}) / (x_k - x_{k-1})`.
-    """
-    k_prev = np.maximum(k - 1, 0)
-    x_prev = np.take_along_axis(x, k_prev[None, :], axis=0)[0]
-    x_next = np.take_along_axis(x, k[None, :], axis=0)[0]
-    dx = x_next - x_prev
-    # dx is nonzero whenever k > 0 (x_prev is on one side of the level, x_next on the other);
-    # the guard only keeps k = 0 from dividing by zero.
-    frac = np.where(k > 0, (level - x_prev) / np.where(dx == 0.0, 1.0, dx), 0.0)
-    return t[k_prev] + frac * (t[k] - t[k_prev])
-
-
-def _rise_time(t_seg: FloatArray, progress: FloatArray, low: float, high: float) -> FloatArray:
-    """Time from the first crossing of ``low`` to the first crossing of ``high`` (per run)."""
-    times = []
-    for level in (low, high):
-        crossed = progress >= level
-        k = np.argmax(crossed, axis=0)
-        t_cross = _crossing_time(t_seg, progress, level, k)
-        times.append(np.where(crossed.any(axis=0), t_cross, np.nan))
-    return times[1] - times[0]
-
-
-def _settling_time(
-    t_seg: FloatArray, deviation: FloatArray, band: float, t_step: float, min_dwell: float
-) -> FloatArray:
-    """Time after ``t_step`` from which ``deviation`` stays within ``band`` (per run).
-
-    0 if the deviation never leaves the band. NaN ("not settled") if it is still outside at the
-    segment's last sample, or if it entered the band for good less than ``min_dwell`` [s]
-    before that sample: a response seen inside the band only briefly at the end of the record
-    cannot be judged settled.
-    """
-    n = t_seg.size
-    outside = deviation > band
-    ever_outside = outside.any(axis=0)
-    last_out = n - 1 - np.argmax(outside[::-1], axis=0)
-    # The band is entered for good between last_out and the next sample; reuse the first-
-    # crossing interpolation on the negated deviation, which rises through -band there.
-    k_in = np.minimum(last_out + 1, n - 1)
-    t_in = _crossing_time(t_seg, -deviation, -band, k_in)
-    # Slack far below one step, so a dwell that equals min_dwell on the grid is not lost to
-    # the rounding of the interpolated entry time.
-    dwell_ok = t_seg[-1] - t_in >= min_dwell - _time_tolerance(t_seg)
-    settled = (last_out < n - 1) & dwell_ok
-    return np.where(ever_outside, np.where(settled, t_in - t_step, np.nan), 0.0)
-
-
 def tracking_metrics(
     t: ArrayLike,
     output: ArrayLike,
@@ -300,79 +225,25 @@ def tracking_metrics(
     -----
     Segment samples are those with :math:`t_{start} \le t_k \le t_{end}` (both ends included,
     with a slack of :math:`10^{-9} \Delta t` for rounding of the grid): the output is continuous,
-    so the sample at ``t_end`` still belongs to the response of this segment.
+    so the sample at ``t_end`` still belongs to the response of this segment. The crossing
+    times are found by linear interpolation between the two samples that bracket them.
     """
+    from . import online_metrics as online
+
     t = _as_time(t)
-    # Compact once: y is read by about five passes below, and a column of a state record
-    # (N, B, 12) is strided, so each pass would pull twelve times the data through the cache.
-    y = _compact(_as_signal(output, t.size, "output"))
+    y = _as_signal(output, t.size, "output")
     r = _as_signal(reference, t.size, "reference")
     if y.ndim != 2 or r.shape != y.shape:
         raise ValueError(f"output and reference must both be (N, B), got {y.shape}, {r.shape}")
     n_runs = y.shape[1]
-    tol = _time_tolerance(t)
-    duration = t[-1] - t[0]
-    finite = np.isfinite(y).all(axis=0) & np.isfinite(r).all(axis=0)
-
-    nan_runs = np.full(n_runs, np.nan)
-    w = _trapezoid_weights(t)
-    # Diverged runs may overflow or produce inf - inf; their results are discarded below, so
-    # silence the floating-point flags instead of letting them escape as warnings.
+    plan = online.metric_plan(t, [segments], np.full(n_runs, settings.ss_window),
+                              np.full(n_runs, settings.settling_band), np.zeros(n_runs),
+                              settings, by_axis=False)  # fmt: skip
+    acc, seg = online.new_accumulators(n_runs, plan)
     with np.errstate(all="ignore"):
-        e = r - y
-        abs_e = np.abs(e)
-        window = _time_slice(t, t[-1] - settings.ss_window * duration - tol)
-        ss_abs = abs_e[window].mean(axis=0)
-        ref_level = np.abs(r[window]).mean(axis=0)
-        ss_pct = np.where(ref_level >= settings.pct_floor, 100.0 * ss_abs / ref_level, np.nan)
-        np.multiply(e, e, out=e)  # e is not needed any more: reuse it for e^2
-        ise = _integrate(w, e)
-        metrics = {
-            "ss_error_abs": ss_abs,
-            "ss_error_pct": ss_pct,
-            "rmse": np.sqrt(ise / duration),
-            "iae": _integrate(w, abs_e),
-            "ise": ise,
-            # int (t - t0)|e| dt: the time factor folded into the weights (one pass, no copy)
-            "itae": _integrate(w * (t - t[0]), abs_e),
-        }
-        del e, abs_e
-
-        overshoots, settlings = [], []
-        rise_time = None
-        for segment in segments:
-            step = float(segment.final) - float(segment.initial)
-            rows = _time_slice(t, segment.t_start - tol, segment.t_end + tol)
-            if step == 0.0 or rows.stop - rows.start < 2:
-                continue
-            t_seg, y_seg = t[rows], y[rows]
-            direction = np.sign(step)
-            excess = ((y_seg - segment.final) * direction).max(axis=0)
-            overshoots.append(100.0 * np.maximum(excess, 0.0) / abs(step))
-            settlings.append(
-                _settling_time(
-                    t_seg,
-                    np.abs(y_seg - segment.final),
-                    settings.settling_band * abs(step),
-                    float(segment.t_start),
-                    settings.required_dwell(float(segment.t_start), float(segment.t_end)),
-                )
-            )
-            if rise_time is None:
-                rise_time = _rise_time(
-                    t_seg,
-                    (y_seg - segment.initial) / step,
-                    settings.rise_low,
-                    settings.rise_high,
-                )
-
-        # np.max propagates NaN, so a segment that never settles makes the run's settling
-        # time NaN rather than being ignored.
-        metrics["overshoot_pct"] = np.max(overshoots, axis=0) if overshoots else nan_runs
-        metrics["rise_time"] = nan_runs if rise_time is None else rise_time
-        metrics["settling_time"] = np.max(settlings, axis=0) if settlings else nan_runs
-
-    return {key: np.where(finite, value, np.nan) for key, value in metrics.items()}
+        online.signal_metrics(t, y, r, plan, acc, seg)
+    return online.tracking_values(plan, acc, seg, np.zeros(n_runs, dtype=np.int64),
+                                  np.zeros(n_runs, dtype=bool), settings)  # fmt: skip
 
 
 def input_metrics(t: ArrayLike, u: ArrayLike) -> dict[str, FloatArray]:
@@ -397,54 +268,19 @@ def input_metrics(t: ArrayLike, u: ArrayLike) -> dict[str, FloatArray]:
 
         Entries whose input contains a non-finite sample are NaN.
     """
+    from . import online_metrics as online
+
     t = _as_time(t)
-    u = _compact(_as_signal(u, t.size, "u"))  # read twice; often a strided column
-    finite = np.isfinite(u).all(axis=0)
+    u = _as_signal(u, t.size, "u")
+    shape = u.shape[1:]
+    flat = np.ascontiguousarray(u.reshape(t.size, -1))
+    n = flat.shape[1]
+    plan = online.metric_plan(t, [()], np.full(n, 0.1), np.full(n, 0.02), np.zeros(n))
+    acc, _ = online.new_accumulators(n, plan)
     with np.errstate(all="ignore"):
-        effort = _integrate(_trapezoid_weights(t), u * u)
-        steps = np.diff(u, axis=0)
-        chattering = np.abs(steps, out=steps).sum(axis=0) / (t[-1] - t[0])
-    return {
-        "effort": np.where(finite, effort, np.nan),
-        "chattering": np.where(finite, chattering, np.nan),
-    }
-
-
-def divergence(
-    t: ArrayLike, states: ArrayLike, envelope: ArrayLike
-) -> tuple[BoolArray, FloatArray]:
-    r"""Detect runs whose state went non-finite or left a sanity envelope.
-
-    Parameters
-    ----------
-    t : array_like, shape (N,)
-        Sample times [s], strictly increasing.
-    states : array_like, shape (N, B, S)
-        State trajectories.
-    envelope : array_like, shape (S,)
-        Absolute bound per state component (its units); ``np.inf`` leaves it unbounded.
-
-    Returns
-    -------
-    diverged : ndarray of bool, shape (B,)
-        True where some sample has a non-finite component or :math:`|x_j| > \bar x_j`.
-    t_diverged : ndarray of float, shape (B,)
-        Time of the first such sample [s]; NaN where the run did not diverge.
-    """
-    t = _as_time(t)
-    x = _as_signal(states, t.size, "states")
-    bound = np.asarray(envelope, dtype=float)
-    if x.ndim != 3 or bound.shape != x.shape[2:]:
-        raise ValueError(
-            f"states must be (N, B, S) and envelope (S,), got {x.shape} and {bound.shape}"
-        )
-    if np.any(np.isnan(bound)) or np.any(bound < 0.0):
-        raise ValueError("envelope bounds must be non-negative (np.inf for unbounded)")
-    with np.errstate(invalid="ignore"):
-        bad = (~np.isfinite(x) | (np.abs(x) > bound)).any(axis=2)
-    diverged = bad.any(axis=0)
-    first_bad = np.argmax(bad, axis=0)
-    return diverged, np.where(diverged, t[first_bad], np.nan)
+        online.input_sums(t, flat, plan, acc)
+    values = online.input_values(plan, acc, np.zeros(n, dtype=bool), 0)
+    return {name: v.reshape(shape) for name, v in values.items()}
 
 
 #: Unit of each tracked signal's error, by signal name.
@@ -464,8 +300,13 @@ def metric_unit(column: str) -> str:
         return "deg"
     if column.endswith(("_fraction",)) or column == "diverged":
         return "-"
-    if column.endswith(("_rise_time", "_settling_time")) or column == "t_diverged":
+    if column.endswith(("_rise_time", "_settling_time")) or column in (
+        "t_diverged",
+        "ground_contact_time",
+    ):
         return "s"
+    if column == "z_min":
+        return "m"
     for name, unit in _INPUT_UNITS.items():
         if column == f"{name}_effort":
             return f"{unit}^2 s"

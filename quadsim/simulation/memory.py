@@ -1,0 +1,173 @@
+r"""How much memory a batch needs, and the check that refuses one that cannot fit.
+
+A lane holds, besides a few kilobytes that do not grow with the run (its accumulators, state
+and parameters, its summary row), only what is asked of it:
+
+* its fractional operators' state: ``n_fractional`` operators of four channels, each
+  :func:`quadsim.fractional.factory.bytes_per_sample` bytes per sample (16-32 for the exact
+  methods, whose history is the whole run; a fixed amount for ``soe``, ``window`` and the
+  rational filters);
+* with a series (a time series to write, or the full-rate records), its kept samples
+  (:func:`quadsim.simulation.records.series_doubles` doubles each), and for a written time series
+  the table made of them.
+
+A batch also holds, once, the references of each distinct trajectory (12 doubles per sample)
+and the wind history of each run with turbulence or gusts (3 doubles per sample).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from functools import lru_cache
+from typing import Literal
+
+from ..controllers import registry
+from ..foundation.allocator import POOL
+from ..foundation.errors import FieldProblem, ScenarioError
+from ..fractional.factory import bytes_per_sample
+from ..schema import Scenario
+from .records import kept_samples, series_doubles
+
+__all__ = [
+    "LANE_BYTES",
+    "MEMORY_SHARE",
+    "SeriesRequest",
+    "batch_bytes",
+    "bytes_per_lane",
+    "check_memory",
+    "series_of",
+]
+
+#: Which samples a run keeps: ``"output"`` (each scenario's time series, if any), ``"full"``
+#: (every sample of every lane: the full-rate records), a decimation (every lane, that often)
+#: or None (none).
+SeriesRequest = Literal["output", "full"] | int | None
+#: What one run may hold in memory at most, as a share of the memory available when it starts.
+MEMORY_SHARE = 0.8
+#: Bytes of a lane that do not grow with the run: accumulators, state, parameters, scratch,
+#: its summary row and its Python objects (an upper bound of what ``tests/controllers/
+#: test_registry.py`` measures per lane).
+LANE_BYTES = 16 * 1024
+#: Doubles per kept sample of a written time-series table beyond the series itself: step,
+#: time, references and errors (6 each), wind (3) and the two text columns' pointers.
+TABLE_DOUBLES = 2 + 6 + 6 + 3 + 2
+#: Doubles per kept sample of a sweep's time-series table (states, inputs, references, wind,
+#: step, time, ids), counted twice: the sweep's columns and pandas' frame of them.
+SWEEP_TABLE_DOUBLES = 2 * (12 + 4 + 3 + 3 + 2 + 3)
+
+
+def series_of(scenario: Scenario, request: SeriesRequest) -> tuple[int, bool]:
+    """(decimation, extremes) of one run's lanes under ``request``; decimation 0: none."""
+    if request == "output":
+        output = scenario.output
+        return (output.decimation, True) if output.timeseries else (0, False)
+    if request == "full":
+        return 1, False
+    if request is None:
+        return 0, False
+    return int(request), False
+
+
+def bytes_per_lane(
+    scenario: Scenario, controller_type: str, every: SeriesRequest = "output"
+) -> int:
+    """Estimated peak bytes of one lane of ``scenario`` flown by ``controller_type``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controller_type : str
+        A registered type (its diagnostics are kept with a series; its fractional operators
+        hold state).
+    every : SeriesRequest
+        The samples the run keeps (default: the scenario's own time series).
+    """
+    decimation, extremes = series_of(scenario, every)
+    fractional = scenario.fractional
+    return _lane_bytes(
+        controller_type,
+        scenario.n_steps + 1,
+        fractional.method,
+        tuple(sorted(fractional.options.items())),
+        scenario.rotors.enabled,
+        scenario.sensors is not None,
+        decimation,
+        extremes,
+        every == "output",
+    )
+
+
+@lru_cache(maxsize=256)
+def _lane_bytes(
+    controller_type: str,
+    samples: int,
+    method: str,
+    options: tuple,
+    rotors: bool,
+    sensors: bool,
+    decimation: int,
+    extremes: bool,
+    table: bool,
+) -> int:
+    cls = registry.get(controller_type)
+    per_channel = bytes_per_sample(method, samples, dict(options))
+    total = LANE_BYTES + cls.n_fractional * 4 * per_channel * samples
+    if decimation:
+        kept = kept_samples(samples, decimation)
+        doubles = series_doubles(len(cls.diagnostics) + 3, rotors, sensors, extremes)
+        doubles += (TABLE_DOUBLES + doubles) if table else SWEEP_TABLE_DOUBLES
+        total += 8 * kept * doubles
+    return int(total)
+
+
+def batch_bytes(scenarios: Sequence[Scenario], every: SeriesRequest = "output") -> int:
+    """Estimated peak bytes of one batch of ``scenarios``: its lanes, the references of its
+    distinct trajectories and the wind history of its runs with turbulence or gusts."""
+    lanes = sum(bytes_per_lane(s, c.type, every) for s in scenarios for c in s.controllers)
+    trajectories = {s.trajectory.model_dump_json() for s in scenarios}
+    samples = scenarios[0].n_steps + 1 if scenarios else 0
+    windy = sum(1 for s in scenarios if s.wind.turbulence is not None or s.wind.gusts)
+    return int(lanes + 8 * samples * (12 * len(trajectories) + 3 * windy))
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (MemAvailable), None if unknown."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_memory(scenarios: Sequence[Scenario], every: SeriesRequest = "output") -> None:
+    """Refuse, before allocating anything, a batch that cannot fit in memory."""
+    need = batch_bytes(scenarios, every)
+    available = _available_memory()
+    if available is not None and need > MEMORY_SHARE * available and POOL.idle_bytes:
+        POOL.clear()  # the idle arrays of earlier batches go back to the system first
+        available = _available_memory()
+    if available is None or need <= MEMORY_SHARE * available:
+        return
+    first = scenarios[0]
+    what = "full-rate records" if every == "full" else "operators and series"
+    raise ScenarioError(
+        first.name,
+        [
+            FieldProblem(
+                "duration",
+                f"the run needs about {need / 2**30:.1f} GiB for its {what} "
+                f"({first.n_steps + 1} samples of {len(scenarios)} run(s)), more than "
+                f"{MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB available",
+                "a shorter duration, a larger dt, a larger output.decimation, fewer "
+                "controllers, or a sweep (quadsim sweep --max-memory) that runs the points "
+                "in chunks",
+            )
+        ],
+    )

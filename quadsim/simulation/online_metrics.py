@@ -1,0 +1,647 @@
+r"""Every summary metric computed online: accumulators the compiled loop updates chunk by chunk.
+
+The metrics are those of :mod:`quadsim.simulation.metrics` (definitions, units and conventions
+there); this module computes them from one sample at a time, so a run needs no record of its
+signals. Per lane it keeps a fixed number of floats (:data:`N_ACC`, plus :data:`N_SEG` per step
+segment of the lane's reference), whatever the number of steps.
+
+What is kept, for the samples :math:`t_k = k\,\Delta t` of a run of :math:`N + 1` samples
+    * running sums: :math:`\sum_k w_k e_k^2`, :math:`\sum_k w_k |e_k|`,
+      :math:`\sum_k w_k (t_k - t_0) |e_k|` for each tracked signal (the trapezoidal weights
+      :math:`w_k` of the record-based metrics, precomputed once per batch, so the integrals are
+      the same sums in another order), :math:`\sum_k w_k u_k^2` and the total variation
+      :math:`\sum_k |u_k - u_{k-1}|` of each input;
+    * the last-window sums :math:`\sum_{k \ge k_W} |e_k|` and :math:`\sum_{k \ge k_W} |r_k|`
+      (:math:`k_W` the first sample of the steady-state window);
+    * extremes and counts: the smallest :math:`\cos\phi\cos\theta` (largest tilt), the smallest
+      altitude, the samples with the singularity guard on, with negative thrust, with a rotor
+      saturated, and the time at or below the ground plane;
+    * per step segment a small state machine: the largest excess past the final value
+      (overshoot), the last sample outside the settling band with its deviation and the
+      deviation of the sample after it (settling time, by the same interpolation as the
+      record-based metric), and the first crossings of the two rise levels.
+    * a *poison* sum per signal, :math:`\sum_k (x_k - x_k)`: 0 while every sample is finite and
+      NaN from the first non-finite one, so a run whose signal is not finite gets NaN metrics
+      as the record-based metrics give it.
+
+Sums are two-level: a chunk of samples (512 by default) is summed into a partial sum, which is
+added to the lane's total, so the round-off of a sum of :math:`n` positive terms is bounded by
+about :math:`(c + n / c)\,\epsilon` relative (:math:`c` the chunk length) rather than
+:math:`n\epsilon`: :math:`7 \cdot 10^{-14}` at 60 000 samples. The record-based metrics sum in
+numpy's pairwise order, so the two agree to round-off, not bitwise
+(``tests/simulation/test_online_equals_records.py``: 1e-12 relative on every metric).
+
+A diverged lane's metrics are NaN (its records after divergence are NaN), whatever its
+accumulators hold; the loop stops updating them once the lane has diverged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+from ..foundation.jit import jit
+from .metrics import INPUT_METRICS, TRACKING_METRICS, MetricSettings, StepLike
+from .records import COS_TILT, GUARD, INPUT, PHI_D, STATE
+
+__all__ = [
+    "N_ACC",
+    "N_SEG",
+    "TRACKED",
+    "MetricPlan",
+    "accumulate",
+    "finalize",
+    "metric_plan",
+    "new_accumulators",
+    "replay_records",
+]
+
+#: The signals whose tracking metrics the summary holds, in its column order.
+TRACKED = ("x", "y", "z", "phi", "theta", "psi")
+#: State component of each tracked signal (x, y, z, phi, theta, psi).
+_OUTPUT_STATE = (0, 1, 2, 6, 7, 8)
+#: Axis of the step segments of each tracked signal (-1: none).
+_SEGMENT_AXIS = (0, 1, 2, -1, -1, -1)
+
+# -- accumulator layout: one row of N_ACC floats per lane ------------------------------------
+#: Per tracked signal, 6 floats from TRACK + 6 s.
+T_POISON, T_ISE, T_IAE, T_ITAE, T_SS, T_SS_REF = range(6)
+TRACK = 0
+#: Per input, 4 floats from INPUTS + 4 c: poison, effort sum, total variation, last value.
+I_POISON, I_EFFORT, I_VARIATION, I_LAST = range(4)
+INPUTS = TRACK + 6 * len(TRACKED)
+#: Lane-wide values.
+COS_MIN = INPUTS + 16  # smallest cos(phi) cos(theta)
+COS_POISON = COS_MIN + 1
+GUARD_COUNT = COS_MIN + 2  # samples with the singularity guard on
+NEGATIVE_COUNT = COS_MIN + 3  # samples with u1 < 0
+SATURATED_COUNT = COS_MIN + 4  # samples with a rotor clipped
+SATURATED_POISON = COS_MIN + 5
+Z_MIN = COS_MIN + 6  # lowest altitude [m]
+CONTACT = COS_MIN + 7  # trapezoidal integral of [z <= ground height] [s]
+N_ACC = COS_MIN + 8
+
+# -- per step segment, N_SEG floats ----------------------------------------------------------
+S_EXCESS = 0  # largest (y - final) sgn(step) so far
+S_OUTSIDE = 1  # 1 once a sample was outside the settling band
+S_LAST_OUT = 2  # the last such sample (index)
+S_DEV_OUT = 3  # its deviation |y - final|
+S_DEV_IN = 4  # the deviation of the sample after it
+S_PENDING = 5  # 1 while the sample after the last outside one is still to come
+S_PROGRESS = 6  # (y - initial) / step of the previous sample (rise time)
+S_T_LOW = 7  # first crossing of the lower rise level [s], NaN until found
+S_T_HIGH = 8  # first crossing of the upper rise level [s], NaN until found
+N_SEG = 9
+
+
+class MetricPlan(NamedTuple):
+    """What the accumulators need besides the samples: the time grid and its weights, each
+    lane's settings, and the step segments of each reference (only those the metrics use).
+
+    Attributes
+    ----------
+    t : ndarray, shape (N+1,)
+        Sample times [s].
+    w, wt : ndarray, shape (N+1,)
+        Trapezoidal weights :math:`w_k` [s] and :math:`w_k (t_k - t_0)` [s^2].
+    ss_start : ndarray of int64, shape (L,)
+        First sample of each lane's steady-state window.
+    band : ndarray, shape (L,)
+        Each lane's settling band as a fraction of the step size [-].
+    ground : ndarray, shape (L,)
+        Height of each lane's ground plane [m] (0 without a ground block).
+    seg_count : ndarray of int64, shape (U,)
+        Step segments of each reference trajectory.
+    seg_axis, seg_k0, seg_k1 : ndarray of int64, shape (U, S)
+        Axis (0, 1, 2) and first and last sample of each segment.
+    seg_t_start, seg_t_end : ndarray, shape (U, S)
+        When the step begins and the segment ends [s].
+    seg_initial, seg_final : ndarray, shape (U, S)
+        Reference before and after the step [m].
+    seg_first : ndarray of bool, shape (U, S)
+        Whether the segment is its axis's first (the rise time's).
+    rise_low, rise_high : float
+        Rise-time levels [-].
+    """
+
+    t: np.ndarray
+    w: np.ndarray
+    wt: np.ndarray
+    ss_start: np.ndarray
+    band: np.ndarray
+    ground: np.ndarray
+    seg_count: np.ndarray
+    seg_axis: np.ndarray
+    seg_k0: np.ndarray
+    seg_k1: np.ndarray
+    seg_t_start: np.ndarray
+    seg_t_end: np.ndarray
+    seg_initial: np.ndarray
+    seg_final: np.ndarray
+    seg_first: np.ndarray
+    rise_low: float
+    rise_high: float
+
+
+def trapezoid_weights(t: np.ndarray) -> np.ndarray:
+    r"""Weights :math:`w` with :math:`\sum_k w_k f_k` = the composite trapezoidal rule on ``t``:
+    :math:`w_k = (t_{k+1} - t_{k-1}) / 2` inside, half a step at the ends."""
+    half = 0.5 * np.diff(t)
+    w = np.zeros(t.size)
+    w[:-1] += half
+    w[1:] += half
+    return w
+
+
+def time_tolerance(t: np.ndarray) -> float:
+    """Slack for segment and window edges given as floats that should be grid points [s]."""
+    return 1e-9 * float(np.min(np.diff(t)))
+
+
+def segment_rows(t: np.ndarray, start: float, stop: float) -> tuple[int, int]:
+    """First and last sample with ``start - tol <= t_k <= stop + tol`` (``t`` increasing)."""
+    tol = time_tolerance(t)
+    first = int(np.searchsorted(t, start - tol, side="left"))
+    return first, int(np.searchsorted(t, stop + tol, side="right")) - 1
+
+
+def window_start(t: np.ndarray, fraction: np.ndarray | float) -> np.ndarray:
+    """First sample of the steady-state window, the last ``fraction`` of the run (per lane)."""
+    duration = t[-1] - t[0]
+    level = t[-1] - np.asarray(fraction, dtype=float) * duration - time_tolerance(t)
+    return np.searchsorted(t, level, side="left").astype(np.int64)
+
+
+def used_segments(t: np.ndarray, segments: Sequence[StepLike], axis: int | None) -> list[tuple]:
+    """The segments of ``axis`` (None: all of them) that the step metrics use, as
+    (first sample, last sample, t_start, t_end, initial, final, rise): those with a nonzero
+    step and at least two samples; ``rise`` marks the first of them (the rise time's)."""
+    out: list[tuple] = []
+    for segment in segments:
+        if axis is not None and segment.axis != axis:
+            continue
+        step = float(segment.final) - float(segment.initial)
+        t_start, t_end = float(segment.t_start), float(segment.t_end)
+        k0, k1 = segment_rows(t, t_start, t_end)
+        if step == 0.0 or k1 - k0 + 1 < 2:
+            continue
+        out.append((k0, k1, t_start, t_end, float(segment.initial), float(segment.final), not out))
+    return out
+
+
+def metric_plan(
+    t: np.ndarray,
+    segments_of: Sequence[Sequence[StepLike]],
+    ss_window: np.ndarray,
+    settling_band: np.ndarray,
+    ground: np.ndarray,
+    settings: MetricSettings = MetricSettings(),  # noqa: B008 (frozen, hence safe to share)
+    by_axis: bool = True,
+) -> MetricPlan:
+    """The plan of a batch.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N+1,)
+        Sample times [s], strictly increasing.
+    segments_of : sequence of sequences of StepSegment
+        The step segments of each reference trajectory u.
+    ss_window, settling_band : ndarray, shape (L,)
+        Each lane's steady-state window and settling band (``metrics`` of its scenario).
+    ground : ndarray, shape (L,)
+        Each lane's ground height [m].
+    settings : MetricSettings
+        The rise levels (the other fields of the lanes' settings are their own).
+    by_axis : bool
+        Segments carry their ``axis`` (0, 1, 2: x, y, z); False: all of them belong to the one
+        signal measured (axis 0).
+    """
+    tables = []
+    for segments in segments_of:
+        axes = (0, 1, 2) if by_axis else (None,)
+        tables.append([(axis or 0, *row) for axis in axes
+                       for row in used_segments(t, segments, axis)])  # fmt: skip
+    shape = (len(tables), max([1] + [len(table) for table in tables]))
+    axis, k0, k1 = (np.zeros(shape, dtype=np.int64) for _ in range(3))
+    t_start, t_end, initial, final = (np.zeros(shape) for _ in range(4))
+    first = np.zeros(shape, dtype=np.bool_)
+    for u, table in enumerate(tables):
+        for q, row in enumerate(table):
+            axis[u, q], k0[u, q], k1[u, q], t_start[u, q], t_end[u, q] = row[:5]
+            initial[u, q], final[u, q], first[u, q] = row[5:]
+    w = trapezoid_weights(t)
+    return MetricPlan(
+        t=np.ascontiguousarray(t, dtype=float),
+        w=w,
+        wt=w * (t - t[0]),
+        ss_start=window_start(t, ss_window),
+        band=np.ascontiguousarray(settling_band, dtype=float),
+        ground=np.ascontiguousarray(ground, dtype=float),
+        seg_count=np.array([len(table) for table in tables], dtype=np.int64),
+        seg_axis=axis,
+        seg_k0=k0,
+        seg_k1=k1,
+        seg_t_start=t_start,
+        seg_t_end=t_end,
+        seg_initial=initial,
+        seg_final=final,
+        seg_first=first,
+        rise_low=float(settings.rise_low),
+        rise_high=float(settings.rise_high),
+    )
+
+
+def new_accumulators(n_lanes: int, plan: MetricPlan) -> tuple[np.ndarray, np.ndarray]:
+    """Fresh accumulators: (L, N_ACC) and (L, S, N_SEG), before any sample."""
+    acc = np.zeros((n_lanes, N_ACC))
+    acc[:, COS_MIN] = np.inf
+    acc[:, Z_MIN] = np.inf
+    seg = np.zeros((n_lanes, plan.seg_axis.shape[1], N_SEG))
+    seg[:, :, S_EXCESS] = -np.inf
+    seg[:, :, S_T_LOW] = np.nan
+    seg[:, :, S_T_HIGH] = np.nan
+    return acc, seg
+
+
+# -- the compiled updates --------------------------------------------------------------------
+
+
+@jit(inline="always")
+def _crossing(t, k, k_first, level, before, now):
+    """Time the progress reaches ``level`` between samples k-1 and k (linear interpolation;
+    the segment's first sample if it is past the level there already)."""
+    if k == k_first:
+        return t[k]
+    return t[k - 1] + ((level - before) / (now - before)) * (t[k] - t[k - 1])
+
+
+@jit(inline="always")
+def segment_update(t, k, k_first, y, initial, final, band, rise, low, high, sq):
+    """One sample ``y`` (at sample k) of a step segment; ``sq`` its N_SEG floats."""
+    step = final - initial
+    direction = 1.0 if step > 0.0 else -1.0
+    excess = (y - final) * direction
+    if excess > sq[S_EXCESS]:
+        sq[S_EXCESS] = excess
+    deviation = abs(y - final)
+    if deviation > band:
+        sq[S_OUTSIDE] = 1.0
+        sq[S_LAST_OUT] = k
+        sq[S_DEV_OUT] = deviation
+        sq[S_PENDING] = 1.0
+    elif sq[S_PENDING] != 0.0:
+        sq[S_DEV_IN] = deviation
+        sq[S_PENDING] = 0.0
+    if rise:
+        progress = (y - initial) / step
+        before = sq[S_PROGRESS]
+        if sq[S_T_LOW] != sq[S_T_LOW] and progress >= low:
+            sq[S_T_LOW] = _crossing(t, k, k_first, low, before, progress)
+        if sq[S_T_HIGH] != sq[S_T_HIGH] and progress >= high:
+            sq[S_T_HIGH] = _crossing(t, k, k_first, high, before, progress)
+        sq[S_PROGRESS] = progress
+
+
+@jit(inline="always")
+def accumulate(rows, n, k0, lane, tr, ref_pos, ref_yaw, plan, acc, seg, part, saturated_col):
+    """Add samples k0 <= k < k0 + n of one lane to its accumulators.
+
+    Parameters
+    ----------
+    rows : ndarray, shape (>= n, >= 20)
+        The lane's samples, sample-major, in the columns of :mod:`quadsim.simulation.records`
+        (state, inputs, desired roll and pitch, guard, cos tilt).
+    lane, tr : int
+        The lane (row of ``acc`` and ``seg``) and its reference trajectory.
+    ref_pos, ref_yaw : ndarray, (N+1, U, 3) and (N+1, U)
+        Position and yaw references.
+    plan : MetricPlan
+    acc, seg : ndarray
+        Accumulators of every lane.
+    part : ndarray, shape (N_ACC,)
+        Scratch for the partial sums of this chunk.
+    saturated_col : int
+        Column of the rotor-saturated flag, -1 for a lane without rotors.
+    """
+    t, w, wt = plan.t, plan.w, plan.wt
+    ss_start = plan.ss_start[lane]
+    ground = plan.ground[lane]
+    a = acc[lane]
+    for i in range(COS_MIN):
+        part[i] = 0.0
+    cos_min, z_min = a[COS_MIN], a[Z_MIN]
+    cos_poison, guard, negative, contact = 0.0, 0.0, 0.0, 0.0
+    sat, sat_poison = 0.0, 0.0
+    for kk in range(n):
+        k = k0 + kk
+        wk, wtk = w[k], wt[k]
+        in_window = k >= ss_start
+        for s in range(6):
+            y = rows[kk, STATE + _OUTPUT_STATE[s]]
+            if s < 3:
+                r = ref_pos[k, tr, s]
+            elif s < 5:
+                r = rows[kk, PHI_D + s - 3]
+            else:
+                r = ref_yaw[k, tr]
+            e = r - y
+            ae = abs(e)
+            b = TRACK + 6 * s
+            part[b + T_POISON] += (y - y) + (r - r)
+            part[b + T_ISE] += wk * (e * e)
+            part[b + T_IAE] += wk * ae
+            part[b + T_ITAE] += wtk * ae
+            if in_window:
+                part[b + T_SS] += ae
+                part[b + T_SS_REF] += abs(r)
+        for c in range(4):
+            u = rows[kk, INPUT + c]
+            b = INPUTS + 4 * c
+            part[b + I_POISON] += u - u
+            part[b + I_EFFORT] += wk * (u * u)
+            if k > 0:
+                part[b + I_VARIATION] += abs(u - a[b + I_LAST])
+            a[b + I_LAST] = u
+        if rows[kk, INPUT] < 0.0:
+            negative += 1.0
+        tilt = rows[kk, COS_TILT]
+        cos_poison += tilt - tilt
+        if tilt < cos_min:
+            cos_min = tilt
+        guard += rows[kk, GUARD]
+        z = rows[kk, STATE + 2]
+        if z < z_min:
+            z_min = z
+        if z <= ground:
+            contact += wk
+        if saturated_col >= 0:
+            flag = rows[kk, saturated_col]
+            sat_poison += flag - flag
+            sat += flag
+    for i in range(COS_MIN):
+        if i < INPUTS or (i - INPUTS) % 4 != I_LAST:
+            a[i] += part[i]
+    a[COS_MIN] = cos_min
+    a[COS_POISON] += cos_poison
+    a[GUARD_COUNT] += guard
+    a[NEGATIVE_COUNT] += negative
+    a[SATURATED_COUNT] += sat
+    a[SATURATED_POISON] += sat_poison
+    a[Z_MIN] = z_min
+    a[CONTACT] += contact
+    # step segments: only the samples of this chunk inside each
+    k_end = k0 + n - 1
+    low, high = plan.rise_low, plan.rise_high
+    for q in range(plan.seg_count[tr]):
+        first, last = plan.seg_k0[tr, q], plan.seg_k1[tr, q]
+        lo, hi = max(first, k0), min(last, k_end)
+        if lo > hi:
+            continue
+        axis = plan.seg_axis[tr, q]
+        initial, final = plan.seg_initial[tr, q], plan.seg_final[tr, q]
+        band = plan.band[lane] * abs(final - initial)
+        rise = plan.seg_first[tr, q]
+        sq = seg[lane, q]
+        for k in range(lo, hi + 1):
+            segment_update(t, k, first, rows[k - k0, STATE + axis], initial, final, band, rise,
+                           low, high, sq)  # fmt: skip
+
+
+@jit(nogil=True)
+def replay_records(
+    states, inputs, phi_d, theta_d, guard, saturated, has_rotor, traj_of_lane, ref_pos, ref_yaw,
+    plan, acc, seg, chunk,
+):  # fmt: skip
+    """The accumulators of full-rate records ((N+1, L, ...) arrays, as
+    :meth:`quadsim.simulation.batch.BatchSimulation.run` returns them), through the same
+    :func:`accumulate` as the loop, a chunk of ``chunk`` samples at a time."""
+    n_samples, n_lanes = states.shape[0], states.shape[1]
+    rows = np.empty((chunk, COS_TILT + 2))
+    part = np.empty(N_ACC)
+    for lane in range(n_lanes):
+        tr = traj_of_lane[lane]
+        col = COS_TILT + 1 if has_rotor[lane] else -1
+        for k0 in range(0, n_samples, chunk):
+            n = min(chunk, n_samples - k0)
+            for kk in range(n):
+                k = k0 + kk
+                for i in range(12):
+                    rows[kk, STATE + i] = states[k, lane, i]
+                for c in range(4):
+                    rows[kk, INPUT + c] = inputs[k, lane, c]
+                rows[kk, PHI_D] = phi_d[k, lane]
+                rows[kk, PHI_D + 1] = theta_d[k, lane]
+                rows[kk, GUARD] = guard[k, lane]
+                rows[kk, COS_TILT] = math.cos(states[k, lane, 6]) * math.cos(states[k, lane, 7])
+                if col >= 0:
+                    rows[kk, col] = saturated[k, lane]
+            accumulate(rows, n, k0, lane, tr, ref_pos, ref_yaw, plan, acc, seg, part, col)
+
+
+@jit(nogil=True)
+def signal_metrics(t, output, reference, plan, acc, seg):
+    """Accumulators of one tracked signal (``output``, ``reference`` (N, B)) per run b, in
+    :func:`accumulate`'s slots of x (segments of axis 0), for
+    :func:`quadsim.simulation.metrics.tracking_metrics`."""
+    n_samples, n_runs = output.shape
+    w, wt = plan.w, plan.wt
+    low, high = plan.rise_low, plan.rise_high
+    for b in range(n_runs):
+        a = acc[b]
+        ss_start = plan.ss_start[b]
+        for k in range(n_samples):
+            y, r = output[k, b], reference[k, b]
+            e = r - y
+            ae = abs(e)
+            a[T_POISON] += (y - y) + (r - r)
+            a[T_ISE] += w[k] * (e * e)
+            a[T_IAE] += w[k] * ae
+            a[T_ITAE] += wt[k] * ae
+            if k >= ss_start:
+                a[T_SS] += ae
+                a[T_SS_REF] += abs(r)
+        for q in range(plan.seg_count[0]):
+            first, last = plan.seg_k0[0, q], plan.seg_k1[0, q]
+            initial, final = plan.seg_initial[0, q], plan.seg_final[0, q]
+            band = plan.band[b] * abs(final - initial)
+            for k in range(first, last + 1):
+                segment_update(t, k, first, output[k, b], initial, final, band,
+                               plan.seg_first[0, q], low, high, seg[b, q])  # fmt: skip
+
+
+@jit(nogil=True)
+def input_sums(t, u, plan, acc):
+    """Effort and total variation of inputs ``u`` (N, B), in :func:`accumulate`'s u1 slots."""
+    n_samples, n_runs = u.shape
+    w = plan.w
+    for b in range(n_runs):
+        a = acc[b]
+        for k in range(n_samples):
+            v = u[k, b]
+            a[INPUTS + I_POISON] += v - v
+            a[INPUTS + I_EFFORT] += w[k] * (v * v)
+            if k > 0:
+                a[INPUTS + I_VARIATION] += abs(v - u[k - 1, b])
+
+
+# -- from accumulators to metrics --------------------------------------------------------------
+
+
+def _poisoned(values: np.ndarray) -> np.ndarray:
+    """Where a poison sum says a sample was not finite."""
+    return ~(values == 0.0)
+
+
+def tracking_values(
+    plan: MetricPlan,
+    acc: np.ndarray,
+    seg: np.ndarray,
+    traj_of_lane: np.ndarray,
+    bad: np.ndarray,
+    settings: MetricSettings,
+    signal: int = 0,
+    axis: int = 0,
+) -> dict[str, np.ndarray]:
+    """The tracking metrics (:data:`~quadsim.simulation.metrics.TRACKING_METRICS`) of tracked
+    signal ``signal`` for every lane, from its step segments of ``axis`` (-1: none); NaN where
+    ``bad`` or where the signal was not finite."""
+    t = plan.t
+    duration = t[-1] - t[0]
+    count = t.size - plan.ss_start
+    b = TRACK + 6 * signal
+    with np.errstate(all="ignore"):
+        ss_abs = acc[:, b + T_SS] / count
+        level = acc[:, b + T_SS_REF] / count
+        ise = acc[:, b + T_ISE]
+        values = {
+            "ss_error_abs": ss_abs,
+            "ss_error_pct": np.where(level >= settings.pct_floor, 100.0 * ss_abs / level, np.nan),
+            "rmse": np.sqrt(ise / duration),
+            "iae": acc[:, b + T_IAE],
+            "ise": ise,
+            "itae": acc[:, b + T_ITAE],
+            **_step_values(plan, seg, traj_of_lane, settings, axis),
+        }
+    poisoned = bad | _poisoned(acc[:, b + T_POISON])
+    return {name: np.where(poisoned, np.nan, values[name]) for name in TRACKING_METRICS}
+
+
+def _step_values(
+    plan: MetricPlan,
+    seg: np.ndarray,
+    traj_of_lane: np.ndarray,
+    settings: MetricSettings,
+    axis: int,
+) -> dict[str, np.ndarray]:
+    """Overshoot, rise and settling time of every lane from its segments of ``axis``: the
+    largest over the segments (NaN if any segment has not settled), the rise time of the
+    first; NaN without segments."""
+    t = plan.t
+    tol = time_tolerance(t)
+    n_lanes = seg.shape[0]
+    out = {name: np.full(n_lanes, np.nan) for name in ("overshoot_pct", "rise_time",
+                                                       "settling_time")}  # fmt: skip
+    if axis < 0:
+        return out
+    for u in np.unique(traj_of_lane):
+        lanes = np.flatnonzero(traj_of_lane == u)
+        qs = [q for q in range(plan.seg_count[u]) if plan.seg_axis[u, q] == axis]
+        if not qs:
+            continue
+        overshoots, settlings = [], []
+        for q in qs:
+            s = seg[lanes, q]
+            initial, final = plan.seg_initial[u, q], plan.seg_final[u, q]
+            last = int(plan.seg_k1[u, q])
+            t_start, t_end = float(plan.seg_t_start[u, q]), float(plan.seg_t_end[u, q])
+            step = final - initial
+            overshoots.append(100.0 * np.maximum(s[:, S_EXCESS], 0.0) / abs(step))
+            # Entry into the band for good: between the last sample outside and the next, by
+            # linear interpolation of the deviation through the band's edge.
+            band = plan.band[lanes] * abs(step)
+            last_out = s[:, S_LAST_OUT].astype(np.int64)
+            after = np.minimum(last_out + 1, t.size - 1)
+            dev_out, dev_in = s[:, S_DEV_OUT], s[:, S_DEV_IN]
+            step_dev = np.where(dev_out == dev_in, 1.0, dev_out - dev_in)
+            t_in = t[last_out] + (dev_out - band) / step_dev * (t[after] - t[last_out])
+            dwell = settings.required_dwell(t_start, t_end)
+            settled = (last_out < last) & (t[last] - t_in >= dwell - tol)
+            outside = s[:, S_OUTSIDE] != 0.0
+            settlings.append(np.where(outside, np.where(settled, t_in - t_start, np.nan), 0.0))
+            if plan.seg_first[u, q]:
+                out["rise_time"][lanes] = s[:, S_T_HIGH] - s[:, S_T_LOW]
+        # np.max propagates NaN: a segment that never settles makes the settling time NaN.
+        out["overshoot_pct"][lanes] = np.max(overshoots, axis=0)
+        out["settling_time"][lanes] = np.max(settlings, axis=0)
+    return out
+
+
+def input_values(plan: MetricPlan, acc: np.ndarray, bad: np.ndarray, c: int) -> dict:
+    """Effort and chattering (:data:`~quadsim.simulation.metrics.INPUT_METRICS`) of input
+    ``c`` for every lane; NaN where ``bad`` or where the input was not finite."""
+    b = INPUTS + 4 * c
+    poisoned = bad | _poisoned(acc[:, b + I_POISON])
+    duration = plan.t[-1] - plan.t[0]
+    with np.errstate(all="ignore"):
+        values = {"effort": acc[:, b + I_EFFORT], "chattering": acc[:, b + I_VARIATION] / duration}
+    return {name: np.where(poisoned, np.nan, values[name]) for name in INPUT_METRICS}
+
+
+def finalize(
+    plan: MetricPlan,
+    acc: np.ndarray,
+    seg: np.ndarray,
+    traj_of_lane: np.ndarray,
+    settings: MetricSettings,
+    diverged_at: np.ndarray,
+    dt: float,
+    rotor_on: np.ndarray | None,
+    input_names: Sequence[str],
+) -> dict[str, np.ndarray]:
+    """Every metric column of the summary, in its order, from the accumulators.
+
+    Parameters
+    ----------
+    settings : MetricSettings
+        The percentage floor and the settling dwell (the lanes' windows and bands are in
+        ``plan``).
+    diverged_at : ndarray of int64, shape (L,)
+        First sample outside the envelope, -1 if none: such a lane's metrics are NaN.
+    rotor_on : ndarray of bool or None
+        Lanes with the rotor model; None when no lane of the batch has it (no
+        ``rotor_saturation_fraction`` column).
+    input_names : sequence of str
+        Names of the four inputs (column prefixes).
+    """
+    diverged = diverged_at >= 0
+    columns: dict[str, np.ndarray] = {}
+    for s, name in enumerate(TRACKED):
+        values = tracking_values(plan, acc, seg, traj_of_lane, diverged, settings, s,
+                                 _SEGMENT_AXIS[s])  # fmt: skip
+        columns.update({f"{name}_{metric}": v for metric, v in values.items()})
+    for c, name in enumerate(input_names):
+        values = input_values(plan, acc, diverged, c)
+        columns.update({f"{name}_{metric}": v for metric, v in values.items()})
+    n_samples = plan.t.size
+    u1_bad = diverged | _poisoned(acc[:, INPUTS + I_POISON])
+    columns["thrust_negative_fraction"] = np.where(u1_bad, np.nan,
+                                                   acc[:, NEGATIVE_COUNT] / n_samples)  # fmt: skip
+    tilt_bad = diverged | _poisoned(acc[:, COS_POISON])
+    with np.errstate(invalid="ignore"):
+        tilt = np.degrees(np.arccos(np.clip(acc[:, COS_MIN], -1.0, 1.0)))
+    columns["max_tilt_deg"] = np.where(tilt_bad, np.nan, tilt)
+    columns["guard_fraction"] = np.where(tilt_bad, np.nan, acc[:, GUARD_COUNT] / n_samples)
+    if rotor_on is not None:
+        sat_bad = diverged | ~rotor_on | _poisoned(acc[:, SATURATED_POISON])
+        columns["rotor_saturation_fraction"] = np.where(
+            sat_bad, np.nan, acc[:, SATURATED_COUNT] / n_samples
+        )
+    z_bad = diverged | _poisoned(acc[:, TRACK + 6 * 2 + T_POISON])
+    columns["z_min"] = np.where(z_bad, np.nan, acc[:, Z_MIN])
+    columns["ground_contact_time"] = np.where(z_bad, np.nan, acc[:, CONTACT])
+    columns["diverged"] = diverged
+    columns["t_diverged"] = np.where(diverged, diverged_at * dt, np.nan)
+    return columns
