@@ -94,7 +94,7 @@ def bytes_per_lane(
         scenario.sensors is not None,
         decimation,
         extremes,
-        every == "output",
+        "output" if every == "output" else "sweep" if isinstance(every, int) else "",
     )
 
 
@@ -108,7 +108,7 @@ def _lane_bytes(
     sensors: bool,
     decimation: int,
     extremes: bool,
-    table: bool,
+    table: str,
 ) -> int:
     cls = registry.get(controller_type)
     per_channel = bytes_per_sample(method, samples, dict(options))
@@ -116,7 +116,8 @@ def _lane_bytes(
     if decimation:
         kept = kept_samples(samples, decimation)
         doubles = series_doubles(len(cls.diagnostics) + 3, rotors, sensors, extremes)
-        doubles += (TABLE_DOUBLES + doubles) if table else SWEEP_TABLE_DOUBLES
+        # the table made of the series: a run's time series, or a sweep's
+        doubles += {"output": TABLE_DOUBLES + doubles, "sweep": SWEEP_TABLE_DOUBLES}.get(table, 0)
         total += 8 * kept * doubles
     return int(total)
 

@@ -37,7 +37,6 @@ from numpy.typing import ArrayLike, NDArray
 from quadsim.simulation.metrics import MetricSettings, StepLike
 
 __all__ = [
-    "divergence",
     "integrate_trapezoid",
     "input_metrics",
     "tracking_metrics",
@@ -341,40 +340,3 @@ def input_metrics(t: ArrayLike, u: ArrayLike) -> dict[str, FloatArray]:
         "effort": np.where(finite, effort, np.nan),
         "chattering": np.where(finite, chattering, np.nan),
     }
-
-
-def divergence(
-    t: ArrayLike, states: ArrayLike, envelope: ArrayLike
-) -> tuple[BoolArray, FloatArray]:
-    r"""Detect runs whose state went non-finite or left a sanity envelope.
-
-    Parameters
-    ----------
-    t : array_like, shape (N,)
-        Sample times [s], strictly increasing.
-    states : array_like, shape (N, B, S)
-        State trajectories.
-    envelope : array_like, shape (S,)
-        Absolute bound per state component (its units); ``np.inf`` leaves it unbounded.
-
-    Returns
-    -------
-    diverged : ndarray of bool, shape (B,)
-        True where some sample has a non-finite component or :math:`|x_j| > \bar x_j`.
-    t_diverged : ndarray of float, shape (B,)
-        Time of the first such sample [s]; NaN where the run did not diverge.
-    """
-    t = _as_time(t)
-    x = _as_signal(states, t.size, "states")
-    bound = np.asarray(envelope, dtype=float)
-    if x.ndim != 3 or bound.shape != x.shape[2:]:
-        raise ValueError(
-            f"states must be (N, B, S) and envelope (S,), got {x.shape} and {bound.shape}"
-        )
-    if np.any(np.isnan(bound)) or np.any(bound < 0.0):
-        raise ValueError("envelope bounds must be non-negative (np.inf for unbounded)")
-    with np.errstate(invalid="ignore"):
-        bad = (~np.isfinite(x) | (np.abs(x) > bound)).any(axis=2)
-    diverged = bad.any(axis=0)
-    first_bad = np.argmax(bad, axis=0)
-    return diverged, np.where(diverged, t[first_bad], np.nan)

@@ -161,22 +161,25 @@ def test_progress_callback_reaches_the_end():
     assert steps == sorted(steps)
 
 
-def test_summary_is_independent_of_its_lane_blocks(monkeypatch):
-    """``summarize`` computes the metrics a block of lanes at a time (for the cache); blocks
-    of 8 lanes must give the metrics of one block holding the whole batch. Reductions run per
-    lane along time, so only the round-off of a reordered vectorised sum may differ: 1e-12."""
+def test_online_metrics_are_independent_of_the_threads(monkeypatch):
+    """The accumulators are per lane and per chunk, so splitting the lanes over two threads
+    changes no arithmetic: the summary is bitwise that of one thread."""
     from quadsim.simulation import batch as simulation
+    from quadsim.simulation import loop
 
-    scenarios = varied_scenarios() * 4  # 24 lanes, 18 of them flying one trajectory
-    monkeypatch.setattr(simulation, "_SUMMARY_BLOCK_VALUES", 1)  # blocks of 8 lanes
-    sim = simulation.BatchSimulation(scenarios)
-    records = sim.run()
-    assert np.bincount(sim.traj_of_lane).max() > 8
-    blocked = simulation.summarize(sim, records)
-    monkeypatch.setattr(simulation, "_SUMMARY_BLOCK_VALUES", 2**40)  # one block
-    whole = simulation.summarize(sim, records)
-    assert_frames_match(blocked, whole, 1e-12)
-    assert blocked["z_rmse"].notna().all()
+    scenarios = varied_scenarios() * 2  # 12 lanes in three controller groups
+    monkeypatch.setattr(loop, "MIN_LANES_PER_THREAD", 1)
+    try:
+        loop.set_threads(2)
+        sim = simulation.BatchSimulation(scenarios)
+        threaded = simulation.summarize(sim, sim.integrate())
+        loop.set_threads(1)
+        sim = simulation.BatchSimulation(scenarios)
+        serial = simulation.summarize(sim, sim.integrate())
+    finally:
+        loop.set_threads(None)
+    pd.testing.assert_frame_equal(threaded, serial)
+    assert serial["z_rmse"].notna().all()
 
 
 def test_input_range_columns_cover_the_decimation_windows():

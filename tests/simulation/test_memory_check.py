@@ -1,4 +1,5 @@
-"""A run whose records cannot fit in memory is refused before anything is allocated."""
+"""What a lane costs, and a run that cannot fit in memory is refused before anything is
+allocated."""
 
 from __future__ import annotations
 
@@ -7,35 +8,67 @@ from support import make_scenario
 from typer.testing import CliRunner
 
 from quadsim.cli.app import app
+from quadsim.controllers import controller_types
 from quadsim.foundation.errors import ScenarioError
+from quadsim.fractional.factory import bytes_per_sample
 from quadsim.simulation import batch as simulation
+from quadsim.simulation import memory
+from quadsim.simulation.records import series_doubles
 
 
-def test_bytes_per_lane_counts_records_and_operators():
-    scenario = make_scenario(duration=1.0)
-    samples = scenario.n_steps + 1
-    fbl = simulation.bytes_per_lane(scenario, "fbl")
-    fosmc = simulation.bytes_per_lane(scenario, "fosmc")
-    assert fbl == 8 * samples * simulation.RECORD_DOUBLES
-    # four sliding variables recorded, two four-channel exact operators held
-    assert fosmc > fbl + 8 * samples * 4 + 2 * 4 * 16 * samples
-    longer = make_scenario(duration=2.0)
-    assert simulation.bytes_per_lane(longer, "fosmc") == pytest.approx(
-        fosmc * (longer.n_steps + 1) / samples, rel=1e-6
+def test_without_series_a_lane_does_not_grow_with_the_run():
+    short, long = make_scenario(duration=1.0), make_scenario(duration=8.0)
+    # FBL holds nothing per sample; FOSMC with soe holds a fixed number of modes.
+    assert memory.bytes_per_lane(short, "fbl", None) == memory.bytes_per_lane(long, "fbl", None)
+    soe = {"fractional": {"method": "soe"}}
+    assert memory.bytes_per_lane(make_scenario(duration=1.0, **soe), "fosmc", None) == (
+        memory.bytes_per_lane(make_scenario(duration=8.0, **soe), "fosmc", None)
     )
+    # Exact GL (partitioned): the operators' histories alone grow, by their own cost.
+    per_sample = 4 * controller_types()["fosmc"].n_fractional * bytes_per_sample("partitioned", 1)
+    grown = memory.bytes_per_lane(long, "fosmc", None) - memory.bytes_per_lane(short, "fosmc", None)
+    assert grown == pytest.approx(per_sample * (long.n_steps - short.n_steps))
+
+
+def test_a_time_series_costs_its_kept_samples():
+    quiet = make_scenario(duration=2.0, output={"timeseries": False})
+    written = make_scenario(duration=2.0, output={"timeseries": True, "decimation": 10})
+    kept = written.n_steps // 10 + 1
+    extra = memory.bytes_per_lane(written, "fbl") - memory.bytes_per_lane(quiet, "fbl")
+    # the series (with the input extremes) and the table made of it
+    doubles = series_doubles(3, rotors=False, sensors=False, extremes=True)
+    assert extra == 8 * kept * (2 * doubles + memory.TABLE_DOUBLES)
+    # the full-rate records: every sample, no table
+    full = memory.bytes_per_lane(quiet, "fbl", "full") - memory.bytes_per_lane(quiet, "fbl", None)
+    doubles = series_doubles(3, rotors=False, sensors=False, extremes=False)
+    assert full == 8 * (quiet.n_steps + 1) * doubles
+    # a sweep's series every 5 samples, and its own table
+    sweep = memory.bytes_per_lane(quiet, "fbl", 5) - memory.bytes_per_lane(quiet, "fbl", None)
+    assert sweep == 8 * (quiet.n_steps // 5 + 1) * (doubles + memory.SWEEP_TABLE_DOUBLES)
 
 
 def test_oversized_run_is_refused_naming_duration(monkeypatch):
     scenario = make_scenario(duration=2.0)
-    need = sum(simulation.bytes_per_lane(scenario, c.type) for c in scenario.controllers)
-    monkeypatch.setattr(simulation, "_available_memory", lambda: int(need))  # 80 % < need
+    need = memory.batch_bytes([scenario])
+    monkeypatch.setattr(memory, "_available_memory", lambda: int(need))  # 80 % < need
     with pytest.raises(ScenarioError, match="duration") as error:
         simulation.BatchSimulation([scenario])
     assert "GiB" in str(error.value) and "--max-memory" in str(error.value)
 
 
+def test_full_rate_records_are_checked_for_what_they_keep(monkeypatch):
+    # Room for the run without series, not for its full-rate records.
+    scenario = make_scenario(duration=2.0, output={"timeseries": False})
+    room = memory.batch_bytes([scenario], "full") / 0.9
+    assert memory.batch_bytes([scenario]) < 0.8 * room
+    monkeypatch.setattr(memory, "_available_memory", lambda: int(room))
+    sim = simulation.BatchSimulation([scenario])
+    with pytest.raises(ScenarioError, match="full-rate records"):
+        sim.run()
+
+
 def test_cli_refuses_it_with_exit_2_and_writes_nothing(monkeypatch, tmp_path):
-    monkeypatch.setattr(simulation, "_available_memory", lambda: 1024)
+    monkeypatch.setattr(memory, "_available_memory", lambda: 1024)
     scenario = tmp_path / "s.yaml"
     scenario.write_text(
         "name: big\nduration: 1.0\ndt: 0.002\nvehicle: paper_2kg\n"

@@ -1,4 +1,6 @@
-r"""Tests of quadsim.simulation.metrics against closed forms and independent root finding.
+r"""The metrics against closed forms and independent root finding, in both implementations:
+the online accumulators the loop uses (``quadsim.simulation.metrics``) and the record-based
+oracle (``tests/oracle/metrics.py``).
 
 Tolerances are derived, not tuned:
 
@@ -21,7 +23,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
-from quadsim.simulation.metrics import MetricSettings, divergence, input_metrics, tracking_metrics
+from oracle import metrics as record_based
+
+from quadsim.simulation import metrics as online
+from quadsim.simulation.metrics import MetricSettings
 
 try:
     from quadsim.plant.trajectories import StepSegment
@@ -37,6 +42,14 @@ except ImportError:  # pragma: no cover - only before trajectories.py lands
 
 
 ROUND_OFF = 1e-12
+
+#: The two implementations every test runs against.
+IMPLEMENTATIONS = {"online": online, "records": record_based}
+
+
+@pytest.fixture(params=sorted(IMPLEMENTATIONS), scope="module")
+def metrics(request):
+    return IMPLEMENTATIONS[request.param]
 
 
 def grid(duration: float, dt: float) -> np.ndarray:
@@ -120,11 +133,11 @@ TAU, DT_FIRST, T_FIRST = 0.5, 1e-3, 10.0
 
 
 @pytest.fixture(scope="module")
-def first_order():
+def first_order(metrics):
     t = grid(T_FIRST, DT_FIRST)
     y = 1.0 - np.exp(-t / TAU)
     segment = StepSegment(axis=2, t_start=0.0, t_end=T_FIRST, initial=0.0, final=1.0)
-    return t, tracking_metrics(t, column(y), np.ones((t.size, 1)), [segment])
+    return t, metrics.tracking_metrics(t, column(y), np.ones((t.size, 1)), [segment])
 
 
 def test_first_order_rise_and_settling_times(first_order):
@@ -165,11 +178,11 @@ DT_SECOND = 1e-3
 
 
 @pytest.mark.parametrize("zeta, omega_n", [(0.3, 4.0), (0.5, 2.0), (0.7, 6.0)])
-def test_second_order_overshoot_rise_settling(zeta, omega_n):
+def test_second_order_overshoot_rise_settling(zeta, omega_n, metrics):
     response = SecondOrder(zeta, omega_n)
     t = grid(12.0, DT_SECOND)
     step = StepSegment(axis=0, t_start=0.0, t_end=t[-1], initial=0.0, final=1.0)
-    m = tracking_metrics(t, column(response(t)), np.ones((t.size, 1)), [step])
+    m = metrics.tracking_metrics(t, column(response(t)), np.ones((t.size, 1)), [step])
 
     peak_miss = 100.0 * omega_n**2 * DT_SECOND**2 / 8.0
     assert m["overshoot_pct"][0] == pytest.approx(response.overshoot_pct(), abs=peak_miss)
@@ -193,54 +206,54 @@ def test_second_order_overshoot_rise_settling(zeta, omega_n):
 # Simple signals with exact answers
 
 
-def test_rmse_of_sine_over_whole_periods():
+def test_rmse_of_sine_over_whole_periods(metrics):
     # The trapezoidal rule is exact for sin^2 over whole periods with >= 3 samples per period.
     amplitude, period = 0.7, 0.25
     t = grid(3 * period, period / 40)
     y = column(amplitude * np.sin(2 * np.pi * t / period))
-    m = tracking_metrics(t, y, np.zeros_like(y))
+    m = metrics.tracking_metrics(t, y, np.zeros_like(y))
     assert m["rmse"][0] == pytest.approx(amplitude / np.sqrt(2.0), rel=ROUND_OFF)
     assert m["ise"][0] == pytest.approx(amplitude**2 * t[-1] / 2.0, rel=ROUND_OFF)
     assert np.isnan(m["ss_error_pct"][0])  # reference 0: a percentage is meaningless
 
 
 @pytest.mark.parametrize("reference", [2.0, -2.0])
-def test_steady_state_error_of_constant_offset(reference):
+def test_steady_state_error_of_constant_offset(reference, metrics):
     offset = 0.01
     t = grid(5.0, 0.01)
     r = np.full((t.size, 1), reference)
-    m = tracking_metrics(t, r - offset, r)
+    m = metrics.tracking_metrics(t, r - offset, r)
     assert m["ss_error_abs"][0] == pytest.approx(offset, rel=ROUND_OFF)
     assert m["ss_error_pct"][0] == pytest.approx(100 * offset / abs(reference), rel=ROUND_OFF)
     assert m["iae"][0] == pytest.approx(offset * t[-1], rel=ROUND_OFF)
 
 
 @pytest.mark.parametrize("window", [0.1, 0.25, 1.0])
-def test_steady_state_window_covers_the_stated_fraction(window):
+def test_steady_state_window_covers_the_stated_fraction(window, metrics):
     # With e = t the window mean is the midpoint of the window, T (1 - w/2), iff the window
     # holds exactly the samples of the last w*T seconds (both ends included).
     t = grid(10.0, 0.01)
     y = column(1.0 - t)
-    m = tracking_metrics(t, y, np.ones_like(y), settings=MetricSettings(ss_window=window))
+    m = metrics.tracking_metrics(t, y, np.ones_like(y), settings=MetricSettings(ss_window=window))
     assert m["ss_error_abs"][0] == pytest.approx(10.0 * (1 - window / 2), rel=ROUND_OFF)
 
 
-def test_effort_of_constant_input_and_several_inputs():
+def test_effort_of_constant_input_and_several_inputs(metrics):
     t = grid(4.0, 0.01)
     levels = np.array([[19.6, 0.0, -0.3]])  # (B=1, M=3), e.g. thrust [N] and torques [N m]
     u = np.broadcast_to(levels, (t.size, 1, 3))
-    m = input_metrics(t, u)
+    m = metrics.input_metrics(t, u)
     assert m["effort"].shape == (1, 3)
     np.testing.assert_allclose(m["effort"], levels**2 * t[-1], rtol=ROUND_OFF)
     np.testing.assert_array_equal(m["chattering"], 0.0)
 
 
-def test_chattering_of_square_wave():
+def test_chattering_of_square_wave(metrics):
     amplitude, samples_per_half_period, dt = 1.5, 7, 0.002
     k = np.arange(500)
     u = amplitude * (-1.0) ** (k // samples_per_half_period)
     switches = (k.size - 1) // samples_per_half_period
-    m = input_metrics(k * dt, column(u))
+    m = metrics.input_metrics(k * dt, column(u))
     expected = 2 * amplitude * switches / ((k.size - 1) * dt)
     assert m["chattering"][0] == pytest.approx(expected, rel=ROUND_OFF)
     # Effort of a +-A square wave is A^2 T: the trapezoid over a switch averages A^2 and A^2.
@@ -261,7 +274,7 @@ def piecewise_step_response(t, segments, responses):
     return y, r
 
 
-def test_multi_segment_with_down_step():
+def test_multi_segment_with_down_step(metrics):
     segments = [
         StepSegment(axis=0, t_start=0.0, t_end=2.0, initial=0.0, final=0.0),  # hold: skipped
         StepSegment(axis=0, t_start=2.0, t_end=8.0, initial=0.0, final=1.0),
@@ -278,7 +291,7 @@ def test_multi_segment_with_down_step():
     ]
     t = grid(20.0, DT_SECOND)
     y, r = piecewise_step_response(t, segments, responses)
-    m = tracking_metrics(t, column(y), column(r), segments)
+    m = metrics.tracking_metrics(t, column(y), column(r), segments)
 
     active = responses[1:]
     peak_miss = 100.0 * max(s.omega_n for s in active) ** 2 * DT_SECOND**2 / 8.0
@@ -303,22 +316,22 @@ def test_multi_segment_with_down_step():
     assert m["rise_time"][0] == pytest.approx(high - low, abs=rise_tol)
 
 
-def test_step_metrics_without_segments_are_nan():
+def test_step_metrics_without_segments_are_nan(metrics):
     t = grid(1.0, 0.01)
     y = column(np.sin(t))
-    m = tracking_metrics(t, y, y + 0.1)
+    m = metrics.tracking_metrics(t, y, y + 0.1)
     for key in ("overshoot_pct", "rise_time", "settling_time"):
         assert np.isnan(m[key][0])
     assert m["ss_error_abs"][0] == pytest.approx(0.1, rel=ROUND_OFF)
 
 
-def test_settling_never_and_always():
+def test_settling_never_and_always(metrics):
     t = grid(10.0, 0.01)
     step = StepSegment(axis=2, t_start=0.0, t_end=10.0, initial=0.0, final=1.0)
     oscillating = 1.0 + 0.5 * np.cos(2 * np.pi * t)  # sustained, outside the band at t_end
     on_target = np.ones_like(t)  # already at the final value
     y = np.stack([oscillating, on_target], axis=1)
-    m = tracking_metrics(t, y, np.ones_like(y), [step])
+    m = metrics.tracking_metrics(t, y, np.ones_like(y), [step])
     assert np.isnan(m["settling_time"][0])
     assert m["overshoot_pct"][0] == pytest.approx(50.0, rel=ROUND_OFF)  # cos(2 pi t) hits 1
     assert m["settling_time"][1] == 0.0
@@ -337,13 +350,13 @@ def test_settling_never_and_always():
         (0.5, 10.0, True),
     ],
 )
-def test_settling_needs_a_dwell_in_the_band(tau, t_end, settled):
+def test_settling_needs_a_dwell_in_the_band(tau, t_end, settled, metrics):
     r"""y = 1 - e^{-t/tau} enters the 2 % band at t* = tau ln 50 and stays; it counts as settled
     only if the record shows it there for max(0.5 s, 10 % of the segment)."""
     t = grid(t_end, DT_FIRST)
     y = column(1.0 - np.exp(-t / tau))
     segment = StepSegment(axis=2, t_start=0.0, t_end=t_end, initial=0.0, final=1.0)
-    m = tracking_metrics(t, y, np.ones_like(y), [segment])
+    m = metrics.tracking_metrics(t, y, np.ones_like(y), [segment])
     t_star = tau * np.log(50.0)
     dwell = t_end - t_star
     assert (dwell >= MetricSettings().required_dwell(0.0, t_end)) == settled  # the case holds
@@ -354,17 +367,17 @@ def test_settling_needs_a_dwell_in_the_band(tau, t_end, settled):
         assert np.isnan(m["settling_time"][0])
 
 
-def test_entering_the_band_in_the_final_samples_is_not_settled():
+def test_entering_the_band_in_the_final_samples_is_not_settled(metrics):
     """The issue's case: an oscillation of +-0.19 about the final value up to 9.92 s of a 10 s
     run (a 1 m step, 2 % band = 0.02 m) was reported as settled at 7.92 s after a 2 s step."""
     t = grid(10.0, 0.01)
     y = np.where(t <= 9.92, 1.0 + 0.19 * np.cos(2 * np.pi * t), 1.0)
     segment = StepSegment(axis=2, t_start=2.0, t_end=10.0, initial=0.0, final=1.0)
-    m = tracking_metrics(t, column(y), np.ones((t.size, 1)), [segment])
+    m = metrics.tracking_metrics(t, column(y), np.ones((t.size, 1)), [segment])
     assert np.isnan(m["settling_time"][0])
     # With the dwell requirement off, the old reading comes back: entry just after 9.92 s.
     lax = MetricSettings(settling_dwell=0.0, settling_min_dwell=0.0)
-    m0 = tracking_metrics(t, column(y), np.ones((t.size, 1)), [segment], lax)
+    m0 = metrics.tracking_metrics(t, column(y), np.ones((t.size, 1)), [segment], lax)
     assert 7.92 <= m0["settling_time"][0] <= 7.93
 
 
@@ -382,7 +395,7 @@ def test_dwell_settings_are_checked(kwargs):
     scale=st.floats(0.01, 100.0),
     flip=st.booleans(),
 )
-def test_step_metrics_are_invariant_under_affine_maps(offset, scale, flip):
+def test_step_metrics_are_invariant_under_affine_maps(offset, scale, flip, metrics):
     # Mapping every signal and segment value by v -> a + c v (c < 0 turns up-steps into
     # down-steps) must leave the %/time metrics unchanged and scale the error integrals by |c|.
     gain = -scale if flip else scale
@@ -392,8 +405,8 @@ def test_step_metrics_are_invariant_under_affine_maps(offset, scale, flip):
     mapped = StepSegment(axis=0, t_start=0.0, t_end=4.0, initial=offset, final=offset + gain)
     y = column(response(t))
     ref = np.ones_like(y)
-    m0 = tracking_metrics(t, y, ref, [base])
-    m1 = tracking_metrics(t, offset + gain * y, offset + gain * ref, [mapped])
+    m0 = metrics.tracking_metrics(t, y, ref, [base])
+    m1 = metrics.tracking_metrics(t, offset + gain * y, offset + gain * ref, [mapped])
     for key in ("overshoot_pct", "rise_time", "settling_time"):
         np.testing.assert_allclose(m1[key], m0[key], rtol=1e-7, err_msg=key)
     for key in ("iae", "rmse"):
@@ -401,35 +414,11 @@ def test_step_metrics_are_invariant_under_affine_maps(offset, scale, flip):
 
 
 # --------------------------------------------------------------------------------------------
-# Divergence and NaN safety
-
-
-def test_divergence_detection():
-    dt = 0.01
-    t = grid(5.0, dt)
-    envelope = np.array([np.inf, 100.0])
-    states = np.zeros((t.size, 4, 2))
-    states[:, 0, 1] = 99.0 * np.sin(t)  # inside
-    states[:, 1, 1] = np.exp(t)  # leaves |x| <= 100 at t = ln 100
-    states[:, 2, 0] = np.exp(t)  # large but unbounded component: fine
-    states[123:, 3, 0] = np.nan  # integrator blew up
-    diverged, t_div = divergence(t, states, envelope)
-    np.testing.assert_array_equal(diverged, [False, True, False, True])
-    first_outside = (np.floor(np.log(100.0) / dt) + 1) * dt  # first grid time past ln 100
-    np.testing.assert_allclose(t_div[[1, 3]], [first_outside, t[123]], rtol=ROUND_OFF)
-    assert np.isnan(t_div[[0, 2]]).all()
-
-
-def test_inf_in_unbounded_component_is_divergence():
-    t = grid(1.0, 0.1)
-    states = np.zeros((t.size, 1, 1))
-    states[4:, 0, 0] = np.inf
-    diverged, t_div = divergence(t, states, [np.inf])
-    assert diverged[0] and t_div[0] == pytest.approx(t[4], rel=ROUND_OFF)
+# NaN safety
 
 
 @pytest.mark.filterwarnings("error")
-def test_nan_runs_are_isolated_and_silent():
+def test_nan_runs_are_isolated_and_silent(metrics):
     response = SecondOrder(0.5, 4.0)
     t = grid(6.0, 1e-3)
     step = StepSegment(axis=2, t_start=0.0, t_end=6.0, initial=0.0, final=1.0)
@@ -441,8 +430,8 @@ def test_nan_runs_are_isolated_and_silent():
     y = np.stack([healthy, with_nan, with_inf, huge], axis=1)
     ref = np.ones_like(y)
 
-    alone = tracking_metrics(t, column(healthy), np.ones((t.size, 1)), [step])
-    batch = tracking_metrics(t, y, ref, [step])
+    alone = metrics.tracking_metrics(t, column(healthy), np.ones((t.size, 1)), [step])
+    batch = metrics.tracking_metrics(t, y, ref, [step])
     for key, value in batch.items():
         assert value.shape == (4,)
         np.testing.assert_allclose(value[0], alone[key][0], rtol=ROUND_OFF, err_msg=key)
@@ -450,19 +439,17 @@ def test_nan_runs_are_isolated_and_silent():
     assert np.isinf(batch["ise"][3])  # overflow is reported, not hidden as NaN
 
     u = np.stack([healthy, with_nan, with_inf], axis=1)
-    effort = input_metrics(t, u)
+    effort = metrics.input_metrics(t, u)
     for key, value in effort.items():
         assert np.isfinite(value[0]) and np.isnan(value[1:]).all(), key
 
 
-def test_input_validation():
+def test_input_validation(metrics):
     t = grid(1.0, 0.1)
     with pytest.raises(ValueError):
-        tracking_metrics(t, np.zeros((t.size - 1, 1)), np.zeros((t.size - 1, 1)))
+        metrics.tracking_metrics(t, np.zeros((t.size - 1, 1)), np.zeros((t.size - 1, 1)))
     with pytest.raises(ValueError):
-        tracking_metrics(t[::-1], np.zeros((t.size, 1)), np.zeros((t.size, 1)))
-    with pytest.raises(ValueError):
-        divergence(t, np.zeros((t.size, 1, 2)), [1.0])
+        metrics.tracking_metrics(t[::-1], np.zeros((t.size, 1)), np.zeros((t.size, 1)))
     with pytest.raises(ValueError):
         MetricSettings(rise_low=0.9, rise_high=0.1)
     with pytest.raises(ValueError):
