@@ -21,9 +21,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.optimize import brentq
-
 from oracle import metrics as record_based
+from scipy.optimize import brentq
 
 from quadsim.simulation import metrics as online
 from quadsim.simulation.metrics import MetricSettings
