@@ -497,7 +497,8 @@ def sweep(
         err_console.print(f"error: unknown --executor {executor!r}; choose local or dask")
         raise typer.Exit(code=2)
     if dry_run:
-        line = chunk_plan_summary(plan, budget // max(1, workers), chunk_points)
+        every = (decimation or plan.base.output.decimation) if timeseries else None
+        line = chunk_plan_summary(plan, budget // max(1, workers), chunk_points, every)
         table = Table(title=f"{spec.name}: {plan.n_points} points")
         for column in plan.points.columns:
             table.add_column(column, justify="right")

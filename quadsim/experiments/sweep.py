@@ -82,6 +82,7 @@ from ..schema.targets import Target, TargetError, resolve_target, set_path
 from ..simulation.batch import BatchSimulation, bytes_per_lane, summarize
 from ..simulation.loop import set_threads
 from ..simulation.loop import threads as kernel_threads
+from ..simulation.memory import BatchBytes, batch_bytes
 from ..simulation.provenance import provenance
 from .values import Distribution, GrammarError, Scalar, count_points, parse_values
 from .workers import tie_to_parent
@@ -506,13 +507,17 @@ def parse_memory(text: str | int | float) -> int:
 
 
 def plan_chunks(
-    scenarios: Sequence[Scenario], max_memory: int, max_points: int | None = None
+    scenarios: Sequence[Scenario],
+    max_memory: int,
+    max_points: int | None = None,
+    every: int | None = None,
 ) -> list[list[int]]:
     """Split point indices into chunks: compatible time grids, and within the memory budget.
 
     Points of one chunk share duration, dt, substeps and fractional method (one batch must);
-    a chunk never exceeds ``max_memory`` by :func:`bytes_per_lane`, except that a single point
-    always makes a chunk.
+    a chunk never exceeds ``max_memory`` by :class:`~quadsim.simulation.memory.BatchBytes`
+    (with time series every ``every`` samples, or none), except that a single point always
+    makes a chunk.
     """
     groups: dict[str, list[int]] = {}
     for i, s in enumerate(scenarios):
@@ -521,15 +526,14 @@ def plan_chunks(
     chunks: list[list[int]] = []
     for members in groups.values():
         current: list[int] = []
-        used = 0
+        batch = BatchBytes(every)
         for i in members:
-            cost = sum(bytes_per_lane(scenarios[i], c.type) for c in scenarios[i].controllers)
             full = max_points is not None and len(current) >= max_points
-            if current and (used + cost > max_memory or full):
+            if current and (batch.total + batch.cost(scenarios[i]) > max_memory or full):
                 chunks.append(current)
-                current, used = [], 0
+                current, batch = [], BatchBytes(every)
             current.append(i)
-            used += cost
+            batch.add(scenarios[i])
         if current:
             chunks.append(current)
     return chunks
@@ -550,15 +554,16 @@ def run_chunk(
     start = time.perf_counter()
     batch = [Scenario.model_validate(s) for s in scenarios]
     sim = BatchSimulation(batch)
-    records = sim.run(progress)
+    result = sim.integrate(progress, series=decimation)
     # Which time loop ran (numpy or numba) goes with the rows, for the manifest and report.
-    summary = summarize(sim, records).assign(backend=sim.backend)
-    series = None if decimation is None else _timeseries(sim, records, decimation)
+    summary = summarize(sim, result).assign(backend=sim.backend)
+    series = None if decimation is None else _timeseries(sim, result.series, decimation)
     return summary, series, time.perf_counter() - start
 
 
-def _timeseries(sim: BatchSimulation, records: dict, decimation: int) -> pd.DataFrame:
-    """Long table of states, inputs and position references, every ``decimation`` steps."""
+def _timeseries(sim: BatchSimulation, kept: Any, decimation: int) -> pd.DataFrame:
+    """Long table of states, inputs and position references, every ``decimation`` steps
+    (``kept``: the run's series, :class:`quadsim.simulation.records.Series`)."""
     keep = np.arange(0, sim.n_steps + 1, decimation)
     n_lanes, n_keep = len(sim.lanes), keep.size
     cols: dict[str, Any] = {
@@ -569,8 +574,9 @@ def _timeseries(sim: BatchSimulation, records: dict, decimation: int) -> pd.Data
         "step": np.tile(keep, n_lanes),
         "t": np.tile(sim.t[keep], n_lanes),
     }
-    states = records["states"][keep].transpose(1, 0, 2).reshape(-1, 12)
-    inputs = records["inputs"][keep].transpose(1, 0, 2).reshape(-1, 4)
+    # every lane's kept samples one after the other: (component, lane, sample)
+    states = kept.states.reshape(12, n_lanes, n_keep).transpose(1, 2, 0).reshape(-1, 12)
+    inputs = kept.inputs.reshape(4, n_lanes, n_keep).transpose(1, 2, 0).reshape(-1, 4)
     ref = sim.ref_pos[keep][:, sim.traj_of_lane].transpose(1, 0, 2).reshape(-1, 3)
     for j, name in enumerate(STATE_NAMES):
         cols[name] = states[:, j]
@@ -715,18 +721,16 @@ def _lock(folder: Path) -> FolderLock:
         ) from None
 
 
-def _chunk_bytes(plan: SweepPlan, points: Sequence[int]) -> int:
-    return sum(
-        bytes_per_lane(plan.scenarios[i], c.type)
-        for i in points
-        for c in plan.scenarios[i].controllers
-    )
+def _chunk_bytes(plan: SweepPlan, points: Sequence[int], every: int | None) -> int:
+    return batch_bytes([plan.scenarios[i] for i in points], every)
 
 
-def _chunk_line(plan: SweepPlan, chunks: dict[int, list[int]], done: set[int], budget: int) -> str:
+def _chunk_line(
+    plan: SweepPlan, chunks: dict[int, list[int]], done: set[int], budget: int, every: int | None
+) -> str:
     """The plan that runs: points, runs, chunks (done / to run) and the largest chunk."""
     biggest = max(
-        (_chunk_bytes(plan, pts) for i, pts in chunks.items() if i not in done), default=0
+        (_chunk_bytes(plan, pts, every) for i, pts in chunks.items() if i not in done), default=0
     )
     state = f", {len(done)} done, {len(chunks) - len(done)} to run" if done else ""
     return (
@@ -857,7 +861,7 @@ def _run_locked(
     pending = [p for p in range(plan.n_points) if p not in done_points]
     fresh = [
         [pending[k] for k in chunk]
-        for chunk in plan_chunks([plan.scenarios[p] for p in pending], budget, max_points)
+        for chunk in plan_chunks([plan.scenarios[p] for p in pending], budget, max_points, every)
     ]
     unfinished = {i: pts for i, pts in stored.items() if i not in frames}
     if sorted(unfinished.values()) == sorted(fresh):
@@ -882,7 +886,7 @@ def _run_locked(
     write_json(manifest, folder / "manifest.json")
     entry = {c["index"]: c for c in manifest["chunks"]}
     if announce is not None:
-        line = _chunk_line(plan, chunks, set(frames), budget)
+        line = _chunk_line(plan, chunks, set(frames), budget, every)
         if freed:
             line += f"; removed {freed / 2**20:.1f} MiB of temporary files a killed run left"
         announce(line)
@@ -1127,17 +1131,13 @@ def parse_param_option(text: str) -> tuple[str, str]:
     return name.strip(), values.strip()
 
 
-def chunk_plan_summary(plan: SweepPlan, max_memory: int, max_points: int | None) -> str:
-    """One line: points, lanes, chunks and the estimated memory per chunk."""
-    chunks = plan_chunks(plan.scenarios, max_memory, max_points)
-    biggest = max(
-        sum(
-            bytes_per_lane(plan.scenarios[i], c.type)
-            for i in ch
-            for c in plan.scenarios[i].controllers
-        )
-        for ch in chunks
-    )
+def chunk_plan_summary(
+    plan: SweepPlan, max_memory: int, max_points: int | None, every: int | None = None
+) -> str:
+    """One line: points, lanes, chunks and the estimated memory per chunk (with time series
+    every ``every`` samples, or none)."""
+    chunks = plan_chunks(plan.scenarios, max_memory, max_points, every)
+    biggest = max(_chunk_bytes(plan, ch, every) for ch in chunks)
     return (
         f"{plan.n_points} points x controllers = {plan.n_lanes} runs in {len(chunks)} chunk(s), "
         f"largest ~{biggest / 2**20:.0f} MiB (budget {max_memory / 2**20:.0f} MiB)"

@@ -13,7 +13,13 @@ from quadsim.fractional.partitioned import PartitionedOperator
 from quadsim.fractional.soe import SOEOperator
 from quadsim.fractional.window import WindowOperator
 
-__all__ = ["ONLINE_METHODS", "check_options", "make_online_operator"]
+__all__ = [
+    "ONLINE_METHODS",
+    "bytes_per_sample",
+    "check_options",
+    "make_online_operator",
+    "memory_per_sample",
+]
 
 _METHOD_CLASSES: dict[str, type[OnlineFractionalOperator]] = {
     cls.method: cls
@@ -75,30 +81,41 @@ def check_options(method: str, options: dict[str, Any], dt: float) -> None:
         raise ValueError(str(exc)) from None
 
 
-def bytes_per_sample(method: str, n_samples: int, options: dict[str, Any] | None = None) -> float:
-    """Memory one channel of an operator holds, per sample of a run of ``n_samples`` [bytes].
+def memory_per_sample(
+    method: str, n_samples: int, options: dict[str, Any] | None = None
+) -> tuple[float, float]:
+    """Memory of an operator per sample of a run of ``n_samples`` [bytes]: (per channel, per
+    distinct order).
 
-    The buffers that grow with the run: history and far-field accumulator of ``partitioned``
-    plus its weight-segment spectra when every channel has its own order (the worst case of a
-    beta sweep; about N complex numbers per distinct order), 32 bytes per sample; the history
-    and the weights of ``direct`` (16). ``window``, ``soe`` and the band-limited filters hold a
-    fixed number of doubles per channel (ring buffers, modes, filter states and, with one order
-    per channel, their coefficients), expressed per sample here so that every estimate is
-    ``samples x bytes_per_sample``.
+    Per channel, the buffers that grow with the run: history and far-field accumulator of
+    ``partitioned`` (16), the history of ``direct`` (8). Per distinct order (channels of one
+    order share it): the weight-segment spectra of ``partitioned`` (at most 2N complex
+    numbers, 32 bytes per sample), the weights of ``direct`` (8). ``window``, ``soe`` and the
+    band-limited filters hold a fixed number of doubles per channel (ring buffers, modes,
+    filter states and, with one order per channel, their coefficients), expressed per sample
+    here so that every estimate is ``samples x bytes``.
     """
     options = options or {}
     if method == "partitioned":
-        return 32.0
+        return 16.0, 32.0
     if method == "direct":
-        return 16.0
+        return 8.0, 8.0
     if method == "window":
         length = int(options.get("length") or n_samples)
-        return 8.0 * 3 * min(length, n_samples) / n_samples
+        return 8.0 * 3 * min(length, n_samples) / n_samples, 0.0
     if method == "soe":
         fixed = 3 * int(options.get("n_exact", 16)) + 5 * 100  # ring buffers, <= ~100 modes
-        return 8.0 * fixed / n_samples
+        return 8.0 * fixed / n_samples, 0.0
     if method in ("oustaloup", "refined_oustaloup"):
         n = int(options.get("n", 64))
         states = n if method == "oustaloup" else 2 * n + 3
-        return 8.0 * 4 * states / n_samples  # the state, plus A, B, C if every lane has its order
-    return 32.0  # unknown methods: assume the exact method's cost
+        return 8.0 * 4 * states / n_samples, 0.0  # the state, plus A, B, C per channel
+    return 48.0, 0.0  # unknown methods: assume more than the exact method's worst case
+
+
+def bytes_per_sample(method: str, n_samples: int, options: dict[str, Any] | None = None) -> float:
+    """Memory one channel of an operator holds, per sample of a run of ``n_samples`` [bytes],
+    when every channel has its own order (the worst case of a beta sweep): the sum of
+    :func:`memory_per_sample`."""
+    per_channel, per_order = memory_per_sample(method, n_samples, options)
+    return per_channel + per_order

@@ -3,10 +3,14 @@ r"""How much memory a batch needs, and the check that refuses one that cannot fi
 A lane holds, besides a few kilobytes that do not grow with the run (its accumulators, state
 and parameters, its summary row), only what is asked of it:
 
-* its fractional operators' state: ``n_fractional`` operators of four channels, each
-  :func:`quadsim.fractional.factory.bytes_per_sample` bytes per sample (16-32 for the exact
-  methods, whose history is the whole run; a fixed amount for ``soe``, ``window`` and the
-  rational filters);
+* its fractional operators' state: ``n_fractional`` operators of four channels
+  (:func:`quadsim.fractional.factory.memory_per_sample`). With exact GL that is the history:
+  ``partitioned`` holds :math:`4 \cdot 16\,(N + 1)` bytes per operator and lane (history and
+  far-field accumulator, 8 bytes per channel and sample each) plus the weight spectra of each
+  distinct order, at most :math:`32\,(N + 1)` bytes, shared by the channels and lanes of that
+  order; ``direct`` 8 and 8. The estimate counts one order per operator and lane (a lane's
+  channels share it, as with a scalar ``beta``); ``soe``, ``window`` and the rational filters
+  hold a fixed amount, whatever the run's length;
 * with a series (a time series to write, or the full-rate records), its kept samples
   (:func:`quadsim.simulation.records.series_doubles` doubles each), and for a written time series
   the table made of them.
@@ -25,12 +29,13 @@ from typing import Literal
 from ..controllers import registry
 from ..foundation.allocator import POOL
 from ..foundation.errors import FieldProblem, ScenarioError
-from ..fractional.factory import bytes_per_sample
+from ..fractional.factory import memory_per_sample
 from ..schema import Scenario
 from .records import kept_samples, series_doubles
 
 __all__ = [
     "LANE_BYTES",
+    "BatchBytes",
     "MEMORY_SHARE",
     "SeriesRequest",
     "batch_bytes",
@@ -45,10 +50,10 @@ __all__ = [
 SeriesRequest = Literal["output", "full"] | int | None
 #: What one run may hold in memory at most, as a share of the memory available when it starts.
 MEMORY_SHARE = 0.8
-#: Bytes of a lane that do not grow with the run: accumulators, state, parameters, scratch,
-#: its summary row and its Python objects (an upper bound of what ``tests/controllers/
-#: test_registry.py`` measures per lane).
-LANE_BYTES = 16 * 1024
+#: Bytes of a lane that do not grow with the run: accumulators, state, parameters, its
+#: summary row and its Python objects (``tests/controllers/test_registry.py`` measures 0.3-0.6
+#: KiB of numpy buffers per lane; the rest is the Python objects of the lane).
+LANE_BYTES = 2 * 1024
 #: Doubles per kept sample of a written time-series table beyond the series itself: step,
 #: time, references and errors (6 each), wind (3) and the two text columns' pointers.
 TABLE_DOUBLES = 2 + 6 + 6 + 3 + 2
@@ -111,8 +116,8 @@ def _lane_bytes(
     table: str,
 ) -> int:
     cls = registry.get(controller_type)
-    per_channel = bytes_per_sample(method, samples, dict(options))
-    total = LANE_BYTES + cls.n_fractional * 4 * per_channel * samples
+    per_channel, per_order = memory_per_sample(method, samples, dict(options))
+    total = LANE_BYTES + cls.n_fractional * (4 * per_channel + per_order) * samples
     if decimation:
         kept = kept_samples(samples, decimation)
         doubles = series_doubles(len(cls.diagnostics) + 3, rotors, sensors, extremes)
@@ -122,14 +127,37 @@ def _lane_bytes(
     return int(total)
 
 
+class BatchBytes:
+    """The estimate of a batch filled one scenario at a time (the sweep's chunk planner):
+    its lanes, the references of its distinct trajectories, the wind of its windy runs."""
+
+    def __init__(self, every: SeriesRequest = "output") -> None:
+        self.every = every
+        self.total = 0
+        self._trajectories: set[str] = set()
+
+    def cost(self, scenario: Scenario) -> int:
+        """What adding ``scenario`` would add [bytes]."""
+        samples = scenario.n_steps + 1
+        lanes = sum(bytes_per_lane(scenario, c.type, self.every) for c in scenario.controllers)
+        shared = 0
+        if scenario.trajectory.model_dump_json() not in self._trajectories:
+            shared += 8 * 12 * samples  # positions, velocities, accelerations, yaw and rates
+        if scenario.wind.turbulence is not None or scenario.wind.gusts:
+            shared += 8 * 3 * samples
+        return lanes + shared
+
+    def add(self, scenario: Scenario) -> None:
+        self.total += self.cost(scenario)
+        self._trajectories.add(scenario.trajectory.model_dump_json())
+
+
 def batch_bytes(scenarios: Sequence[Scenario], every: SeriesRequest = "output") -> int:
-    """Estimated peak bytes of one batch of ``scenarios``: its lanes, the references of its
-    distinct trajectories and the wind history of its runs with turbulence or gusts."""
-    lanes = sum(bytes_per_lane(s, c.type, every) for s in scenarios for c in s.controllers)
-    trajectories = {s.trajectory.model_dump_json() for s in scenarios}
-    samples = scenarios[0].n_steps + 1 if scenarios else 0
-    windy = sum(1 for s in scenarios if s.wind.turbulence is not None or s.wind.gusts)
-    return int(lanes + 8 * samples * (12 * len(trajectories) + 3 * windy))
+    """Estimated peak bytes of one batch of ``scenarios`` (see :class:`BatchBytes`)."""
+    batch = BatchBytes(every)
+    for scenario in scenarios:
+        batch.add(scenario)
+    return batch.total
 
 
 def _available_memory() -> int | None:

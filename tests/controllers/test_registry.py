@@ -32,6 +32,7 @@ from quadsim.foundation.jit import jit
 from quadsim.schema import presets, scenario_from_dict
 from quadsim.schema.targets import resolve_target
 from quadsim.simulation.batch import BatchSimulation, bytes_per_lane, simulate
+from quadsim.simulation.memory import LANE_BYTES
 from quadsim.simulation.loop import STANDARD_DIAGNOSTICS, compiled_loop
 
 TYPES = sorted(controller_types())
@@ -202,9 +203,12 @@ def _peak_bytes(scenario: Any) -> int:
 def test_memory_estimate(type_name):
     short, long = _scenario([_entry(type_name)], 1.0), _scenario([_entry(type_name)], 2.0)
     estimate = bytes_per_lane(long, type_name)
-    assert 0 < bytes_per_lane(short, type_name) < estimate
+    # Without a time series only the operators' histories (exact GL) grow with the run.
+    grows = controller_types()[type_name].n_fractional > 0
+    assert 0 < bytes_per_lane(short, type_name) <= estimate
+    assert (bytes_per_lane(short, type_name) < estimate) == grows
     # Measured against what a lane really costs: the peak of three lanes minus one lane's,
-    # halved, over a 10 s run (the records and the operators' histories grow with it).
+    # halved, over a 10 s run.
     entries = []
     for i in range(3):
         entry = _entry(type_name)
@@ -214,11 +218,12 @@ def test_memory_estimate(type_name):
     simulate(one)  # compiled and warm: the compilation's allocations are not the run's
     measured = (_peak_bytes(three) - _peak_bytes(one)) / 2
     # The estimate decides when a batch fits and how sweeps chunk: it must not undercount a
-    # lane, nor overcount by 2x and halve the chunks. Every type (built-ins and the stsmc
-    # plugin) measured 1.20-1.29; a type whose fractional operators went uncounted would fall
-    # to about 0.6 (an FOSMC lane costs 2.5 times an FBL lane).
-    ratio = bytes_per_lane(one, type_name) / measured
-    assert 1.0 <= ratio <= 2.0, f"estimate / measured = {ratio:.2f}"
+    # lane, nor overcount by 2x (beyond the fixed part of a lane, LANE_BYTES) and halve the
+    # chunks. The fractional built-ins measured 1.50 (history and far field of each channel,
+    # and the weight spectra of the lane's order, which lanes of one order share); a type
+    # whose fractional operators went uncounted would fall to about 0.001.
+    estimate = bytes_per_lane(one, type_name)
+    assert measured <= estimate <= 2 * measured + LANE_BYTES, f"{estimate} for {measured}"
 
 
 @pytest.mark.parametrize("type_name", TYPES)

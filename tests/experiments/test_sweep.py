@@ -20,10 +20,11 @@ from quadsim.experiments.sweep import (
     run_sweep,
 )
 from quadsim.foundation.errors import ScenarioError
-from quadsim.fractional.factory import bytes_per_sample
+from quadsim.fractional.factory import memory_per_sample
 from quadsim.schema import scenario_from_dict
 from quadsim.schema.targets import TargetError, resolve_target
 from quadsim.simulation.batch import simulate
+from quadsim.simulation.memory import LANE_BYTES, batch_bytes
 
 #: A short step response (300 control steps) under the paper's 2 kg -> 4 kg mismatch.
 
@@ -164,15 +165,19 @@ def test_out_of_range_monte_carlo_draw_names_the_point(base):
 
 def test_memory_budget_and_grouping_by_time_grid(base):
     plan = _plan(base, {"beta": "linspace(0.1,0.9,9)", "dt": "0.005,0.01"})
-    lane = {c.type: bytes_per_lane(plan.scenarios[0], c.type) for c in base.controllers}
-    # From the declarations: records (27 doubles a sample) plus, for FOSMC, its four sliding
-    # variables and two 4-channel partitioned operators at 32 bytes per channel and sample.
-    assert lane["fbl"] == 8 * 301 * 27
+    lane = {c.type: bytes_per_lane(plan.scenarios[0], c.type, None) for c in base.controllers}
+    # From the declarations, without a time series: a fixed part per lane, and for FOSMC its
+    # two 4-channel partitioned operators (history and far field per channel, the weight
+    # spectra of the lane's order).
+    assert lane["fbl"] == LANE_BYTES
     fractional = plan.scenarios[0].fractional
-    per_channel = bytes_per_sample(fractional.method, 301, fractional.options)
-    assert lane["fosmc"] == 8 * 301 * (27 + 4) + 2 * 4 * per_channel * 301
+    per_channel, per_order = memory_per_sample(fractional.method, 301, fractional.options)
+    assert lane["fosmc"] == LANE_BYTES + 2 * (4 * per_channel + per_order) * 301
+    # the batch holds the references of its one trajectory once (points of one dt: every
+    # other point, the dt varying fastest)
     per_point = lane["fbl"] + lane["fosmc"]
-    chunks = plan_chunks(plan.scenarios, 4 * per_point)
+    assert batch_bytes(plan.scenarios[0:8:2], None) == 4 * per_point + 8 * 12 * 301
+    chunks = plan_chunks(plan.scenarios, 4 * per_point + 8 * 12 * 301)
     dt_of = [{plan.scenarios[i].dt for i in c} for c in chunks]
     assert all(len(d) == 1 for d in dt_of)  # one time grid per batch
     sizes = [len(c) for c in chunks if plan.scenarios[c[0]].dt == 0.005]

@@ -91,8 +91,9 @@ def test_resume_with_another_budget_runs_the_plan_it_prints(base_file, tmp_path)
     folder = folder_of(out)
     (folder / "chunks" / "chunk-00001.parquet").unlink()  # points 2 and 3 to do again
 
-    # One point (2 lanes of 301 samples) needs ~0.26 MiB by bytes_per_lane: 0.3 MiB fits one.
-    again = sweep(base_file, out, "--max-memory", "0.3MiB")
+    # One point (2 lanes of 301 samples) needs ~0.06 MiB by bytes_per_lane, a chunk also its
+    # references (~0.03 MiB): 0.12 MiB fits one point, not two.
+    again = sweep(base_file, out, "--max-memory", "0.12MiB")
     assert again.exit_code == 0, again.output
     text = " ".join(again.output.split())
     assert "in 3 chunk(s), 1 done, 2 to run" in text  # the done chunk + points 2, 3 alone
