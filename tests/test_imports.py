@@ -65,6 +65,16 @@ def test_no_import_cycle_among_quadsim_modules():
     assert _cycles(_import_graph()) == []
 
 
+#: The simulation's modules, lowest first.
+_SIMULATION_ORDER = ("records", "online_metrics", "loop", "summary", "timeseries", "memory",
+                     "batch")  # fmt: skip
+
+
+def _simulation_above(name: str) -> tuple[str, ...]:
+    above = _SIMULATION_ORDER[_SIMULATION_ORDER.index(name) + 1 :]
+    return (*(f"simulation.{m}" for m in above), "sweeps", "cli")
+
+
 def test_layers_point_one_way():
     # model -> integrators -> fractional -> controllers -> loop/simulation -> sweeps -> cli
     graph = _import_graph()
@@ -72,7 +82,11 @@ def test_layers_point_one_way():
         "quadsim.plant.model": ("integrators", "fractional", "controllers", "simulation", "sweeps"),
         "quadsim.fractional": ("controllers", "simulation", "loop", "sweeps", "cli"),
         "quadsim.controllers": ("simulation", "loop", "sweeps", "cli"),
-        "quadsim.simulation.loop": ("simulation", "sweeps", "cli"),
+        # inside the simulation: records and metric settings -> online metrics -> loop ->
+        # summary, time series, memory -> batch
+        "quadsim.simulation.records": _simulation_above("records"),
+        "quadsim.simulation.online_metrics": _simulation_above("online_metrics"),
+        "quadsim.simulation.loop": _simulation_above("loop"),
         "quadsim.simulation.batch": ("sweeps", "cli"),
     }
     for prefix, above in lower.items():

@@ -226,8 +226,11 @@ class FractionalSpec(StrictModel):
 
 
 class GroundSpec(StrictModel):
-    """An opt-in ground plane the vehicle cannot go below (``quadsim.plant.model.ground_contact``:
-    a perfectly inelastic, frictionless contact enforced after every RK4 step)."""
+    """A ground plane the vehicle cannot go below (opt-in).
+
+    The contact is perfectly inelastic and frictionless, enforced after every RK4 step
+    (:func:`quadsim.plant.model.ground_contact`); a start below the plane is put on it.
+    """
 
     enabled: bool = Field(False, description="put the ground plane in the plant (off: none)")
     height: float = Field(

@@ -44,7 +44,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..foundation.jit import jit
-from .metrics import INPUT_METRICS, TRACKING_METRICS, MetricSettings, StepLike
+from .metric_settings import INPUT_METRICS, TRACKING_METRICS, MetricSettings, StepLike
 from .records import COS_TILT, GUARD, INPUT, PHI_D, STATE
 
 __all__ = [

@@ -4,11 +4,14 @@ The metrics come from the online accumulators of the run (:mod:`quadsim.simulati
 given full-rate records instead (those of :meth:`~quadsim.simulation.batch.BatchSimulation.run`,
 or of any implementation of the loop), :func:`summary_columns` runs the same accumulators over
 them first.
+
+``sim`` is the :class:`~quadsim.simulation.batch.BatchSimulation` that ran (typed ``Any``
+here: the batch module imports this one).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,12 +22,10 @@ from .records import RunOutput
 if TYPE_CHECKING:
     import pandas as pd
 
-    from .batch import BatchSimulation
-
 __all__ = ["identifier_columns", "replay", "summarize", "summary_columns"]
 
 
-def summarize(sim: BatchSimulation, result: RunOutput | dict[str, np.ndarray]) -> pd.DataFrame:
+def summarize(sim: Any, result: RunOutput | dict[str, np.ndarray]) -> pd.DataFrame:
     """The summary table: one row per lane with its metrics.
 
     Parameters
@@ -40,7 +41,7 @@ def summarize(sim: BatchSimulation, result: RunOutput | dict[str, np.ndarray]) -
     return pd.DataFrame(summary_columns(sim, result))
 
 
-def identifier_columns(sim: BatchSimulation) -> dict[str, np.ndarray | list]:
+def identifier_columns(sim: Any) -> dict[str, np.ndarray | list]:
     """The columns that say what each lane is: run id, scenario, controller, masses."""
     columns: dict[str, np.ndarray | list] = {}
     # One fingerprint per run, not per lane.
@@ -59,7 +60,7 @@ def identifier_columns(sim: BatchSimulation) -> dict[str, np.ndarray | list]:
 
 
 def summary_columns(
-    sim: BatchSimulation, result: RunOutput | dict[str, np.ndarray]
+    sim: Any, result: RunOutput | dict[str, np.ndarray]
 ) -> dict[str, np.ndarray | list]:
     """The columns of :func:`summarize`'s table (name to values, one per lane)."""
     if not isinstance(result, RunOutput):
@@ -82,7 +83,7 @@ def summary_columns(
     return columns
 
 
-def replay(sim: BatchSimulation, records: dict[str, np.ndarray]) -> RunOutput:
+def replay(sim: Any, records: dict[str, np.ndarray]) -> RunOutput:
     """The online accumulators of full-rate ``records`` of ``sim``'s lanes."""
     plan = sim.metric_plan
     acc, seg = online.new_accumulators(len(sim.lanes), plan)

@@ -3,11 +3,14 @@
 Built from the series the loop kept (:mod:`quadsim.simulation.records`): every
 ``output.decimation``-th sample of the lanes whose scenario writes a time series, with the
 extremes of the inputs over the samples each kept one stands for.
+
+``sim`` is the :class:`~quadsim.simulation.batch.BatchSimulation` that ran (typed ``Any``
+here: the batch module imports this one).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,19 +21,17 @@ from .records import RunOutput, lane_columns
 if TYPE_CHECKING:
     import pandas as pd
 
-    from .batch import BatchSimulation
-
 __all__ = ["timeseries_columns", "timeseries_frame"]
 
 
-def timeseries_frame(sim: BatchSimulation, result: RunOutput) -> pd.DataFrame:
+def timeseries_frame(sim: Any, result: RunOutput) -> pd.DataFrame:
     """The long time-series table, decimated as each run's ``output`` asks."""
     import pandas as pd
 
     return pd.DataFrame(timeseries_columns(sim, result))
 
 
-def timeseries_columns(sim: BatchSimulation, result: RunOutput) -> dict[str, np.ndarray | list]:
+def timeseries_columns(sim: Any, result: RunOutput) -> dict[str, np.ndarray | list]:
     """The columns of :func:`timeseries_frame`'s table: each lane's block of rows, one after
     the other; a column some lanes lack (sensors or rotors on some runs only) is NaN there.
 

@@ -32,8 +32,8 @@ from quadsim.foundation.jit import jit
 from quadsim.schema import presets, scenario_from_dict
 from quadsim.schema.targets import resolve_target
 from quadsim.simulation.batch import BatchSimulation, bytes_per_lane, simulate
-from quadsim.simulation.memory import LANE_BYTES
 from quadsim.simulation.loop import STANDARD_DIAGNOSTICS, compiled_loop
+from quadsim.simulation.memory import LANE_BYTES
 
 TYPES = sorted(controller_types())
 UNIT = re.compile(r"\[[^\]]+\]|\bunitless\b|\bdimensionless\b")

@@ -107,7 +107,7 @@ def test_pool_never_hands_one_array_to_two_threads():
 def test_reused_memory_does_not_leak_into_results(monkeypatch):
     """A run on memory another run has dirtied equals the same run on fresh memory.
 
-    The pool hands out arrays with stale contents (records) or refilled (operator
+    The pool hands out arrays with stale contents (series) or refilled (operator
     histories and far fields, zeroed): any slot the loop read before writing would show up.
     """
     monkeypatch.setattr(POOL, "min_bytes", 0)
@@ -124,11 +124,12 @@ def test_reused_memory_does_not_leak_into_results(monkeypatch):
     fresh = simulate(plain)
     monkeypatch.setattr(POOL, "enabled", True)
     simulate(other)
-    assert POOL.idle_bytes > 0  # the records and operator buffers of run b came back
+    assert POOL.idle_bytes > 0  # the series and operator buffers of run b came back
     before = POOL.reused
     reused = simulate(plain)
-    # states, inputs, diagnostics, and FOSMC's two operators' history and far field
-    assert POOL.reused - before == 3 + 2 * 2
+    # the time series' states, inputs, diagnostics and input extremes (2), and FOSMC's two
+    # operators' history and far field
+    assert POOL.reused - before == 5 + 2 * 2
     np.testing.assert_array_equal(
         reused.summary.select_dtypes("number").to_numpy(),
         fresh.summary.select_dtypes("number").to_numpy(),
