@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 from numpy.typing import ArrayLike
@@ -73,12 +74,30 @@ def check_options(method: str, options: dict[str, Any], dt: float) -> None:
     Builds a one-lane operator of order 0.5 for two samples: every option check of the
     method's constructor runs (unknown names, ranges, a band below the Nyquist rate), and
     nothing that depends on the run's length or orders. ``TypeError`` for unknown options is
-    reported as a ``ValueError``.
+    reported as a ``ValueError``. The verdict depends on the arguments alone, so it is
+    remembered: a sweep's thousands of points, which share them, build one operator.
     """
     try:
-        make_online_operator(method, 0.5, dt, (1,), 2, **options)
-    except TypeError as exc:
-        raise ValueError(str(exc)) from None
+        key = (method, tuple(sorted(options.items())), float(dt))
+        hash(key)
+    except TypeError:  # an unhashable option value: check it afresh
+        problem = _option_problem(method, tuple(options.items()), dt)
+    else:
+        problem = _remembered_problem(*key)
+    if problem is not None:
+        raise ValueError(problem)
+
+
+def _option_problem(method: str, options: tuple, dt: float) -> str | None:
+    """The message of :func:`check_options`'s error, or None if the options are valid."""
+    try:
+        make_online_operator(method, 0.5, dt, (1,), 2, **dict(options))
+    except (TypeError, ValueError) as exc:
+        return str(exc)
+    return None
+
+
+_remembered_problem = lru_cache(maxsize=1024)(_option_problem)
 
 
 def memory_per_sample(

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 from quadsim.cli.app import app
 from quadsim.controllers import controller_types
 from quadsim.foundation.errors import ScenarioError
-from quadsim.fractional.factory import bytes_per_sample
+from quadsim.fractional.factory import memory_per_sample
 from quadsim.simulation import batch as simulation
 from quadsim.simulation import memory
 from quadsim.simulation.records import series_doubles
@@ -24,8 +24,11 @@ def test_without_series_a_lane_does_not_grow_with_the_run():
     assert memory.bytes_per_lane(make_scenario(duration=1.0, **soe), "fosmc", None) == (
         memory.bytes_per_lane(make_scenario(duration=8.0, **soe), "fosmc", None)
     )
-    # Exact GL (partitioned): the operators' histories alone grow, by their own cost.
-    per_sample = 4 * controller_types()["fosmc"].n_fractional * bytes_per_sample("partitioned", 1)
+    # Exact GL (partitioned): the operators' histories alone grow, by their own cost (four
+    # channels' history and far field, and the weight spectra of the lane's order).
+    per_channel, per_order = memory_per_sample("partitioned", 1)
+    per_sample = controller_types()["fosmc"].n_fractional * (4 * per_channel + per_order)
+    assert per_sample == 2 * (4 * 16 + 32)
     grown = memory.bytes_per_lane(long, "fosmc", None) - memory.bytes_per_lane(short, "fosmc", None)
     assert grown == pytest.approx(per_sample * (long.n_steps - short.n_steps))
 
