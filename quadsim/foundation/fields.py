@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import operator
+import weakref
 from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
@@ -24,7 +25,80 @@ class FieldValueError(ValueError):
         self.field = tuple(field)
 
 
-class StrictModel(BaseModel):
+#: Field assignments made so far on every :class:`CountedModel` (one counter for all).
+_assignments = [0]
+
+
+class CountedModel(BaseModel):
+    """A model whose field assignments are counted, all instances on one counter, so that a
+    value derived from a tree of such models (a scenario's fingerprint) can tell cheaply that
+    it is still current (:class:`TreeSnapshot`)."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        super().__setattr__(name, value)
+        if not name.startswith("_"):  # private attributes are no part of the content
+            _assignments[0] += 1
+
+
+class TreeSnapshot:
+    """What a tree of :class:`CountedModel` holds, to tell later whether it changed.
+
+    A field assigned anywhere moves the assignment counter; a list or dict edited in place
+    changes the elements of that container, which the snapshot holds (by reference, so that
+    none of them can be freed and another object take its place) and compares with the
+    container's elements now (identical objects compare equal at once). Checking costs a pass
+    over the tree's few lists and dicts, not a serialisation of the tree.
+    """
+
+    __slots__ = ("_count", "_owner", "_held")
+
+    def __init__(self, root: CountedModel, containers: list) -> None:
+        self._count = _assignments[0]
+        self._owner = weakref.ref(root)
+        self._held = tuple((c, _contents(c)) for c in containers)
+
+    @classmethod
+    def take(cls, root: CountedModel) -> TreeSnapshot | None:
+        """A snapshot of ``root``'s tree; None if it holds a model that is not counted or a
+        mutable container other than a list or dict."""
+        containers: list = []
+        pending: list = [root]
+        while pending:
+            value = pending.pop()
+            if isinstance(value, BaseModel):
+                if not isinstance(value, CountedModel):
+                    return None
+                pending.extend(value.__dict__.values())
+            elif isinstance(value, list):
+                containers.append(value)
+                pending.extend(value)
+            elif isinstance(value, dict):
+                containers.append(value)
+                pending.extend(value.values())
+            elif isinstance(value, tuple):
+                pending.extend(value)
+            elif isinstance(value, set | bytearray):
+                return None
+        return cls(root, containers)
+
+    def current(self, root: CountedModel) -> bool:
+        """Whether ``root`` is the model snapshotted and nothing in its tree changed since."""
+        if self._count != _assignments[0] or self._owner() is not root:
+            return False
+        for container, held in self._held:
+            if _contents(container) != held:
+                return False
+        return True
+
+
+def _contents(container: list | dict) -> tuple:
+    """A container's elements (a dict's keys, then its values), in order."""
+    if type(container) is list:
+        return tuple(container)
+    return (*container.keys(), *container.values())
+
+
+class StrictModel(CountedModel):
     """Base of every schema model: unknown keys, NaN and infinity are errors."""
 
     model_config = ConfigDict(

@@ -24,6 +24,7 @@ from ..foundation.fields import (
     NonNegative3,
     Positive3,
     StrictModel,
+    TreeSnapshot,
     Vector3,
 )
 from . import presets
@@ -319,6 +320,7 @@ class Scenario(StrictModel):
 
     _fingerprint_token: str = PrivateAttr("")
     _fingerprint_value: str = PrivateAttr("")
+    _fingerprint_snapshot: TreeSnapshot | None = PrivateAttr(None)
 
     @field_validator("vehicle", mode="before")
     @classmethod
@@ -436,16 +438,29 @@ class Scenario(StrictModel):
     def fingerprint(self) -> str:
         """Short SHA-256 of the resolved scenario; names the output folder.
 
-        Remembered with the scenario's pydantic JSON, which costs a third as much to make
-        (written in Rust): a scenario is fingerprinted again only if that has changed (a
-        field set, a nested list edited). The output folder, the sweep plan and the summary
-        table each ask for it, so a scenario run from the command line is hashed once.
+        Remembered with a :class:`~quadsim.foundation.fields.TreeSnapshot` of the scenario: it
+        is computed again only after a change (a field set anywhere, a list or dict of the
+        tree edited), and checking that costs about a microsecond where serialising the
+        scenario costs fifteen. The output folder, the sweep plan and the summary table each
+        ask for it, so a scenario run from the command line is hashed once. A tree the
+        snapshot cannot follow (a plugin's model that is not a ``StrictModel``) is compared by
+        its pydantic JSON instead.
         """
-        token = self.model_dump_json(by_alias=True)
-        if token != self._fingerprint_token:
-            self._fingerprint_value = self._fingerprint()
-            self._fingerprint_token = token
-        return self._fingerprint_value
+        # Private attributes through __pydantic_private__ itself: pydantic's attribute access
+        # to them is Python code, slower than the check.
+        private = self.__pydantic_private__
+        snapshot = private["_fingerprint_snapshot"]
+        if snapshot is not None:
+            if snapshot.current(self):
+                return private["_fingerprint_value"]
+        elif private["_fingerprint_token"] == self.model_dump_json(by_alias=True):
+            return private["_fingerprint_value"]  # a tree the snapshot cannot follow, unchanged
+        private["_fingerprint_value"] = self._fingerprint()
+        snapshot = private["_fingerprint_snapshot"] = TreeSnapshot.take(self)
+        private["_fingerprint_token"] = (
+            "" if snapshot is not None else self.model_dump_json(by_alias=True)
+        )
+        return private["_fingerprint_value"]
 
     def _fingerprint(self) -> str:
         data = self.resolved()

@@ -10,8 +10,9 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
+from quadsim.foundation.fields import CountedModel
 from quadsim.plant.trajectories import Circle, FigureEight, Hover, Square, Trajectory, Waypoints
 
 __all__ = [
@@ -29,7 +30,7 @@ Vector3 = tuple[float, float, float]
 Yaw = Annotated[float, Field(ge=-math.pi, le=math.pi)]
 
 
-class _Spec(BaseModel):
+class _Spec(CountedModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
 
 
