@@ -35,13 +35,14 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from ..controllers import registry
 from ..controllers.base import N_CASCADE_STATE, cascade_params
 from ..foundation.allocator import POOL, owner, tune_allocator
+from ..foundation.fields import content_key
 from ..fractional import make_online_operator
 from ..plant.integrators import RK4
 from ..plant.model import PHI, THETA, VehicleParams
@@ -98,8 +99,49 @@ def vehicle_params(
     return VehicleParams(**{f: np.array(v, dtype=float) for f, v in columns.items()})
 
 
-@dataclass(frozen=True)
-class Lane:
+def _run_parameters(runs: Sequence[Scenario]) -> tuple[VehicleParams, VehicleParams]:
+    """The design and plant parameters of each run (the runs of a sweep often share one
+    vehicle object: its fields are read once)."""
+    rows: dict[int, tuple] = {}
+    design, plant = [], []
+    for s in runs:
+        vehicle = s.vehicle
+        row = rows.get(id(vehicle))
+        if row is None:
+            row = rows[id(vehicle)] = tuple(getattr(vehicle, f) for f in _PARAM_FIELDS)
+        design.append(row)
+        deviations = s.plant
+        if any(v is not None for v in deviations.__dict__.values()):
+            updates = deviations.updates(vehicle)
+            plant.append(tuple(updates.get(f, v) for f, v in zip(_PARAM_FIELDS, row, strict=True)))
+        else:
+            plant.append(row)
+
+    def stacked(values: list[tuple]) -> VehicleParams:
+        columns = zip(*values, strict=True)
+        return VehicleParams(**{f: np.array(c, dtype=float)
+                                for f, c in zip(_PARAM_FIELDS, columns, strict=True)})  # fmt: skip
+
+    return stacked(design), stacked(plant)
+
+
+def _check_compatible(runs: list[Scenario]) -> None:
+    """Runs of one batch share their time grid and fractional method."""
+    first = runs[0]
+    grid, fractional = (first.duration, first.dt, first.substeps), first.fractional
+    for s in runs[1:]:
+        if (s.duration, s.dt, s.substeps) != grid:
+            for key in ("duration", "dt", "substeps"):
+                if getattr(s, key) != getattr(first, key):
+                    raise ValueError(f"runs of one batch must share {key}")
+        other = s.fractional
+        if other is not fractional and (
+            other.method != fractional.method or other.options != fractional.options
+        ):
+            raise ValueError("runs of one batch must share the fractional method")
+
+
+class Lane(NamedTuple):
     """One simulated vehicle: run ``run`` of the batch flown by its controller ``controller``."""
 
     run: int
@@ -178,67 +220,58 @@ class BatchSimulation:
     def __init__(self, scenarios: Sequence[Scenario]):
         if not scenarios:
             raise ValueError("nothing to simulate: the batch is empty")
-        first = scenarios[0]
-        for s in scenarios[1:]:
-            for key in ("duration", "dt", "substeps"):
-                if getattr(s, key) != getattr(first, key):
-                    raise ValueError(f"runs of one batch must share {key}")
-            if s.fractional != first.fractional:
-                raise ValueError("runs of one batch must share the fractional method")
-        self.scenarios = list(scenarios)
+        self.scenarios = runs = list(scenarios)
+        first = runs[0]
+        _check_compatible(runs)
         self.dt = first.dt
         self.n_steps = first.n_steps
         self.substeps = first.substeps
         self.t = np.arange(self.n_steps + 1) * self.dt
-        self.lanes = [
-            Lane(r, c) for r, s in enumerate(self.scenarios) for c in range(len(s.controllers))
-        ]
-        n_lanes = len(self.lanes)
-        run_of_lane = np.array([lane.run for lane in self.lanes])
-        self.run_of_lane = run_of_lane
         self.backend = "numba"
-        check_memory(self.scenarios, "output")
-        self.controller_specs = [
-            self.scenarios[lane.run].controllers[lane.controller] for lane in self.lanes
-        ]
+        # One pass over the runs for what every lane of a run shares; lanes take it by index.
+        per_run = [len(s.controllers) for s in runs]
+        self.lanes = [Lane(r, c) for r, n in enumerate(per_run) for c in range(n)]
+        self.run_of_lane = run_of_lane = np.repeat(np.arange(len(runs)), per_run)
+        self._lane_start = np.concatenate([[0], np.cumsum(per_run)])
+        self.controller_specs = [c for s in runs for c in s.controllers]
+        trajectory_keys = [content_key(s.trajectory) for s in runs]
+        check_memory(runs, "output", trajectory_keys)
 
-        self.design = vehicle_params([self.scenarios[lane.run].vehicle for lane in self.lanes])
-        plants = [s.plant.updates(s.vehicle) for s in self.scenarios]
-        self.plant = vehicle_params(
-            [self.scenarios[lane.run].vehicle for lane in self.lanes],
-            [plants[lane.run] for lane in self.lanes],
-        )
-
-        self._build_references(run_of_lane)
-        self._build_exogenous(run_of_lane)
+        design, plant = _run_parameters(runs)
+        self.design = design.take(run_of_lane)
+        self.plant = plant.take(run_of_lane)
+        self._ground = np.array(
+            [s.ground.height if s.ground.enabled else np.nan for s in runs], dtype=float
+        )[run_of_lane]
+        self._build_references(trajectory_keys)
+        self._build_exogenous()
         self._build_controllers()
         self._build_hardware()
         self.initial_state = self._initial_state()
-        env = [self.scenarios[lane.run].envelope for lane in self.lanes]
-        bounds = np.empty((n_lanes, 12))
-        bounds[:, 0:3] = np.array([e.position for e in env])[:, None]
-        bounds[:, 3:6] = np.array([e.velocity for e in env])[:, None]
-        bounds[:, 6:8] = np.deg2rad([e.tilt_deg for e in env])[:, None]
+        envelopes = [s.envelope for s in runs]
+        bounds = np.empty((len(runs), 12))
+        bounds[:, 0:3] = np.array([e.position for e in envelopes])[:, None]
+        bounds[:, 3:6] = np.array([e.velocity for e in envelopes])[:, None]
+        bounds[:, 6:8] = np.deg2rad([e.tilt_deg for e in envelopes])[:, None]
         bounds[:, 8] = np.inf  # yaw is not wrapped and may grow on a circle
-        bounds[:, 9:12] = np.array([e.rate for e in env])[:, None]
-        self.envelope = bounds
+        bounds[:, 9:12] = np.array([e.rate for e in envelopes])[:, None]
+        self.envelope = bounds[run_of_lane]
         self.metric_settings = MetricSettings()
         self.metric_plan = self._metric_plan()
 
     # -- construction -------------------------------------------------------------------------
 
-    def _build_references(self, run_of_lane: np.ndarray) -> None:
-        keys: dict[str, int] = {}
+    def _build_references(self, keys: list) -> None:
+        index: dict = {}
         traj_of_run = []
         self.trajectories = []
-        for s in self.scenarios:
-            key = s.trajectory.model_dump_json()
-            if key not in keys:
-                keys[key] = len(self.trajectories)
+        for s, key in zip(self.scenarios, keys, strict=True):
+            if key not in index:
+                index[key] = len(self.trajectories)
                 self.trajectories.append(s.trajectory.build())
-            traj_of_run.append(keys[key])
-        self.traj_of_run = np.array(traj_of_run)
-        self.traj_of_lane = self.traj_of_run[run_of_lane]
+            traj_of_run.append(index[key])
+        self.traj_of_run = np.array(traj_of_run, dtype=np.int64)
+        self.traj_of_lane = self.traj_of_run[self.run_of_lane]
         refs = [tr.evaluate(self.t) for tr in self.trajectories]
         # Time-major layout (N+1, U, ...) so that one sample is a contiguous slice.
         self.ref_pos = np.stack([r.pos for r in refs], axis=1)
@@ -248,30 +281,30 @@ class BatchSimulation:
         self.ref_yaw_rate = np.stack([r.yaw_rate for r in refs], axis=1)
         self.ref_yaw_acc = np.stack([r.yaw_acc for r in refs], axis=1)
 
-    def _build_exogenous(self, run_of_lane: np.ndarray) -> None:
-        n_lanes = len(run_of_lane)
-        self.wind = np.array([self.scenarios[r].wind.constant for r in run_of_lane], dtype=float)
+    def _build_exogenous(self) -> None:
+        n_lanes = len(self.lanes)
+        winds = [s.wind for s in self.scenarios]
+        self.wind = np.array([w.constant for w in winds], dtype=float)[self.run_of_lane]
         # Each distinct disturbance is evaluated once per sample and added to its lanes.
         self.disturbances: list[tuple[StepDisturbance | SinusoidDisturbance, np.ndarray]] = []
-        index: dict[str, int] = {}
+        index: dict = {}
+        start = self._lane_start
         for r, s in enumerate(self.scenarios):
-            if not s.disturbances:
-                continue
-            lanes_of_run = np.flatnonzero(run_of_lane == r)
             for d in s.disturbances:
-                key = d.model_dump_json()
+                key = content_key(d)
                 if key not in index:
                     index[key] = len(self.disturbances)
                     self.disturbances.append((d, np.zeros(n_lanes, dtype=bool)))
-                self.disturbances[index[key]][1][lanes_of_run] = True
+                self.disturbances[index[key]][1][start[r] : start[r + 1]] = True
         # Turbulence and gusts: the whole wind history per run, (N+1, R, 3), or None (calm).
-        altitudes = self.ref_pos[:, self.traj_of_run, 2].mean(axis=0)
-        self.wind_series = scenario_wind_series(self.scenarios, self.t, altitudes)
+        self.wind_series = None
+        if any(w.turbulence is not None or w.gusts for w in winds):
+            altitudes = self.ref_pos[:, self.traj_of_run, 2].mean(axis=0)
+            self.wind_series = scenario_wind_series(self.scenarios, self.t, altitudes)
 
     def _build_controllers(self) -> None:
         groups: dict[str, list[int]] = {}
-        for i, lane in enumerate(self.lanes):
-            spec = self.scenarios[lane.run].controllers[lane.controller]
+        for i, spec in enumerate(self.controller_specs):
             groups.setdefault(spec.type, []).append(i)
         fractional = self.scenarios[0].fractional
         self.controllers: list[tuple[type, np.ndarray]] = []
@@ -280,10 +313,7 @@ class BatchSimulation:
         for type_name, lane_ids in groups.items():
             cls = registry.get(type_name)
             ids = np.array(lane_ids)
-            specs = [
-                self.scenarios[self.lanes[i].run].controllers[self.lanes[i].controller]
-                for i in lane_ids
-            ]
+            specs = [self.controller_specs[i] for i in lane_ids]
             design = self.design.take(ids)
             params = np.ascontiguousarray(cls.params(specs, design, self.dt), dtype=float)
             orders = cls.fractional_orders(params)
@@ -308,28 +338,29 @@ class BatchSimulation:
 
     def _build_hardware(self) -> None:
         """Per-lane arrays of the thrust limit, rotor and sensor models (inert where off)."""
-        runs = [self.scenarios[lane.run] for lane in self.lanes]
-        n_lanes = len(runs)
-        thrust_max = np.array(
-            [np.nan if s.thrust_limit is None else s.thrust_limit for s in runs], dtype=float
-        )
-        self.rotor_lanes = np.array([i for i, s in enumerate(runs) if s.rotors.enabled], dtype=int)
+        runs, lanes_of = self.scenarios, self.run_of_lane
+        n_lanes = len(self.lanes)
+        limits = [s.thrust_limit for s in runs]
+        thrust_max = np.array([np.nan if x is None else x for x in limits], dtype=float)[lanes_of]
+        rotor_runs = [r for r, s in enumerate(runs) if s.rotors.enabled]
+        sensor_runs = [r for r, s in enumerate(runs) if s.sensors is not None]
+        self.rotor_lanes = np.flatnonzero(np.isin(lanes_of, rotor_runs))
         rotor_on = np.zeros(n_lanes, dtype=np.bool_)
         rotor_on[self.rotor_lanes] = True
         coeffs = np.ones((3, n_lanes))
         max_sq = np.full(n_lanes, np.inf)
         rate = np.zeros(n_lanes)
         for i in self.rotor_lanes:
+            run = runs[lanes_of[i]]
             # The allocation uses the plant's rotor coefficients (an ideal mixer); the plant
             # schema has no rotor-coefficient deviations, so they equal the design's.
-            vehicle = runs[i].plant_vehicle
+            vehicle = run.plant_vehicle
             coeffs[:, i] = (vehicle.thrust_coeff, vehicle.torque_coeff, vehicle.arm_length)
-            if runs[i].rotors.max_speed is not None:
-                max_sq[i] = runs[i].rotors.max_speed ** 2
-            tau = runs[i].rotors.time_constant
+            if run.rotors.max_speed is not None:
+                max_sq[i] = run.rotors.max_speed**2
+            tau = run.rotors.time_constant
             rate[i] = 1.0 / tau if tau > 0 else 0.0
-        sensor_runs = [r for r, s in enumerate(self.scenarios) if s.sensors is not None]
-        self.sensor_lanes = np.flatnonzero(np.isin(self.run_of_lane, sensor_runs))
+        self.sensor_lanes = np.flatnonzero(np.isin(lanes_of, sensor_runs))
         sensor_on = np.zeros(n_lanes, dtype=np.bool_)
         sensor_on[self.sensor_lanes] = True
         bias, std = np.zeros((n_lanes, 12)), np.zeros((n_lanes, 12))
@@ -337,13 +368,13 @@ class BatchSimulation:
         sensor_run = np.zeros(n_lanes, dtype=np.int64)
         position = {r: j for j, r in enumerate(sensor_runs)}
         for i in self.sensor_lanes:
-            spec = runs[i].sensors
+            spec = runs[lanes_of[i]].sensors
             bias[i], std[i] = _per_state(spec.bias), _per_state(spec.noise_std)
             delay[i] = round(spec.delay / self.dt)
-            sensor_run[i] = position[self.run_of_lane[i]]
+            sensor_run[i] = position[lanes_of[i]]
         ring = int(delay.max(initial=0)) + 1
         self._sensor_noise = (
-            SensorNoise([sensor_seed_sequence(self.scenarios[r]) for r in sensor_runs])
+            SensorNoise([sensor_seed_sequence(runs[r]) for r in sensor_runs])
             if sensor_runs
             else None
         )
@@ -367,40 +398,41 @@ class BatchSimulation:
         )
 
     def _initial_state(self) -> np.ndarray:
-        state = np.zeros((len(self.lanes), 12))
-        idx = self.traj_of_lane
-        for i, lane in enumerate(self.lanes):
-            init = self.scenarios[lane.run].initial
-            state[i, 0:3] = init.position if init.position is not None else self.ref_pos[0, idx[i]]
-            state[i, 3:6] = init.velocity
+        """Each lane's state at t = 0: the run's ``initial``, by default at rest at the
+        reference's first point with its yaw; a start below the ground is put on it."""
+        n_runs = len(self.scenarios)
+        state = np.zeros((n_runs, 12))
+        first = self.traj_of_run
+        state[:, 0:3] = self.ref_pos[0, first]
+        state[:, 8] = self.ref_yaw[0, first]
+        for r, s in enumerate(self.scenarios):
+            init = s.initial
+            if init.position is not None:
+                state[r, 0:3] = init.position
             if init.attitude_deg is not None:
-                state[i, 6:9] = np.deg2rad(init.attitude_deg)
-            else:
-                state[i, 8] = self.ref_yaw[0, idx[i]]
-            state[i, 9:12] = init.rates
-        # A start below the ground is put on it (quadsim.plant.model.ground_contact).
-        ground = self._ground_height(-np.inf)
-        below = state[:, 2] < ground
-        state[below, 2] = ground[below]
+                state[r, 6:9] = np.deg2rad(init.attitude_deg)
+            if any(init.velocity) or any(init.rates):
+                state[r, 3:6] = init.velocity
+                state[r, 9:12] = init.rates
+        state = state[self.run_of_lane]
+        # quadsim.plant.model.ground_contact
+        with np.errstate(invalid="ignore"):
+            below = state[:, 2] < self._ground
+        state[below, 2] = self._ground[below]
         state[below, 5] = np.maximum(state[below, 5], 0.0)
         return state
 
     # -- the loop -----------------------------------------------------------------------------
 
     def _metric_plan(self) -> online.MetricPlan:
-        runs = self.run_of_lane
         specs = [s.metrics for s in self.scenarios]
-        window = np.array([m.ss_window for m in specs])[runs]
-        band = np.array([m.settling_band for m in specs])[runs]
+        window = np.array([m.ss_window for m in specs])[self.run_of_lane]
+        band = np.array([m.settling_band for m in specs])[self.run_of_lane]
         duration = self.scenarios[0].duration
         segments = [trajectory.step_segments(duration) for trajectory in self.trajectories]
-        return online.metric_plan(self.t, segments, window, band, self._ground_height(0.0),
-                                  self.metric_settings)  # fmt: skip
-
-    def _ground_height(self, without: float) -> np.ndarray:
-        """Each lane's ground height [m]; ``without`` for the lanes without a ground."""
-        heights = [s.ground.height if s.ground.enabled else without for s in self.scenarios]
-        return np.array(heights, dtype=float)[self.run_of_lane]
+        # without a ground, the metrics' plane is z = 0
+        ground = np.where(np.isnan(self._ground), 0.0, self._ground)
+        return online.metric_plan(self.t, segments, window, band, ground, self.metric_settings)
 
     def _series_every(self, request: SeriesRequest) -> tuple[np.ndarray, bool]:
         """Each lane's decimation (0: no series) and whether the input extremes are kept."""
@@ -542,7 +574,7 @@ class BatchSimulation:
         p = self.plant
         return loop.Plant(*(np.ascontiguousarray(a, dtype=float) for a in (
             p.mass, p.inertia, p.drag, p.rot_drag, p.rotor_inertia, p.gravity,
-            self._ground_height(np.nan))))  # fmt: skip
+            self._ground)))  # fmt: skip
 
     def _exo(self, n_samples: int) -> loop.Exo:
         n_lanes, n_dist = len(self.lanes), len(self.disturbances)

@@ -24,11 +24,12 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from functools import lru_cache
-from typing import Literal
+from typing import Any, Literal
 
 from ..controllers import registry
 from ..foundation.allocator import POOL
 from ..foundation.errors import FieldProblem, ScenarioError
+from ..foundation.fields import content_key
 from ..fractional.factory import memory_per_sample
 from ..schema import Scenario
 from .records import kept_samples, series_doubles
@@ -88,19 +89,14 @@ def bytes_per_lane(
     every : SeriesRequest
         The samples the run keeps (default: the scenario's own time series).
     """
-    decimation, extremes = series_of(scenario, every)
-    fractional = scenario.fractional
-    return _lane_bytes(
-        controller_type,
-        scenario.n_steps + 1,
-        fractional.method,
-        tuple(sorted(fractional.options.items())),
-        scenario.rotors.enabled,
-        scenario.sensors is not None,
-        decimation,
-        extremes,
-        "output" if every == "output" else "sweep" if isinstance(every, int) else "",
-    )
+    return _run_lanes_bytes(scenario, (controller_type,), every)
+
+
+def _table_kind(every: SeriesRequest) -> str:
+    """The table made of the series: a run's time series, a sweep's, or none."""
+    if every == "output":
+        return "output"
+    return "sweep" if isinstance(every, int) and not isinstance(every, bool) else ""
 
 
 @lru_cache(maxsize=256)
@@ -134,29 +130,60 @@ class BatchBytes:
     def __init__(self, every: SeriesRequest = "output") -> None:
         self.every = every
         self.total = 0
-        self._trajectories: set[str] = set()
+        self._trajectories: set = set()
 
-    def cost(self, scenario: Scenario) -> int:
-        """What adding ``scenario`` would add [bytes]."""
+    def cost(self, scenario: Scenario, trajectory_key: Any = None) -> int:
+        """What adding ``scenario`` would add [bytes] (``trajectory_key``: its trajectory's
+        :func:`~quadsim.foundation.fields.content_key`, if known)."""
         samples = scenario.n_steps + 1
-        lanes = sum(bytes_per_lane(scenario, c.type, self.every) for c in scenario.controllers)
+        types = tuple(c.type for c in scenario.controllers)
+        lanes = _run_lanes_bytes(scenario, types, self.every)
         shared = 0
-        if scenario.trajectory.model_dump_json() not in self._trajectories:
+        key = content_key(scenario.trajectory) if trajectory_key is None else trajectory_key
+        if key not in self._trajectories:
             shared += 8 * 12 * samples  # positions, velocities, accelerations, yaw and rates
-        if scenario.wind.turbulence is not None or scenario.wind.gusts:
+        wind = scenario.wind
+        if wind.turbulence is not None or wind.gusts:
             shared += 8 * 3 * samples
         return lanes + shared
 
-    def add(self, scenario: Scenario) -> None:
-        self.total += self.cost(scenario)
-        self._trajectories.add(scenario.trajectory.model_dump_json())
+    def add(self, scenario: Scenario, trajectory_key: Any = None) -> None:
+        key = content_key(scenario.trajectory) if trajectory_key is None else trajectory_key
+        self.total += self.cost(scenario, key)
+        self._trajectories.add(key)
 
 
-def batch_bytes(scenarios: Sequence[Scenario], every: SeriesRequest = "output") -> int:
+def _run_lanes_bytes(scenario: Scenario, types: tuple[str, ...], every: SeriesRequest) -> int:
+    """The lanes of one run (:func:`bytes_per_lane` of each controller)."""
+    decimation, extremes = series_of(scenario, every)
+    fractional = scenario.fractional
+    options = fractional.options
+    return sum(
+        _lane_bytes(
+            controller_type,
+            scenario.n_steps + 1,
+            fractional.method,
+            tuple(sorted(options.items())) if options else (),
+            scenario.rotors.enabled,
+            scenario.sensors is not None,
+            decimation,
+            extremes,
+            _table_kind(every),
+        )
+        for controller_type in types
+    )
+
+
+def batch_bytes(
+    scenarios: Sequence[Scenario],
+    every: SeriesRequest = "output",
+    trajectory_keys: Sequence[Any] | None = None,
+) -> int:
     """Estimated peak bytes of one batch of ``scenarios`` (see :class:`BatchBytes`)."""
     batch = BatchBytes(every)
-    for scenario in scenarios:
-        batch.add(scenario)
+    keys = trajectory_keys if trajectory_keys is not None else [None] * len(scenarios)
+    for scenario, key in zip(scenarios, keys, strict=True):
+        batch.add(scenario, key)
     return batch.total
 
 
@@ -175,9 +202,13 @@ def _available_memory() -> int | None:
         return None
 
 
-def check_memory(scenarios: Sequence[Scenario], every: SeriesRequest = "output") -> None:
+def check_memory(
+    scenarios: Sequence[Scenario],
+    every: SeriesRequest = "output",
+    trajectory_keys: Sequence[Any] | None = None,
+) -> None:
     """Refuse, before allocating anything, a batch that cannot fit in memory."""
-    need = batch_bytes(scenarios, every)
+    need = batch_bytes(scenarios, every, trajectory_keys)
     available = _available_memory()
     if available is not None and need > MEMORY_SHARE * available and POOL.idle_bytes:
         POOL.clear()  # the idle arrays of earlier batches go back to the system first
