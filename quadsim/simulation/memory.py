@@ -51,6 +51,9 @@ __all__ = [
 SeriesRequest = Literal["output", "full"] | int | None
 #: What one run may hold in memory at most, as a share of the memory available when it starts.
 MEMORY_SHARE = 0.8
+#: A batch needing less than this share of the physical memory is not checked against the
+#: memory available: it fits wherever quadsim can run at all.
+SMALL_SHARE = 0.01
 #: Bytes of a lane that do not grow with the run: accumulators, state, parameters, its
 #: summary row and its Python objects (``tests/controllers/test_registry.py`` measures 0.3-0.6
 #: KiB of numpy buffers per lane; the rest is the Python objects of the lane).
@@ -187,6 +190,15 @@ def batch_bytes(
     return batch.total
 
 
+@lru_cache(maxsize=1)
+def physical_memory() -> int:
+    """Bytes of physical memory (0 if unknown)."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
 def _available_memory() -> int | None:
     """Bytes of memory available to a new allocation (MemAvailable), None if unknown."""
     try:
@@ -209,6 +221,8 @@ def check_memory(
 ) -> None:
     """Refuse, before allocating anything, a batch that cannot fit in memory."""
     need = batch_bytes(scenarios, every, trajectory_keys)
+    if need < SMALL_SHARE * physical_memory():
+        return  # not worth reading /proc/meminfo (0.05 ms, a tenth of a one-lane run) for
     available = _available_memory()
     if available is not None and need > MEMORY_SHARE * available and POOL.idle_bytes:
         POOL.clear()  # the idle arrays of earlier batches go back to the system first

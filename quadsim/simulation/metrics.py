@@ -182,7 +182,7 @@ def input_metrics(t: ArrayLike, u: ArrayLike) -> dict[str, FloatArray]:
     acc, _ = online.new_accumulators(n, plan)
     with np.errstate(all="ignore"):
         online.input_sums(t, flat, plan, acc)
-    values = online.input_values(plan, acc, np.zeros(n, dtype=bool), 0)
+    values = online.input_values(plan, acc, np.zeros(n, dtype=bool))
     return {name: v.reshape(shape) for name, v in values.items()}
 
 

@@ -125,6 +125,8 @@ class MetricPlan(NamedTuple):
         Whether the segment is its axis's first (the rise time's).
     rise_low, rise_high : float
         Rise-time levels [-].
+    tol : float
+        Slack for segment and window edges [s] (:func:`time_tolerance`).
     """
 
     t: np.ndarray
@@ -144,6 +146,7 @@ class MetricPlan(NamedTuple):
     seg_first: np.ndarray
     rise_low: float
     rise_high: float
+    tol: float
 
 
 def trapezoid_weights(t: np.ndarray) -> np.ndarray:
@@ -251,6 +254,7 @@ def metric_plan(
         seg_first=first,
         rise_low=float(settings.rise_low),
         rise_high=float(settings.rise_high),
+        tol=time_tolerance(t),
     )
 
 
@@ -495,6 +499,105 @@ def _poisoned(values: np.ndarray) -> np.ndarray:
     return ~(values == 0.0)
 
 
+def _tracking_arrays(
+    plan: MetricPlan,
+    acc: np.ndarray,
+    seg: np.ndarray,
+    traj_of_lane: np.ndarray,
+    bad: np.ndarray,
+    settings: MetricSettings,
+    axes: Sequence[int],
+) -> dict[str, np.ndarray]:
+    """Every tracking metric of the tracked signals s < len(axes), as (signal, lane) arrays
+    (rows contiguous); the step metrics of signal s from its segments of ``axes[s]`` (-1:
+    none); NaN where ``bad`` or where the signal was not finite."""
+    n_lanes, n_signals = acc.shape[0], len(axes)
+    t = plan.t
+    duration = t[-1] - t[0]
+    count = t.size - plan.ss_start
+    # (slot, signal, lane): each slot of every signal is one contiguous (signal, lane) block
+    block = np.ascontiguousarray(
+        acc[:, TRACK : TRACK + 6 * n_signals].reshape(n_lanes, n_signals, 6).transpose(2, 1, 0)
+    )
+    with np.errstate(all="ignore"):
+        ss_abs = block[T_SS] / count
+        level = block[T_SS_REF] / count
+        values = {
+            "ss_error_abs": ss_abs,
+            "ss_error_pct": np.where(level >= settings.pct_floor, 100.0 * ss_abs / level, np.nan),
+            "rmse": np.sqrt(block[T_ISE] / duration),
+            "iae": block[T_IAE],
+            "ise": block[T_ISE],
+            "itae": block[T_ITAE],
+        }
+        steps = {name: np.full((n_signals, n_lanes), np.nan) for name in _STEP_METRICS}
+        groups = _lanes_by_trajectory(traj_of_lane, plan.seg_count.size)
+        for s, axis in enumerate(axes):
+            if axis >= 0:
+                for u, lanes in groups:
+                    _step_values(plan, seg, u, lanes, settings, axis, steps, s)
+    values.update(steps)
+    poisoned = bad | _poisoned(block[T_POISON])
+    return {name: np.where(poisoned, np.nan, values[name]) for name in TRACKING_METRICS}
+
+
+_STEP_METRICS = ("overshoot_pct", "rise_time", "settling_time")
+
+
+def _lanes_by_trajectory(traj_of_lane: np.ndarray, n_trajectories: int) -> list:
+    """(trajectory, its lanes) pairs: a slice of all lanes when there is one trajectory."""
+    if n_trajectories == 1:
+        return [(0, slice(None))]
+    order = np.argsort(traj_of_lane, kind="stable")
+    edges = np.searchsorted(traj_of_lane[order], np.arange(n_trajectories + 1))
+    return [(u, order[edges[u] : edges[u + 1]]) for u in range(n_trajectories)
+            if edges[u + 1] > edges[u]]  # fmt: skip
+
+
+def _step_values(
+    plan: MetricPlan,
+    seg: np.ndarray,
+    u: int,
+    lanes: slice | np.ndarray,
+    settings: MetricSettings,
+    axis: int,
+    out: dict[str, np.ndarray],
+    row: int,
+) -> None:
+    """Overshoot, rise and settling time of ``lanes`` (flying trajectory u) from their
+    segments of ``axis``, into ``out[name][row, lanes]``: the largest over the segments (NaN if
+    any segment has not settled), the rise time of the first; NaN without segments."""
+    t = plan.t
+    qs = [q for q in range(plan.seg_count[u]) if plan.seg_axis[u, q] == axis]
+    if not qs:
+        return
+    overshoots, settlings = [], []
+    for q in qs:
+        s = seg[lanes, q]
+        initial, final = plan.seg_initial[u, q], plan.seg_final[u, q]
+        last = int(plan.seg_k1[u, q])
+        t_start, t_end = float(plan.seg_t_start[u, q]), float(plan.seg_t_end[u, q])
+        step = final - initial
+        overshoots.append(100.0 * np.maximum(s[:, S_EXCESS], 0.0) / abs(step))
+        # Entry into the band for good: between the last sample outside and the next, by
+        # linear interpolation of the deviation through the band's edge.
+        band = plan.band[lanes] * abs(step)
+        last_out = s[:, S_LAST_OUT].astype(np.int64)
+        after = np.minimum(last_out + 1, t.size - 1)
+        dev_out, dev_in = s[:, S_DEV_OUT], s[:, S_DEV_IN]
+        step_dev = np.where(dev_out == dev_in, 1.0, dev_out - dev_in)
+        t_in = t[last_out] + (dev_out - band) / step_dev * (t[after] - t[last_out])
+        dwell = settings.required_dwell(t_start, t_end)
+        settled = (last_out < last) & (t[last] - t_in >= dwell - plan.tol)
+        outside = s[:, S_OUTSIDE] != 0.0
+        settlings.append(np.where(outside, np.where(settled, t_in - t_start, np.nan), 0.0))
+        if plan.seg_first[u, q]:
+            out["rise_time"][row, lanes] = s[:, S_T_HIGH] - s[:, S_T_LOW]
+    # np.max propagates NaN: a segment that never settles makes the settling time NaN.
+    out["overshoot_pct"][row, lanes] = np.max(overshoots, axis=0)
+    out["settling_time"][row, lanes] = np.max(settlings, axis=0)
+
+
 def tracking_values(
     plan: MetricPlan,
     acc: np.ndarray,
@@ -502,92 +605,30 @@ def tracking_values(
     traj_of_lane: np.ndarray,
     bad: np.ndarray,
     settings: MetricSettings,
-    signal: int = 0,
-    axis: int = 0,
 ) -> dict[str, np.ndarray]:
-    """The tracking metrics (:data:`~quadsim.simulation.metrics.TRACKING_METRICS`) of tracked
-    signal ``signal`` for every lane, from its step segments of ``axis`` (-1: none); NaN where
-    ``bad`` or where the signal was not finite."""
-    t = plan.t
-    duration = t[-1] - t[0]
-    count = t.size - plan.ss_start
-    b = TRACK + 6 * signal
-    with np.errstate(all="ignore"):
-        ss_abs = acc[:, b + T_SS] / count
-        level = acc[:, b + T_SS_REF] / count
-        ise = acc[:, b + T_ISE]
-        values = {
-            "ss_error_abs": ss_abs,
-            "ss_error_pct": np.where(level >= settings.pct_floor, 100.0 * ss_abs / level, np.nan),
-            "rmse": np.sqrt(ise / duration),
-            "iae": acc[:, b + T_IAE],
-            "ise": ise,
-            "itae": acc[:, b + T_ITAE],
-            **_step_values(plan, seg, traj_of_lane, settings, axis),
-        }
-    poisoned = bad | _poisoned(acc[:, b + T_POISON])
-    return {name: np.where(poisoned, np.nan, values[name]) for name in TRACKING_METRICS}
+    """The tracking metrics (:data:`~quadsim.simulation.metrics.TRACKING_METRICS`) of the
+    first tracked signal (its segments those of axis 0) for every lane."""
+    values = _tracking_arrays(plan, acc, seg, traj_of_lane, bad, settings, (0,))
+    return {name: v[0] for name, v in values.items()}
 
 
-def _step_values(
-    plan: MetricPlan,
-    seg: np.ndarray,
-    traj_of_lane: np.ndarray,
-    settings: MetricSettings,
-    axis: int,
-) -> dict[str, np.ndarray]:
-    """Overshoot, rise and settling time of every lane from its segments of ``axis``: the
-    largest over the segments (NaN if any segment has not settled), the rise time of the
-    first; NaN without segments."""
-    t = plan.t
-    tol = time_tolerance(t)
-    n_lanes = seg.shape[0]
-    out = {name: np.full(n_lanes, np.nan) for name in ("overshoot_pct", "rise_time",
-                                                       "settling_time")}  # fmt: skip
-    if axis < 0:
-        return out
-    for u in np.unique(traj_of_lane):
-        lanes = np.flatnonzero(traj_of_lane == u)
-        qs = [q for q in range(plan.seg_count[u]) if plan.seg_axis[u, q] == axis]
-        if not qs:
-            continue
-        overshoots, settlings = [], []
-        for q in qs:
-            s = seg[lanes, q]
-            initial, final = plan.seg_initial[u, q], plan.seg_final[u, q]
-            last = int(plan.seg_k1[u, q])
-            t_start, t_end = float(plan.seg_t_start[u, q]), float(plan.seg_t_end[u, q])
-            step = final - initial
-            overshoots.append(100.0 * np.maximum(s[:, S_EXCESS], 0.0) / abs(step))
-            # Entry into the band for good: between the last sample outside and the next, by
-            # linear interpolation of the deviation through the band's edge.
-            band = plan.band[lanes] * abs(step)
-            last_out = s[:, S_LAST_OUT].astype(np.int64)
-            after = np.minimum(last_out + 1, t.size - 1)
-            dev_out, dev_in = s[:, S_DEV_OUT], s[:, S_DEV_IN]
-            step_dev = np.where(dev_out == dev_in, 1.0, dev_out - dev_in)
-            t_in = t[last_out] + (dev_out - band) / step_dev * (t[after] - t[last_out])
-            dwell = settings.required_dwell(t_start, t_end)
-            settled = (last_out < last) & (t[last] - t_in >= dwell - tol)
-            outside = s[:, S_OUTSIDE] != 0.0
-            settlings.append(np.where(outside, np.where(settled, t_in - t_start, np.nan), 0.0))
-            if plan.seg_first[u, q]:
-                out["rise_time"][lanes] = s[:, S_T_HIGH] - s[:, S_T_LOW]
-        # np.max propagates NaN: a segment that never settles makes the settling time NaN.
-        out["overshoot_pct"][lanes] = np.max(overshoots, axis=0)
-        out["settling_time"][lanes] = np.max(settlings, axis=0)
-    return out
-
-
-def input_values(plan: MetricPlan, acc: np.ndarray, bad: np.ndarray, c: int) -> dict:
-    """Effort and chattering (:data:`~quadsim.simulation.metrics.INPUT_METRICS`) of input
-    ``c`` for every lane; NaN where ``bad`` or where the input was not finite."""
-    b = INPUTS + 4 * c
-    poisoned = bad | _poisoned(acc[:, b + I_POISON])
+def _input_arrays(plan: MetricPlan, acc: np.ndarray, bad: np.ndarray, n_inputs: int) -> dict:
+    """Effort and chattering (:data:`~quadsim.simulation.metrics.INPUT_METRICS`) of the inputs
+    c < n_inputs as (input, lane) arrays; NaN where ``bad`` or where the input was not finite."""
+    n_lanes = acc.shape[0]
+    block = np.ascontiguousarray(
+        acc[:, INPUTS : INPUTS + 4 * n_inputs].reshape(n_lanes, n_inputs, 4).transpose(2, 1, 0)
+    )
     duration = plan.t[-1] - plan.t[0]
     with np.errstate(all="ignore"):
-        values = {"effort": acc[:, b + I_EFFORT], "chattering": acc[:, b + I_VARIATION] / duration}
+        values = {"effort": block[I_EFFORT], "chattering": block[I_VARIATION] / duration}
+    poisoned = bad | _poisoned(block[I_POISON])
     return {name: np.where(poisoned, np.nan, values[name]) for name in INPUT_METRICS}
+
+
+def input_values(plan: MetricPlan, acc: np.ndarray, bad: np.ndarray) -> dict:
+    """Effort and chattering of the first input for every lane."""
+    return {name: v[0] for name, v in _input_arrays(plan, acc, bad, 1).items()}
 
 
 def finalize(
@@ -618,13 +659,12 @@ def finalize(
     """
     diverged = diverged_at >= 0
     columns: dict[str, np.ndarray] = {}
+    tracking = _tracking_arrays(plan, acc, seg, traj_of_lane, diverged, settings, _SEGMENT_AXIS)
     for s, name in enumerate(TRACKED):
-        values = tracking_values(plan, acc, seg, traj_of_lane, diverged, settings, s,
-                                 _SEGMENT_AXIS[s])  # fmt: skip
-        columns.update({f"{name}_{metric}": v for metric, v in values.items()})
+        columns.update({f"{name}_{metric}": v[s] for metric, v in tracking.items()})
+    inputs = _input_arrays(plan, acc, diverged, len(input_names))
     for c, name in enumerate(input_names):
-        values = input_values(plan, acc, diverged, c)
-        columns.update({f"{name}_{metric}": v for metric, v in values.items()})
+        columns.update({f"{name}_{metric}": v[c] for metric, v in inputs.items()})
     n_samples = plan.t.size
     u1_bad = diverged | _poisoned(acc[:, INPUTS + I_POISON])
     columns["thrust_negative_fraction"] = np.where(u1_bad, np.nan,

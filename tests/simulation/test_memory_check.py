@@ -53,6 +53,7 @@ def test_a_time_series_costs_its_kept_samples():
 def test_oversized_run_is_refused_naming_duration(monkeypatch):
     scenario = make_scenario(duration=2.0)
     need = memory.batch_bytes([scenario])
+    monkeypatch.setattr(memory, "SMALL_SHARE", 0.0)  # check even this small a run
     monkeypatch.setattr(memory, "_available_memory", lambda: int(need))  # 80 % < need
     with pytest.raises(ScenarioError, match="duration") as error:
         simulation.BatchSimulation([scenario])
@@ -64,6 +65,7 @@ def test_full_rate_records_are_checked_for_what_they_keep(monkeypatch):
     scenario = make_scenario(duration=2.0, output={"timeseries": False})
     room = memory.batch_bytes([scenario], "full") / 0.9
     assert memory.batch_bytes([scenario]) < 0.8 * room
+    monkeypatch.setattr(memory, "SMALL_SHARE", 0.0)
     monkeypatch.setattr(memory, "_available_memory", lambda: int(room))
     sim = simulation.BatchSimulation([scenario])
     with pytest.raises(ScenarioError, match="full-rate records"):
@@ -71,6 +73,7 @@ def test_full_rate_records_are_checked_for_what_they_keep(monkeypatch):
 
 
 def test_cli_refuses_it_with_exit_2_and_writes_nothing(monkeypatch, tmp_path):
+    monkeypatch.setattr(memory, "SMALL_SHARE", 0.0)
     monkeypatch.setattr(memory, "_available_memory", lambda: 1024)
     scenario = tmp_path / "s.yaml"
     scenario.write_text(
@@ -82,3 +85,15 @@ def test_cli_refuses_it_with_exit_2_and_writes_nothing(monkeypatch, tmp_path):
     assert result.exit_code == 2, result.output
     assert "duration" in result.output and "Traceback" not in result.output
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_small_batch_is_not_checked_against_the_memory_available(monkeypatch):
+    # Reading /proc/meminfo costs a tenth of a one-lane run; a batch below 1 % of the
+    # physical memory fits wherever quadsim runs at all.
+    def unread() -> int:
+        raise AssertionError("read the memory available")
+
+    monkeypatch.setattr(memory, "_available_memory", unread)
+    scenario = make_scenario(duration=0.2)
+    assert memory.batch_bytes([scenario]) < memory.SMALL_SHARE * memory.physical_memory()
+    simulation.BatchSimulation([scenario])
