@@ -2,19 +2,25 @@
 
 Usage::
 
-    python benchmarks/bench_closed_loop.py            # the issue-10 figures (below)
+    python benchmarks/bench_closed_loop.py            # every target figure (below), one run
+        [--repeats 5] [--floor /work/shared/tools/numba_floor.py] [--against CHECKOUT]
+        [--out docs/results/bench_closed_loop.json]
     python benchmarks/bench_closed_loop.py --batches 1,100,1000,4096 --steps 2000
         [--controller fosmc_paper] [--method partitioned] [--batch-repeats 3] [--threads N]
     python benchmarks/bench_closed_loop.py --paper   # wall time of scenarios/paper_square.yaml
     python benchmarks/bench_closed_loop.py --phases --batches 4096 --steps 2000  # time split
+    python benchmarks/bench_closed_loop.py --controllers  # FOSMC, robust FOSMC, six built-ins
 
-Without arguments it prints the figures docs/benchmarks.md records: FOSMC and robust FOSMC at
-4096 lanes x 500 steps, paper_square with all six built-in controllers against FBL and FOSMC
-alone (same run), and the OS4 rotors + sensors scenario.
+Without a mode it measures, in one invocation and interleaved so that the ratios are taken
+in the same minutes: the whole ``simulate()`` against the time loop alone
+(``BatchSimulation.integrate``) at 4096 lanes x 500 steps, FBL and FOSMC; the same against
+the bare compiled loop of ``--floor`` (run before and after, in a subprocess); one vehicle x
+500 steps; building 4096 scenarios from dicts and fingerprinting them (with ``--against``, the
+same with another checkout's quadsim, interleaved). It prints every figure with its ratio and
+writes them, with the command, commit, machine, load and date, to ``--out``.
 
 Every lane flies the same short hover step with its own plant mass, so the batch is a real
-sweep (per-lane parameters), not B copies of one array element. Prints one row per batch size:
-the whole ``simulate()`` (construction, loop, metrics) and the time loop alone.
+sweep (per-lane parameters), not B copies of one array element.
 """
 
 from __future__ import annotations
@@ -26,7 +32,13 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import datetime  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import re  # noqa: E402
 import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -40,35 +52,39 @@ from quadsim.simulation.batch import BatchSimulation  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _batch(n: int, steps: int, controller: str, method: str) -> list:
+def _dicts(n: int, steps: int, controller: str, method: str) -> list[dict]:
+    """The plain data of the benchmark's scenarios (what a Python API user writes)."""
     dt = 0.001
     return [
-        scenario_from_dict(
-            {
-                "name": "bench",
-                "duration": steps * dt,
-                "dt": dt,
-                "vehicle": "paper_2kg",
-                "plant": {"mass": float(m)},
-                "trajectory": {
-                    "type": "hover",
-                    "position": [0, 0, 1],
-                    "step": {"time": 0.2, "position": [0.5, 0.0, 1.5], "transition_time": 0.5},
-                },
-                "controllers": [controller],
-                "fractional": {"method": method},
-                "output": {"timeseries": False},
-            }
-        )
+        {
+            "name": "bench",
+            "duration": steps * dt,
+            "dt": dt,
+            "vehicle": "paper_2kg",
+            "plant": {"mass": float(m)},
+            "trajectory": {
+                "type": "hover",
+                "position": [0, 0, 1],
+                "step": {"time": 0.2, "position": [0.5, 0.0, 1.5], "transition_time": 0.5},
+            },
+            "controllers": [controller],
+            "fractional": {"method": method},
+            "output": {"timeseries": False},
+        }
         for m in np.linspace(1.5, 5.0, n)
     ]
+
+
+def _batch(n: int, steps: int, controller: str, method: str) -> list:
+    return [scenario_from_dict(d) for d in _dicts(n, steps, controller, method)]
 
 
 def throughput(batches: list[int], steps: int, controller: str, method: str, repeats: int) -> None:
     """Print, per batch size, the throughput of the whole ``simulate()`` and of the loop alone.
 
     ``simulate`` is construction + time loop + summary metrics (+ the empty time-series
-    table); ``loop`` is :meth:`BatchSimulation.run` alone, on a freshly built batch. Both are
+    table); ``loop`` is :meth:`BatchSimulation.integrate` alone (the compiled loop with its
+    online metrics), on a freshly built batch. Both are
     medians over ``repeats`` runs in this process (the first run of a process also pays for
     fresh memory pages; see ``min``/``max``).
     """
@@ -90,9 +106,9 @@ def throughput(batches: list[int], steps: int, controller: str, method: str, rep
             del result
             sim = BatchSimulation(scenarios)
             start = time.perf_counter()
-            records = sim.run()
+            result = sim.integrate()
             loop.append(time.perf_counter() - start)
-            del records, sim
+            del result, sim
         w, lp = statistics.median(whole), statistics.median(loop)
         print(
             f"{n:>6} {w:>12.3f} {f'({min(whole):.2f}-{max(whole):.2f})':>13} "
@@ -104,12 +120,12 @@ def throughput(batches: list[int], steps: int, controller: str, method: str, rep
 def phases(batch: int, steps: int, controller: str, method: str, repeats: int) -> None:
     """Print where the time of ``simulate()`` goes, each phase timed on its own, per run.
 
-    construction (``BatchSimulation``), the time loop (``run``; with the share of it the
-    far-field FFT blocks take, summed over the kernel threads), ``summarize`` (of it, the
-    scenario fingerprints, timed once more on their own) and the time-series table.
+    construction (``BatchSimulation``), the time loop (``integrate``; with the share of it
+    the far-field FFT blocks take, summed over the kernel threads), ``summary_columns`` (of
+    it, the scenario fingerprints, timed once more on their own) and the time-series table.
     """
     from quadsim.fractional import PartitionedOperator
-    from quadsim.simulation.batch import summarize, timeseries_frame
+    from quadsim.simulation.batch import summary_columns, timeseries_columns
 
     far_field = [0.0]
     group = PartitionedOperator
@@ -133,11 +149,11 @@ def phases(batch: int, steps: int, controller: str, method: str, repeats: int) -
         t0 = time.perf_counter()
         sim = BatchSimulation(scenarios)
         t1 = time.perf_counter()
-        records = sim.run()
+        records = sim.integrate()
         t2 = time.perf_counter()
-        summarize(sim, records)
+        summary_columns(sim, records)
         t3 = time.perf_counter()
-        timeseries_frame(sim, records)
+        timeseries_columns(sim, records)
         t4 = time.perf_counter()
         for scenario in scenarios:
             scenario.fingerprint()
@@ -174,8 +190,9 @@ def _median_wall(scenarios, repeats: int) -> float:
     return statistics.median(walls)
 
 
-def figures(repeats: int) -> None:
-    """The figures of issue 10, in one run (ratios measured side by side)."""
+def controller_figures(repeats: int) -> None:
+    """FOSMC and robust FOSMC at 4096 lanes x 500 steps, paper_square with all six built-ins
+    against FBL and FOSMC alone, and the OS4 rotors + sensors scenario (one run)."""
     print(f"kernel threads={kernels.threads()}, median of {repeats} runs after a warm-up")
     for controller in ("fosmc_paper", "robust_fosmc"):
         scenarios = _batch(4096, 500, controller, "partitioned")
@@ -202,6 +219,204 @@ def figures(repeats: int) -> None:
     print(f"{os4.name} ({hardware}, compiled loop): simulate {wall:.2f} s")
 
 
+# -- the targets of docs/benchmarks.md (online metrics) ----------------------------------------
+
+
+def _median_range(values: list[float]) -> dict[str, float]:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
+
+
+def _whole_and_loop(scenarios: list, repeats: int) -> dict:
+    """Whole ``simulate()`` and the time loop alone, interleaved: each repeat times one of
+    each on the same scenarios, so their ratio is taken in the same seconds."""
+    simulate(scenarios)  # warm-up: compilation or cache load, the pool's first pages
+    whole, alone, ratios = [], [], []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        simulate(scenarios)
+        whole.append(time.perf_counter() - start)
+        sim = BatchSimulation(scenarios)
+        start = time.perf_counter()
+        sim.integrate()
+        alone.append(time.perf_counter() - start)
+        del sim
+        ratios.append(alone[-1] / whole[-1])
+    steps = len(scenarios) * scenarios[0].n_steps
+    return {
+        "simulate_s": _median_range(whole),
+        "loop_s": _median_range(alone),
+        "simulate_vehicle_steps_per_s": steps / statistics.median(whole),
+        "loop_vehicle_steps_per_s": steps / statistics.median(alone),
+        "simulate_over_loop_throughput": _median_range(ratios),
+    }
+
+
+def _floor(path: str | None) -> dict | None:
+    """The floor's figures on all threads (its last block of output), from a subprocess."""
+    if path is None:
+        return None
+    done = subprocess.run([sys.executable, path], capture_output=True, text=True, check=True)
+    figures: dict[str, float] = {}
+    for line in done.stdout.splitlines():
+        match = re.match(r"threads=(\d+) (.*): ([0-9.e+]+) vehicle-steps/s", line)
+        if match:
+            kind = "fosmc_proxy" if "FOSMC" in match.group(2) else "pd"
+            figures[kind] = float(match.group(3))  # the last block: all threads
+            figures["threads"] = int(match.group(1))
+    return figures
+
+
+def _one_vehicle(controller: str, calls: int) -> dict:
+    scenarios = _batch(1, 500, controller, "partitioned")
+    for _ in range(20):
+        simulate(scenarios)
+    walls = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        simulate(scenarios)
+        walls.append(time.perf_counter() - start)
+    return {"simulate_ms": {k: 1e3 * v for k, v in _median_range(walls).items()}}
+
+
+_BUILD_CODE = """
+import json, sys, time
+from quadsim.schema import scenario_from_dict
+data = json.load(sys.stdin)
+scenario_from_dict(data[0])
+start = time.perf_counter()
+scenarios = [scenario_from_dict(d) for d in data]
+built = time.perf_counter() - start
+start = time.perf_counter()
+for s in scenarios:
+    s.fingerprint()
+first = time.perf_counter() - start
+start = time.perf_counter()
+for s in scenarios:
+    s.fingerprint()
+again = time.perf_counter() - start
+print(json.dumps({"build_s": built, "fingerprint_first_s": first, "fingerprint_again_s": again}))
+"""
+
+
+def _build(checkout: str | None = None) -> dict:
+    """Building 4096 scenarios from dicts and fingerprinting them, in a fresh interpreter
+    (with ``checkout`` first on the path: another version of quadsim)."""
+    env = dict(os.environ)
+    if checkout is not None:
+        env["PYTHONPATH"] = str(checkout)
+    data = json.dumps(_dicts(4096, 500, "fbl_paper", "partitioned"))
+    done = subprocess.run([sys.executable, "-c", _BUILD_CODE], input=data, capture_output=True,
+                          text=True, check=True, env=env)  # fmt: skip
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _machine() -> dict:
+    cpu = ""
+    try:
+        cpu = next(
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        )
+    except (OSError, StopIteration):
+        pass
+    return {"platform": platform.platform(), "python": platform.python_version(), "cpu": cpu,
+            "cores": os.cpu_count(), "kernel_threads": kernels.threads()}  # fmt: skip
+
+
+def _commit() -> str:
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+                              capture_output=True, check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=ROOT, text=True, capture_output=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + (" (with uncommitted changes)" if dirty else "")
+
+
+def targets(repeats: int, floor: str | None, against: str | None, out: Path | None) -> dict:
+    """Every figure of the online-metrics targets, in one run; printed and written to ``out``."""
+    started = time.time()
+    report: dict = {
+        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        "commit": _commit(),
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "machine": _machine(),
+        "load_average_start": os.getloadavg(),
+    }
+    report["floor_before"] = _floor(floor)
+    for controller in ("fbl_paper", "fosmc_paper"):
+        scenarios = _batch(4096, 500, controller, "partitioned")
+        report[f"{controller}_4096x500"] = _whole_and_loop(scenarios, repeats)
+        del scenarios
+    report["floor_after"] = _floor(floor)
+    for controller in ("fbl_paper", "fosmc_paper"):
+        report[f"{controller}_1x500"] = _one_vehicle(controller, 50 * repeats)
+    builds = []
+    for _ in range(max(1, repeats // 2)):
+        builds.append({"this": _build(), **({"against": _build(against)} if against else {})})
+    report["build_4096"] = builds
+    report["load_average_end"] = os.getloadavg()
+    report["seconds"] = round(time.time() - started, 1)
+    _print_targets(report)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, indent=2) + "\n")
+        print(f"written: {out}")
+    return report
+
+
+def _print_targets(r: dict) -> None:
+    machine = r["machine"]
+    print(
+        f"commit {r['commit']}, {machine['cpu']}, {machine['cores']} cores, kernel threads "
+        f"{machine['kernel_threads']}, load average {r['load_average_start']}"
+    )
+    floors = [f for f in (r["floor_before"], r["floor_after"]) if f]
+    goals = (("fbl_paper", "pd", 0.5), ("fosmc_paper", "fosmc_proxy", 0.8))
+    for controller, floor_key, goal in goals:
+        m = r[f"{controller}_4096x500"]
+        whole, alone = m["simulate_s"], m["loop_s"]
+        ratio = m["simulate_over_loop_throughput"]
+        print(
+            f"{controller} 4096 x 500: simulate {whole['median']:.3f} s "
+            f"({whole['min']:.3f}-{whole['max']:.3f}), loop alone {alone['median']:.3f} s "
+            f"({alone['min']:.3f}-{alone['max']:.3f})"
+        )
+        print(
+            f"    simulate / loop throughput {ratio['median']:.1%} "
+            f"({ratio['min']:.1%}-{ratio['max']:.1%}), target >= 85%"
+        )
+        rate = m["simulate_vehicle_steps_per_s"]
+        for floor in floors:
+            print(
+                f"    {rate:.3g} vehicle-steps/s = {rate / floor[floor_key]:.0%} of the "
+                f"floor's {floor_key} {floor[floor_key]:.3g} (target >= {goal:.0%})"
+            )
+    for controller in ("fbl_paper", "fosmc_paper"):
+        ms = r[f"{controller}_1x500"]["simulate_ms"]
+        print(
+            f"{controller} 1 x 500: simulate {ms['median']:.2f} ms (min {ms['min']:.2f}, "
+            f"max {ms['max']:.2f}), target <= 1.5 ms"
+        )
+    for run in r["build_4096"]:
+        this = run["this"]
+        print(
+            f"4096 scenarios from dicts: {this['build_s']:.3f} s (target <= 0.2 s); fingerprints "
+            f"{1e6 * this['fingerprint_first_s'] / 4096:.1f} us first, "
+            f"{1e6 * this['fingerprint_again_s'] / 4096:.2f} us again"
+        )
+        if "against" in run:
+            other = run["against"]
+            print(
+                f"    --against: {other['build_s']:.3f} s (this / that "
+                f"{this['build_s'] / other['build_s']:.2f}); fingerprints "
+                f"{1e6 * other['fingerprint_first_s'] / 4096:.1f} us first, "
+                f"{1e6 * other['fingerprint_again_s'] / 4096:.2f} us again"
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batches", default=None)
@@ -212,11 +427,20 @@ def main() -> None:
     parser.add_argument(
         "--phases", action="store_true", help="time each phase of simulate() (first batch)"
     )
-    parser.add_argument("--repeats", type=int, default=5, help="--paper runs (batches: 1)")
+    parser.add_argument(
+        "--controllers", action="store_true", help="FOSMC, robust FOSMC and the six built-ins"
+    )
+    parser.add_argument("--repeats", type=int, default=5, help="repeats of each measurement")
     parser.add_argument("--batch-repeats", type=int, default=1, help="runs per batch (median)")
     parser.add_argument(
         "--threads", type=int, default=None, help="kernel threads (default: usable cores)"
     )
+    parser.add_argument("--floor", default="/work/shared/tools/numba_floor.py",
+                        help="the bare compiled loop to compare with ('' for none)")  # fmt: skip
+    parser.add_argument("--against", default=None,
+                        help="another checkout to build scenarios with, side by side")  # fmt: skip
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results" /
+                        "bench_closed_loop.json", help="where the targets' figures go")  # fmt: skip
     args = parser.parse_args()
     kernels.set_threads(args.threads)
     if args.paper:
@@ -224,11 +448,14 @@ def main() -> None:
     elif args.phases:
         batch = int((args.batches or "4096").split(",")[0])
         phases(batch, args.steps, args.controller, args.method, max(3, args.batch_repeats))
-    elif args.batches is None:
-        figures(max(3, args.batch_repeats))
-    else:
+    elif args.controllers:
+        controller_figures(max(3, args.batch_repeats))
+    elif args.batches is not None:
         batches = [int(b) for b in args.batches.split(",")]
         throughput(batches, args.steps, args.controller, args.method, args.batch_repeats)
+    else:
+        floor = args.floor if args.floor and Path(args.floor).is_file() else None
+        targets(args.repeats, floor, args.against, args.out)
 
 
 if __name__ == "__main__":
