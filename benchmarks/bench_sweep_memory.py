@@ -1,0 +1,154 @@
+"""Memory of large sweeps without a time series: the chunk plan and the peak resident set.
+
+Run::
+
+    .venv/bin/python benchmarks/bench_sweep_memory.py            # 4096 points x 60 s, FBL and
+        [--points 4096] [--duration 60]                          # FOSMC on fractional.method: soe
+        [--study] [--against CHECKOUT]                           # + the Monte Carlo study
+        [--out docs/results/bench_sweep_memory.json]
+
+For each controller it writes a base scenario (hover step, design 2 kg, the plant mass swept
+over ``linspace(1.5, 5, points)``, dt = 1 ms), prints what ``quadsim sweep --dry-run`` plans
+under the default ``--max-memory`` (2 GiB), runs the sweep in a child process and reports its
+wall time and peak resident set (``ru_maxrss`` of the child, from ``wait4``). ``--study`` also
+runs ``scenarios/studies/monte_carlo_mass_wind.yaml`` (1000 draws x 3 controllers x 15 s);
+with ``--against`` the study runs a second time with another checkout first on the Python
+path (e.g. an export of ``main``), and its ``statistics.parquet`` is compared value for value.
+Every figure goes to ``--out`` with the command, commit, machine, load and date.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+QUADSIM = [sys.executable, "-m", "quadsim"]
+
+
+def _base(controller: str, duration: float, method: str | None) -> str:
+    fractional = f"fractional: {{method: {method}}}\n" if method else ""
+    return (
+        f"name: mass_{controller}\nduration: {duration}\ndt: 0.001\nvehicle: paper_2kg\n"
+        "trajectory:\n  type: hover\n  position: [0.0, 0.0, 2.0]\n"
+        "  step: {time: 2.0, position: [1.0, 0.0, 3.0], transition_time: 1.0}\n"
+        f"controllers: [{controller}]\n{fractional}"
+    )
+
+
+def _run(args: list[str], env: dict | None = None) -> tuple[float, float, str]:
+    """Wall time [s], peak resident set [MiB] and standard output of one child process."""
+    start = time.perf_counter()
+    env = dict(os.environ if env is None else env, COLUMNS="300")  # one line per message
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=env, cwd=ROOT)  # fmt: skip
+    output = proc.stdout.read() if proc.stdout else ""
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(args)} failed ({proc.returncode}):\n{output}")
+    return wall, usage.ru_maxrss / 1024, output  # KiB -> MiB (Linux)
+
+
+def mass_sweeps(points: int, duration: float) -> list[dict]:
+    figures = []
+    for controller, method in (("fbl_paper", None), ("fosmc_paper", "soe")):
+        with tempfile.TemporaryDirectory() as folder:
+            base = Path(folder) / "base.yaml"
+            base.write_text(_base(controller, duration, method))
+            param = ["--param", f"mass=linspace(1.5,5,{points})"]
+            _, _, plan = _run([*QUADSIM, "sweep", str(base), *param, "--dry-run"])
+            plan_line = next(line for line in plan.splitlines() if "chunk(s)" in line)
+            wall, rss, _ = _run([*QUADSIM, "sweep", str(base), *param, "--quiet",
+                                 "--out", str(Path(folder) / "out")])  # fmt: skip
+        figure = {"controller": controller, "method": method or "partitioned (no operators)",
+                  "points": points, "duration_s": duration, "dry_run": plan_line.strip(),
+                  "wall_s": round(wall, 2), "peak_rss_mib": round(rss)}  # fmt: skip
+        print(
+            f"{controller} ({figure['method']}), {points} points x {duration:g} s: "
+            f"{figure['dry_run']}; ran in {wall:.1f} s, peak RSS {rss:.0f} MiB (target <= 1024)"
+        )
+        figures.append(figure)
+    return figures
+
+
+def study(against: str | None) -> dict:
+    import pandas as pd
+
+    study_file = ROOT / "scenarios" / "studies" / "monte_carlo_mass_wind.yaml"
+    out: dict = {}
+    tables = {}
+    for label, checkout in (("this", None), ("against", against)):
+        if label == "against" and checkout is None:
+            continue
+        env = dict(os.environ)
+        if checkout is not None:
+            env["PYTHONPATH"] = str(checkout)
+        with tempfile.TemporaryDirectory() as folder:
+            wall, rss, output = _run(
+                [*QUADSIM, "sweep", str(study_file), "--quiet", "--out", folder], env
+            )
+            (result,) = Path(folder).glob("monte_carlo_mass_wind-*")
+            tables[label] = pd.read_parquet(result / "statistics.parquet")
+            plan_line = next((ln for ln in output.splitlines() if "chunk(s)" in ln), "")
+        out[label] = {"wall_s": round(wall, 1), "peak_rss_mib": round(rss),
+                      "plan": plan_line.strip()}  # fmt: skip
+        print(f"monte_carlo_mass_wind ({label}): {wall:.1f} s, peak RSS {rss:.0f} MiB; "
+              f"{plan_line.strip()}")  # fmt: skip
+    if "against" in tables:
+        a, b = tables["this"], tables["against"]
+        numeric = a.select_dtypes("number").columns
+        same = list(a.columns) == list(b.columns) and a.drop(columns=numeric).equals(
+            b.drop(columns=numeric)
+        )
+        difference = (a[numeric] - b[numeric]).abs().to_numpy()
+        scale = b[numeric].abs().to_numpy()
+        with_nan = (a[numeric].isna().to_numpy() == b[numeric].isna().to_numpy()).all()
+        largest = float(pd.DataFrame(difference / scale.clip(min=1e-300)).max().max())
+        out["statistics_identical"] = bool(same and with_nan and (difference == 0).all())
+        out["statistics_largest_relative_difference"] = largest
+        print(f"statistics.parquet identical: {out['statistics_identical']} "
+              f"(largest relative difference {largest:.1e})")  # fmt: skip
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=int, default=4096)
+    parser.add_argument("--duration", type=float, default=60.0, help="[s]")
+    parser.add_argument("--study", action="store_true", help="also the Monte Carlo study")
+    parser.add_argument("--against", default=None, help="another checkout for the study")
+    parser.add_argument("--skip-sweeps", action="store_true", help="only the study")
+    parser.add_argument("--out", type=Path,
+                        default=ROOT / "docs" / "results" / "bench_sweep_memory.json")  # fmt: skip
+    args = parser.parse_args()
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+                            capture_output=True).stdout.strip()  # fmt: skip
+    report: dict = {
+        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        "commit": commit,
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "machine": {"platform": platform.platform(), "cores": os.cpu_count()},
+        "load_average_start": os.getloadavg(),
+    }
+    if not args.skip_sweeps:
+        report["mass_sweeps"] = mass_sweeps(args.points, args.duration)
+    if args.study:
+        report["monte_carlo_mass_wind"] = study(args.against)
+    report["load_average_end"] = os.getloadavg()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"written: {args.out}")
+
+
+if __name__ == "__main__":
+    main()
