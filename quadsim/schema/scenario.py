@@ -172,7 +172,9 @@ class OutputSpec(StrictModel):
         ),
     )
     signals: list[Literal["state", "reference", "error", "input", "wind", "diagnostics"]] = Field(
-        list(SIGNAL_GROUPS), description=f"signal groups to write, any of {list(SIGNAL_GROUPS)}"
+        # a factory: pydantic deep-copies a mutable default for every scenario
+        default_factory=lambda: list(SIGNAL_GROUPS),
+        description=f"signal groups to write, any of {list(SIGNAL_GROUPS)}",
     )
 
 
@@ -481,7 +483,7 @@ def _resolve_preset(kind: str, value: Any, folder: str | Path | None = None) -> 
         value = {"preset": value}
     if not isinstance(value, dict) or "preset" not in value:
         return value
-    overrides = {k: v for k, v in value.items() if k != "preset"}
+    overrides = {k: v for k, v in value.items() if k != "preset"} if len(value) > 1 else {}
     name = value["preset"]
     if not isinstance(name, str):
         raise ValueError(f"preset must be a name, one of {list(presets.available(kind))}")
@@ -491,7 +493,9 @@ def _resolve_preset(kind: str, value: Any, folder: str | Path | None = None) -> 
         base = presets.load_preset(kind, name)
     except KeyError as exc:
         raise ValueError(exc.args[0]) from None
-    return _deep_merge(base, overrides)
+    # Validation builds new models and containers from the data, so the preset's own mapping
+    # (a copy already) is read as it is when nothing is merged into it.
+    return _deep_merge(base, overrides) if overrides else base
 
 
 def _preset_file(path: Path) -> dict[str, Any]:
