@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import weakref
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import (
     Field,
-    PrivateAttr,
     ValidationInfo,
     field_validator,
     model_validator,
@@ -320,10 +320,6 @@ class Scenario(StrictModel):
         description="ground plane the plant cannot go below (off by default: free flight)",
     )
 
-    _fingerprint_token: str = PrivateAttr("")
-    _fingerprint_value: str = PrivateAttr("")
-    _fingerprint_snapshot: TreeSnapshot | None = PrivateAttr(None)
-
     @field_validator("vehicle", mode="before")
     @classmethod
     def _resolve_vehicle_preset(cls, value: Any) -> Any:
@@ -448,21 +444,21 @@ class Scenario(StrictModel):
         snapshot cannot follow (a plugin's model that is not a ``StrictModel``) is compared by
         its pydantic JSON instead.
         """
-        # Private attributes through __pydantic_private__ itself: pydantic's attribute access
-        # to them is Python code, slower than the check.
-        private = self.__pydantic_private__
-        snapshot = private["_fingerprint_snapshot"]
-        if snapshot is not None:
-            if snapshot.current(self):
-                return private["_fingerprint_value"]
-        elif private["_fingerprint_token"] == self.model_dump_json(by_alias=True):
-            return private["_fingerprint_value"]  # a tree the snapshot cannot follow, unchanged
-        private["_fingerprint_value"] = self._fingerprint()
-        snapshot = private["_fingerprint_snapshot"] = TreeSnapshot.take(self)
-        private["_fingerprint_token"] = (
-            "" if snapshot is not None else self.model_dump_json(by_alias=True)
-        )
-        return private["_fingerprint_value"]
+        remembered = _FINGERPRINTS.get(id(self))
+        if remembered is not None and remembered[0]() is self:
+            _, snapshot, token, value = remembered
+            if snapshot is not None:
+                if snapshot.current(self):
+                    return value
+            elif token == self.model_dump_json(by_alias=True):
+                return value  # a tree the snapshot cannot follow, unchanged
+        value = self._fingerprint()
+        snapshot = TreeSnapshot.take(self)
+        token = "" if snapshot is not None else self.model_dump_json(by_alias=True)
+        key = id(self)
+        owner = weakref.ref(self, lambda _, key=key: _forget(key, owner))
+        _FINGERPRINTS[key] = (owner, snapshot, token, value)
+        return value
 
     def _fingerprint(self) -> str:
         data = self.resolved()
@@ -470,6 +466,18 @@ class Scenario(StrictModel):
         data.pop("backend", None)
         canonical = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()[:10]
+
+
+#: Remembered fingerprints by scenario id: (weak reference, snapshot, JSON token, value). Kept
+#: outside the model: pydantic would initialise private attributes for every scenario made.
+_FINGERPRINTS: dict[int, tuple] = {}
+
+
+def _forget(key: int, owner: weakref.ref) -> None:
+    """Drop a dead scenario's fingerprint (unless its id went to a newer one already)."""
+    remembered = _FINGERPRINTS.get(key)
+    if remembered is not None and remembered[0] is owner:
+        del _FINGERPRINTS[key]
 
 
 def _resolve_preset(kind: str, value: Any, folder: str | Path | None = None) -> Any:
