@@ -280,12 +280,12 @@ def _one_vehicle(controller: str, calls: int) -> dict:
 
 _BUILD_CODE = """
 import json, sys, time
-from quadsim.schema import scenario_from_dict
+import quadsim.schema as schema
 data = json.load(sys.stdin)
-scenario_from_dict(data[0])
+schema.scenario_from_dict(data[0])
 start = time.perf_counter()
-scenarios = [scenario_from_dict(d) for d in data]
-built = time.perf_counter() - start
+scenarios = [schema.scenario_from_dict(d) for d in data]
+one_by_one = time.perf_counter() - start
 start = time.perf_counter()
 for s in scenarios:
     s.fingerprint()
@@ -294,7 +294,13 @@ start = time.perf_counter()
 for s in scenarios:
     s.fingerprint()
 again = time.perf_counter() - start
-print(json.dumps({"build_s": built, "fingerprint_first_s": first, "fingerprint_again_s": again}))
+out = {"loop_s": one_by_one, "fingerprint_first_s": first, "fingerprint_again_s": again}
+if hasattr(schema, "scenarios_from_dicts"):
+    del scenarios
+    start = time.perf_counter()
+    schema.scenarios_from_dicts(data)
+    out["scenarios_from_dicts_s"] = time.perf_counter() - start
+print(json.dumps(out))
 """
 
 
@@ -403,15 +409,17 @@ def _print_targets(r: dict) -> None:
     for run in r["build_4096"]:
         this = run["this"]
         print(
-            f"4096 scenarios from dicts: {this['build_s']:.3f} s (target <= 0.2 s); fingerprints "
-            f"{1e6 * this['fingerprint_first_s'] / 4096:.1f} us first, "
+            f"4096 scenarios from dicts: scenarios_from_dicts "
+            f"{this['scenarios_from_dicts_s']:.3f} s (target <= 0.2 s), a loop of "
+            f"scenario_from_dict {this['loop_s']:.3f} s; "
+            f"fingerprints {1e6 * this['fingerprint_first_s'] / 4096:.1f} us first, "
             f"{1e6 * this['fingerprint_again_s'] / 4096:.2f} us again"
         )
         if "against" in run:
             other = run["against"]
             print(
-                f"    --against: {other['build_s']:.3f} s (this / that "
-                f"{this['build_s'] / other['build_s']:.2f}); fingerprints "
+                f"    --against: a loop of scenario_from_dict {other['loop_s']:.3f} s (this / that "
+                f"{this['loop_s'] / other['loop_s']:.2f}); fingerprints "
                 f"{1e6 * other['fingerprint_first_s'] / 4096:.1f} us first, "
                 f"{1e6 * other['fingerprint_again_s'] / 4096:.2f} us again"
             )

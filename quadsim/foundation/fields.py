@@ -65,20 +65,23 @@ class TreeSnapshot:
         pending: list = [root]
         while pending:
             value = pending.pop()
+            kind = type(value)
+            if kind in _LEAVES:
+                continue
             if isinstance(value, BaseModel):
                 if not isinstance(value, CountedModel):
                     return None
                 pending.extend(value.__dict__.values())
-            elif isinstance(value, list):
+            elif kind is list:
                 containers.append(value)
                 pending.extend(value)
-            elif isinstance(value, dict):
+            elif kind is dict:
                 containers.append(value)
                 pending.extend(value.values())
-            elif isinstance(value, tuple):
+            elif kind is tuple:
                 pending.extend(value)
-            elif isinstance(value, set | bytearray):
-                return None
+            elif isinstance(value, list | dict | set | bytearray):
+                return None  # a subclass of a container, or a set: not followed
         return cls(root, containers)
 
     def current(self, root: CountedModel) -> bool:
@@ -89,6 +92,10 @@ class TreeSnapshot:
             if _contents(container) != held:
                 return False
         return True
+
+
+#: Types a tree's leaves have: immutable, nothing to follow.
+_LEAVES = frozenset({float, int, str, bool, type(None)})
 
 
 def _contents(container: list | dict) -> tuple:

@@ -18,6 +18,7 @@ _EXPORTS = {
     "SMCSpec": ".controllers",
     "load_scenario": ".loading",
     "scenario_from_dict": ".loading",
+    "scenarios_from_dicts": ".loading",
     "Scenario": ".scenario",
     "PlantSpec": ".vehicle",
     "VehicleSpec": ".vehicle",

@@ -5,8 +5,10 @@ The file itself is read by :mod:`quadsim.foundation.files` (UTF-8, duplicate key
 
 from __future__ import annotations
 
+import gc
 import types
 import typing
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,6 +50,27 @@ def scenario_from_dict(
         return Scenario.model_validate(data, context={"folder": folder})
     except ValidationError as exc:
         raise ScenarioError(source, problems_from_validation(exc, Scenario)) from None
+
+
+def scenarios_from_dicts(
+    items: Iterable[Any], source: str = "<scenario>", folder: str | Path | None = None
+) -> list[Scenario]:
+    """:func:`scenario_from_dict` of each item, with Python's cyclic garbage collector paused
+    while they are made.
+
+    A scenario is a few dozen container objects; a loop that keeps thousands of them makes
+    the collector scan the growing heap again and again (about half the time of building
+    4096). Everything made here is kept (the scenarios; the validation's temporaries are freed
+    by reference counting as usual), so pausing the collector delays nothing it would free.
+    An error names the item: ``<source>[i]``.
+    """
+    paused = gc.isenabled()
+    gc.disable()
+    try:
+        return [scenario_from_dict(data, f"{source}[{i}]", folder) for i, data in enumerate(items)]
+    finally:
+        if paused:
+            gc.enable()
 
 
 def problems_from_validation(exc: ValidationError, model: type[BaseModel]) -> list[FieldProblem]:
