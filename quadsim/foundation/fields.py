@@ -105,19 +105,6 @@ def _contents(container: list | dict) -> tuple:
     return (*container.keys(), *container.values())
 
 
-def content_key(value: Any) -> Any:
-    """A hashable key equal for equal content: a model's type and fields (recursively), lists
-    as tuples, dicts as sorted items. Cheaper than a JSON dump, for telling apart the distinct
-    sub-models of many scenarios (trajectories, disturbances)."""
-    if isinstance(value, BaseModel):
-        return (type(value), *map(content_key, value.__dict__.values()))
-    if isinstance(value, list | tuple):
-        return tuple(map(content_key, value))
-    if isinstance(value, dict):
-        return tuple(sorted((k, content_key(v)) for k, v in value.items()))
-    return value
-
-
 class StrictModel(CountedModel):
     """Base of every schema model: unknown keys, NaN and infinity are errors."""
 

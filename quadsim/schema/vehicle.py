@@ -75,16 +75,18 @@ class PlantSpec(StrictModel):
     def updates(self, design: VehicleSpec) -> dict[str, object]:
         """The fields of ``design`` this spec changes, with their plant values."""
         updates: dict[str, object] = {}
-        for quantity in ("mass", "inertia", "drag"):
-            absolute, scale = getattr(self, quantity), getattr(self, f"{quantity}_scale")
-            base = getattr(design, quantity)
+        fields = self.__dict__  # read once per scenario of a batch: no getattr per field
+        for quantity, scaled in (("mass", "mass_scale"), ("inertia", "inertia_scale"),
+                                 ("drag", "drag_scale")):  # fmt: skip
+            absolute, scale = fields[quantity], fields[scaled]
             if absolute is not None:
                 updates[quantity] = absolute
             elif scale is not None:
+                base = getattr(design, quantity)
                 updates[quantity] = (
                     base * scale if quantity == "mass" else tuple(v * scale for v in base)
                 )
         for quantity in ("rot_drag", "rotor_inertia"):
-            if getattr(self, quantity) is not None:
-                updates[quantity] = getattr(self, quantity)
+            if fields[quantity] is not None:
+                updates[quantity] = fields[quantity]
         return updates

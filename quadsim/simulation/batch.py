@@ -31,6 +31,7 @@ it to 1e-12 (``tests/simulation/test_compiled_equals_oracle.py``).
 
 from __future__ import annotations
 
+import operator
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -42,7 +43,6 @@ import numpy as np
 from ..controllers import registry
 from ..controllers.base import N_CASCADE_STATE, cascade_params
 from ..foundation.allocator import POOL, owner, tune_allocator
-from ..foundation.fields import content_key
 from ..fractional import make_online_operator
 from ..plant.integrators import RK4
 from ..plant.model import PHI, THETA, VehicleParams
@@ -81,6 +81,9 @@ AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 
 
 _PARAM_FIELDS = ("mass", "inertia", "drag", "rot_drag", "rotor_inertia", "gravity")
+_PARAMETERS = operator.attrgetter(*_PARAM_FIELDS)
+#: The envelope's bounds: position [m], velocity [m/s], tilt [deg], rate [rad/s].
+_ENVELOPE = operator.attrgetter("position", "velocity", "tilt_deg", "rate")
 
 
 def vehicle_params(
@@ -108,14 +111,11 @@ def _run_parameters(runs: Sequence[Scenario]) -> tuple[VehicleParams, VehiclePar
         vehicle = s.vehicle
         row = rows.get(id(vehicle))
         if row is None:
-            row = rows[id(vehicle)] = tuple(getattr(vehicle, f) for f in _PARAM_FIELDS)
+            row = rows[id(vehicle)] = _PARAMETERS(vehicle)
         design.append(row)
-        deviations = s.plant
-        if any(v is not None for v in deviations.__dict__.values()):
-            updates = deviations.updates(vehicle)
-            plant.append(tuple(updates.get(f, v) for f, v in zip(_PARAM_FIELDS, row, strict=True)))
-        else:
-            plant.append(row)
+        updates = s.plant.updates(vehicle)
+        plant.append(tuple(updates.get(f, v) for f, v in zip(_PARAM_FIELDS, row, strict=True))
+                     if updates else row)  # fmt: skip
 
     def stacked(values: list[tuple]) -> VehicleParams:
         columns = zip(*values, strict=True)
@@ -228,34 +228,40 @@ class BatchSimulation:
         self.substeps = first.substeps
         self.t = np.arange(self.n_steps + 1) * self.dt
         self.backend = "numba"
-        # One pass over the runs for what every lane of a run shares; lanes take it by index.
+        # What every lane of a run shares, read once per run; the lanes take it by index.
         per_run = [len(s.controllers) for s in runs]
         self.lanes = [Lane(r, c) for r, n in enumerate(per_run) for c in range(n)]
         self.run_of_lane = run_of_lane = np.repeat(np.arange(len(runs)), per_run)
+        self._lanes_of_run = run_of_lane.tolist()
         self._lane_start = np.concatenate([[0], np.cumsum(per_run)])
         self.controller_specs = [c for s in runs for c in s.controllers]
-        trajectory_keys = [content_key(s.trajectory) for s in runs]
+        trajectory_keys = [s.trajectory.model_dump_json() for s in runs]
         check_memory(runs, "output", trajectory_keys)
 
         design, plant = _run_parameters(runs)
         self.design = design.take(run_of_lane)
         self.plant = plant.take(run_of_lane)
-        self._ground = np.array(
-            [s.ground.height if s.ground.enabled else np.nan for s in runs], dtype=float
-        )[run_of_lane]
+        grounds = [s.ground for s in runs]
+        self._ground = np.array([g.height if g.enabled else np.nan for g in grounds], dtype=float)[
+            run_of_lane
+        ]
         self._build_references(trajectory_keys)
         self._build_exogenous()
         self._build_controllers()
         self._build_hardware()
         self.initial_state = self._initial_state()
-        envelopes = [s.envelope for s in runs]
-        bounds = np.empty((len(runs), 12))
-        bounds[:, 0:3] = np.array([e.position for e in envelopes])[:, None]
-        bounds[:, 3:6] = np.array([e.velocity for e in envelopes])[:, None]
-        bounds[:, 6:8] = np.deg2rad([e.tilt_deg for e in envelopes])[:, None]
+        envelope = _ENVELOPE(runs[0].envelope)
+        if any(_ENVELOPE(s.envelope) != envelope for s in runs):
+            rows = np.array([_ENVELOPE(s.envelope) for s in runs], dtype=float)[run_of_lane]
+        else:
+            rows = np.array([envelope], dtype=float)
+        bounds = np.empty((rows.shape[0], 12))
+        bounds[:, 0:3] = rows[:, 0:1]
+        bounds[:, 3:6] = rows[:, 1:2]
+        bounds[:, 6:8] = np.deg2rad(rows[:, 2:3])
         bounds[:, 8] = np.inf  # yaw is not wrapped and may grow on a circle
-        bounds[:, 9:12] = np.array([e.rate for e in envelopes])[:, None]
-        self.envelope = bounds[run_of_lane]
+        bounds[:, 9:12] = rows[:, 3:4]
+        self.envelope = np.broadcast_to(bounds, (len(self.lanes), 12)).copy()
         self.metric_settings = MetricSettings()
         self.metric_plan = self._metric_plan()
 
@@ -291,7 +297,7 @@ class BatchSimulation:
         start = self._lane_start
         for r, s in enumerate(self.scenarios):
             for d in s.disturbances:
-                key = content_key(d)
+                key = d.model_dump_json()
                 if key not in index:
                     index[key] = len(self.disturbances)
                     self.disturbances.append((d, np.zeros(n_lanes, dtype=bool)))

@@ -29,7 +29,6 @@ from typing import Any, Literal
 from ..controllers import registry
 from ..foundation.allocator import POOL
 from ..foundation.errors import FieldProblem, ScenarioError
-from ..foundation.fields import content_key
 from ..fractional.factory import memory_per_sample
 from ..schema import Scenario
 from .records import kept_samples, series_doubles
@@ -134,15 +133,29 @@ class BatchBytes:
         self.every = every
         self.total = 0
         self._trajectories: set = set()
+        self._lanes: dict[tuple, int] = {}
 
     def cost(self, scenario: Scenario, trajectory_key: Any = None) -> int:
         """What adding ``scenario`` would add [bytes] (``trajectory_key``: its trajectory's
-        :func:`~quadsim.foundation.fields.content_key`, if known)."""
+        pydantic JSON, if known)."""
         samples = scenario.n_steps + 1
-        types = tuple(c.type for c in scenario.controllers)
-        lanes = _run_lanes_bytes(scenario, types, self.every)
+        output, fractional = scenario.output, scenario.fractional
+        # the runs of a batch mostly share this: their lanes' cost is computed once
+        run = (
+            tuple(c.type for c in scenario.controllers),
+            samples,
+            fractional.method,
+            tuple(sorted(fractional.options.items())) if fractional.options else (),
+            scenario.rotors.enabled,
+            scenario.sensors is not None,
+            output.timeseries,
+            output.decimation,
+        )
+        lanes = self._lanes.get(run)
+        if lanes is None:
+            lanes = self._lanes[run] = _run_lanes_bytes(scenario, run[0], self.every)
         shared = 0
-        key = content_key(scenario.trajectory) if trajectory_key is None else trajectory_key
+        key = scenario.trajectory.model_dump_json() if trajectory_key is None else trajectory_key
         if key not in self._trajectories:
             shared += 8 * 12 * samples  # positions, velocities, accelerations, yaw and rates
         wind = scenario.wind
@@ -151,7 +164,7 @@ class BatchBytes:
         return lanes + shared
 
     def add(self, scenario: Scenario, trajectory_key: Any = None) -> None:
-        key = content_key(scenario.trajectory) if trajectory_key is None else trajectory_key
+        key = scenario.trajectory.model_dump_json() if trajectory_key is None else trajectory_key
         self.total += self.cost(scenario, key)
         self._trajectories.add(key)
 
