@@ -89,7 +89,10 @@ class TreeSnapshot:
         if self._count != _assignments[0] or self._owner() is not root:
             return False
         for container, held in self._held:
-            if _contents(container) != held:
+            if held:
+                if _contents(container) != held:
+                    return False
+            elif container:  # an empty list or dict that has been filled
                 return False
         return True
 

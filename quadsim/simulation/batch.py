@@ -82,6 +82,9 @@ AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 
 _PARAM_FIELDS = ("mass", "inertia", "drag", "rot_drag", "rotor_inertia", "gravity")
 _PARAMETERS = operator.attrgetter(*_PARAM_FIELDS)
+#: The initial state's fields, and their defaults (at rest where the reference starts).
+_INITIAL = operator.attrgetter("position", "velocity", "attitude_deg", "rates")
+_AT_REST = (None, (0.0, 0.0, 0.0), None, (0.0, 0.0, 0.0))
 #: The envelope's bounds: position [m], velocity [m/s], tilt [deg], rate [rad/s].
 _ENVELOPE = operator.attrgetter("position", "velocity", "tilt_deg", "rate")
 
@@ -102,27 +105,77 @@ def vehicle_params(
     return VehicleParams(**{f: np.array(v, dtype=float) for f, v in columns.items()})
 
 
-def _run_parameters(runs: Sequence[Scenario]) -> tuple[VehicleParams, VehicleParams]:
-    """The design and plant parameters of each run (the runs of a sweep often share one
-    vehicle object: its fields are read once)."""
-    rows: dict[int, tuple] = {}
-    design, plant = [], []
-    for s in runs:
-        vehicle = s.vehicle
-        row = rows.get(id(vehicle))
-        if row is None:
-            row = rows[id(vehicle)] = _PARAMETERS(vehicle)
-        design.append(row)
-        updates = s.plant.updates(vehicle)
-        plant.append(tuple(updates.get(f, v) for f, v in zip(_PARAM_FIELDS, row, strict=True))
-                     if updates else row)  # fmt: skip
+def _per_lane(values: list, run_of_lane: np.ndarray) -> np.ndarray:
+    """Per-run values (numbers or tuples of them) as a per-lane float array; runs that share
+    their values (the usual case) make one row, broadcast to every lane."""
+    first = values[0]
+    if all(v == first for v in values):
+        row = np.array([first], dtype=float)
+        return np.broadcast_to(row, (run_of_lane.size, *row.shape[1:])).copy()
+    return np.array(values, dtype=float)[run_of_lane]
 
-    def stacked(values: list[tuple]) -> VehicleParams:
-        columns = zip(*values, strict=True)
-        return VehicleParams(**{f: np.array(c, dtype=float)
-                                for f, c in zip(_PARAM_FIELDS, columns, strict=True)})  # fmt: skip
 
-    return stacked(design), stacked(plant)
+def _run_parameters(vehicles: list, plants: list) -> tuple[VehicleParams, VehicleParams]:
+    """The design and plant parameters of each run: the distinct vehicle objects read once
+    (the runs of a sweep often share one), the plant's deviations applied column by column."""
+    index: dict[int, int] = {}
+    distinct: list[tuple] = []
+    vehicle_of_run = []
+    changed: dict[str, tuple[list, list]] = {}
+    for run, (vehicle, deviations) in enumerate(zip(vehicles, plants, strict=True)):
+        i = index.get(id(vehicle))
+        if i is None:
+            i = index[id(vehicle)] = len(distinct)
+            distinct.append(_PARAMETERS(vehicle))
+        vehicle_of_run.append(i)
+        for name, value in deviations.updates(vehicle).items():
+            runs, values = changed.setdefault(name, ([], []))
+            runs.append(run)
+            values.append(value)
+    rows = np.array([(m, *i, *d, *k, j, g) for m, i, d, k, j, g in distinct], dtype=float)
+    design = rows[vehicle_of_run]
+    plant = design.copy()
+    for name, (runs, values) in changed.items():
+        plant[runs, _PARAM_COLUMNS[name]] = values
+    return _parameters(design), _parameters(plant)
+
+
+#: Columns of each vehicle parameter in a flat row (mass, inertia, drag, rot_drag, Jr, g).
+_PARAM_COLUMNS = {"mass": 0, "inertia": slice(1, 4), "drag": slice(4, 7),
+                  "rot_drag": slice(7, 10), "rotor_inertia": 10, "gravity": 11}  # fmt: skip
+
+
+def _parameters(flat: np.ndarray) -> VehicleParams:
+    return VehicleParams(**{f: np.ascontiguousarray(flat[:, _PARAM_COLUMNS[f]])
+                            for f in _PARAM_FIELDS})  # fmt: skip
+
+
+#: The fields of a scenario the batch reads, in one C-level call per run.
+_RUN_FIELDS = ("vehicle", "plant", "trajectory", "wind", "disturbances", "initial", "envelope",
+               "thrust_limit", "rotors", "sensors", "ground", "metrics", "output")  # fmt: skip
+_READ_RUN = operator.attrgetter(*_RUN_FIELDS)
+
+
+class _Runs(NamedTuple):
+    """The runs' fields, one list per field (run order)."""
+
+    vehicle: list
+    plant: list
+    trajectory: list
+    wind: list
+    disturbances: list
+    initial: list
+    envelope: list
+    thrust_limit: list
+    rotors: list
+    sensors: list
+    ground: list
+    metrics: list
+    output: list
+
+
+def _read_runs(runs: Sequence[Scenario]) -> _Runs:
+    return _Runs(*map(list, zip(*map(_READ_RUN, runs), strict=True)))
 
 
 def _check_compatible(runs: list[Scenario]) -> None:
@@ -232,36 +285,30 @@ class BatchSimulation:
         per_run = [len(s.controllers) for s in runs]
         self.lanes = [Lane(r, c) for r, n in enumerate(per_run) for c in range(n)]
         self.run_of_lane = run_of_lane = np.repeat(np.arange(len(runs)), per_run)
-        self._lanes_of_run = run_of_lane.tolist()
         self._lane_start = np.concatenate([[0], np.cumsum(per_run)])
         self.controller_specs = [c for s in runs for c in s.controllers]
-        trajectory_keys = [s.trajectory.model_dump_json() for s in runs]
+        self._runs = fields = _read_runs(runs)
+        trajectory_keys = [t.model_dump_json() for t in fields.trajectory]
         check_memory(runs, "output", trajectory_keys)
 
-        design, plant = _run_parameters(runs)
+        design, plant = _run_parameters(fields.vehicle, fields.plant)
         self.design = design.take(run_of_lane)
         self.plant = plant.take(run_of_lane)
-        grounds = [s.ground for s in runs]
-        self._ground = np.array([g.height if g.enabled else np.nan for g in grounds], dtype=float)[
-            run_of_lane
-        ]
+        self._ground = _per_lane([g.height if g.enabled else np.nan for g in fields.ground],
+                                 run_of_lane)  # fmt: skip
         self._build_references(trajectory_keys)
         self._build_exogenous()
         self._build_controllers()
         self._build_hardware()
         self.initial_state = self._initial_state()
-        envelope = _ENVELOPE(runs[0].envelope)
-        if any(_ENVELOPE(s.envelope) != envelope for s in runs):
-            rows = np.array([_ENVELOPE(s.envelope) for s in runs], dtype=float)[run_of_lane]
-        else:
-            rows = np.array([envelope], dtype=float)
-        bounds = np.empty((rows.shape[0], 12))
+        rows = _per_lane(list(map(_ENVELOPE, fields.envelope)), run_of_lane)
+        bounds = np.empty((len(self.lanes), 12))
         bounds[:, 0:3] = rows[:, 0:1]
         bounds[:, 3:6] = rows[:, 1:2]
         bounds[:, 6:8] = np.deg2rad(rows[:, 2:3])
         bounds[:, 8] = np.inf  # yaw is not wrapped and may grow on a circle
         bounds[:, 9:12] = rows[:, 3:4]
-        self.envelope = np.broadcast_to(bounds, (len(self.lanes), 12)).copy()
+        self.envelope = bounds
         self.metric_settings = MetricSettings()
         self.metric_plan = self._metric_plan()
 
@@ -271,10 +318,10 @@ class BatchSimulation:
         index: dict = {}
         traj_of_run = []
         self.trajectories = []
-        for s, key in zip(self.scenarios, keys, strict=True):
+        for trajectory, key in zip(self._runs.trajectory, keys, strict=True):
             if key not in index:
                 index[key] = len(self.trajectories)
-                self.trajectories.append(s.trajectory.build())
+                self.trajectories.append(trajectory.build())
             traj_of_run.append(index[key])
         self.traj_of_run = np.array(traj_of_run, dtype=np.int64)
         self.traj_of_lane = self.traj_of_run[self.run_of_lane]
@@ -289,14 +336,14 @@ class BatchSimulation:
 
     def _build_exogenous(self) -> None:
         n_lanes = len(self.lanes)
-        winds = [s.wind for s in self.scenarios]
-        self.wind = np.array([w.constant for w in winds], dtype=float)[self.run_of_lane]
+        winds = self._runs.wind
+        self.wind = _per_lane([w.constant for w in winds], self.run_of_lane)
         # Each distinct disturbance is evaluated once per sample and added to its lanes.
         self.disturbances: list[tuple[StepDisturbance | SinusoidDisturbance, np.ndarray]] = []
         index: dict = {}
         start = self._lane_start
-        for r, s in enumerate(self.scenarios):
-            for d in s.disturbances:
+        for r, disturbances in enumerate(self._runs.disturbances):
+            for d in disturbances:
                 key = d.model_dump_json()
                 if key not in index:
                     index[key] = len(self.disturbances)
@@ -344,13 +391,14 @@ class BatchSimulation:
 
     def _build_hardware(self) -> None:
         """Per-lane arrays of the thrust limit, rotor and sensor models (inert where off)."""
-        runs, lanes_of = self.scenarios, self.run_of_lane
+        runs, lanes_of, fields = self.scenarios, self.run_of_lane, self._runs
         n_lanes = len(self.lanes)
-        limits = [s.thrust_limit for s in runs]
-        thrust_max = np.array([np.nan if x is None else x for x in limits], dtype=float)[lanes_of]
-        rotor_runs = [r for r, s in enumerate(runs) if s.rotors.enabled]
-        sensor_runs = [r for r, s in enumerate(runs) if s.sensors is not None]
-        self.rotor_lanes = np.flatnonzero(np.isin(lanes_of, rotor_runs))
+        thrust_max = _per_lane([np.nan if x is None else x for x in fields.thrust_limit],
+                               lanes_of)  # fmt: skip
+        rotor_runs = [r for r, rotors in enumerate(fields.rotors) if rotors.enabled]
+        sensor_runs = [r for r, sensors in enumerate(fields.sensors) if sensors is not None]
+        self.rotor_lanes = (np.flatnonzero(np.isin(lanes_of, rotor_runs)) if rotor_runs
+                            else np.zeros(0, dtype=np.int64))  # fmt: skip
         rotor_on = np.zeros(n_lanes, dtype=np.bool_)
         rotor_on[self.rotor_lanes] = True
         coeffs = np.ones((3, n_lanes))
@@ -366,7 +414,8 @@ class BatchSimulation:
                 max_sq[i] = run.rotors.max_speed**2
             tau = run.rotors.time_constant
             rate[i] = 1.0 / tau if tau > 0 else 0.0
-        self.sensor_lanes = np.flatnonzero(np.isin(lanes_of, sensor_runs))
+        self.sensor_lanes = (np.flatnonzero(np.isin(lanes_of, sensor_runs)) if sensor_runs
+                             else np.zeros(0, dtype=np.int64))  # fmt: skip
         sensor_on = np.zeros(n_lanes, dtype=np.bool_)
         sensor_on[self.sensor_lanes] = True
         bias, std = np.zeros((n_lanes, 12)), np.zeros((n_lanes, 12))
@@ -411,15 +460,15 @@ class BatchSimulation:
         first = self.traj_of_run
         state[:, 0:3] = self.ref_pos[0, first]
         state[:, 8] = self.ref_yaw[0, first]
-        for r, s in enumerate(self.scenarios):
-            init = s.initial
-            if init.position is not None:
-                state[r, 0:3] = init.position
-            if init.attitude_deg is not None:
-                state[r, 6:9] = np.deg2rad(init.attitude_deg)
-            if any(init.velocity) or any(init.rates):
-                state[r, 3:6] = init.velocity
-                state[r, 9:12] = init.rates
+        rows = list(map(_INITIAL, self._runs.initial))
+        for r in range(n_runs) if any(row != _AT_REST for row in rows) else ():
+            position, velocity, attitude, rates = rows[r]
+            if position is not None:
+                state[r, 0:3] = position
+            if attitude is not None:
+                state[r, 6:9] = np.deg2rad(attitude)
+            state[r, 3:6] = velocity
+            state[r, 9:12] = rates
         state = state[self.run_of_lane]
         # quadsim.plant.model.ground_contact
         with np.errstate(invalid="ignore"):
@@ -431,9 +480,9 @@ class BatchSimulation:
     # -- the loop -----------------------------------------------------------------------------
 
     def _metric_plan(self) -> online.MetricPlan:
-        specs = [s.metrics for s in self.scenarios]
-        window = np.array([m.ss_window for m in specs])[self.run_of_lane]
-        band = np.array([m.settling_band for m in specs])[self.run_of_lane]
+        specs = self._runs.metrics
+        window = _per_lane([m.ss_window for m in specs], self.run_of_lane)
+        band = _per_lane([m.settling_band for m in specs], self.run_of_lane)
         duration = self.scenarios[0].duration
         segments = [trajectory.step_segments(duration) for trajectory in self.trajectories]
         # without a ground, the metrics' plane is z = 0
