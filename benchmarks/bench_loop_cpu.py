@@ -7,7 +7,9 @@ Usage::
 CPU time (``time.process_time``) rather than wall time: on a machine other jobs share, wall
 time measures the load as much as the code, CPU time much less. Every lane flies the hover step
 of ``bench_closed_loop.py`` with its own plant mass, 500 steps at dt = 1 ms; the figure is the
-minimum over 4 runs of ``BatchSimulation.run()`` after a warm-up.
+minimum over 4 runs of ``BatchSimulation.integrate()`` (the loop with its online metrics,
+keeping no samples) after a warm-up; a checkout without it runs ``BatchSimulation.run()``
+(the loop writing full-rate records).
 
 It runs unchanged against the checkout of a commit before the controller registry (which had
 ``quadsim.kernels`` instead of ``quadsim.simulation.loop``), for a same-machine comparison::
@@ -63,12 +65,14 @@ def main() -> None:
     controller = sys.argv[2] if len(sys.argv) > 2 else "fosmc_paper"
     threads_module.set_threads(int(sys.argv[3]) if len(sys.argv) > 3 else 1)
     scenarios = batch(n, 500, controller)
-    BatchSimulation(scenarios[:2]).run()  # warm-up: imports, compilation or cache load
+    warm = BatchSimulation(scenarios[:2])
+    getattr(warm, "integrate", warm.run)()  # warm-up: imports, compilation or cache load
     cpu = []
     for _ in range(4):
         sim = BatchSimulation(scenarios)
+        loop = getattr(sim, "integrate", sim.run)
         start = time.process_time()
-        sim.run()
+        loop()
         cpu.append(time.process_time() - start)
     print(f"{controller} {n} lanes x 500 steps: {min(cpu) / (n * 500) * 1e9:.0f} ns CPU per "
           "vehicle-step")  # fmt: skip

@@ -70,8 +70,20 @@ from ..plant.integrators import combine, stage_state
 from ..plant.model import ground_contact, plant_derivative
 from ..plant.rotors import mix_one, rotor_command, rotor_speed_at
 from ..plant.sensors import sensor_measure
-from .online_metrics import N_ACC, accumulate
-from .records import COS_TILT, DIAG, GUARD, INPUT, PHI_D, STATE, THETA_D, Series, chunk_width
+from .online_metrics import accumulate
+from .records import (
+    COS_TILT,
+    DIAG,
+    GUARD,
+    INPUT,
+    PHI_D,
+    REF_POS,
+    REF_YAW,
+    STATE,
+    THETA_D,
+    Series,
+    chunk_width,
+)
 
 __all__ = [
     "MIN_LANES_PER_THREAD",
@@ -205,7 +217,6 @@ class Scratch(NamedTuple):
     flat: np.ndarray
     ks: np.ndarray
     chunk_rec: np.ndarray
-    part: np.ndarray
 
 
 #: Floats of :attr:`Scratch.flat`.
@@ -218,7 +229,6 @@ def make_scratch(n_stages: int, chunk: int, n_diag: int) -> Scratch:
         np.zeros(SCRATCH_SIZE + n_diag),
         np.zeros((n_stages, 12)),
         np.zeros((chunk, chunk_width(n_diag))),
-        np.zeros(N_ACC),
     )
 
 
@@ -301,7 +311,6 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, series, metrics, st
     # One lane's samples of this chunk, sample-major (quadsim.simulation.records columns).
     n_std = 3
     chunk_rec = scratch.chunk_rec
-    part = scratch.part
     rotor_col = DIAG + n_diag
     saturated_col = rotor_col + 4
     measured_col = saturated_col + 1
@@ -390,6 +399,9 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, series, metrics, st
                 chunk_rec[row, STATE + i] = y[i]
             for c in range(4):
                 chunk_rec[row, INPUT + c] = u[c]
+            for i in range(3):
+                chunk_rec[row, REF_POS + i] = ref_pos[k, tr, i]
+            chunk_rec[row, REF_YAW] = ref_yaw[k, tr]
             if k == n_steps:
                 break
 
@@ -455,8 +467,8 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, series, metrics, st
         n_done = k1 - k0
         # --- the online metrics (a diverged lane's are NaN whatever they hold) ---
         if lane_alive[gl]:
-            accumulate(chunk_rec, n_done, k0, gl, tr, ref_pos, ref_yaw, m_plan, m_acc, m_seg,
-                       part, saturated_col if rotor else -1)  # fmt: skip
+            accumulate(chunk_rec, n_done, k0, gl, tr, m_plan, m_acc, m_seg,
+                       saturated_col if rotor else -1)  # fmt: skip
         # --- the kept samples of a lane with a series ---
         off = s_offset[gl]
         if off < 0:

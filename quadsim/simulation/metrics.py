@@ -40,6 +40,8 @@ from . import online_metrics as online
 from .metric_settings import INPUT_METRICS, TRACKING_METRICS, MetricSettings, StepLike
 
 FloatArray = NDArray[np.float64]
+#: Samples summed into one partial sum (the loop's chunk of samples with exact GL operators).
+CHUNK = 512
 
 __all__ = [
     "INPUT_METRICS",
@@ -146,7 +148,7 @@ def tracking_metrics(
                               settings, by_axis=False)  # fmt: skip
     acc, seg = online.new_accumulators(n_runs, plan)
     with np.errstate(all="ignore"):
-        online.signal_metrics(t, y, r, plan, acc, seg)
+        online.signal_metrics(y, r, plan, acc, seg, CHUNK)
     return online.tracking_values(plan, acc, seg, np.zeros(n_runs, dtype=np.int64),
                                   np.zeros(n_runs, dtype=bool), settings)  # fmt: skip
 
@@ -181,7 +183,7 @@ def input_metrics(t: ArrayLike, u: ArrayLike) -> dict[str, FloatArray]:
     plan = online.metric_plan(t, [()], np.full(n, 0.1), np.full(n, 0.02), np.zeros(n))
     acc, _ = online.new_accumulators(n, plan)
     with np.errstate(all="ignore"):
-        online.input_sums(t, flat, plan, acc)
+        online.input_sums(flat, plan, acc, CHUNK)
     values = online.input_values(plan, acc, np.zeros(n, dtype=bool))
     return {name: v.reshape(shape) for name, v in values.items()}
 

@@ -45,7 +45,7 @@ import numpy as np
 
 from ..foundation.jit import jit
 from .metric_settings import INPUT_METRICS, TRACKING_METRICS, MetricSettings, StepLike
-from .records import COS_TILT, GUARD, INPUT, PHI_D, STATE
+from .records import COS_TILT, DIAG, GUARD, INPUT, PHI_D, REF_POS, REF_YAW, STATE, THETA_D
 
 __all__ = [
     "N_ACC",
@@ -63,6 +63,8 @@ __all__ = [
 TRACKED = ("x", "y", "z", "phi", "theta", "psi")
 #: State component of each tracked signal (x, y, z, phi, theta, psi).
 _OUTPUT_STATE = (0, 1, 2, 6, 7, 8)
+#: Column of each tracked signal's reference in the chunk buffer.
+_REFERENCE_COL = (REF_POS, REF_POS + 1, REF_POS + 2, PHI_D, THETA_D, REF_YAW)
 #: Axis of the step segments of each tracked signal (-1: none).
 _SEGMENT_AXIS = (0, 1, 2, -1, -1, -1)
 
@@ -310,65 +312,89 @@ def segment_update(t, k, k_first, y, initial, final, band, rise, low, high, sq):
 
 
 @jit(inline="always")
-def accumulate(rows, n, k0, lane, tr, ref_pos, ref_yaw, plan, acc, seg, part, saturated_col):
+def _track(rows, n, k0, y_col, r_col, w, wt, ss_start, a, b):
+    """One tracked signal over a chunk (output and reference columns of ``rows``) into the
+    lane's sums ``a[b : b + 6]``: before the steady-state window, then in it."""
+    poison, ise, iae, itae, ss, ss_ref = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    split = min(max(ss_start - k0, 0), n)
+    for kk in range(split):
+        k = k0 + kk
+        y, r = rows[kk, y_col], rows[kk, r_col]
+        e = r - y
+        ae = abs(e)
+        poison += (y - y) + (r - r)
+        ise += w[k] * (e * e)
+        iae += w[k] * ae
+        itae += wt[k] * ae
+    for kk in range(split, n):
+        k = k0 + kk
+        y, r = rows[kk, y_col], rows[kk, r_col]
+        e = r - y
+        ae = abs(e)
+        poison += (y - y) + (r - r)
+        ise += w[k] * (e * e)
+        iae += w[k] * ae
+        itae += wt[k] * ae
+        ss += ae
+        ss_ref += abs(r)
+    a[b + T_POISON] += poison
+    a[b + T_ISE] += ise
+    a[b + T_IAE] += iae
+    a[b + T_ITAE] += itae
+    a[b + T_SS] += ss
+    a[b + T_SS_REF] += ss_ref
+
+
+@jit(inline="always")
+def _input(rows, n, k0, col, w, a, b):
+    """One input over a chunk into the lane's sums ``a[b : b + 4]`` (its effort, its total
+    variation from the last sample of the previous chunk on)."""
+    poison, effort, variation = 0.0, 0.0, 0.0
+    last = a[b + I_LAST]
+    for kk in range(n):
+        u = rows[kk, col]
+        poison += u - u
+        effort += w[k0 + kk] * (u * u)
+        if kk > 0 or k0 > 0:
+            variation += abs(u - last)
+        last = u
+    a[b + I_POISON] += poison
+    a[b + I_EFFORT] += effort
+    a[b + I_VARIATION] += variation
+    a[b + I_LAST] = last
+
+
+@jit(inline="always")
+def accumulate(rows, n, k0, lane, tr, plan, acc, seg, saturated_col):
     """Add samples k0 <= k < k0 + n of one lane to its accumulators.
 
     Parameters
     ----------
-    rows : ndarray, shape (>= n, >= 20)
+    rows : ndarray, shape (>= n, >= DIAG)
         The lane's samples, sample-major, in the columns of :mod:`quadsim.simulation.records`
-        (state, inputs, desired roll and pitch, guard, cos tilt).
+        (state, inputs, references, guard, cos tilt).
     lane, tr : int
         The lane (row of ``acc`` and ``seg``) and its reference trajectory.
-    ref_pos, ref_yaw : ndarray, (N+1, U, 3) and (N+1, U)
-        Position and yaw references.
     plan : MetricPlan
     acc, seg : ndarray
         Accumulators of every lane.
-    part : ndarray, shape (N_ACC,)
-        Scratch for the partial sums of this chunk.
     saturated_col : int
         Column of the rotor-saturated flag, -1 for a lane without rotors.
+
+    Every sum is that of this chunk's samples in order, added to the lane's total.
     """
-    t, w, wt = plan.t, plan.w, plan.wt
+    w, wt = plan.w, plan.wt
     ss_start = plan.ss_start[lane]
-    ground = plan.ground[lane]
     a = acc[lane]
-    for i in range(COS_MIN):
-        part[i] = 0.0
+    for s in range(6):
+        _track(rows, n, k0, STATE + _OUTPUT_STATE[s], _REFERENCE_COL[s], w, wt, ss_start, a,
+               TRACK + 6 * s)  # fmt: skip
+    for c in range(4):
+        _input(rows, n, k0, INPUT + c, w, a, INPUTS + 4 * c)
+    ground = plan.ground[lane]
     cos_min, z_min = a[COS_MIN], a[Z_MIN]
     cos_poison, guard, negative, contact = 0.0, 0.0, 0.0, 0.0
-    sat, sat_poison = 0.0, 0.0
     for kk in range(n):
-        k = k0 + kk
-        wk, wtk = w[k], wt[k]
-        in_window = k >= ss_start
-        for s in range(6):
-            y = rows[kk, STATE + _OUTPUT_STATE[s]]
-            if s < 3:
-                r = ref_pos[k, tr, s]
-            elif s < 5:
-                r = rows[kk, PHI_D + s - 3]
-            else:
-                r = ref_yaw[k, tr]
-            e = r - y
-            ae = abs(e)
-            b = TRACK + 6 * s
-            part[b + T_POISON] += (y - y) + (r - r)
-            part[b + T_ISE] += wk * (e * e)
-            part[b + T_IAE] += wk * ae
-            part[b + T_ITAE] += wtk * ae
-            if in_window:
-                part[b + T_SS] += ae
-                part[b + T_SS_REF] += abs(r)
-        for c in range(4):
-            u = rows[kk, INPUT + c]
-            b = INPUTS + 4 * c
-            part[b + I_POISON] += u - u
-            part[b + I_EFFORT] += wk * (u * u)
-            if k > 0:
-                part[b + I_VARIATION] += abs(u - a[b + I_LAST])
-            a[b + I_LAST] = u
         if rows[kk, INPUT] < 0.0:
             negative += 1.0
         tilt = rows[kk, COS_TILT]
@@ -380,23 +406,29 @@ def accumulate(rows, n, k0, lane, tr, ref_pos, ref_yaw, plan, acc, seg, part, sa
         if z < z_min:
             z_min = z
         if z <= ground:
-            contact += wk
-        if saturated_col >= 0:
-            flag = rows[kk, saturated_col]
-            sat_poison += flag - flag
-            sat += flag
-    for i in range(COS_MIN):
-        if i < INPUTS or (i - INPUTS) % 4 != I_LAST:
-            a[i] += part[i]
+            contact += w[k0 + kk]
     a[COS_MIN] = cos_min
     a[COS_POISON] += cos_poison
     a[GUARD_COUNT] += guard
     a[NEGATIVE_COUNT] += negative
-    a[SATURATED_COUNT] += sat
-    a[SATURATED_POISON] += sat_poison
     a[Z_MIN] = z_min
     a[CONTACT] += contact
-    # step segments: only the samples of this chunk inside each
+    if saturated_col >= 0:
+        sat, sat_poison = 0.0, 0.0
+        for kk in range(n):
+            flag = rows[kk, saturated_col]
+            sat_poison += flag - flag
+            sat += flag
+        a[SATURATED_COUNT] += sat
+        a[SATURATED_POISON] += sat_poison
+    _segments(rows, n, k0, lane, tr, plan, seg)
+
+
+@jit(inline="always")
+def _segments(rows, n, k0, lane, tr, plan, seg):
+    """The samples of a chunk inside each step segment of trajectory ``tr`` (output of axis
+    a in column ``STATE + a`` of ``rows``), into the lane's segment state machines."""
+    t = plan.t
     k_end = k0 + n - 1
     low, high = plan.rise_low, plan.rise_high
     for q in range(plan.seg_count[tr]):
@@ -423,11 +455,10 @@ def replay_records(
     :meth:`quadsim.simulation.batch.BatchSimulation.run` returns them), through the same
     :func:`accumulate` as the loop, a chunk of ``chunk`` samples at a time."""
     n_samples, n_lanes = states.shape[0], states.shape[1]
-    rows = np.empty((chunk, COS_TILT + 2))
-    part = np.empty(N_ACC)
+    rows = np.empty((chunk, DIAG + 1))
     for lane in range(n_lanes):
         tr = traj_of_lane[lane]
-        col = COS_TILT + 1 if has_rotor[lane] else -1
+        col = DIAG if has_rotor[lane] else -1
         for k0 in range(0, n_samples, chunk):
             n = min(chunk, n_samples - k0)
             for kk in range(n):
@@ -437,58 +468,47 @@ def replay_records(
                 for c in range(4):
                     rows[kk, INPUT + c] = inputs[k, lane, c]
                 rows[kk, PHI_D] = phi_d[k, lane]
-                rows[kk, PHI_D + 1] = theta_d[k, lane]
+                rows[kk, THETA_D] = theta_d[k, lane]
+                for i in range(3):
+                    rows[kk, REF_POS + i] = ref_pos[k, tr, i]
+                rows[kk, REF_YAW] = ref_yaw[k, tr]
                 rows[kk, GUARD] = guard[k, lane]
                 rows[kk, COS_TILT] = math.cos(states[k, lane, 6]) * math.cos(states[k, lane, 7])
                 if col >= 0:
                     rows[kk, col] = saturated[k, lane]
-            accumulate(rows, n, k0, lane, tr, ref_pos, ref_yaw, plan, acc, seg, part, col)
+            accumulate(rows, n, k0, lane, tr, plan, acc, seg, col)
 
 
 @jit(nogil=True)
-def signal_metrics(t, output, reference, plan, acc, seg):
+def signal_metrics(output, reference, plan, acc, seg, chunk):
     """Accumulators of one tracked signal (``output``, ``reference`` (N, B)) per run b, in
-    :func:`accumulate`'s slots of x (segments of axis 0), for
-    :func:`quadsim.simulation.metrics.tracking_metrics`."""
+    :func:`accumulate`'s slots of x (segments of axis 0), through the same passes over chunks
+    of ``chunk`` samples, for :func:`quadsim.simulation.metrics.tracking_metrics`."""
     n_samples, n_runs = output.shape
-    w, wt = plan.w, plan.wt
-    low, high = plan.rise_low, plan.rise_high
+    rows = np.empty((chunk, 2))  # output (the state column of x), reference
     for b in range(n_runs):
-        a = acc[b]
-        ss_start = plan.ss_start[b]
-        for k in range(n_samples):
-            y, r = output[k, b], reference[k, b]
-            e = r - y
-            ae = abs(e)
-            a[T_POISON] += (y - y) + (r - r)
-            a[T_ISE] += w[k] * (e * e)
-            a[T_IAE] += w[k] * ae
-            a[T_ITAE] += wt[k] * ae
-            if k >= ss_start:
-                a[T_SS] += ae
-                a[T_SS_REF] += abs(r)
-        for q in range(plan.seg_count[0]):
-            first, last = plan.seg_k0[0, q], plan.seg_k1[0, q]
-            initial, final = plan.seg_initial[0, q], plan.seg_final[0, q]
-            band = plan.band[b] * abs(final - initial)
-            for k in range(first, last + 1):
-                segment_update(t, k, first, output[k, b], initial, final, band,
-                               plan.seg_first[0, q], low, high, seg[b, q])  # fmt: skip
+        for k0 in range(0, n_samples, chunk):
+            n = min(chunk, n_samples - k0)
+            for kk in range(n):
+                rows[kk, STATE] = output[k0 + kk, b]
+                rows[kk, STATE + 1] = reference[k0 + kk, b]
+            _track(rows, n, k0, STATE, STATE + 1, plan.w, plan.wt, plan.ss_start[b], acc[b],
+                   TRACK)  # fmt: skip
+            _segments(rows, n, k0, b, 0, plan, seg)
 
 
 @jit(nogil=True)
-def input_sums(t, u, plan, acc):
-    """Effort and total variation of inputs ``u`` (N, B), in :func:`accumulate`'s u1 slots."""
+def input_sums(u, plan, acc, chunk):
+    """Effort and total variation of inputs ``u`` (N, B), in :func:`accumulate`'s u1 slots,
+    through the same passes over chunks of ``chunk`` samples."""
     n_samples, n_runs = u.shape
-    w = plan.w
+    rows = np.empty((chunk, 1))
     for b in range(n_runs):
-        a = acc[b]
-        for k in range(n_samples):
-            v = u[k, b]
-            a[INPUTS + I_POISON] += v - v
-            a[INPUTS + I_EFFORT] += w[k] * (v * v)
-            if k > 0:
-                a[INPUTS + I_VARIATION] += abs(v - u[k - 1, b])
+        for k0 in range(0, n_samples, chunk):
+            n = min(chunk, n_samples - k0)
+            for kk in range(n):
+                rows[kk, 0] = u[k0 + kk, b]
+            _input(rows, n, k0, 0, plan.w, acc[b], INPUTS)
 
 
 # -- from accumulators to metrics --------------------------------------------------------------

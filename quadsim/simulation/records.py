@@ -28,6 +28,8 @@ __all__ = [
     "GUARD",
     "INPUT",
     "PHI_D",
+    "REF_POS",
+    "REF_YAW",
     "STATE",
     "THETA_D",
     "RunOutput",
@@ -47,9 +49,11 @@ STATE, INPUT = 0, 12
 #: Desired roll and pitch (the command filter's output), the singularity guard (0/1) and
 #: cos(phi) cos(theta) of the true attitude.
 PHI_D, THETA_D, GUARD, COS_TILT = 16, 17, 18, 19
+#: The position (3) and yaw references of the sample.
+REF_POS, REF_YAW = 20, 23
 #: The law's diagnostics start here; after them come the 4 rotor speeds, the rotor-saturated
 #: flag and the 12 measured states.
-DIAG = 20
+DIAG = 24
 
 
 def chunk_width(n_diag: int) -> int:
