@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import operator
 import weakref
 from typing import Any
@@ -230,6 +231,13 @@ class _WeightTables:
 _TABLES: weakref.WeakValueDictionary[tuple, _WeightTables] = weakref.WeakValueDictionary()
 
 
+#: The last few small tables made, held strongly: a series of short runs of the same orders
+#: (one vehicle simulated again and again, a tuning loop) computes them once, not once per run.
+_RECENT: collections.deque[_WeightTables] = collections.deque(maxlen=8)
+#: Largest table kept in :data:`_RECENT` [bytes] (a 60 s run at 1 ms: about 2 MB per order).
+RECENT_MAX_BYTES = 4 * 2**20
+
+
 def _weight_tables(orders: NDArray[np.float64], sizes: tuple[int, ...],
                    loop_sizes: tuple[int, ...], near_field: int) -> _WeightTables:  # fmt: skip
     key = (orders.tobytes(), sizes, loop_sizes, near_field)
@@ -237,4 +245,7 @@ def _weight_tables(orders: NDArray[np.float64], sizes: tuple[int, ...],
     if tables is None:
         tables = _WeightTables(orders, sizes, loop_sizes, near_field)
         _TABLES[key] = tables
+        size = tables.spectra.nbytes + tables.loop_weights.nbytes + tables.near_by_group.nbytes
+        if size <= RECENT_MAX_BYTES:
+            _RECENT.append(tables)
     return tables

@@ -166,31 +166,40 @@ def time_tolerance(t: np.ndarray) -> float:
     return 1e-9 * float(np.min(np.diff(t)))
 
 
-def segment_rows(t: np.ndarray, start: float, stop: float) -> tuple[int, int]:
-    """First and last sample with ``start - tol <= t_k <= stop + tol`` (``t`` increasing)."""
-    tol = time_tolerance(t)
+def segment_rows(
+    t: np.ndarray, start: float, stop: float, tol: float | None = None
+) -> tuple[int, int]:
+    """First and last sample with ``start - tol <= t_k <= stop + tol`` (``t`` increasing;
+    ``tol`` by default :func:`time_tolerance`)."""
+    tol = time_tolerance(t) if tol is None else tol
     first = int(np.searchsorted(t, start - tol, side="left"))
     return first, int(np.searchsorted(t, stop + tol, side="right")) - 1
 
 
-def window_start(t: np.ndarray, fraction: np.ndarray | float) -> np.ndarray:
+def window_start(
+    t: np.ndarray, fraction: np.ndarray | float, tol: float | None = None
+) -> np.ndarray:
     """First sample of the steady-state window, the last ``fraction`` of the run (per lane)."""
     duration = t[-1] - t[0]
-    level = t[-1] - np.asarray(fraction, dtype=float) * duration - time_tolerance(t)
+    tol = time_tolerance(t) if tol is None else tol
+    level = t[-1] - np.asarray(fraction, dtype=float) * duration - tol
     return np.searchsorted(t, level, side="left").astype(np.int64)
 
 
-def used_segments(t: np.ndarray, segments: Sequence[StepLike], axis: int | None) -> list[tuple]:
+def used_segments(
+    t: np.ndarray, segments: Sequence[StepLike], axis: int | None, tol: float | None = None
+) -> list[tuple]:
     """The segments of ``axis`` (None: all of them) that the step metrics use, as
     (first sample, last sample, t_start, t_end, initial, final, rise): those with a nonzero
     step and at least two samples; ``rise`` marks the first of them (the rise time's)."""
+    tol = time_tolerance(t) if tol is None else tol
     out: list[tuple] = []
     for segment in segments:
         if axis is not None and segment.axis != axis:
             continue
         step = float(segment.final) - float(segment.initial)
         t_start, t_end = float(segment.t_start), float(segment.t_end)
-        k0, k1 = segment_rows(t, t_start, t_end)
+        k0, k1 = segment_rows(t, t_start, t_end, tol)
         if step == 0.0 or k1 - k0 + 1 < 2:
             continue
         out.append((k0, k1, t_start, t_end, float(segment.initial), float(segment.final), not out))
@@ -224,11 +233,12 @@ def metric_plan(
         Segments carry their ``axis`` (0, 1, 2: x, y, z); False: all of them belong to the one
         signal measured (axis 0).
     """
+    tol = time_tolerance(t)
     tables = []
     for segments in segments_of:
         axes = (0, 1, 2) if by_axis else (None,)
         tables.append([(axis or 0, *row) for axis in axes
-                       for row in used_segments(t, segments, axis)])  # fmt: skip
+                       for row in used_segments(t, segments, axis, tol)])  # fmt: skip
     shape = (len(tables), max([1] + [len(table) for table in tables]))
     axis, k0, k1 = (np.zeros(shape, dtype=np.int64) for _ in range(3))
     t_start, t_end, initial, final = (np.zeros(shape) for _ in range(4))
@@ -242,7 +252,7 @@ def metric_plan(
         t=np.ascontiguousarray(t, dtype=float),
         w=w,
         wt=w * (t - t[0]),
-        ss_start=window_start(t, ss_window),
+        ss_start=window_start(t, ss_window, tol),
         band=np.ascontiguousarray(settling_band, dtype=float),
         ground=np.ascontiguousarray(ground, dtype=float),
         seg_count=np.array([len(table) for table in tables], dtype=np.int64),
@@ -256,7 +266,7 @@ def metric_plan(
         seg_first=first,
         rise_low=float(settings.rise_low),
         rise_high=float(settings.rise_high),
-        tol=time_tolerance(t),
+        tol=tol,
     )
 
 
