@@ -116,7 +116,8 @@ def test_partitioned_memory_shares_weights_between_equal_orders() -> None:
 
 def test_operators_of_equal_orders_share_their_weight_tables():
     # A batch with several fractional controllers of one beta computes (and holds) the
-    # weights and spectra once per distinct set of orders, for as long as an operator uses it.
+    # weights and spectra once per distinct set of orders, for as long as an operator uses it
+    # or it is one of the few recent small ones.
     import gc
 
     from quadsim.fractional import partitioned
@@ -129,6 +130,15 @@ def test_operators_of_equal_orders_share_their_weight_tables():
     assert other._spectra is not first._spectra and longer._spectra is not first._spectra
     key = next(k for k, v in partitioned._TABLES.items() if v is first._tables)
     del first, same
+    gc.collect()
+    # a few recent small tables stay for the next short runs of the same orders ...
+    assert key in partitioned._TABLES
+    again = make_online_operator("partitioned", [0.5, -0.5], 1e-3, (2,), 3000)
+    assert again._tables is partitioned._TABLES[key]
+    del again
+    # ... until as many newer ones push them out: then an unused table is let go
+    for beta in np.linspace(0.1, 0.3, partitioned._RECENT.maxlen):
+        make_online_operator("partitioned", [beta, -0.5], 1e-3, (2,), 3000)
     gc.collect()
     assert key not in partitioned._TABLES
     assert other._tables in partitioned._TABLES.values()
