@@ -124,6 +124,22 @@ def _broadcast3(value: Any) -> Any:
 
 
 Vector3 = tuple[float, float, float]
+
+#: Largest coordinate of a position, a reference or an altitude [m]. Quadrotor experiments span
+#: metres to kilometres; beyond 10 km the squared tracking errors and their integrals over the
+#: longest run (1e8 samples) would leave the range of doubles for no physical reason.
+MAX_COORDINATE = 1e4
+#: Largest speed of the vehicle or its reference [m/s]: below the speed of sound, as for wind.
+MAX_SPEED = 300.0
+#: Largest body rate [rad/s]: about 16 revolutions per second, beyond any rate gyro's range.
+MAX_RATE = 100.0
+Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
+Speed = Annotated[float, Field(ge=-MAX_SPEED, le=MAX_SPEED)]
+Rate = Annotated[float, Field(ge=-MAX_RATE, le=MAX_RATE)]
+Position2 = tuple[Coordinate, Coordinate]
+Position3 = tuple[Coordinate, Coordinate, Coordinate]
+Velocity3 = tuple[Speed, Speed, Speed]
+Rates3 = tuple[Rate, Rate, Rate]
 NonNegative3 = Annotated[
     tuple[
         Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]
@@ -154,18 +170,24 @@ class _Channels(StrictModel):
         return _CHANNEL_VALUES(self)
 
 
+#: Largest per-channel gain [SI units of the gain]. A gain of 1e6 already commands the
+#: largest thrust of any quadrotor for an error of micrometres; far larger ones overflow
+#: squared inputs (effort metrics) to infinity before the state leaves the envelope.
+MAX_GAIN = 1e6
+
+
 class NonNegativeChannels(_Channels):
-    z: float = Field(ge=0, description="altitude channel")
-    roll: float = Field(ge=0, description="roll channel")
-    pitch: float = Field(ge=0, description="pitch channel")
-    yaw: float = Field(ge=0, description="yaw channel")
+    z: float = Field(ge=0, le=MAX_GAIN, description="altitude channel, in [0, 1e6]")
+    roll: float = Field(ge=0, le=MAX_GAIN, description="roll channel, in [0, 1e6]")
+    pitch: float = Field(ge=0, le=MAX_GAIN, description="pitch channel, in [0, 1e6]")
+    yaw: float = Field(ge=0, le=MAX_GAIN, description="yaw channel, in [0, 1e6]")
 
 
 class PositiveChannels(_Channels):
-    z: float = Field(gt=0, description="altitude channel")
-    roll: float = Field(gt=0, description="roll channel")
-    pitch: float = Field(gt=0, description="pitch channel")
-    yaw: float = Field(gt=0, description="yaw channel")
+    z: float = Field(gt=0, le=MAX_GAIN, description="altitude channel, in (0, 1e6]")
+    roll: float = Field(gt=0, le=MAX_GAIN, description="roll channel, in (0, 1e6]")
+    pitch: float = Field(gt=0, le=MAX_GAIN, description="pitch channel, in (0, 1e6]")
+    yaw: float = Field(gt=0, le=MAX_GAIN, description="yaw channel, in (0, 1e6]")
 
 
 class OrderChannels(_Channels):

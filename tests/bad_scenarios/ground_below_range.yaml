@@ -1,5 +1,5 @@
 # expect: ground.height
-# allowed: [-1e4, 1e4]
+# allowed: [-10000, 10000]
 name: bad
 duration: 1.0
 dt: 0.01

@@ -1,5 +1,5 @@
 # expect: vehicle.mass
-# allowed: (0, 1000]
+# allowed: [1e-3, 1000]
 name: bad
 duration: 1.0
 dt: 0.01
