@@ -33,16 +33,39 @@ count), and it is emptied whenever a batch needs the memory (``_check_memory``).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
+import gc
 import os
 import sys
 import threading
 from collections import OrderedDict
+from collections.abc import Iterator
 
 import numpy as np
 
-__all__ = ["POOL", "ArrayPool", "owner", "tune_allocator"]
+__all__ = ["POOL", "ArrayPool", "owner", "paused_collector", "tune_allocator"]
+
+
+@contextlib.contextmanager
+def paused_collector() -> Iterator[None]:
+    """Python's cyclic garbage collector paused for the block (left as it was after).
+
+    For code that makes many small container objects and keeps them (thousands of scenarios,
+    the per-run lists of a batch): each collection the allocations trigger scans every
+    object alive, a heap that grows as they are made (a full collection of a process holding
+    4096 scenarios takes tens of milliseconds). What the block frees, reference counting frees
+    as usual; only reference cycles wait for the next collection.
+    """
+    paused = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if paused:
+            gc.enable()
+
 
 #: mallopt parameters of glibc's malloc.h.
 _M_TRIM_THRESHOLD = -1

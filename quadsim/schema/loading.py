@@ -5,7 +5,6 @@ The file itself is read by :mod:`quadsim.foundation.files` (UTF-8, duplicate key
 
 from __future__ import annotations
 
-import gc
 import types
 import typing
 from collections.abc import Iterable
@@ -15,6 +14,7 @@ from typing import Any
 
 from pydantic import BaseModel, Tag, ValidationError
 
+from ..foundation.allocator import paused_collector
 from ..foundation.errors import FieldProblem, InputError, ScenarioError
 from ..foundation.fields import FieldValueError
 from ..foundation.files import load_yaml_file
@@ -64,13 +64,8 @@ def scenarios_from_dicts(
     by reference counting as usual), so pausing the collector delays nothing it would free.
     An error names the item: ``<source>[i]``.
     """
-    paused = gc.isenabled()
-    gc.disable()
-    try:
+    with paused_collector():
         return [scenario_from_dict(data, f"{source}[{i}]", folder) for i, data in enumerate(items)]
-    finally:
-        if paused:
-            gc.enable()
 
 
 def problems_from_validation(exc: ValidationError, model: type[BaseModel]) -> list[FieldProblem]:

@@ -42,7 +42,7 @@ import numpy as np
 
 from ..controllers import registry
 from ..controllers.base import N_CASCADE_STATE, cascade_params
-from ..foundation.allocator import POOL, owner, tune_allocator
+from ..foundation.allocator import POOL, owner, paused_collector, tune_allocator
 from ..fractional import make_online_operator
 from ..plant.integrators import RK4
 from ..plant.model import PHI, THETA, VehicleParams
@@ -271,6 +271,12 @@ class BatchSimulation:
     """
 
     def __init__(self, scenarios: Sequence[Scenario]):
+        # Thousands of runs make many small lists and tuples: without the collector's passes
+        # over every scenario alive (foundation.allocator.paused_collector).
+        with paused_collector():
+            self._build(scenarios)
+
+    def _build(self, scenarios: Sequence[Scenario]) -> None:
         if not scenarios:
             raise ValueError("nothing to simulate: the batch is empty")
         self.scenarios = runs = list(scenarios)
@@ -723,8 +729,9 @@ def simulate(
     start = time.perf_counter()
     sim = BatchSimulation(batch)
     result = sim.integrate(progress)
-    summary = summary_columns(sim, result)
-    timeseries = timeseries_columns(sim, result)
+    with paused_collector():
+        summary = summary_columns(sim, result)
+        timeseries = timeseries_columns(sim, result)
     # The large arrays go back to the pool for the next batch (quadsim.foundation.allocator):
     # the series' own arrays, and the operators' buffers.
     owners = [] if result.series is None else [owner(a) for a in kept.arrays(result.series)]
