@@ -2,22 +2,23 @@
 
 Usage::
 
-    python benchmarks/bench_closed_loop.py            # every target figure (below), one run
+    python benchmarks/bench_closed_loop.py            # the figures of docs/benchmarks.md
+    python benchmarks/bench_closed_loop.py --targets  # the online-metrics targets
         [--repeats 5] [--floor /work/shared/tools/numba_floor.py] [--against CHECKOUT]
-        [--out docs/results/bench_closed_loop.json]
     python benchmarks/bench_closed_loop.py --batches 1,100,1000,4096 --steps 2000
         [--controller fosmc_paper] [--method partitioned] [--batch-repeats 3] [--threads N]
     python benchmarks/bench_closed_loop.py --paper   # wall time of scenarios/paper_square.yaml
     python benchmarks/bench_closed_loop.py --phases --batches 4096 --steps 2000  # time split
-    python benchmarks/bench_closed_loop.py --controllers  # FOSMC, robust FOSMC, six built-ins
 
-Without a mode it measures, in one invocation and interleaved so that the ratios are taken
-in the same minutes: the whole ``simulate()`` against the time loop alone
-(``BatchSimulation.integrate``) at 4096 lanes x 500 steps, FBL and FOSMC; the same against
-the bare compiled loop of ``--floor`` (run before and after, in a subprocess); one vehicle x
-500 steps; building 4096 scenarios from dicts and fingerprinting them (with ``--against``, the
-same with another checkout's quadsim, interleaved). It prints every figure with its ratio and
-writes them, with the command, commit, machine, load and date, to ``--out``.
+Without a mode it measures the throughput table of docs/benchmarks.md. With ``--targets``
+it measures, in one invocation and interleaved so that the ratios are taken in the same
+minutes: the whole ``simulate()`` against the time loop alone (``BatchSimulation.integrate``)
+at 4096 lanes x 500 steps, FBL and FOSMC; the same against the bare compiled loop of
+``--floor`` (run before and after, in a subprocess); one vehicle x 500 steps; building 4096
+scenarios from dicts and fingerprinting them (with ``--against``, the same with another
+checkout's quadsim, interleaved). It prints every figure with its ratio; ``--json PATH``
+writes them (``python -m tools.gendocs measure bench_online_metrics`` records them with the
+machine, load, date and commit in docs/results/).
 
 Every lane flies the same short hover step with its own plant mass, so the batch is a real
 sweep (per-lane parameters), not B copies of one array element.
@@ -32,9 +33,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import datetime  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
 import re  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
@@ -190,13 +189,16 @@ def _median_wall(scenarios, repeats: int) -> float:
     return statistics.median(walls)
 
 
-def controller_figures(repeats: int) -> None:
+def figures(repeats: int) -> dict:
     """FOSMC and robust FOSMC at 4096 lanes x 500 steps, paper_square with all six built-ins
-    against FBL and FOSMC alone, and the OS4 rotors + sensors scenario (one run)."""
+    against FBL and FOSMC alone, and the OS4 rotors + sensors scenario (one run): the figures
+    of docs/benchmarks.md's throughput table, ratios measured side by side."""
     print(f"kernel threads={kernels.threads()}, median of {repeats} runs after a warm-up")
+    out: dict = {"threads": kernels.threads(), "repeats": repeats, "batch": {}}
     for controller in ("fosmc_paper", "robust_fosmc"):
         scenarios = _batch(4096, 500, controller, "partitioned")
         wall = _median_wall(scenarios, repeats)
+        out["batch"][controller] = {"lanes": 4096, "steps": 500, "wall_s": wall}
         print(f"{controller:>14} 4096 lanes x 500 steps: simulate {wall:.2f} s, "
               f"{4096 * 500 / wall:.3g} vehicle-steps/s")  # fmt: skip
     base = load_scenario(ROOT / "scenarios" / "paper_square.yaml")
@@ -209,6 +211,7 @@ def controller_figures(repeats: int) -> None:
     six = _median_wall(scenario_from_dict(data), repeats)
     print(f"paper_square FBL + FOSMC {two:.2f} s, all six built-ins {six:.2f} s: "
           f"ratio {six / two:.2f}")  # fmt: skip
+    out["paper_square"] = {"two_s": two, "six_s": six}
     os4 = load_scenario(ROOT / "scenarios" / "os4_rotors_sensors.yaml")
     from quadsim.simulation.batch import BatchSimulation as Batch
 
@@ -217,6 +220,8 @@ def controller_figures(repeats: int) -> None:
     hardware += " + sensors" if sim.sensor_lanes.size else ", no sensors"
     wall = _median_wall(os4, repeats)
     print(f"{os4.name} ({hardware}, compiled loop): simulate {wall:.2f} s")
+    out["os4"] = {"hardware": hardware, "wall_s": wall}
+    return out
 
 
 # -- the targets of docs/benchmarks.md (online metrics) ----------------------------------------
@@ -316,41 +321,11 @@ def _build(checkout: str | None = None) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def _machine() -> dict:
-    cpu = ""
-    try:
-        cpu = next(
-            line.split(":", 1)[1].strip()
-            for line in Path("/proc/cpuinfo").read_text().splitlines()
-            if line.startswith("model name")
-        )
-    except (OSError, StopIteration):
-        pass
-    return {"platform": platform.platform(), "python": platform.python_version(), "cpu": cpu,
-            "cores": os.cpu_count(), "kernel_threads": kernels.threads()}  # fmt: skip
-
-
-def _commit() -> str:
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
-                              capture_output=True, check=True).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=ROOT, text=True, capture_output=True).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + (" (with uncommitted changes)" if dirty else "")
-
-
-def targets(repeats: int, floor: str | None, against: str | None, out: Path | None) -> dict:
-    """Every figure of the online-metrics targets, in one run; printed and written to ``out``."""
+def targets(repeats: int, floor: str | None, against: str | None) -> dict:
+    """Every figure of the online-metrics targets, in one run, printed and returned."""
     started = time.time()
-    report: dict = {
-        "command": " ".join([Path(sys.executable).name, *sys.argv]),
-        "commit": _commit(),
-        "date": datetime.datetime.now().isoformat(timespec="seconds"),
-        "machine": _machine(),
-        "load_average_start": os.getloadavg(),
-    }
+    report: dict = {"kernel_threads": kernels.threads(), "repeats": repeats}
+    report["load_average_start"] = os.getloadavg()
     report["floor_before"] = _floor(floor)
     for controller in ("fbl_paper", "fosmc_paper"):
         scenarios = _batch(4096, 500, controller, "partitioned")
@@ -366,19 +341,11 @@ def targets(repeats: int, floor: str | None, against: str | None, out: Path | No
     report["load_average_end"] = os.getloadavg()
     report["seconds"] = round(time.time() - started, 1)
     _print_targets(report)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(report, indent=2) + "\n")
-        print(f"written: {out}")
     return report
 
 
 def _print_targets(r: dict) -> None:
-    machine = r["machine"]
-    print(
-        f"commit {r['commit']}, {machine['cpu']}, {machine['cores']} cores, kernel threads "
-        f"{machine['kernel_threads']}, load average {r['load_average_start']}"
-    )
+    print(f"kernel threads {r['kernel_threads']}, load average {r['load_average_start']}")
     floors = [f for f in (r["floor_before"], r["floor_after"]) if f]
     goals = (("fbl_paper", "pd", 0.5), ("fosmc_paper", "fosmc_proxy", 0.8))
     for controller, floor_key, goal in goals:
@@ -435,9 +402,6 @@ def main() -> None:
     parser.add_argument(
         "--phases", action="store_true", help="time each phase of simulate() (first batch)"
     )
-    parser.add_argument(
-        "--controllers", action="store_true", help="FOSMC, robust FOSMC and the six built-ins"
-    )
     parser.add_argument("--repeats", type=int, default=5, help="repeats of each measurement")
     parser.add_argument("--batch-repeats", type=int, default=1, help="runs per batch (median)")
     parser.add_argument(
@@ -447,23 +411,26 @@ def main() -> None:
                         help="the bare compiled loop to compare with ('' for none)")  # fmt: skip
     parser.add_argument("--against", default=None,
                         help="another checkout to build scenarios with, side by side")  # fmt: skip
-    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results" /
-                        "bench_closed_loop.json", help="where the targets' figures go")  # fmt: skip
+    parser.add_argument("--targets", action="store_true", help="the online-metrics targets")
+    parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     args = parser.parse_args()
     kernels.set_threads(args.threads)
+    found = None
     if args.paper:
         paper(args.repeats)
     elif args.phases:
         batch = int((args.batches or "4096").split(",")[0])
         phases(batch, args.steps, args.controller, args.method, max(3, args.batch_repeats))
-    elif args.controllers:
-        controller_figures(max(3, args.batch_repeats))
     elif args.batches is not None:
         batches = [int(b) for b in args.batches.split(",")]
         throughput(batches, args.steps, args.controller, args.method, args.batch_repeats)
-    else:
+    elif args.targets:
         floor = args.floor if args.floor and Path(args.floor).is_file() else None
-        targets(args.repeats, floor, args.against, args.out)
+        found = targets(args.repeats, floor, args.against)
+    else:
+        found = figures(max(3, args.batch_repeats))
+    if found is not None and args.json is not None:
+        args.json.write_text(json.dumps(found, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -2,10 +2,8 @@
 
 Run::
 
-    .venv/bin/python benchmarks/bench_sweep_memory.py            # 4096 points x 60 s, FBL and
-        [--points 4096] [--duration 60]                          # FOSMC on fractional.method: soe
-        [--study] [--against CHECKOUT]                           # + the Monte Carlo study
-        [--out docs/results/bench_sweep_memory.json]
+    python benchmarks/bench_sweep_memory.py   # 4096 points x 60 s, FBL and FOSMC on soe
+        [--points 4096] [--duration 60] [--study] [--against CHECKOUT] [--json PATH]
 
 For each controller it writes a base scenario (hover step, design 2 kg, the plant mass swept
 over ``linspace(1.5, 5, points)``, dt = 1 ms), prints what ``quadsim sweep --dry-run`` plans
@@ -14,16 +12,15 @@ wall time and peak resident set (``ru_maxrss`` of the child, from ``wait4``). ``
 runs ``scenarios/studies/monte_carlo_mass_wind.yaml`` (1000 draws x 3 controllers x 15 s);
 with ``--against`` the study runs a second time with another checkout first on the Python
 path (e.g. an export of ``main``), and its ``statistics.parquet`` is compared value for value.
-Every figure goes to ``--out`` with the command, commit, machine, load and date.
+``--json PATH`` writes every figure (``python -m tools.gendocs measure bench_sweep_memory``
+records them with the machine, load, date and commit in docs/results/).
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -128,26 +125,16 @@ def main() -> None:
     parser.add_argument("--study", action="store_true", help="also the Monte Carlo study")
     parser.add_argument("--against", default=None, help="another checkout for the study")
     parser.add_argument("--skip-sweeps", action="store_true", help="only the study")
-    parser.add_argument("--out", type=Path,
-                        default=ROOT / "docs" / "results" / "bench_sweep_memory.json")  # fmt: skip
+    parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     args = parser.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
-                            capture_output=True).stdout.strip()  # fmt: skip
-    report: dict = {
-        "command": " ".join([Path(sys.executable).name, *sys.argv]),
-        "commit": commit,
-        "date": datetime.datetime.now().isoformat(timespec="seconds"),
-        "machine": {"platform": platform.platform(), "cores": os.cpu_count()},
-        "load_average_start": os.getloadavg(),
-    }
+    report: dict = {"load_average_start": os.getloadavg()}
     if not args.skip_sweeps:
         report["mass_sweeps"] = mass_sweeps(args.points, args.duration)
     if args.study:
         report["monte_carlo_mass_wind"] = study(args.against)
     report["load_average_end"] = os.getloadavg()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"written: {args.out}")
+    if args.json is not None:
+        args.json.write_text(json.dumps(report, indent=1) + "\n")
 
 
 if __name__ == "__main__":
