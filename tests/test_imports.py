@@ -118,6 +118,22 @@ def test_layers_do_not_import_the_shims():
     assert not through, "import the real module, not its public path:\n" + "\n".join(through)
 
 
+#: The simulation's modules, lowest first: each imports only those before it (the metrics'
+#: settings and the records under the online metrics, under the loop, under the tables and the
+#: memory estimate, under the batch).
+SIMULATION_ORDER = ("metric_settings", "records", "online_metrics", "metrics", "loop", "summary",
+                    "timeseries", "memory", "batch")  # fmt: skip
+
+
+def test_the_simulation_modules_point_one_way():
+    graph = _import_graph()
+    for i, name in enumerate(SIMULATION_ORDER):
+        above = [f"quadsim.simulation.{m}" for m in SIMULATION_ORDER[i + 1 :]]
+        deps = graph[f"quadsim.simulation.{name}"]
+        bad = sorted(d for d in deps if any(d == a or d.startswith(a + ".") for a in above))
+        assert not bad, f"quadsim.simulation.{name} imports from above it: {bad}"
+
+
 def _imported_after(args: list[str]) -> set[str]:
     code = (
         "import sys\n"

@@ -196,7 +196,8 @@ def sweep(
         require_extra("distributed", "quadsim sweep --executor dask")
     check_out(out, [plan.folder_name()])
     if dry_run:
-        line = plan_line(plan, max_memory, chunk_points, executor, workers)
+        every = (decimation or plan.base.output.decimation) if timeseries else None
+        line = plan_line(plan, max_memory, chunk_points, executor, workers, every)
         table = Table(title=f"{spec.name}: {plan.n_points} points")
         for column in plan.points.columns:
             table.add_column(column, justify="right")

@@ -12,7 +12,8 @@ import pandas as pd
 
 from ..plant.model import INPUT_NAMES, STATE_NAMES
 from ..schema import Scenario
-from ..simulation.batch import BatchSimulation, bytes_per_lane, summarize
+from ..simulation.batch import BatchSimulation, summarize
+from ..simulation.memory import BatchBytes
 
 __all__ = ["DEFAULT_MAX_MEMORY"]
 
@@ -21,13 +22,17 @@ DEFAULT_MAX_MEMORY = 2 * 1024**3  # bytes; leaves room for two chunks in flight 
 
 
 def plan_chunks(
-    scenarios: Sequence[Scenario], max_memory: int, max_points: int | None = None
+    scenarios: Sequence[Scenario],
+    max_memory: int,
+    max_points: int | None = None,
+    every: int | None = None,
 ) -> list[list[int]]:
     """Split point indices into chunks: compatible time grids, and within the memory budget.
 
     Points of one chunk share duration, dt, substeps and fractional method (one batch must);
-    a chunk never exceeds ``max_memory`` by :func:`bytes_per_lane`, except that a single point
-    always makes a chunk.
+    a chunk never exceeds ``max_memory`` by :class:`~quadsim.simulation.memory.BatchBytes`
+    (with time series every ``every`` samples, or none), except that a single point always
+    makes a chunk.
     """
     groups: dict[str, list[int]] = {}
     for i, s in enumerate(scenarios):
@@ -36,15 +41,14 @@ def plan_chunks(
     chunks: list[list[int]] = []
     for members in groups.values():
         current: list[int] = []
-        used = 0
+        batch = BatchBytes(every)
         for i in members:
-            cost = sum(bytes_per_lane(scenarios[i], c.type) for c in scenarios[i].controllers)
             full = max_points is not None and len(current) >= max_points
-            if current and (used + cost > max_memory or full):
+            if current and (batch.total + batch.cost(scenarios[i]) > max_memory or full):
                 chunks.append(current)
-                current, used = [], 0
+                current, batch = [], BatchBytes(every)
             current.append(i)
-            used += cost
+            batch.add(scenarios[i])
         if current:
             chunks.append(current)
     return chunks
@@ -62,15 +66,16 @@ def run_chunk(
     start = time.perf_counter()
     batch = [Scenario.model_validate(s) for s in scenarios]
     sim = BatchSimulation(batch)
-    records = sim.run(progress)
+    result = sim.integrate(progress, series=decimation)
     # Which time loop ran (numpy or numba) goes with the rows, for the manifest and report.
-    summary = summarize(sim, records).assign(backend=sim.backend)
-    series = None if decimation is None else _timeseries(sim, records, decimation)
+    summary = summarize(sim, result).assign(backend=sim.backend)
+    series = None if decimation is None else _timeseries(sim, result.series, decimation)
     return summary, series, time.perf_counter() - start
 
 
-def _timeseries(sim: BatchSimulation, records: dict, decimation: int) -> pd.DataFrame:
-    """Long table of states, inputs and position references, every ``decimation`` steps."""
+def _timeseries(sim: BatchSimulation, kept: Any, decimation: int) -> pd.DataFrame:
+    """Long table of states, inputs and position references, every ``decimation`` steps
+    (``kept``: the run's series, :class:`quadsim.simulation.records.Series`)."""
     keep = np.arange(0, sim.n_steps + 1, decimation)
     n_lanes, n_keep = len(sim.lanes), keep.size
     cols: dict[str, Any] = {
@@ -81,8 +86,9 @@ def _timeseries(sim: BatchSimulation, records: dict, decimation: int) -> pd.Data
         "step": np.tile(keep, n_lanes),
         "t": np.tile(sim.t[keep], n_lanes),
     }
-    states = records["states"][keep].transpose(1, 0, 2).reshape(-1, 12)
-    inputs = records["inputs"][keep].transpose(1, 0, 2).reshape(-1, 4)
+    # every lane's kept samples one after the other: (component, lane, sample)
+    states = kept.states.reshape(12, n_lanes, n_keep).transpose(1, 2, 0).reshape(-1, 12)
+    inputs = kept.inputs.reshape(4, n_lanes, n_keep).transpose(1, 2, 0).reshape(-1, 4)
     ref = sim.ref_pos[keep][:, sim.traj_of_lane].transpose(1, 0, 2).reshape(-1, 3)
     for j, name in enumerate(STATE_NAMES):
         cols[name] = states[:, j]

@@ -31,7 +31,7 @@ from ..foundation.storage import (
 from ..schema import Scenario
 from ..schema.loading import problems_from_validation
 from ..schema.overrides import Override, apply_overrides, describe, effects
-from ..simulation.batch import bytes_per_lane
+from ..simulation.memory import batch_bytes
 from ..simulation.provenance import provenance
 from .chunks import DEFAULT_MAX_MEMORY, plan_chunks, run_chunk
 from .launch import executor_for
@@ -182,18 +182,21 @@ def _lock(folder: Path) -> FolderLock:
         ) from None
 
 
-def _chunk_bytes(plan: SweepPlan, points: Sequence[int]) -> int:
-    return sum(
-        bytes_per_lane(plan.scenarios[i], c.type)
-        for i in points
-        for c in plan.scenarios[i].controllers
-    )
+def _chunk_bytes(plan: SweepPlan, points: Sequence[int], every: int | None) -> int:
+    return batch_bytes([plan.scenarios[i] for i in points], every)
 
 
-def chunk_line(plan: SweepPlan, chunks: dict[int, list[int]], done: set[int], budget: int) -> str:
-    """The plan that runs: points, runs, chunks (done / to run) and the largest chunk."""
+def chunk_line(
+    plan: SweepPlan,
+    chunks: dict[int, list[int]],
+    done: set[int],
+    budget: int,
+    every: int | None = None,
+) -> str:
+    """The plan that runs: points, runs, chunks (done / to run) and the largest chunk (with
+    time series every ``every`` samples, or none)."""
     biggest = max(
-        (_chunk_bytes(plan, pts) for i, pts in chunks.items() if i not in done), default=0
+        (_chunk_bytes(plan, pts, every) for i, pts in chunks.items() if i not in done), default=0
     )
     state = f", {len(done)} done, {len(chunks) - len(done)} to run" if done else ""
     return (
@@ -208,11 +211,13 @@ def plan_line(
     max_points: int | None = None,
     executor: str = "local",
     workers: int = 1,
+    every: int | None = None,
 ) -> str:
-    """One line for a plan not yet run: points, runs, chunks and the largest chunk's memory."""
+    """One line for a plan not yet run: points, runs, chunks and the largest chunk's memory
+    (with time series every ``every`` samples, or none)."""
     budget = chunk_budget(max_memory, executor, workers)
-    chunks = dict(enumerate(plan_chunks(plan.scenarios, budget, max_points)))
-    return chunk_line(plan, chunks, set(), budget)
+    chunks = dict(enumerate(plan_chunks(plan.scenarios, budget, max_points, every)))
+    return chunk_line(plan, chunks, set(), budget, every)
 
 
 def _discard_chunk_files(folder: Path, index: int) -> None:
@@ -350,7 +355,7 @@ def _run_locked(
     pending = [p for p in range(plan.n_points) if p not in done_points]
     fresh = [
         [pending[k] for k in chunk]
-        for chunk in plan_chunks([plan.scenarios[p] for p in pending], budget, max_points)
+        for chunk in plan_chunks([plan.scenarios[p] for p in pending], budget, max_points, every)
     ]
     unfinished = {i: pts for i, pts in stored.items() if i not in frames}
     if sorted(unfinished.values()) == sorted(fresh):
@@ -375,7 +380,7 @@ def _run_locked(
     write_json(manifest, folder / "manifest.json")
     entry = {c["index"]: c for c in manifest["chunks"]}
     if announce is not None:
-        line = chunk_line(plan, chunks, set(frames), budget)
+        line = chunk_line(plan, chunks, set(frames), budget, every)
         if freed:
             line += f"; removed {freed / 2**20:.1f} MiB of temporary files a killed run left"
         announce(line)

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import weakref
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import (
     BeforeValidator,
     Field,
-    PrivateAttr,
     ValidationInfo,
     field_validator,
     model_validator,
@@ -20,11 +20,14 @@ from ..controllers import registry as controller_registry
 from ..controllers import spec_union
 from ..foundation.errors import ScenarioError
 from ..foundation.fields import (
+    MAX_COORDINATE,
     MAX_NAME_LENGTH,
+    Coordinate,
     FieldValueError,
     Position3,
     Rates3,
     StrictModel,
+    TreeSnapshot,
     Velocity3,
     _broadcast3,
 )
@@ -229,7 +232,9 @@ class OutputSpec(StrictModel):
         ),
     )
     signals: list[Literal["state", "reference", "error", "input", "wind", "diagnostics"]] = Field(
-        list(SIGNAL_GROUPS), description=f"signal groups to write, any of {list(SIGNAL_GROUPS)}"
+        # a factory: pydantic deep-copies a mutable default for every scenario
+        default_factory=lambda: list(SIGNAL_GROUPS),
+        description=f"signal groups to write, any of {list(SIGNAL_GROUPS)}",
     )
 
 
@@ -281,6 +286,21 @@ class FractionalSpec(StrictModel):
         from ..fractional.factory import check_options
 
         check_options(self.method, self.options, dt)
+
+
+class GroundSpec(StrictModel):
+    """A ground plane the vehicle cannot go below (opt-in).
+
+    The contact is perfectly inelastic and frictionless, enforced after every RK4 step
+    (:func:`quadsim.plant.model.ground_contact`); a start below the plane is put on it.
+    """
+
+    enabled: bool = Field(False, description="put the ground plane in the plant (off: none)")
+    height: Coordinate = Field(
+        0.0,
+        description=f"height z of the ground plane [m], in [-{MAX_COORDINATE:g}, "
+        f"{MAX_COORDINATE:g}]",
+    )
 
 
 class EnvelopeSpec(StrictModel):
@@ -361,9 +381,10 @@ class Scenario(StrictModel):
     sensors: SensorSpec | None = Field(
         None, description="measurement noise, bias and delay (none: controllers see the truth)"
     )
-
-    _fingerprint_token: str = PrivateAttr("")
-    _fingerprint_value: str = PrivateAttr("")
+    ground: GroundSpec = Field(
+        default_factory=GroundSpec,
+        description="ground plane the plant cannot go below (off by default: free flight)",
+    )
 
     @field_validator("vehicle", mode="before")
     @classmethod
@@ -482,10 +503,11 @@ class Scenario(StrictModel):
     def resolved(self) -> dict[str, Any]:
         """The fully resolved scenario (presets expanded, defaults filled) as plain data.
 
-        The hardware models are left out while they are off, and the wind's unused extensions
-        (:meth:`WindSpec.omit_unused`), so that the fingerprints of scenarios written before
-        they existed do not change. (Done here rather than in a pydantic wrap serializer,
-        which would call back into Python on every dump, ``model_dump_json`` included.)
+        The hardware models and the ground are left out while they are off, and the wind's
+        unused extensions (:meth:`WindSpec.omit_unused`), so that the fingerprints of
+        scenarios written before they existed do not change. (Done here rather than in a
+        pydantic wrap serializer, which would call back into Python on every dump,
+        ``model_dump_json`` included.)
         """
         data = self.model_dump(mode="json", by_alias=True)
         if not self.rotors.enabled:
@@ -494,22 +516,37 @@ class Scenario(StrictModel):
             data.pop("sensors", None)
         if self.thrust_limit is None:
             data.pop("thrust_limit", None)
+        if not self.ground.enabled:
+            data.pop("ground", None)
         WindSpec.omit_unused(data["wind"])
         return data
 
     def fingerprint(self) -> str:
         """Short SHA-256 of the resolved scenario; names the output folder.
 
-        Remembered with the scenario's pydantic JSON, which costs a third as much to make
-        (written in Rust): a scenario is fingerprinted again only if that has changed (a
-        field set, a nested list edited). The output folder, the sweep plan and the summary
-        table each ask for it, so a scenario run from the command line is hashed once.
+        Remembered with a :class:`~quadsim.foundation.fields.TreeSnapshot` of the scenario: it
+        is computed again only after a change (a field set anywhere, a list or dict of the
+        tree edited), and checking that costs about a microsecond where serialising the
+        scenario costs fifteen. The output folder, the sweep plan and the summary table each
+        ask for it, so a scenario run from the command line is hashed once. A tree the
+        snapshot cannot follow (a plugin's model that is not a ``StrictModel``) is compared by
+        its pydantic JSON instead.
         """
-        token = self.model_dump_json(by_alias=True)
-        if token != self._fingerprint_token:
-            self._fingerprint_value = self._fingerprint()
-            self._fingerprint_token = token
-        return self._fingerprint_value
+        remembered = _FINGERPRINTS.get(id(self))
+        if remembered is not None and remembered[0]() is self:
+            _, snapshot, token, value = remembered
+            if snapshot is not None:
+                if snapshot.current(self):
+                    return value
+            elif token == self.model_dump_json(by_alias=True):
+                return value  # a tree the snapshot cannot follow, unchanged
+        value = self._fingerprint()
+        snapshot = TreeSnapshot.take(self)
+        token = "" if snapshot is not None else self.model_dump_json(by_alias=True)
+        key = id(self)
+        owner = weakref.ref(self, lambda _, key=key: _forget(key, owner))
+        _FINGERPRINTS[key] = (owner, snapshot, token, value)
+        return value
 
     def _fingerprint(self) -> str:
         data = self.resolved()
@@ -517,6 +554,18 @@ class Scenario(StrictModel):
         data.pop("backend", None)
         canonical = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()[:10]
+
+
+#: Remembered fingerprints by scenario id: (weak reference, snapshot, JSON token, value). Kept
+#: outside the model: pydantic would initialise private attributes for every scenario made.
+_FINGERPRINTS: dict[int, tuple] = {}
+
+
+def _forget(key: int, owner: weakref.ref) -> None:
+    """Drop a dead scenario's fingerprint (unless its id went to a newer one already)."""
+    remembered = _FINGERPRINTS.get(key)
+    if remembered is not None and remembered[0] is owner:
+        del _FINGERPRINTS[key]
 
 
 def _resolve_preset(kind: str, value: Any, folder: str | Path | None = None) -> Any:
@@ -530,7 +579,7 @@ def _resolve_preset(kind: str, value: Any, folder: str | Path | None = None) -> 
         value = {"preset": value}
     if not isinstance(value, dict) or "preset" not in value:
         return value
-    overrides = {k: v for k, v in value.items() if k != "preset"}
+    overrides = {k: v for k, v in value.items() if k != "preset"} if len(value) > 1 else {}
     name = value["preset"]
     if not isinstance(name, str):
         raise ValueError(f"preset must be a name, one of {list(presets.available(kind))}")
@@ -540,7 +589,9 @@ def _resolve_preset(kind: str, value: Any, folder: str | Path | None = None) -> 
         base = presets.load_preset(kind, name)
     except KeyError as exc:
         raise ValueError(exc.args[0]) from None
-    return _deep_merge(base, overrides)
+    # Validation builds new models and containers from the data, so the preset's own mapping
+    # (a copy already) is read as it is when nothing is merged into it.
+    return _deep_merge(base, overrides) if overrides else base
 
 
 def _preset_file(path: Path) -> dict[str, Any]:

@@ -10,9 +10,16 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
-from ..foundation.fields import MAX_COORDINATE, MAX_SPEED, Coordinate, Position2, Position3
+from ..foundation.fields import (
+    MAX_COORDINATE,
+    MAX_SPEED,
+    Coordinate,
+    CountedModel,
+    Position2,
+    Position3,
+)
 from ..plant.trajectories import Circle, FigureEight, Hover, Square, Trajectory, Waypoints
 
 __all__ = [
@@ -40,7 +47,7 @@ MIN_PERIOD = 2 * math.pi / MAX_ANGULAR_SPEED
 Yaw = Annotated[float, Field(ge=-math.pi, le=math.pi)]
 
 
-class _Spec(BaseModel):
+class _Spec(CountedModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
 
 

@@ -12,6 +12,12 @@ is frozen at the last good value, its inputs are zeroed, its recorded signals af
 are NaN and its metrics are NaN; the other lanes are unaffected, because every lane runs its
 own arithmetic.
 
+The loop computes every metric online (:mod:`quadsim.simulation.online_metrics`) and keeps a
+lane's samples only when they are asked for (:mod:`quadsim.simulation.records`): for a time
+series to write, at its decimation, or as the full-rate records of :meth:`BatchSimulation.run`.
+The summary (:mod:`quadsim.simulation.summary`) and time-series (:mod:`.timeseries`) tables are
+made from them; :mod:`.memory` says what a batch needs.
+
 Optional blocks sit in the loop only for the lanes whose scenarios ask for them: sensors
 (:mod:`quadsim.plant.sensors`) between the plant state and the controllers, which then see a noisy,
 biased, delayed measurement; rotors (:mod:`quadsim.plant.rotors`) between the controllers and the
@@ -25,46 +31,62 @@ it to 1e-12 (``tests/simulation/test_compiled_equals_oracle.py``).
 
 from __future__ import annotations
 
-import os
+import operator
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from ..controllers import registry
 from ..controllers.base import N_CASCADE_STATE, cascade_params
-from ..foundation.allocator import POOL, owner, tune_allocator
-from ..foundation.errors import FieldProblem, ScenarioError
+from ..foundation.allocator import POOL, owner, paused_collector, tune_allocator
 from ..fractional import make_online_operator
-from ..fractional.factory import bytes_per_sample
 from ..plant.integrators import RK4
-from ..plant.model import INPUT_NAMES, PHI, PSI, STATE_NAMES, THETA, VehicleParams
+from ..plant.model import PHI, THETA, VehicleParams
 from ..plant.sensors import STATE_GROUPS, SensorNoise, sensor_seed_sequence
 from ..plant.wind import scenario_wind_series
 from ..schema import Scenario, VehicleSpec
 from ..schema.scenario import SinusoidDisturbance, StepDisturbance
 from . import loop
-from . import metrics as metric_fns
+from . import online_metrics as online
+from . import records as kept
+from .memory import MEMORY_SHARE, SeriesRequest, bytes_per_lane, check_memory, series_of
+from .metrics import MetricSettings
+from .records import RunOutput
+from .summary import summarize, summary_columns
+from .timeseries import timeseries_columns, timeseries_frame
 
 if TYPE_CHECKING:
     import pandas as pd
 
+__all__ = [
+    "MEMORY_SHARE",
+    "BatchSimulation",
+    "Lane",
+    "RunOutput",
+    "SimulationResult",
+    "bytes_per_lane",
+    "simulate",
+    "summarize",
+    "summary_columns",
+    "timeseries_columns",
+    "timeseries_frame",
+]
+
 ProgressCallback = Callable[[int, int], None]
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-#: Per sample and lane, the doubles every lane holds: 12 states, 4 inputs, the cascade's
-#: diagnostics (phi_d, theta_d, guard), and about 8 of the summary's temporaries (tilt, guard,
-#: broadcast references, error signals of a block).
-RECORD_DOUBLES = 12 + 4 + len(loop.STANDARD_DIAGNOSTICS) + 8
-#: What one run may hold in memory at most, as a share of the memory available when it starts.
-MEMORY_SHARE = 0.8
-#: Samples x lanes of one block of :func:`summarize` (2**19 doubles, 4 MiB: an L2 cache).
-_SUMMARY_BLOCK_VALUES = 2**19
 
 
 _PARAM_FIELDS = ("mass", "inertia", "drag", "rot_drag", "rotor_inertia", "gravity")
+_PARAMETERS = operator.attrgetter(*_PARAM_FIELDS)
+#: The initial state's fields, and their defaults (at rest where the reference starts).
+_INITIAL = operator.attrgetter("position", "velocity", "attitude_deg", "rates")
+_AT_REST = (None, (0.0, 0.0, 0.0), None, (0.0, 0.0, 0.0))
+#: The envelope's bounds: position [m], velocity [m/s], tilt [deg], rate [rad/s].
+_ENVELOPE = operator.attrgetter("position", "velocity", "tilt_deg", "rate")
 
 
 def vehicle_params(
@@ -83,8 +105,96 @@ def vehicle_params(
     return VehicleParams(**{f: np.array(v, dtype=float) for f, v in columns.items()})
 
 
-@dataclass(frozen=True)
-class Lane:
+def _per_lane(values: list, run_of_lane: np.ndarray) -> np.ndarray:
+    """Per-run values (numbers or tuples of them) as a per-lane float array; runs that share
+    their values (the usual case) make one row, broadcast to every lane."""
+    first = values[0]
+    if all(v == first for v in values):
+        row = np.array([first], dtype=float)
+        return np.broadcast_to(row, (run_of_lane.size, *row.shape[1:])).copy()
+    return np.array(values, dtype=float)[run_of_lane]
+
+
+def _run_parameters(vehicles: list, plants: list) -> tuple[VehicleParams, VehicleParams]:
+    """The design and plant parameters of each run: the distinct vehicle objects read once
+    (the runs of a sweep often share one), the plant's deviations applied column by column."""
+    index: dict[int, int] = {}
+    distinct: list[tuple] = []
+    vehicle_of_run = []
+    changed: dict[str, tuple[list, list]] = {}
+    for run, (vehicle, deviations) in enumerate(zip(vehicles, plants, strict=True)):
+        i = index.get(id(vehicle))
+        if i is None:
+            i = index[id(vehicle)] = len(distinct)
+            distinct.append(_PARAMETERS(vehicle))
+        vehicle_of_run.append(i)
+        for name, value in deviations.updates(vehicle).items():
+            runs, values = changed.setdefault(name, ([], []))
+            runs.append(run)
+            values.append(value)
+    rows = np.array([(m, *i, *d, *k, j, g) for m, i, d, k, j, g in distinct], dtype=float)
+    design = rows[vehicle_of_run]
+    plant = design.copy()
+    for name, (runs, values) in changed.items():
+        plant[runs, _PARAM_COLUMNS[name]] = values
+    return _parameters(design), _parameters(plant)
+
+
+#: Columns of each vehicle parameter in a flat row (mass, inertia, drag, rot_drag, Jr, g).
+_PARAM_COLUMNS = {"mass": 0, "inertia": slice(1, 4), "drag": slice(4, 7),
+                  "rot_drag": slice(7, 10), "rotor_inertia": 10, "gravity": 11}  # fmt: skip
+
+
+def _parameters(flat: np.ndarray) -> VehicleParams:
+    return VehicleParams(**{f: np.ascontiguousarray(flat[:, _PARAM_COLUMNS[f]])
+                            for f in _PARAM_FIELDS})  # fmt: skip
+
+
+#: The fields of a scenario the batch reads, in one C-level call per run.
+_RUN_FIELDS = ("vehicle", "plant", "trajectory", "wind", "disturbances", "initial", "envelope",
+               "thrust_limit", "rotors", "sensors", "ground", "metrics", "output")  # fmt: skip
+_READ_RUN = operator.attrgetter(*_RUN_FIELDS)
+
+
+class _Runs(NamedTuple):
+    """The runs' fields, one list per field (run order)."""
+
+    vehicle: list
+    plant: list
+    trajectory: list
+    wind: list
+    disturbances: list
+    initial: list
+    envelope: list
+    thrust_limit: list
+    rotors: list
+    sensors: list
+    ground: list
+    metrics: list
+    output: list
+
+
+def _read_runs(runs: Sequence[Scenario]) -> _Runs:
+    return _Runs(*map(list, zip(*map(_READ_RUN, runs), strict=True)))
+
+
+def _check_compatible(runs: list[Scenario]) -> None:
+    """Runs of one batch share their time grid and fractional method."""
+    first = runs[0]
+    grid, fractional = (first.duration, first.dt, first.substeps), first.fractional
+    for s in runs[1:]:
+        if (s.duration, s.dt, s.substeps) != grid:
+            for key in ("duration", "dt", "substeps"):
+                if getattr(s, key) != getattr(first, key):
+                    raise ValueError(f"runs of one batch must share {key}")
+        other = s.fractional
+        if other is not fractional and (
+            other.method != fractional.method or other.options != fractional.options
+        ):
+            raise ValueError("runs of one batch must share the fractional method")
+
+
+class Lane(NamedTuple):
     """One simulated vehicle: run ``run`` of the batch flown by its controller ``controller``."""
 
     run: int
@@ -145,69 +255,82 @@ class BatchSimulation:
     controllers : list of (type of Controller, ndarray of lane ids)
         One group per controller type present.
     diagnostic_names : tuple of str
-        Every per-sample diagnostic recorded: the cascade's, then the laws' (NaN on the lanes
+        Every per-sample diagnostic kept: the cascade's, then the laws' (NaN on the lanes
         of a type that does not produce it).
+    controller_specs : list of ControllerSpec
+        Each lane's controller.
+    metric_settings : MetricSettings
+        The settings the lanes share (the steady-state window and settling band are each
+        run's own, in :attr:`metric_plan`).
+    metric_plan : MetricPlan
+        What the online metrics need (:func:`quadsim.simulation.online_metrics.metric_plan`).
+
+    The constructor refuses a batch whose time series (the scenarios' ``output``) cannot fit
+    in memory (:func:`quadsim.simulation.memory.check_memory`); :meth:`integrate` and
+    :meth:`run` check again for the samples they are asked to keep.
     """
 
     def __init__(self, scenarios: Sequence[Scenario]):
+        # Thousands of runs make many small lists and tuples: without the collector's passes
+        # over every scenario alive (foundation.allocator.paused_collector).
+        with paused_collector():
+            self._build(scenarios)
+
+    def _build(self, scenarios: Sequence[Scenario]) -> None:
         if not scenarios:
             raise ValueError("nothing to simulate: the batch is empty")
-        first = scenarios[0]
-        for s in scenarios[1:]:
-            for key in ("duration", "dt", "substeps"):
-                if getattr(s, key) != getattr(first, key):
-                    raise ValueError(f"runs of one batch must share {key}")
-            if s.fractional != first.fractional:
-                raise ValueError("runs of one batch must share the fractional method")
-        self.scenarios = list(scenarios)
+        self.scenarios = runs = list(scenarios)
+        first = runs[0]
+        _check_compatible(runs)
         self.dt = first.dt
         self.n_steps = first.n_steps
         self.substeps = first.substeps
         self.t = np.arange(self.n_steps + 1) * self.dt
-        self.lanes = [
-            Lane(r, c) for r, s in enumerate(self.scenarios) for c in range(len(s.controllers))
-        ]
-        n_lanes = len(self.lanes)
-        run_of_lane = np.array([lane.run for lane in self.lanes])
-        self.run_of_lane = run_of_lane
         self.backend = "numba"
-        _check_memory(self.scenarios)
+        # What every lane of a run shares, read once per run; the lanes take it by index.
+        per_run = [len(s.controllers) for s in runs]
+        self.lanes = [Lane(r, c) for r, n in enumerate(per_run) for c in range(n)]
+        self.run_of_lane = run_of_lane = np.repeat(np.arange(len(runs)), per_run)
+        self._lane_start = np.concatenate([[0], np.cumsum(per_run)])
+        self.controller_specs = [c for s in runs for c in s.controllers]
+        self._runs = fields = _read_runs(runs)
+        trajectory_keys = [t.model_dump_json() for t in fields.trajectory]
+        check_memory(runs, "output", trajectory_keys)
 
-        self.design = vehicle_params([self.scenarios[lane.run].vehicle for lane in self.lanes])
-        plants = [s.plant.updates(s.vehicle) for s in self.scenarios]
-        self.plant = vehicle_params(
-            [self.scenarios[lane.run].vehicle for lane in self.lanes],
-            [plants[lane.run] for lane in self.lanes],
-        )
-
-        self._build_references(run_of_lane)
-        self._build_exogenous(run_of_lane)
+        design, plant = _run_parameters(fields.vehicle, fields.plant)
+        self.design = design.take(run_of_lane)
+        self.plant = plant.take(run_of_lane)
+        self._ground = _per_lane([g.height if g.enabled else np.nan for g in fields.ground],
+                                 run_of_lane)  # fmt: skip
+        self._build_references(trajectory_keys)
+        self._build_exogenous()
         self._build_controllers()
         self._build_hardware()
         self.initial_state = self._initial_state()
-        env = [self.scenarios[lane.run].envelope for lane in self.lanes]
-        bounds = np.empty((n_lanes, 12))
-        bounds[:, 0:3] = np.array([e.position for e in env])[:, None]
-        bounds[:, 3:6] = np.array([e.velocity for e in env])[:, None]
-        bounds[:, 6:8] = np.deg2rad([e.tilt_deg for e in env])[:, None]
+        rows = _per_lane(list(map(_ENVELOPE, fields.envelope)), run_of_lane)
+        bounds = np.empty((len(self.lanes), 12))
+        bounds[:, 0:3] = rows[:, 0:1]
+        bounds[:, 3:6] = rows[:, 1:2]
+        bounds[:, 6:8] = np.deg2rad(rows[:, 2:3])
         bounds[:, 8] = np.inf  # yaw is not wrapped and may grow on a circle
-        bounds[:, 9:12] = np.array([e.rate for e in env])[:, None]
+        bounds[:, 9:12] = rows[:, 3:4]
         self.envelope = bounds
+        self.metric_settings = MetricSettings()
+        self.metric_plan = self._metric_plan()
 
     # -- construction -------------------------------------------------------------------------
 
-    def _build_references(self, run_of_lane: np.ndarray) -> None:
-        keys: dict[str, int] = {}
+    def _build_references(self, keys: list) -> None:
+        index: dict = {}
         traj_of_run = []
         self.trajectories = []
-        for s in self.scenarios:
-            key = s.trajectory.model_dump_json()
-            if key not in keys:
-                keys[key] = len(self.trajectories)
-                self.trajectories.append(s.trajectory.build())
-            traj_of_run.append(keys[key])
-        self.traj_of_run = np.array(traj_of_run)
-        self.traj_of_lane = self.traj_of_run[run_of_lane]
+        for trajectory, key in zip(self._runs.trajectory, keys, strict=True):
+            if key not in index:
+                index[key] = len(self.trajectories)
+                self.trajectories.append(trajectory.build())
+            traj_of_run.append(index[key])
+        self.traj_of_run = np.array(traj_of_run, dtype=np.int64)
+        self.traj_of_lane = self.traj_of_run[self.run_of_lane]
         refs = [tr.evaluate(self.t) for tr in self.trajectories]
         # Time-major layout (N+1, U, ...) so that one sample is a contiguous slice.
         self.ref_pos = np.stack([r.pos for r in refs], axis=1)
@@ -217,30 +340,30 @@ class BatchSimulation:
         self.ref_yaw_rate = np.stack([r.yaw_rate for r in refs], axis=1)
         self.ref_yaw_acc = np.stack([r.yaw_acc for r in refs], axis=1)
 
-    def _build_exogenous(self, run_of_lane: np.ndarray) -> None:
-        n_lanes = len(run_of_lane)
-        self.wind = np.array([self.scenarios[r].wind.constant for r in run_of_lane], dtype=float)
+    def _build_exogenous(self) -> None:
+        n_lanes = len(self.lanes)
+        winds = self._runs.wind
+        self.wind = _per_lane([w.constant for w in winds], self.run_of_lane)
         # Each distinct disturbance is evaluated once per sample and added to its lanes.
         self.disturbances: list[tuple[StepDisturbance | SinusoidDisturbance, np.ndarray]] = []
-        index: dict[str, int] = {}
-        for r, s in enumerate(self.scenarios):
-            if not s.disturbances:
-                continue
-            lanes_of_run = np.flatnonzero(run_of_lane == r)
-            for d in s.disturbances:
+        index: dict = {}
+        start = self._lane_start
+        for r, disturbances in enumerate(self._runs.disturbances):
+            for d in disturbances:
                 key = d.model_dump_json()
                 if key not in index:
                     index[key] = len(self.disturbances)
                     self.disturbances.append((d, np.zeros(n_lanes, dtype=bool)))
-                self.disturbances[index[key]][1][lanes_of_run] = True
+                self.disturbances[index[key]][1][start[r] : start[r + 1]] = True
         # Turbulence and gusts: the whole wind history per run, (N+1, R, 3), or None (calm).
-        altitudes = self.ref_pos[:, self.traj_of_run, 2].mean(axis=0)
-        self.wind_series = scenario_wind_series(self.scenarios, self.t, altitudes)
+        self.wind_series = None
+        if any(w.turbulence is not None or w.gusts for w in winds):
+            altitudes = self.ref_pos[:, self.traj_of_run, 2].mean(axis=0)
+            self.wind_series = scenario_wind_series(self.scenarios, self.t, altitudes)
 
     def _build_controllers(self) -> None:
         groups: dict[str, list[int]] = {}
-        for i, lane in enumerate(self.lanes):
-            spec = self.scenarios[lane.run].controllers[lane.controller]
+        for i, spec in enumerate(self.controller_specs):
             groups.setdefault(spec.type, []).append(i)
         fractional = self.scenarios[0].fractional
         self.controllers: list[tuple[type, np.ndarray]] = []
@@ -249,10 +372,7 @@ class BatchSimulation:
         for type_name, lane_ids in groups.items():
             cls = registry.get(type_name)
             ids = np.array(lane_ids)
-            specs = [
-                self.scenarios[self.lanes[i].run].controllers[self.lanes[i].controller]
-                for i in lane_ids
-            ]
+            specs = [self.controller_specs[i] for i in lane_ids]
             design = self.design.take(ids)
             params = np.ascontiguousarray(cls.params(specs, design, self.dt), dtype=float)
             orders = cls.fractional_orders(params)
@@ -277,28 +397,31 @@ class BatchSimulation:
 
     def _build_hardware(self) -> None:
         """Per-lane arrays of the thrust limit, rotor and sensor models (inert where off)."""
-        runs = [self.scenarios[lane.run] for lane in self.lanes]
-        n_lanes = len(runs)
-        thrust_max = np.array(
-            [np.nan if s.thrust_limit is None else s.thrust_limit for s in runs], dtype=float
-        )
-        self.rotor_lanes = np.array([i for i, s in enumerate(runs) if s.rotors.enabled], dtype=int)
+        runs, lanes_of, fields = self.scenarios, self.run_of_lane, self._runs
+        n_lanes = len(self.lanes)
+        thrust_max = _per_lane([np.nan if x is None else x for x in fields.thrust_limit],
+                               lanes_of)  # fmt: skip
+        rotor_runs = [r for r, rotors in enumerate(fields.rotors) if rotors.enabled]
+        sensor_runs = [r for r, sensors in enumerate(fields.sensors) if sensors is not None]
+        self.rotor_lanes = (np.flatnonzero(np.isin(lanes_of, rotor_runs)) if rotor_runs
+                            else np.zeros(0, dtype=np.int64))  # fmt: skip
         rotor_on = np.zeros(n_lanes, dtype=np.bool_)
         rotor_on[self.rotor_lanes] = True
         coeffs = np.ones((3, n_lanes))
         max_sq = np.full(n_lanes, np.inf)
         rate = np.zeros(n_lanes)
         for i in self.rotor_lanes:
+            run = runs[lanes_of[i]]
             # The allocation uses the plant's rotor coefficients (an ideal mixer); the plant
             # schema has no rotor-coefficient deviations, so they equal the design's.
-            vehicle = runs[i].plant_vehicle
+            vehicle = run.plant_vehicle
             coeffs[:, i] = (vehicle.thrust_coeff, vehicle.torque_coeff, vehicle.arm_length)
-            if runs[i].rotors.max_speed is not None:
-                max_sq[i] = runs[i].rotors.max_speed ** 2
-            tau = runs[i].rotors.time_constant
+            if run.rotors.max_speed is not None:
+                max_sq[i] = run.rotors.max_speed**2
+            tau = run.rotors.time_constant
             rate[i] = 1.0 / tau if tau > 0 else 0.0
-        sensor_runs = [r for r, s in enumerate(self.scenarios) if s.sensors is not None]
-        self.sensor_lanes = np.flatnonzero(np.isin(self.run_of_lane, sensor_runs))
+        self.sensor_lanes = (np.flatnonzero(np.isin(lanes_of, sensor_runs)) if sensor_runs
+                             else np.zeros(0, dtype=np.int64))  # fmt: skip
         sensor_on = np.zeros(n_lanes, dtype=np.bool_)
         sensor_on[self.sensor_lanes] = True
         bias, std = np.zeros((n_lanes, 12)), np.zeros((n_lanes, 12))
@@ -306,13 +429,13 @@ class BatchSimulation:
         sensor_run = np.zeros(n_lanes, dtype=np.int64)
         position = {r: j for j, r in enumerate(sensor_runs)}
         for i in self.sensor_lanes:
-            spec = runs[i].sensors
+            spec = runs[lanes_of[i]].sensors
             bias[i], std[i] = _per_state(spec.bias), _per_state(spec.noise_std)
             delay[i] = round(spec.delay / self.dt)
-            sensor_run[i] = position[self.run_of_lane[i]]
+            sensor_run[i] = position[lanes_of[i]]
         ring = int(delay.max(initial=0)) + 1
         self._sensor_noise = (
-            SensorNoise([sensor_seed_sequence(self.scenarios[r]) for r in sensor_runs])
+            SensorNoise([sensor_seed_sequence(runs[r]) for r in sensor_runs])
             if sensor_runs
             else None
         )
@@ -336,43 +459,83 @@ class BatchSimulation:
         )
 
     def _initial_state(self) -> np.ndarray:
-        state = np.zeros((len(self.lanes), 12))
-        idx = self.traj_of_lane
-        for i, lane in enumerate(self.lanes):
-            init = self.scenarios[lane.run].initial
-            state[i, 0:3] = init.position if init.position is not None else self.ref_pos[0, idx[i]]
-            state[i, 3:6] = init.velocity
-            if init.attitude_deg is not None:
-                state[i, 6:9] = np.deg2rad(init.attitude_deg)
-            else:
-                state[i, 8] = self.ref_yaw[0, idx[i]]
-            state[i, 9:12] = init.rates
+        """Each lane's state at t = 0: the run's ``initial``, by default at rest at the
+        reference's first point with its yaw; a start below the ground is put on it."""
+        n_runs = len(self.scenarios)
+        state = np.zeros((n_runs, 12))
+        first = self.traj_of_run
+        state[:, 0:3] = self.ref_pos[0, first]
+        state[:, 8] = self.ref_yaw[0, first]
+        rows = list(map(_INITIAL, self._runs.initial))
+        for r in range(n_runs) if any(row != _AT_REST for row in rows) else ():
+            position, velocity, attitude, rates = rows[r]
+            if position is not None:
+                state[r, 0:3] = position
+            if attitude is not None:
+                state[r, 6:9] = np.deg2rad(attitude)
+            state[r, 3:6] = velocity
+            state[r, 9:12] = rates
+        state = state[self.run_of_lane]
+        # quadsim.plant.model.ground_contact
+        with np.errstate(invalid="ignore"):
+            below = state[:, 2] < self._ground
+        state[below, 2] = self._ground[below]
+        state[below, 5] = np.maximum(state[below, 5], 0.0)
         return state
 
     # -- the loop -----------------------------------------------------------------------------
 
-    def run(self, progress: ProgressCallback | None = None) -> dict[str, np.ndarray]:
-        """Integrate every lane over the whole time grid; returns the full-rate records.
+    def _metric_plan(self) -> online.MetricPlan:
+        specs = self._runs.metrics
+        window = _per_lane([m.ss_window for m in specs], self.run_of_lane)
+        band = _per_lane([m.settling_band for m in specs], self.run_of_lane)
+        duration = self.scenarios[0].duration
+        segments = [trajectory.step_segments(duration) for trajectory in self.trajectories]
+        # without a ground, the metrics' plane is z = 0
+        ground = np.where(np.isnan(self._ground), 0.0, self._ground)
+        return online.metric_plan(self.t, segments, window, band, ground, self.metric_settings)
 
-        Every record is indexed (sample, lane, ...): ``states`` (N+1, L, 12), ``inputs``
-        (N+1, L, 4), one (N+1, L) array per diagnostic (:attr:`diagnostic_names`),
-        ``diverged_at`` (L,), the first sample outside the envelope or -1, and with rotors
-        ``rotor_speed`` (N+1, L, 4) and ``rotor_saturated``, with sensors ``measured``
-        (N+1, L, 12). They are views of component-major arrays, so index them, don't rely on
-        strides.
+    def _series_every(self, request: SeriesRequest) -> tuple[np.ndarray, bool]:
+        """Each lane's decimation (0: no series) and whether the input extremes are kept."""
+        per_run = [series_of(s, request) for s in self.scenarios]
+        every = np.array([d for d, _ in per_run], dtype=np.int64)[self.run_of_lane]
+        return every, any(x for _, x in per_run)
+
+    def integrate(
+        self, progress: ProgressCallback | None = None, series: SeriesRequest = "output"
+    ) -> RunOutput:
+        """Integrate every lane over the whole time grid, computing its metrics online.
+
+        Parameters
+        ----------
+        progress : callable, optional
+            ``progress(step, n_steps)``, about 200 times per run.
+        series : {"output", "full"}, int or None
+            The samples to keep (:mod:`quadsim.simulation.records`): those of each scenario's
+            time series (default), every sample of every lane (the full-rate records, see
+            :meth:`run`), every ``series``-th sample of every lane, or none.
+
+        Returns
+        -------
+        RunOutput
+            The accumulators of the online metrics (:func:`quadsim.simulation.summary.summarize`
+            makes the summary of them), each lane's divergence sample and the series.
         """
+        if series != "output":
+            check_memory(self.scenarios, series)
         tune_allocator()  # mid-sized temporaries from reused memory, not fresh pages
         n_lanes, n_samples = len(self.lanes), self.n_steps + 1
-        rotors, sensors = self.rotor_lanes.size > 0, self.sensor_lanes.size > 0
         names = self.diagnostic_names
-        records = loop.Records(
-            states=POOL.empty((12, n_lanes, n_samples)),
-            inputs=POOL.empty((4, n_lanes, n_samples)),
-            diag=POOL.empty((len(names), n_lanes, n_samples)),
-            rotor_speed=POOL.full((4, n_lanes, n_samples), np.nan) if rotors else _EMPTY[4],
-            rotor_saturated=POOL.full((1, n_lanes, n_samples), np.nan) if rotors else _EMPTY[1],
-            measured=POOL.full((12, n_lanes, n_samples), np.nan) if sensors else _EMPTY[12],
-        )
+        every, extremes = self._series_every(series)
+        with_series = every > 0
+        buffers = kept.allocate_series(
+            every, n_samples, len(names),
+            rotors=bool(np.any(self.hardware.rotor_on & with_series)),
+            sensors=bool(np.any(self.hardware.sensor_on & with_series)),
+            extremes=extremes,
+        )  # fmt: skip
+        plan = self.metric_plan
+        acc, seg = online.new_accumulators(n_lanes, plan)
         status = loop.Status(
             state=np.ascontiguousarray(self.initial_state, dtype=float).copy(),
             alive=np.ones(n_lanes, dtype=np.bool_),
@@ -384,8 +547,8 @@ class BatchSimulation:
             slots = np.array([names.index(n) for n in cls.diagnostics], dtype=np.int64)
             missing = [i for i in range(len(loop.STANDARD_DIAGNOSTICS), len(names))
                        if i not in slots]  # fmt: skip
-            if missing:
-                records.diag[np.ix_(missing, ids)] = np.nan
+            for i in ids[with_series[ids]] if missing else ():
+                buffers.diag[missing, kept.lane_columns(buffers, i, n_samples)] = np.nan
             for op in operators:
                 op.reset()
             start = status.state[ids]
@@ -412,7 +575,7 @@ class BatchSimulation:
 
         chunks = {op.chunk_length for _, _, _, _, ops in self._groups for op in ops}
         chunks.discard(None)
-        chunk = min(chunks) if chunks else 256
+        chunk = min(chunks) if chunks else 512
         if any(c % chunk for c in chunks):
             raise RuntimeError("fractional operators of one batch must share near_field")
         rk = RK4()
@@ -420,8 +583,9 @@ class BatchSimulation:
                          np.ascontiguousarray(rk.A, dtype=float),
                          np.ascontiguousarray(rk.b, dtype=float),
                          np.ascontiguousarray(rk.c, dtype=float))  # fmt: skip
+        metrics = loop.Metrics(plan, acc, seg)
         shared = (grid, self._refs(), self._plant(), self._exo(n_samples), self.hardware,
-                  records, status)  # fmt: skip
+                  buffers, metrics, status)  # fmt: skip
         noise = self._sensor_noise
 
         def before_chunk(k0: int, k1: int) -> loop.Hardware:
@@ -429,23 +593,23 @@ class BatchSimulation:
 
         loop.run_chunks(runs, n_samples, chunk, shared,
                         before_chunk if noise is not None else None, progress)  # fmt: skip
-
         diverged_at = status.diverged_at
-        states = records.states.transpose(2, 1, 0)
-        inputs = records.inputs.transpose(2, 1, 0)
-        diag = records.diag.transpose(0, 2, 1)
-        out = {"states": states, "inputs": inputs, "diverged_at": diverged_at}
-        out.update({name: diag[i] for i, name in enumerate(names)})
-        if rotors:
-            out["rotor_speed"] = records.rotor_speed.transpose(2, 1, 0)
-            out["rotor_saturated"] = records.rotor_saturated[0].T
-        if sensors:
-            out["measured"] = records.measured.transpose(2, 1, 0)
-        for i in np.flatnonzero(diverged_at >= 0):
-            for values in out.values():
-                if values is not diverged_at:
-                    values[diverged_at[i] :, i] = np.nan
-        return out
+        kept.mask_after_divergence(buffers, diverged_at, n_samples)
+        return RunOutput(plan, acc, seg, diverged_at, buffers if with_series.any() else None)
+
+    def run(self, progress: ProgressCallback | None = None) -> dict[str, np.ndarray]:
+        """Integrate every lane over the whole time grid; returns the full-rate records.
+
+        Every record is indexed (sample, lane, ...): ``states`` (N+1, L, 12), ``inputs``
+        (N+1, L, 4), one (N+1, L) array per diagnostic (:attr:`diagnostic_names`),
+        ``diverged_at`` (L,), the first sample outside the envelope or -1, and with rotors
+        ``rotor_speed`` (N+1, L, 4) and ``rotor_saturated``, with sensors ``measured``
+        (N+1, L, 12). They are views of component-major arrays, so index them, don't rely on
+        strides. They cost (27 + diagnostics) doubles per lane and sample; :meth:`integrate`
+        keeps only what is asked for. ``summarize(sim, records)`` gives their summary.
+        """
+        result = self.integrate(progress, series="full")
+        return full_records(self, result)
 
     def release_buffers(self) -> list[np.ndarray]:
         """Detach the fractional operators' large buffers (see
@@ -470,7 +634,8 @@ class BatchSimulation:
     def _plant(self) -> loop.Plant:
         p = self.plant
         return loop.Plant(*(np.ascontiguousarray(a, dtype=float) for a in (
-            p.mass, p.inertia, p.drag, p.rot_drag, p.rotor_inertia, p.gravity)))  # fmt: skip
+            p.mass, p.inertia, p.drag, p.rot_drag, p.rotor_inertia, p.gravity,
+            self._ground)))  # fmt: skip
 
     def _exo(self, n_samples: int) -> loop.Exo:
         n_lanes, n_dist = len(self.lanes), len(self.disturbances)
@@ -498,84 +663,12 @@ class BatchSimulation:
         )
 
 
-#: Placeholder records of absent hardware (same rank and dtype, never written).
-_EMPTY = {n: np.zeros((n, 1, 1)) for n in (1, 4, 12)}
-
-
-def bytes_per_lane(scenario: Scenario, controller_type: str) -> int:
-    """Estimated peak bytes of one lane: full-rate records plus fractional operator state.
-
-    Derived from the controller's declaration: its diagnostics (recorded per sample) and its
-    fractional operators (four channels each, at the scenario's method's cost).
-    """
-    cls = registry.get(controller_type)
-    samples = scenario.n_steps + 1
-    doubles = RECORD_DOUBLES + len(cls.diagnostics)
-    if scenario.rotors.enabled:
-        doubles += 5
-    if scenario.sensors is not None:
-        doubles += 12
-    total = 8 * samples * doubles
-    per_channel = bytes_per_sample(scenario.fractional.method, samples, scenario.fractional.options)
-    return int(total + cls.n_fractional * 4 * per_channel * samples)
-
-
-def _available_memory() -> int | None:
-    """Bytes of memory available to a new allocation (MemAvailable), None if unknown."""
-    try:
-        with open("/proc/meminfo") as meminfo:
-            for line in meminfo:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def _check_memory(scenarios: Sequence[Scenario]) -> None:
-    """Refuse, before allocating anything, a batch whose records cannot fit in memory."""
-    need = sum(bytes_per_lane(s, c.type) for s in scenarios for c in s.controllers)
-    available = _available_memory()
-    if available is not None and need > MEMORY_SHARE * available and POOL.idle_bytes:
-        POOL.clear()  # the idle arrays of earlier batches go back to the system first
-        available = _available_memory()
-    if available is None or need <= MEMORY_SHARE * available:
-        return
-    first = scenarios[0]
-    raise ScenarioError(
-        first.name,
-        [
-            FieldProblem(
-                "duration",
-                f"the run needs about {need / 2**30:.1f} GiB for its full-rate records "
-                f"({first.n_steps + 1} samples of {len(scenarios)} run(s)), more than "
-                f"{MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB available",
-                "a shorter duration, a larger dt, fewer controllers, or a sweep "
-                "(quadsim sweep --max-memory) that runs the points in chunks",
-            )
-        ],
-    )
-
-
 def _per_state(groups) -> np.ndarray:
     """A sensor noise/bias spec as one value per state component, shape (12,)."""
     out = np.empty(12)
     for name, columns in STATE_GROUPS.items():
         out[columns] = getattr(groups, name)
     return out
-
-
-def _lane_selector(ids: np.ndarray, shared: bool = False) -> slice | np.ndarray:
-    """``ids`` as a slice when they are consecutive (basic indexing gives views); with
-    ``shared``, a length-1 slice when all ids are equal (its rows broadcast over the lanes)."""
-    if shared and ids.size and np.all(ids == ids[0]):
-        return slice(int(ids[0]), int(ids[0]) + 1)
-    if ids.size and np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size)):
-        return slice(int(ids[0]), int(ids[0]) + ids.size)
-    return ids
 
 
 def disturbance_value(d: StepDisturbance | SinusoidDisturbance, t: float) -> float:
@@ -590,238 +683,29 @@ def disturbance_value(d: StepDisturbance | SinusoidDisturbance, t: float) -> flo
 # -- results ---------------------------------------------------------------------------------
 
 
-def summarize(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFrame:
-    """The summary table: one row per lane with its metrics."""
-    import pandas as pd
+def full_records(sim: BatchSimulation, result: RunOutput) -> dict[str, np.ndarray]:
+    """The full-rate records of a run with ``series="full"``, as :meth:`BatchSimulation.run`
+    returns them: views (sample, lane, ...) of the component-major series."""
+    series = result.series
+    n_lanes, n_samples = len(sim.lanes), sim.n_steps + 1
+    if series is None or not np.all(series.every == 1) or np.any(series.offset < 0):
+        raise ValueError("full-rate records need a run that kept every sample of every lane")
 
-    return pd.DataFrame(summary_columns(sim, records))
+    def per_lane(values: np.ndarray) -> np.ndarray:
+        return values.reshape(values.shape[0], n_lanes, n_samples)
 
-
-def summary_columns(
-    sim: BatchSimulation, records: dict[str, np.ndarray]
-) -> dict[str, np.ndarray | list]:
-    """The columns of :func:`summarize`'s table."""
-    t = sim.t
-    states, inputs = records["states"], records["inputs"]
-    n_lanes = len(sim.lanes)
-    columns: dict[str, np.ndarray | list] = {}
-    # One fingerprint per run, not per lane: each is a JSON dump and a hash of the scenario.
-    fingerprints = [s.fingerprint() for s in sim.scenarios]
-    columns["run_id"] = [fingerprints[lane.run] for lane in sim.lanes]
-    columns["scenario"] = [sim.scenarios[lane.run].name for lane in sim.lanes]
-    columns["run_index"] = np.array([lane.run for lane in sim.lanes])
-    specs = [sim.scenarios[lane.run].controllers[lane.controller] for lane in sim.lanes]
-    columns["controller"] = [s.name for s in specs]
-    columns["controller_type"] = [s.type for s in specs]
-    columns["design_mass"] = sim.design.mass
-    columns["plant_mass"] = sim.plant.mass
-
-    metric_rows: dict[str, np.ndarray] = {}
-    # Metrics are per lane, so they are computed a block of lanes at a time: each block's
-    # temporaries (a few per metric, N x block doubles each) stay in cache and are recycled by
-    # the allocator, where whole-batch temporaries of hundreds of MB are fresh pages at every
-    # operation (at 4096 lanes x 2000 steps, blocks took summarize from 2.6 s to 1.7-1.9 s).
-    block = max(8, _SUMMARY_BLOCK_VALUES // t.size)
-    blocks = []
-    for u_traj in range(len(sim.trajectories)):
-        ids = np.flatnonzero(sim.traj_of_lane == u_traj)
-        blocks += [(u_traj, ids[i : i + block]) for i in range(0, ids.size, block)]
-
-    def tracking_block(
-        item: tuple[int, np.ndarray, tuple[str, ...]],
-    ) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        u_traj, lane_ids, axes = item
-        rows = _lane_selector(lane_ids)  # a slice when consecutive: views, not gathers
-        run0 = sim.scenarios[sim.lanes[lane_ids[0]].run]
-        settings = metric_fns.MetricSettings(
-            ss_window=run0.metrics.ss_window, settling_band=run0.metrics.settling_band
-        )
-        segments = sim.trajectories[u_traj].step_segments(run0.duration)
-        out = []
-        for axis in axes:
-            if axis in ("x", "y", "z"):
-                j = "xyz".index(axis)
-                output, reference = states[:, rows, j], sim.ref_pos[:, u_traj, j][:, None]
-            elif axis == "psi":
-                output, reference = states[:, rows, PSI], sim.ref_yaw[:, u_traj][:, None]
-            else:
-                angle = PHI if axis == "phi" else THETA
-                output, reference = states[:, rows, angle], records[f"{axis}_d"][:, rows]
-            reference = np.broadcast_to(reference, output.shape)
-            axis_segments = [s for s in segments if s.axis == AXIS_INDEX.get(axis, -1)]
-            values = metric_fns.tracking_metrics(t, output, reference, axis_segments, settings)
-            out += [(f"{axis}_{name}", lane_ids, v) for name, v in values.items()]
-        return out
-
-    max_tilt, guard_fraction = np.empty(n_lanes), np.empty(n_lanes)
-
-    def lane_block(start: int) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        rows = slice(start, min(n_lanes, start + block))
-        lane_ids = np.arange(rows.start, rows.stop)
-        out = []
-        for j, name in enumerate(INPUT_NAMES):
-            values = metric_fns.input_metrics(t, inputs[:, rows, j])
-            out += [(f"{name}_{metric}", lane_ids, v) for metric, v in values.items()]
-        with np.errstate(invalid="ignore"):
-            cos_tilt = np.cos(states[:, rows, PHI])
-            cos_tilt *= np.cos(states[:, rows, THETA])
-            # The tilt arccos(cos_tilt) is non-finite exactly where cos_tilt is NaN (a
-            # non-finite attitude), and arccos decreases, so the largest tilt is that of the
-            # smallest cos_tilt: one arccos per lane instead of one per sample.
-            finite = ~np.isnan(cos_tilt).any(axis=0)
-            smallest = cos_tilt.min(axis=0)
-            tilt = np.degrees(np.arccos(np.clip(smallest, -1.0, 1.0)))
-        max_tilt[rows] = np.where(finite, tilt, np.nan)
-        guard_fraction[rows] = np.where(
-            finite, np.nan_to_num(records["guard"][:, rows]).mean(axis=0), np.nan
-        )
-        return out
-
-    # The blocks are independent and their numpy work releases the GIL: they run on the
-    # loop's threads (results merged here, in block order, so the table is the same).
-    # With fewer blocks than threads (a handful of lanes is one block), one task per block
-    # and tracked signal, so that the threads share its six signals; otherwise one per block
-    # (its signals one after the other: fewer, larger tasks, measured 0.01 s faster at 4096).
-    if len(blocks) < loop.threads():
-        tasks = [(tracking_block, (u, ids, TRACKED[i:i + 1])) for u, ids in blocks
-                 for i in range(len(TRACKED))]  # fmt: skip
-    else:
-        tasks = [(tracking_block, (u, ids, TRACKED)) for u, ids in blocks]
-    tasks += [(lane_block, start) for start in range(0, n_lanes, block)]
-    for result in loop.map_on_threads(lambda task: task[0](task[1]), tasks):
-        for key, lane_ids, v in result:
-            _put(metric_rows, key, lane_ids, v, n_lanes)
-    # The paper's model has no actuator limit: a thrust below zero is what the law commands
-    # and the plant receives unless ``thrust_limit`` (or the rotor model) clips it.
-    u1 = inputs[:, :, 0]
-    with np.errstate(invalid="ignore"):
-        negative = (u1 < 0).mean(axis=0)
-    metric_rows["thrust_negative_fraction"] = np.where(
-        np.isfinite(u1).all(axis=0), negative, np.nan
-    )
-    metric_rows["max_tilt_deg"] = max_tilt
-    metric_rows["guard_fraction"] = guard_fraction
-    if "rotor_saturated" in records:
-        # Fraction of samples with any rotor clipped; NaN without rotors or after divergence.
-        saturated = records["rotor_saturated"]
-        metric_rows["rotor_saturation_fraction"] = np.where(
-            np.isfinite(saturated).all(axis=0), np.nan_to_num(saturated).mean(axis=0), np.nan
-        )
-    diverged_at = records["diverged_at"]
-    metric_rows["diverged"] = diverged_at >= 0
-    metric_rows["t_diverged"] = np.where(diverged_at >= 0, diverged_at * sim.dt, np.nan)
-    columns.update(metric_rows)
-    return columns
-
-
-#: The signals whose tracking metrics the summary holds, in its column order.
-TRACKED = ("x", "y", "z", "phi", "theta", "psi")
-
-
-def _put(rows: dict[str, np.ndarray], key: str, ids: np.ndarray, v: np.ndarray, n: int) -> None:
-    if key not in rows:
-        rows[key] = np.full(n, np.nan)
-    rows[key][ids] = v
-
-
-def timeseries_frame(sim: BatchSimulation, records: dict[str, np.ndarray]) -> pd.DataFrame:
-    """The long time-series table, decimated as each run's ``output`` asks."""
-    import pandas as pd
-
-    return pd.DataFrame(timeseries_columns(sim, records))
-
-
-def timeseries_columns(
-    sim: BatchSimulation, records: dict[str, np.ndarray]
-) -> dict[str, np.ndarray | list]:
-    """The columns of :func:`timeseries_frame`'s table: each lane's block of rows, one after
-    the other; a column some lanes lack (sensors or rotors on some runs only) is NaN there."""
-    states, inputs = records["states"], records["inputs"]
-    lanes = [i for i, lane in enumerate(sim.lanes) if sim.scenarios[lane.run].output.timeseries]
-    if not lanes:
-        return {"run_id": [], "controller": [], "step": [], "t": []}
-    # Once per run with a time series, in this thread (a fingerprint is Python work).
-    runs = {sim.lanes[i].run for i in lanes}
-    fingerprints = {r: sim.scenarios[r].fingerprint() for r in sorted(runs)}
-
-    def lane_columns(i: int) -> dict[str, np.ndarray | str]:
-        lane = sim.lanes[i]
-        scenario = sim.scenarios[lane.run]
-        out = scenario.output
-        keep = np.arange(0, sim.n_steps + 1, out.decimation)
-        u_traj = sim.traj_of_lane[i]
-        cols: dict[str, np.ndarray | str] = {
-            "run_id": fingerprints[lane.run],
-            "controller": scenario.controllers[lane.controller].name,
-            "step": keep,
-            "t": sim.t[keep],
-        }
-        groups = set(out.signals)
-        ref_pos = sim.ref_pos[keep, u_traj]
-        ref_att = np.column_stack(
-            [records["phi_d"][keep, i], records["theta_d"][keep, i], sim.ref_yaw[keep, u_traj]]
-        )
-        if "state" in groups:
-            for j, name in enumerate(STATE_NAMES):
-                cols[name] = states[keep, i, j]
-            if scenario.sensors is not None:  # what the controllers saw
-                for j, name in enumerate(STATE_NAMES):
-                    cols[f"{name}_meas"] = records["measured"][keep, i, j]
-        if "reference" in groups:
-            for j, name in enumerate(("x", "y", "z")):
-                cols[f"{name}_ref"] = ref_pos[:, j]
-            for j, name in enumerate(("phi", "theta", "psi")):
-                cols[f"{name}_ref"] = ref_att[:, j]
-        if "error" in groups:
-            for j, name in enumerate(("x", "y", "z")):
-                cols[f"e_{name}"] = ref_pos[:, j] - states[keep, i, j]
-            for j, name in enumerate(("phi", "theta", "psi")):
-                cols[f"e_{name}"] = ref_att[:, j] - states[keep, i, 6 + j]
-        if "input" in groups:
-            # Each kept sample k also carries the extremes of the inputs over the samples it
-            # stands for, [k, k + decimation): a switching law chatters from sample to sample,
-            # and the kept sample alone aliases that into a constant-looking offset.
-            low = np.minimum.reduceat(inputs[:, i, :], keep, axis=0)
-            high = np.maximum.reduceat(inputs[:, i, :], keep, axis=0)
-            for j, name in enumerate(INPUT_NAMES):
-                cols[name] = inputs[keep, i, j]
-                cols[f"{name}_min"] = low[:, j]
-                cols[f"{name}_max"] = high[:, j]
-            if scenario.rotors.enabled:
-                for j in range(4):
-                    cols[f"w{j + 1}"] = records["rotor_speed"][keep, i, j]
-                cols["rotor_saturated"] = records["rotor_saturated"][keep, i]
-        if "wind" in groups:
-            for j, name in enumerate(("x", "y", "z")):
-                cols[f"wind_{name}"] = (
-                    np.full(keep.size, sim.wind[i, j])
-                    if sim.wind_series is None
-                    else sim.wind_series[keep, lane.run, j]
-                )
-        if "diagnostics" in groups:
-            for name in sim.diagnostic_names:
-                cols[name] = records[name][keep, i]
-        return cols
-
-    # Each lane's gathers and reductions release the GIL: a few lanes share the loop's threads.
-    return _stack_blocks(loop.map_on_threads(lane_columns, lanes))
-
-
-def _stack_blocks(blocks: list[dict[str, np.ndarray | str]]) -> dict[str, np.ndarray | list]:
-    """One table of the blocks' rows, as ``pandas.concat`` of their frames would give: the
-    columns in order of first appearance; a string value stands for its whole block; a
-    column missing from a block is NaN there (every optional column holds floats)."""
-    lengths = [len(block["step"]) for block in blocks]
-    names = list(dict.fromkeys(name for block in blocks for name in block))
-    out: dict[str, np.ndarray | list] = {}
-    for name in names:
-        if all(isinstance(block.get(name), str) for block in blocks):
-            out[name] = [v for block, n in zip(blocks, lengths, strict=True)
-                         for v in [block[name]] * n]  # fmt: skip
-            continue
-        parts = [np.full(n, np.nan) if name not in block else np.asarray(block[name])
-                 for block, n in zip(blocks, lengths, strict=True)]  # fmt: skip
-        out[name] = np.concatenate(parts)
+    out = {
+        "states": per_lane(series.states).transpose(2, 1, 0),
+        "inputs": per_lane(series.inputs).transpose(2, 1, 0),
+        "diverged_at": result.diverged_at,
+    }
+    diag = per_lane(series.diag).transpose(0, 2, 1)
+    out.update({name: diag[i] for i, name in enumerate(sim.diagnostic_names)})
+    if sim.rotor_lanes.size:
+        out["rotor_speed"] = per_lane(series.rotor_speed).transpose(2, 1, 0)
+        out["rotor_saturated"] = per_lane(series.rotor_saturated)[0].T
+    if sim.sensor_lanes.size:
+        out["measured"] = per_lane(series.measured).transpose(2, 1, 0)
     return out
 
 
@@ -844,13 +728,14 @@ def simulate(
     batch = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
     start = time.perf_counter()
     sim = BatchSimulation(batch)
-    records = sim.run(progress)
-    summary = summary_columns(sim, records)
-    timeseries = timeseries_columns(sim, records)
-    # The large arrays go back to the pool for the next batch (quadsim.foundation.allocator): the
-    # records' own arrays once their views are dropped, and the operators' buffers.
-    owners = list({id(owner(v)): owner(v) for v in records.values()}.values())
-    del records
+    result = sim.integrate(progress)
+    with paused_collector():
+        summary = summary_columns(sim, result)
+        timeseries = timeseries_columns(sim, result)
+    # The large arrays go back to the pool for the next batch (quadsim.foundation.allocator):
+    # the series' own arrays, and the operators' buffers.
+    owners = [] if result.series is None else [owner(a) for a in kept.arrays(result.series)]
+    result.series = None
     owners += sim.release_buffers()
     POOL.give(owners)
     return SimulationResult(

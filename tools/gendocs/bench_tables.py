@@ -134,3 +134,93 @@ def reader_scaling(results: Results) -> str:
     return (
         table(["token", "reader [s]", "quadsim validate [s]"], rows) + "\n\n" + measured_on(record)
     )
+
+
+@block("bench_online_metrics.table", "bench_online_metrics", timing=True)
+def bench_online_metrics(results: Results) -> str:
+    record = results["bench_online_metrics"]
+    f = record["figures"]
+    floors = [x for x in (f.get("floor_before"), f.get("floor_after")) if x]
+    rows = []
+    for controller, floor_key, goal in (
+        ("fbl_paper", "pd", 0.5),
+        ("fosmc_paper", "fosmc_proxy", 0.8),
+    ):
+        m = f[f"{controller}_4096x500"]
+        ratio = m["simulate_over_loop_throughput"]
+        rows.append(
+            [
+                f"{controller}, 4096 × 500: whole `simulate()` / loop alone (throughput)",
+                "≥ 85 %",
+                f"{100 * ratio['median']:.0f} % "
+                f"({100 * ratio['min']:.0f}–{100 * ratio['max']:.0f})",
+            ]
+        )
+        rate = m["simulate_vehicle_steps_per_s"]
+        of_floor = " / ".join(f"{100 * rate / x[floor_key]:.0f} %" for x in floors)
+        floor_rates = " / ".join(num(x[floor_key], 3) for x in floors)
+        rows.append(
+            [
+                f"{controller}, 4096 × 500: whole `simulate()` / the floor's {floor_key} figure",
+                f"≥ {100 * goal:.0f} %",
+                f"{of_floor} ({num(rate, 3)} against {floor_rates} vehicle-steps/s, the floor"
+                " before / after)",
+            ]
+        )
+    for controller in ("fbl_paper", "fosmc_paper"):
+        ms = f[f"{controller}_1x500"]["simulate_ms"]
+        rows.append(
+            [
+                f"{controller}, one vehicle × 500 steps, whole `simulate()`",
+                "≤ 1.5 ms",
+                f"{num(ms['median'], 3)} ms ({num(ms['min'], 3)}–{num(ms['max'], 3)})",
+            ]
+        )
+    builds = [b["this"] for b in f["build_4096"]]
+    walls = sorted(b["scenarios_from_dicts_s"] for b in builds)
+    first = sorted(1e6 * b["fingerprint_first_s"] / 4096 for b in builds)
+    rows.append(
+        [
+            "4096 scenarios from dicts (`scenarios_from_dicts`)",
+            "≤ 0.2 s",
+            " / ".join(f"{num(w, 3)} s" for w in walls)
+            + f"; first fingerprints {' / '.join(num(x, 3) for x in first)} µs each",
+        ]
+    )
+    return (
+        table(["figure", "target", "measured (median and range of the repeats)"], rows)
+        + "\n\n"
+        + measured_on(record)
+    )
+
+
+@block("bench_sweep_memory.table", "bench_sweep_memory", timing=True)
+def bench_sweep_memory(results: Results) -> str:
+    record = results["bench_sweep_memory"]
+    f = record["figures"]
+    rows = [
+        [
+            f"`quadsim sweep`, {s['points']} mass points × {s['duration_s']:g} s, {s['controller']}"
+            f" ({s['method']})",
+            s["dry_run"].replace("|", "\\|"),
+            f"{num(s['wall_s'], 3)} s",
+            f"{s['peak_rss_mib']} MiB",
+        ]
+        for s in f.get("mass_sweeps", [])
+    ]
+    study = f.get("monte_carlo_mass_wind", {})
+    if "this" in study:
+        s = study["this"]
+        rows.append(
+            [
+                "`quadsim sweep scenarios/studies/monte_carlo_mass_wind.yaml`",
+                s["plan"].replace("|", "\\|") or "–",
+                f"{num(s['wall_s'], 3)} s",
+                f"{s['peak_rss_mib']} MiB",
+            ]
+        )
+    return (
+        table(["sweep (no time series)", "plan (`--dry-run`)", "wall", "peak RSS"], rows)
+        + "\n\n"
+        + measured_on(record)
+    )
