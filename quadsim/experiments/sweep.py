@@ -47,7 +47,6 @@ planned under the resuming call's memory budget. One process at a time holds the
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import json
 from collections.abc import Sequence
@@ -59,6 +58,7 @@ import numpy as np
 import pandas as pd
 from pydantic import Field, ValidationError, model_serializer
 
+from ..foundation.digests import digest
 from ..foundation.errors import FieldProblem, ScenarioError
 from ..foundation.fields import MAX_NAME_LENGTH, StrictModel
 from ..foundation.files import load_yaml_file
@@ -171,11 +171,11 @@ class SweepPlan:
         ]
 
     def folder_name(self) -> str:
-        return f"{self.spec.name}-{_digest(self.definition())}"
+        return f"{self.spec.name}-{digest(self.definition())}"
 
     def fingerprint(self) -> str:
         """Hash of the definition and every expanded point (changes if the base changes)."""
-        return _digest(
+        return digest(
             {
                 "definition": self.definition(),
                 "base": self.base.fingerprint(),
@@ -196,11 +196,6 @@ class SweepResult:
     chunks_reused: int
     vehicle_steps: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
-
-
-def _digest(data: Any) -> str:
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
 def load_sweep(path: str | Path) -> tuple[SweepSpec, Scenario]:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -18,6 +16,7 @@ from pydantic import (
 
 from ..controllers import registry as controller_registry
 from ..controllers import spec_union
+from ..foundation.digests import digest
 from ..foundation.fields import (
     MAX_NAME_LENGTH,
     FieldValueError,
@@ -431,8 +430,7 @@ class Scenario(StrictModel):
         data = self.resolved()
         # The backend changes how, not what, is computed (results agree to round-off).
         data.pop("backend", None)
-        canonical = json.dumps(data, sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(canonical.encode()).hexdigest()[:10]
+        return digest(data)
 
 
 def _resolve_preset(kind: str, value: Any, folder: str | Path | None = None) -> Any:

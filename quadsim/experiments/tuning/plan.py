@@ -4,7 +4,6 @@ fields, the robustness set drawn once, the aggregates to record, and the fingerp
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -14,6 +13,7 @@ import numpy as np
 import pandas as pd
 from pydantic import ValidationError
 
+from ...foundation.digests import digest
 from ...foundation.errors import FieldProblem
 from ...schema import Scenario
 from ...schema.loading import problems_from_validation
@@ -111,11 +111,11 @@ class TunePlan:
         return spec
 
     def folder_name(self) -> str:
-        return f"{self.spec.name}-{_digest(self.definition())}"
+        return f"{self.spec.name}-{digest(self.definition())}"
 
     def fingerprint(self) -> str:
         """Hash of the spec, the tuned controller and every member (changes if a preset does)."""
-        return _digest(
+        return digest(
             {
                 "definition": self.definition(),
                 "controller": self.controller,
@@ -175,11 +175,6 @@ class TunePlan:
                     problems_from_validation(exc, Scenario),
                 ) from None
         return out
-
-
-def _digest(data: Any) -> str:
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
 def _pick_controller(base: Scenario, name: str | None) -> dict[str, Any]:
