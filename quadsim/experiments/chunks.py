@@ -15,7 +15,7 @@ from ..plant.model import INPUT_NAMES, STATE_NAMES
 from ..schema import Scenario
 from ..simulation.batch import BatchSimulation, bytes_per_lane, summarize
 
-__all__ = ["DEFAULT_MAX_MEMORY", "parse_memory"]
+__all__ = ["DEFAULT_MAX_MEMORY", "chunk_payload", "parse_memory", "plan_chunks", "run_chunk"]
 
 
 DEFAULT_MAX_MEMORY = 2 * 1024**3  # bytes; leaves room for two chunks in flight on 8 GiB
@@ -63,17 +63,35 @@ def plan_chunks(
     return chunks
 
 
+def chunk_payload(
+    scenarios: Sequence[Scenario], points: Sequence[int], in_process: bool
+) -> list[Scenario] | list[dict[str, Any]]:
+    """What :func:`run_chunk` is given for ``points``: the scenarios themselves in this
+    process, their resolved data for another one (validated there)."""
+    if in_process:
+        return [scenarios[p] for p in points]
+    return [scenarios[p].resolved() for p in points]
+
+
 def run_chunk(
-    scenarios: list[dict[str, Any]],
+    scenarios: Sequence[Scenario] | Sequence[dict[str, Any]],
     decimation: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame | None, float]:
     """Simulate one chunk as one batch: (summary rows, decimated time series or None, seconds).
 
-    Takes and returns plain data so it can run in another process or on a Dask worker.
+    Parameters
+    ----------
+    scenarios : list of Scenario, or of resolved scenario mappings
+        The chunk's points (mappings are validated here: plain data travels to another
+        process or a Dask worker).
+    decimation : int, optional
+        Also return the time series, every ``decimation`` steps.
+    progress : callable, optional
+        ``progress(step, n_steps)``, as :meth:`BatchSimulation.run` calls it.
     """
     start = time.perf_counter()
-    batch = [Scenario.model_validate(s) for s in scenarios]
+    batch = [s if isinstance(s, Scenario) else Scenario.model_validate(s) for s in scenarios]
     sim = BatchSimulation(batch)
     records = sim.run(progress)
     # Which time loop ran (numpy or numba) goes with the rows, for the manifest and report.

@@ -5,10 +5,8 @@ See :mod:`quadsim.experiments.sweep` for what a sweep is and the folder it write
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any, Literal
 
@@ -17,19 +15,14 @@ import pandas as pd
 from pydantic import ValidationError
 
 from ..foundation.errors import FieldProblem, ScenarioError
-from ..foundation.storage import (
-    FolderLock,
-    FolderLockedError,
-    remove_abandoned_temps,
-    write_json,
-    write_parquet,
-)
+from ..foundation.storage import write_parquet
 from ..schema import Scenario
 from ..schema.loading import problems_from_validation
 from ..simulation.batch import bytes_per_lane
 from ..simulation.provenance import provenance
-from .chunks import DEFAULT_MAX_MEMORY, plan_chunks, run_chunk
-from .launch import executor_for
+from .chunks import DEFAULT_MAX_MEMORY, chunk_payload, plan_chunks, run_chunk
+from .launch import DEFAULT_CONNECT_TIMEOUT, Launcher, LaunchSpec
+from .runner import Job, JobKind, open_job
 from .sweep import SweepPlan, SweepResult, SweepSpec, expand, load_sweep
 
 __all__ = ["run_sweep", "sweep"]
@@ -65,100 +58,54 @@ class SweepFolderError(ScenarioError):
 LOCK_FILE = ".quadsim-sweep.lock"
 
 
-#: Files written with atomic_write in a sweep folder, whose temporaries a kill leaves behind.
-_WRITTEN = r"chunk-\d{5}\.parquet|summary\.parquet|manifest\.json"
-
-
 def _output_options(timeseries: bool, every: int | None) -> dict[str, Any]:
     """The run options that change what a sweep writes (recorded, and checked on resume)."""
     return {"timeseries": bool(timeseries), "decimation": every if timeseries else None}
 
 
-def _check_options(folder: Path, manifest: dict, options: dict[str, Any]) -> None:
-    stored = manifest.get("options")
-    if stored is None:  # written before options were recorded: check what the files show
-        stored = {"timeseries": (folder / "timeseries").is_dir()}
-    problems = []
-    for key, now in options.items():
-        if key not in stored or stored[key] == now:
-            continue
-        before = stored[key]
-        if key == "timeseries":
-            text = f"started {'with' if before else 'without'} --timeseries, now "
-            text += "with it" if now else "without it"
-        else:
-            text = f"started with --decimation {before}, now {now}"
-        problems.append(
-            FieldProblem(
-                f"--{key}",
-                f"this sweep was {text}; resuming would mix outputs of both",
-                f"the first run's value ({before}), or another --out or --name for a new sweep",
-            )
-        )
-    if problems:
-        raise SweepFolderError(str(folder), problems)
+def _option_changed(key: str, before: Any, now: Any) -> FieldProblem:
+    if key == "timeseries":
+        text = f"started {'with' if before else 'without'} --timeseries, now "
+        text += "with it" if now else "without it"
+    else:
+        text = f"started with --decimation {before}, now {now}"
+    return FieldProblem(
+        f"--{key}",
+        f"this sweep was {text}; resuming would mix outputs of both",
+        f"the first run's value ({before}), or another --out or --name for a new sweep",
+    )
 
 
-def _open_folder(plan: SweepPlan, folder: Path, options: dict[str, Any]) -> dict | None:
-    """The manifest of an existing sweep folder (checked against ``plan``), or None."""
-    manifest_path = folder / "manifest.json"
-    fingerprint = plan.fingerprint()
-    if not manifest_path.exists():
-        return None
-    manifest = json.loads(manifest_path.read_text())
-    if manifest.get("fingerprint") != fingerprint:
-        raise SweepFolderError(
-            str(folder),
-            [
-                FieldProblem(
-                    "fingerprint",
-                    f"this folder holds a sweep with fingerprint {manifest.get('fingerprint')}"
-                    f", but the spec now expands to {fingerprint}: the base scenario or a "
-                    "preset changed since it was started. Refusing to mix results; remove "
-                    "the folder or choose another --out",
-                )
-            ],
-        )
-    _check_options(folder, manifest, options)
-    return manifest
+def _chunks_problem(manifest: dict[str, Any]) -> str | None:
+    """What is wrong with a manifest's chunk list (each entry: an index and its points)."""
+    for entry in manifest["chunks"]:
+        index = entry.get("index") if isinstance(entry, dict) else None
+        points = entry.get("points") if isinstance(entry, dict) else None
+        if (
+            not isinstance(index, int)
+            or not isinstance(points, list)
+            or not all(isinstance(p, int) and not isinstance(p, bool) for p in points)
+        ):
+            return f"has a chunk entry that is not an index with its points: {entry!r:.80}"
+    return None
 
 
-def _new_manifest(plan: SweepPlan, options: dict[str, Any]) -> dict:
-    return {
-        "kind": "sweep",
-        "name": plan.spec.name,
-        "spec": plan.spec.model_dump(mode="json"),
-        "definition": plan.definition(),
-        "fingerprint": plan.fingerprint(),
-        "base_scenario": plan.base.resolved(),
-        "base_fingerprint": plan.base.fingerprint(),
-        "n_points": plan.n_points,
-        "n_lanes": plan.n_lanes,
-        "n_steps": sorted({s.n_steps for s in plan.scenarios}),
-        "options": options,
-        "chunks": [],
-        "provenance": provenance(),
-        "status": "running",
-    }
-
-
-def _lock(folder: Path) -> FolderLock:
-    lock = FolderLock(folder, LOCK_FILE)
-    try:
-        return lock.__enter__()
-    except FolderLockedError as exc:
-        raise SweepFolderError(
-            str(folder),
-            [
-                FieldProblem(
-                    "lock",
-                    f"another process is running this sweep now ({exc.holder}); two at once "
-                    "would both compute every chunk",
-                    "wait for it to finish (re-running then resumes: nothing is lost), or "
-                    "use another --out",
-                )
-            ],
-        ) from None
+#: The sweep as a kind of resumable job (:mod:`.runner`).
+SWEEP = JobKind(
+    name="sweep",
+    noun="sweep",
+    unit="chunk",
+    lock_file=LOCK_FILE,
+    written=r"chunk-\d{5}\.parquet|summary\.parquet|statistics\.parquet|paired\.parquet"
+    r"|manifest\.json",
+    subfolders=("chunks", "timeseries/controller=*"),
+    error=SweepFolderError,
+    required={"fingerprint": str, "chunks": list},
+    option_problem=_option_changed,
+    # Written before options were recorded: what the files show.
+    legacy_options=lambda folder: {"timeseries": (folder / "timeseries").is_dir()},
+    check=_chunks_problem,
+)
 
 
 def _chunk_bytes(plan: SweepPlan, points: Sequence[int]) -> int:
@@ -205,6 +152,8 @@ def run_sweep(
     workers: int = 1,
     scheduler: str | None = None,
     scheduler_file: str | None = None,
+    scheduler_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+    launcher: Launcher | None = None,
     timeseries: bool = False,
     decimation: int | None = None,
     progress: SweepProgress | None = None,
@@ -225,8 +174,10 @@ def run_sweep(
     executor : {"local", "dask"}
         ``local`` runs chunks in this process (``workers = 1``) or in a process pool whose
         workers end when this process ends, however it ends; ``dask`` submits them to a Dask
-        distributed cluster at ``scheduler`` (address) or ``scheduler_file``. Only this process
-        writes files.
+        distributed cluster at ``scheduler`` (address) or ``scheduler_file``, waiting at most
+        ``scheduler_timeout`` seconds for it (:mod:`.launch`). Only this process writes files.
+    launcher : Launcher, optional
+        An open launcher to use instead (the executor options are then ignored).
     timeseries : bool
         Also write decimated time series (every ``decimation`` steps; default the base
         scenario's ``output.decimation``) as a dataset partitioned by controller.
@@ -243,8 +194,11 @@ def run_sweep(
     Raises
     ------
     SweepFolderError
-        If the folder holds a sweep of another fingerprint, was started with another
-        ``timeseries`` or ``decimation``, or another process is running this sweep now.
+        If the folder holds a sweep of another fingerprint or a damaged manifest, was started
+        with another ``timeseries`` or ``decimation``, or another process is running this
+        sweep now.
+    LaunchError
+        For executor options that cannot be used (a scheduler that does not answer).
 
     Notes
     -----
@@ -258,43 +212,80 @@ def run_sweep(
     once the first finishes, running it again resumes with nothing lost.
     """
     start = time.perf_counter()
-    budget = max_memory // max(1, workers if executor == "local" else 1)
     every = (decimation or plan.base.output.decimation) if timeseries else None
-    options = _output_options(timeseries, every)
-    folder = Path(out) / plan.folder_name()
-    folder.mkdir(parents=True, exist_ok=True)
-    lock = _lock(folder)
-    try:
-        return _run_locked(
-            plan, folder, options, budget, max_points, executor, workers, scheduler,
-            scheduler_file, every, progress, announce, start,
-        )  # fmt: skip
-    finally:
-        lock.__exit__(None, None, None)
+    launch = launcher or LaunchSpec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
+    with open_job(
+        SWEEP,
+        Path(out) / plan.folder_name(),
+        fingerprint=plan.fingerprint(),
+        options=_output_options(timeseries, every),
+        launch=launch,
+    ) as job:
+        slots = job.launcher.slots
+        # Local workers share this machine's memory; a Dask worker holds its own chunk.
+        budget = max_memory // slots if job.launcher.shares_memory else max_memory
+        return _run(plan, job, budget, max_points, every, progress, announce, start)
 
 
-def _run_locked(
+def _new_manifest(plan: SweepPlan, options: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "name": plan.spec.name,
+        "spec": plan.spec.model_dump(mode="json"),
+        "definition": plan.definition(),
+        "fingerprint": plan.fingerprint(),
+        "base_scenario": plan.base.resolved(),
+        "base_fingerprint": plan.base.fingerprint(),
+        "n_points": plan.n_points,
+        "n_lanes": plan.n_lanes,
+        "n_steps": sorted({s.n_steps for s in plan.scenarios}),
+        "options": options,
+        "chunks": [],
+        "provenance": provenance(),
+        "status": "running",
+    }
+
+
+def _plan_remaining(
     plan: SweepPlan,
-    folder: Path,
-    options: dict[str, Any],
+    stored: dict[int, list[int]],
+    done: set[int],
     budget: int,
     max_points: int | None,
-    executor: str,
-    workers: int,
-    scheduler: str | None,
-    scheduler_file: str | None,
+) -> dict[int, list[int]]:
+    """The chunks of this call: the done ones, and the points still to run under ``budget``.
+
+    The plan of the manifest is kept where it is the same, so an unchanged resume writes the
+    chunks of an uninterrupted run.
+    """
+    done_points = {p for i in done for p in stored[i]}
+    pending = [p for p in range(plan.n_points) if p not in done_points]
+    fresh = [
+        [pending[k] for k in chunk]
+        for chunk in plan_chunks([plan.scenarios[p] for p in pending], budget, max_points)
+    ]
+    unfinished = {i: pts for i, pts in stored.items() if i not in done}
+    if sorted(unfinished.values()) == sorted(fresh):
+        return dict(stored)
+    next_index = max(stored, default=-1) + 1
+    chunks = {i: stored[i] for i in sorted(done)}
+    chunks.update({next_index + k: pts for k, pts in enumerate(fresh)})
+    return chunks
+
+
+def _run(
+    plan: SweepPlan,
+    job: Job,
+    budget: int,
+    max_points: int | None,
     every: int | None,
     progress: SweepProgress | None,
     announce: Callable[[str], None] | None,
     start: float,
 ) -> SweepResult:
-    manifest = _open_folder(plan, folder, options)
-    # This process holds the lock, so every temporary file of ours in the folder is one that
-    # a killed run left.
-    freed = remove_abandoned_temps(folder, _WRITTEN, ["chunks", "timeseries/controller=*"])
-    if manifest is None:
-        manifest = _new_manifest(plan, options)
-    manifest.setdefault("options", options)  # a manifest from before options were recorded
+    """Run the sweep in its open job folder (see :func:`run_sweep`)."""
+    folder = job.folder
+    options = _output_options(every is not None, every)
+    manifest = job.stored if job.stored is not None else _new_manifest(plan, options)
     stored = {int(c["index"]): list(c["points"]) for c in manifest["chunks"]}
 
     frames: dict[int, pd.DataFrame] = {}
@@ -302,23 +293,8 @@ def _run_locked(
         frame = _completed(folder, i, pts)
         if frame is not None:
             frames[i] = frame
-    # The points still to run are planned under this call's budget; the plan of the manifest
-    # is kept where it is the same, so an unchanged resume writes the chunks of an
-    # uninterrupted run.
-    done_points = {p for i in frames for p in stored[i]}
-    pending = [p for p in range(plan.n_points) if p not in done_points]
-    fresh = [
-        [pending[k] for k in chunk]
-        for chunk in plan_chunks([plan.scenarios[p] for p in pending], budget, max_points)
-    ]
-    unfinished = {i: pts for i, pts in stored.items() if i not in frames}
-    if sorted(unfinished.values()) == sorted(fresh):
-        chunks = dict(stored)
-    else:
-        next_index = max(stored, default=-1) + 1
-        chunks = {i: stored[i] for i in sorted(frames)}
-        chunks.update({next_index + k: pts for k, pts in enumerate(fresh)})
-    for i in [*unfinished, *(i for i in chunks if i not in frames)]:
+    chunks = _plan_remaining(plan, stored, set(frames), budget, max_points)
+    for i in {*stored, *chunks} - set(frames):
         _discard_chunk_files(folder, i)
     manifest["chunks"] = [
         {"index": i, "points": pts, "status": "done" if i in frames else "pending"}
@@ -327,26 +303,32 @@ def _run_locked(
     manifest["chunking"] = {
         "max_memory_per_chunk": budget,
         "max_points": max_points,
-        "executor": executor,
-        "workers": workers,
+        **job.launcher.description,
     }
     manifest["status"] = "running"
-    write_json(manifest, folder / "manifest.json")
+    job.save(manifest)
     entry = {c["index"]: c for c in manifest["chunks"]}
     if announce is not None:
         line = chunk_line(plan, chunks, set(frames), budget)
-        if freed:
-            line += f"; removed {freed / 2**20:.1f} MiB of temporary files a killed run left"
+        if job.freed:
+            line += f"; removed {job.freed / 2**20:.1f} MiB of temporary files a killed run left"
         announce(line)
 
-    resolved = [s.resolved() for s in plan.scenarios]
     steps_of = [s.n_steps * len(s.controllers) for s in plan.scenarios]
     todo = [i for i in sorted(chunks) if i not in frames]
     reused = len(frames)
-    points_done = float(sum(len(chunks[i]) for i in frames))
-    steps_done = sum(steps_of[p] for i in frames for p in chunks[i])
+    done = {"points": float(sum(len(chunks[i]) for i in frames))}
+    done["steps"] = sum(steps_of[p] for i in frames for p in chunks[i])
     if progress is not None:
-        progress(points_done, steps_done)
+        progress(done["points"], int(done["steps"]))
+
+    def chunk_progress(i: int) -> Callable[[int, int], None] | None:
+        """In-process chunks report within the chunk (``k`` of ``n`` steps)."""
+        if progress is None:
+            return None
+        points0, steps0 = done["points"], done["steps"]
+        n_pts, n_steps = len(chunks[i]), sum(steps_of[p] for p in chunks[i])
+        return lambda k, n: progress(points0 + n_pts * k / n, int(steps0 + n_steps * k / n))
 
     def finish(i: int, result: tuple[pd.DataFrame, pd.DataFrame | None, float]) -> None:
         summary, series, seconds = result
@@ -366,41 +348,17 @@ def _run_locked(
         write_parquet(frame, _chunk_path(folder, i))  # last: marks the chunk complete
         frames[i] = frame
         entry[i].update(status="done", wall_time_s=round(seconds, 3), lanes=len(frame))
-        write_json(manifest, folder / "manifest.json")
+        job.save(manifest)
 
-    ran = 0
-    if todo and executor == "local" and workers <= 1:
-        for i in todo:
-            n_pts = len(chunks[i])
-            chunk_steps = sum(steps_of[p] for p in chunks[i])
-
-            def report(k: int, n: int, _p=points_done, _s=steps_done, _n=n_pts, _c=chunk_steps):
-                if progress is not None:
-                    progress(_p + _n * k / n, _s + int(_c * k / n))
-
-            finish(i, run_chunk([resolved[p] for p in chunks[i]], every, report))
-            ran += 1
-            points_done += n_pts
-            steps_done += chunk_steps
-    elif todo:
-        pool, owned, client = executor_for(executor, workers, scheduler, scheduler_file)
-        try:
-            futures = {
-                pool.submit(run_chunk, [resolved[p] for p in chunks[i]], every): i for i in todo
-            }
-            for future in as_completed(futures):
-                i = futures[future]
-                finish(i, future.result())
-                ran += 1
-                points_done += len(chunks[i])
-                steps_done += sum(steps_of[p] for p in chunks[i])
-                if progress is not None:
-                    progress(points_done, steps_done)
-        finally:
-            if owned:
-                pool.shutdown()
-            if client is not None:
-                client.close()
+    # In this process a chunk takes the scenarios themselves; elsewhere their resolved data.
+    here = job.launcher.in_process
+    jobs = {i: (chunk_payload(plan.scenarios, chunks[i], here), every) for i in todo}
+    for i, result in job.results(run_chunk, jobs, chunk_progress):
+        finish(i, result)
+        done["points"] += len(chunks[i])
+        done["steps"] += sum(steps_of[p] for p in chunks[i])
+        if progress is not None:
+            progress(done["points"], int(done["steps"]))
 
     summary = pd.concat([frames[i] for i in sorted(chunks)], ignore_index=True)
     summary = summary.sort_values(["point", "controller_index"], kind="stable")
@@ -418,16 +376,16 @@ def _run_locked(
         chunk_time_s=round(sum(c.get("wall_time_s", 0.0) for c in manifest["chunks"]), 3),
         files=_files(folder),
     )
-    write_json(manifest, folder / "manifest.json")
+    job.save(manifest)
     return SweepResult(
         folder,
         summary,
         manifest,
         wall,
-        ran,
+        len(todo),
         reused,
-        vehicle_steps=steps_done,
-        extra={"statistics": statistics, "temp_bytes_removed": freed},
+        vehicle_steps=int(done["steps"]),
+        extra={"statistics": statistics, "temp_bytes_removed": job.freed},
     )
 
 

@@ -14,17 +14,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ...foundation.storage import (
-    write_parquet,
-)
+from ...foundation.storage import write_parquet
 from ...schema import Scenario
-from ..chunks import plan_chunks
-from ..objectives import (
-    aggregate_values,
-)
+from ..chunks import chunk_payload, plan_chunks, run_chunk
+from ..launch import InProcess, Launcher
+from ..objectives import aggregate_values
 from .plan import TunePlan
 
-__all__ = ["TuneProgress"]
+__all__ = ["Evaluator", "TuneProgress", "fly_members"]
 
 
 TuneProgress = Callable[[int, float], None]  # (simulations done, best feasible objective)
@@ -51,8 +48,12 @@ class Evaluator:
         folder: Path,
         max_memory: int,
         progress: TuneProgress | None,
+        max_sims: int | None = None,
+        launcher: Launcher | None = None,
     ):
         self.plan, self.folder, self.max_memory = plan, folder, max_memory
+        self.max_sims = max_sims
+        self.launcher = launcher if launcher is not None else InProcess()
         self.progress = progress
         self.cache: dict[bytes, Evaluated] = {}
         self.candidates: list[dict[str, Any]] = []  # history rows, in evaluation order
@@ -129,8 +130,6 @@ class Evaluator:
         return [self.cache[_key(u)] for u in U]
 
     def _simulate(self, candidates: list[np.ndarray]) -> None:
-        from ...simulation.batch import simulate
-
         plan = self.plan
         start = time.perf_counter()
         first_eval = len(self.candidates)
@@ -138,20 +137,25 @@ class Evaluator:
         for u in candidates:
             scenarios += plan.scenarios(u)
         done0 = self.sims
-        frames = []
-        chunks = plan_chunks(scenarios, self.max_memory)
+        chunks = plan_chunks(scenarios, self.max_memory, self.max_sims)
         completed = 0
-        for chunk in chunks:
-            batch = [scenarios[i] for i in chunk]
 
-            def report(k: int, n: int, _done: int = completed, _size: int = len(chunk)) -> None:
-                if self.progress is not None:
-                    self.progress(done0 + _done + int(_size * k / n), self.best)
+        def report(i: int) -> Callable[[int, int], None] | None:
+            """In-process chunks report within the chunk (``k`` of ``n`` steps)."""
+            if self.progress is None:
+                return None
+            before, size = completed, len(chunks[i])
+            return lambda k, n: self.progress(done0 + before + int(size * k / n), self.best)
 
-            summary = simulate(batch, progress=report).summary
-            summary.index = chunk
-            frames.append(summary)
-            completed += len(batch)
+        here = self.launcher.in_process
+        jobs = {i: (chunk_payload(scenarios, chunk, here),) for i, chunk in enumerate(chunks)}
+        frames = []
+        for i, (summary, _, _) in self.launcher.results(run_chunk, jobs, report):
+            summary.index = chunks[i]
+            frames.append(summary.drop(columns="backend"))
+            completed += len(chunks[i])
+            if self.progress is not None and not here:
+                self.progress(done0 + completed, self.best)
         summary = pd.concat(frames).sort_index()
         m = plan.n_members
         front = pd.DataFrame(
@@ -189,3 +193,29 @@ class Evaluator:
             self._seen_2d = True
             return np.array([e.violations for e in self.evaluate(x.T)]).T
         return self.evaluate(x[None, :])[0].violations
+
+
+def fly_members(
+    members: list[dict[str, Any]], controller: dict[str, Any], launcher: Launcher | None = None
+) -> pd.DataFrame:
+    """Summary rows of ``controller`` flying each member alone, in member order.
+
+    One simulation per member, as ``quadsim run`` flies a scenario file, so the values are
+    exactly those a user gets by running the member files with the controller. The flights
+    are independent jobs on ``launcher`` (default this process).
+
+    Parameters
+    ----------
+    members : list of dict
+        Resolved member scenarios (their controllers are replaced).
+    controller : dict
+        A resolved controller mapping.
+    """
+    launcher = launcher if launcher is not None else InProcess()
+    scenarios = [Scenario.model_validate({**m, "controllers": [controller]}) for m in members]
+    here = launcher.in_process
+    jobs = {m: (chunk_payload(scenarios, [m], here),) for m in range(len(scenarios))}
+    rows = dict.fromkeys(range(len(scenarios)))
+    for m, (summary, _, _) in launcher.results(run_chunk, jobs):
+        rows[m] = summary.drop(columns="backend")
+    return pd.concat([rows[m] for m in sorted(rows)], ignore_index=True)

@@ -12,14 +12,10 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from ...foundation.storage import (
-    write_text,
-)
-from ...schema import Scenario
-from ..objectives import (
-    Param,
-    aggregate_values,
-)
+from ...foundation.storage import write_text
+from ..launch import Launcher
+from ..objectives import Param, aggregate_values
+from .evaluate import fly_members
 from .plan import TunePlan
 
 __all__ = ["evaluate_preset", "score_summary"]
@@ -42,20 +38,16 @@ def best_candidate(plan: TunePlan, history: pd.DataFrame) -> dict[str, Any] | No
     }
 
 
-def evaluate_preset(plan: TunePlan, controller: dict[str, Any]) -> dict[str, Any]:
+def evaluate_preset(
+    plan: TunePlan, controller: dict[str, Any], launcher: Launcher | None = None
+) -> dict[str, Any]:
     """Objective and constraints of ``controller`` over the members, one simulation each.
 
-    Each member is simulated alone, as ``quadsim run`` simulates a scenario file, so the
-    values are exactly those a user gets by running the member files with the preset.
+    Each member is simulated alone (:func:`~.evaluate.fly_members`), as ``quadsim run``
+    simulates a scenario file, so the values are exactly those a user gets by running the
+    member files with the preset.
     """
-    from ...simulation.batch import simulate
-
-    rows = []
-    for data in plan.member_data:
-        scenario = Scenario.model_validate({**data, "controllers": [controller]})
-        rows.append(simulate(scenario).summary)
-    summary = pd.concat(rows, ignore_index=True)
-    return score_summary(plan, summary, controller)
+    return score_summary(plan, fly_members(plan.member_data, controller, launcher), controller)
 
 
 def score_summary(

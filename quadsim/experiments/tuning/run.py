@@ -12,16 +12,12 @@ from typing import Any
 import pandas as pd
 
 from ...foundation.errors import FieldProblem
-from ...foundation.storage import (
-    FolderLock,
-    FolderLockedError,
-    remove_abandoned_temps,
-    write_json,
-    write_parquet,
-)
+from ...foundation.storage import write_parquet
 from ...schema import Scenario
 from ...simulation.provenance import provenance
 from ..chunks import DEFAULT_MAX_MEMORY
+from ..launch import Launcher, LaunchSpec
+from ..runner import JobKind, open_job
 from .evaluate import Evaluator, TuneProgress
 from .optimizers import run_cma, run_de
 from .outputs import best_candidate, evaluate_preset, plot_convergence, write_best
@@ -51,36 +47,31 @@ class TuneResult:
     replayed: int  # simulations found in the folder
 
 
-def _open(plan: TunePlan, folder: Path, options: dict[str, Any]) -> dict[str, Any] | None:
-    path = folder / "manifest.json"
-    if not path.exists():
-        return None
-    manifest = json.loads(path.read_text())
-    problems = []
-    if manifest.get("fingerprint") != plan.fingerprint():
-        problems.append(
-            FieldProblem(
-                "fingerprint",
-                f"this folder holds a tuning run with fingerprint {manifest.get('fingerprint')}, "
-                f"but the spec now gives {plan.fingerprint()}: the scenario, a preset or the "
-                "spec changed since it was started. Refusing to mix evaluations",
-                "remove the folder or choose another --out or --name",
-            )
-        )
-    for key, now in options.items():
-        before = manifest.get("options", {}).get(key)
-        if before != now:
-            problems.append(
-                FieldProblem(
-                    f"--{key.replace('_', '-')}",
-                    f"this run was started with {before}, now {now}; the batches would be "
-                    "split differently and resumed values could differ in the last bit",
-                    f"the first run's value ({before})",
-                )
-            )
-    if problems:
-        raise TuneError(str(folder), problems)
-    return manifest
+def _option_changed(key: str, before: Any, now: Any) -> FieldProblem:
+    return FieldProblem(
+        OPTIONS[key],
+        f"this run was started with {before}, now {now}; the batches would be split "
+        "differently and resumed values could differ in the last bit",
+        f"the first run's value ({before})",
+    )
+
+
+#: The recorded options of a tuning run, by their command-line names.
+OPTIONS = {"max_memory": "--max-memory", "max_sims": "--chunk-sims"}
+
+#: The tuning run as a kind of resumable job (:mod:`quadsim.experiments.runner`).
+TUNE = JobKind(
+    name="tune",
+    noun="tuning run",
+    unit="batch",
+    lock_file=LOCK_FILE,
+    written=_WRITTEN,
+    subfolders=("evaluations", "members"),
+    error=TuneError,
+    required={"fingerprint": str},
+    option_problem=_option_changed,
+    option_defaults={"max_sims": None},  # before it was an option: no bound
+)
 
 
 def run_tune(
@@ -88,6 +79,8 @@ def run_tune(
     out: str | Path = "results",
     *,
     max_memory: int = DEFAULT_MAX_MEMORY,
+    max_sims: int | None = None,
+    launch: LaunchSpec | Launcher | None = None,
     progress: TuneProgress | None = None,
     plot: bool = True,
 ) -> TuneResult:
@@ -100,8 +93,17 @@ def run_tune(
     out : path
         Parent folder; results go to ``out/<name>-<hash>/``.
     max_memory : int
-        Memory budget of one simulated batch [bytes]; a generation larger than it is simulated
-        in several chunks (recorded, and a resume with another budget is refused).
+        Memory budget of one simulated chunk [bytes]; a generation larger than it is simulated
+        in several chunks.
+    max_sims : int, optional
+        At most this many simulations per chunk (on top of the memory budget): a generation in
+        several chunks runs on several workers at once. ``max_memory`` and ``max_sims`` fix
+        how a generation is split, so they are recorded and a resume with others is refused;
+        where the chunks run does not change a single bit.
+    launch : LaunchSpec or Launcher, optional
+        Where the chunks run (:mod:`quadsim.experiments.launch`; default this process). Each
+        chunk is a pure function of its scenarios, so a run on a process pool or a Dask
+        cluster writes the history, ``best.yaml`` and objectives of a local run, bit for bit.
     progress : callable, optional
         Called as ``progress(simulations_done, best_feasible_objective)``.
     plot : bool
@@ -114,30 +116,27 @@ def run_tune(
     Raises
     ------
     TuneError
-        If the folder holds another tuning run, was started with another ``max_memory``, or
-        another process is tuning into it now.
+        If the folder holds another tuning run or a damaged manifest, was started with another
+        ``max_memory`` or ``max_sims``, or another process is tuning into it now.
+    LaunchError
+        For executor options that cannot be used (a scheduler that does not answer).
     """
     start = time.perf_counter()
-    folder = Path(out) / plan.folder_name()
-    folder.mkdir(parents=True, exist_ok=True)
-    lock = FolderLock(folder, LOCK_FILE)
-    try:
-        lock.__enter__()
-    except FolderLockedError as exc:
-        raise TuneError(
-            str(folder),
-            [FieldProblem("lock", f"another process is tuning into this folder ({exc.holder})")],
-        ) from None
-    try:
-        options = {"max_memory": int(max_memory)}
-        manifest = _open(plan, folder, options)
-        remove_abandoned_temps(folder, _WRITTEN, ["evaluations", "members"])
-        if manifest is None:
-            manifest = _new_manifest(plan, options)
+    options = {"max_memory": int(max_memory), "max_sims": max_sims}
+    with open_job(
+        TUNE,
+        Path(out) / plan.folder_name(),
+        fingerprint=plan.fingerprint(),
+        options=options,
+        launch=launch,
+    ) as job:
+        folder = job.folder
+        manifest = job.stored if job.stored is not None else _new_manifest(plan, options)
         manifest["status"] = "running"
-        write_json(manifest, folder / "manifest.json")
+        manifest["executor"] = job.launcher.description
+        job.save(manifest)
 
-        evaluator = Evaluator(plan, folder, int(max_memory), progress)
+        evaluator = Evaluator(plan, folder, int(max_memory), progress, max_sims, job.launcher)
         replayed = evaluator.sims
         if progress is not None:
             progress(0, math.inf)
@@ -148,7 +147,7 @@ def run_tune(
         write_parquet(history, folder / "history.parquet")
         best = best_candidate(plan, history)
         if best is not None:
-            best.update(evaluate_preset(plan, best["controller"]))
+            best.update(evaluate_preset(plan, best["controller"], job.launcher))
             write_best(plan, folder, best)
         figure = None
         if plot:
@@ -174,9 +173,7 @@ def run_tune(
                 "replayed": replayed,
             },
         )
-        write_json(manifest, folder / "manifest.json")
-    finally:
-        lock.__exit__(None, None, None)
+        job.save(manifest)
     return TuneResult(
         folder=folder,
         history=history,
@@ -190,7 +187,6 @@ def run_tune(
 
 def _new_manifest(plan: TunePlan, options: dict[str, Any]) -> dict[str, Any]:
     return {
-        "kind": "tune",
         "name": plan.spec.name,
         "spec": plan.spec.model_dump(mode="json"),
         "definition": plan.definition(),
@@ -236,7 +232,9 @@ def tune(
     ...     params={"kp.z": "log(10, 1000)"}, objective="mean(z_ise)")  # doctest: +SKIP
     """
     run_options = {
-        k: overrides.pop(k) for k in ("max_memory", "progress", "plot") if k in overrides
+        k: overrides.pop(k)
+        for k in ("max_memory", "max_sims", "launch", "progress", "plot")
+        if k in overrides
     }
     if isinstance(source, Scenario):
         spec, base = TuneSpec(name=source.name), source
