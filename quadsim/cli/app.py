@@ -134,3 +134,37 @@ def parse_param_option(text: str) -> tuple[str, str]:
             "sweep", [FieldProblem(f"--param {text}", "expected NAME=VALUES, e.g. beta=0.3,0.5")]
         )
     return name.strip(), values.strip()
+
+
+# -- where chunks run: the executor options of sweep and tune -----------------------------------
+
+ExecutorOption = Annotated[
+    str, typer.Option(help="local (this process, or --workers processes) or dask.")
+]
+WorkersOption = Annotated[int, typer.Option(help="Local worker processes (1: in-process).")]
+SchedulerOption = Annotated[
+    str | None, typer.Option(help="Dask scheduler address, e.g. tcp://127.0.0.1:8786.")
+]
+SchedulerFileOption = Annotated[
+    str | None, typer.Option(help="Dask scheduler file (dask scheduler --scheduler-file).")
+]
+SchedulerTimeoutOption = Annotated[
+    float, typer.Option(help="Seconds to wait for the Dask scheduler and its first worker.")
+]
+
+
+def launch_spec(
+    executor: str,
+    workers: int,
+    scheduler: str | None,
+    scheduler_file: str | None,
+    timeout: float,
+):
+    """The checked :class:`~quadsim.experiments.launch.LaunchSpec` of the executor options."""
+    from ..experiments.launch import LaunchError, LaunchSpec
+
+    spec = LaunchSpec(executor, workers, scheduler, scheduler_file, timeout)  # type: ignore[arg-type]
+    problems = spec.problems()
+    if problems:
+        fail(LaunchError("executor", problems))
+    return spec

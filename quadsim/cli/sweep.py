@@ -11,14 +11,21 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from ..experiments.launch import DEFAULT_CONNECT_TIMEOUT
 from ..foundation.errors import ScenarioError
 from .app import (
     FAIL_ON_DIVERGENCE,
+    ExecutorOption,
+    SchedulerFileOption,
+    SchedulerOption,
+    SchedulerTimeoutOption,
+    WorkersOption,
     app,
     check_out,
     console,
     err_console,
     fail,
+    launch_spec,
     parse_param_option,
     progress_bar,
 )
@@ -69,10 +76,11 @@ def sweep(
     chunk_points: Annotated[
         int | None, typer.Option(help="At most this many points per chunk.")
     ] = None,
-    executor: Annotated[str, typer.Option(help="local or dask.")] = "local",
-    workers: Annotated[int, typer.Option(help="Local worker processes (1: in-process).")] = 1,
-    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
-    scheduler_file: Annotated[str | None, typer.Option(help="Dask scheduler file.")] = None,
+    executor: ExecutorOption = "local",
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
+    scheduler_file: SchedulerFileOption = None,
+    scheduler_timeout: SchedulerTimeoutOption = DEFAULT_CONNECT_TIMEOUT,
     timeseries: Annotated[
         bool, typer.Option("--timeseries", help="Also write decimated time series.")
     ] = False,
@@ -116,9 +124,7 @@ def sweep(
     except ValueError as exc:
         err_console.print(f"error: {exc}", markup=False)
         raise typer.Exit(code=2) from None
-    if executor not in ("local", "dask"):
-        err_console.print(f"error: unknown --executor {executor!r}; choose local or dask")
-        raise typer.Exit(code=2)
+    launch = launch_spec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
     if dry_run:
         line = plan_line(plan, budget // max(1, workers), chunk_points)
         table = Table(title=f"{spec.name}: {plan.n_points} points")
@@ -158,10 +164,7 @@ def sweep(
                 out,
                 max_memory=budget,
                 max_points=chunk_points,
-                executor=executor,  # type: ignore[arg-type]
-                workers=workers,
-                scheduler=scheduler,
-                scheduler_file=scheduler_file,
+                launch=launch,
                 timeseries=timeseries,
                 decimation=decimation,
                 progress=progress,

@@ -12,8 +12,22 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from ..experiments.launch import DEFAULT_CONNECT_TIMEOUT
 from ..foundation.errors import ScenarioError
-from .app import app, console, err_console, fail, parse_param_option, progress_bar
+from .app import (
+    ExecutorOption,
+    SchedulerFileOption,
+    SchedulerOption,
+    SchedulerTimeoutOption,
+    WorkersOption,
+    app,
+    console,
+    err_console,
+    fail,
+    launch_spec,
+    parse_param_option,
+    progress_bar,
+)
 from .render import format_value
 
 __all__ = ["tune"]
@@ -68,6 +82,17 @@ def tune(
     max_memory: Annotated[
         str, typer.Option(help="Memory budget of one simulated batch, e.g. 2GiB.")
     ] = "2GiB",
+    chunk_sims: Annotated[
+        int | None,
+        typer.Option(
+            min=1, help="At most this many simulations per chunk: a generation on several workers."
+        ),
+    ] = None,
+    executor: ExecutorOption = "local",
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
+    scheduler_file: SchedulerFileOption = None,
+    scheduler_timeout: SchedulerTimeoutOption = DEFAULT_CONNECT_TIMEOUT,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Tune a controller's gains over a robustness set (batched DE), resumably.
@@ -78,14 +103,16 @@ def tune(
     from ..experiments.chunks import parse_memory
     from ..experiments.study import load_study
     from ..experiments.tuning import build_tune, load_tune, merge_spec, run_tune
+    from ..experiments.tuning.evaluate import generation_chunks
 
+    launch = launch_spec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
     try:
         study = load_study(source)
         if study is not None:
             overrides = {"budget": budget, "population": population, "seed": seed, "tol": tol}
             overrides["optimizer"] = optimizer
             study[0].tune.update({k: v for k, v in overrides.items() if v is not None})
-            _run_study(study, out, parse_memory(max_memory), quiet)
+            _run_study(study, out, parse_memory(max_memory), chunk_sims, launch, quiet)
             return
         spec, base = load_tune(source)
         robustness = {}
@@ -123,7 +150,8 @@ def tune(
     err_console.print(
         f"{spec.name}: {len(plan.parameters)} parameter(s), population {spec.population} x "
         f"{plan.n_members} member(s) = {plan.sims_per_generation} simulations per generation, "
-        f"{plan.generations} generation(s) in a budget of {spec.budget}",
+        f"{plan.generations} generation(s) in a budget of {spec.budget}; "
+        f"{generation_chunks(plan, memory, chunk_sims)} chunk(s) per generation",
         markup=False,
         highlight=False,
     )
@@ -140,7 +168,9 @@ def tune(
             )
 
         try:
-            result = run_tune(plan, out, max_memory=memory, progress=progress)
+            result = run_tune(
+                plan, out, max_memory=memory, max_sims=chunk_sims, launch=launch, progress=progress
+            )
         except ScenarioError as exc:
             fail(exc)
     view = Table(title=f"{spec.name}: {plan.objective.text}")
@@ -165,7 +195,7 @@ def tune(
     console.print(f"best: {result.folder / 'best.yaml'}; results: {result.folder}")
 
 
-def _run_study(study, out: Path, memory: int, quiet: bool) -> None:
+def _run_study(study, out: Path, memory: int, chunk_sims: int | None, launch, quiet: bool) -> None:
     from ..experiments.study import run_study
 
     spec, base = study
@@ -193,6 +223,8 @@ def _run_study(study, out: Path, memory: int, quiet: bool) -> None:
             progress=progress,
             announce=lambda line: err_console.print(line, markup=False, highlight=False),
             max_memory=memory,
+            max_sims=chunk_sims,
+            launch=launch,
         )
     view = Table(title=f"{spec.name}: preset vs tuned")
     columns = ["controller", "variant", "set", "objective", "altitude_error_m"]

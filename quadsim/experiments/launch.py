@@ -23,7 +23,8 @@ tune`` and studies run on any launcher with histories equal to a local run's.
 
 Connecting to a scheduler that is not there is an input error (exit 2) after at most
 :data:`DEFAULT_CONNECT_TIMEOUT` seconds (``--scheduler-timeout``), not a traceback after
-Dask's own 30 s.
+Dask's own 30 s. Importing this module is cheap (the command line reads its options before any
+simulation code is loaded).
 """
 
 from __future__ import annotations
@@ -40,8 +41,6 @@ from typing import Any, Literal, TypeVar
 
 from ..foundation.errors import FieldProblem, ScenarioError
 from ..foundation.files import read_text_file
-from ..simulation.loop import set_threads
-from ..simulation.loop import threads as kernel_threads
 from .workers import tie_to_parent
 
 __all__ = [
@@ -207,6 +206,8 @@ def _init_worker(threads: int, creator: int) -> None:
     line, keeps what is done and ends the workers, so a worker ignores both instead of printing
     a traceback of its own. It still ends with the parent (:func:`.workers.tie_to_parent`).
     """
+    from ..simulation.loop import set_threads
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     tie_to_parent(creator)
@@ -217,6 +218,8 @@ class ProcessPool(Launcher):
     """Jobs in ``workers`` local processes, each with ``cores // workers`` kernel threads."""
 
     def __init__(self, workers: int):
+        from ..simulation.loop import threads as kernel_threads
+
         self.slots = workers
         # `workers` processes of all-core thread pools would oversubscribe the machine.
         share = max(1, kernel_threads() // max(1, workers))

@@ -39,12 +39,16 @@ import pandas as pd
 import yaml
 from pydantic import Field, ValidationError
 
+from ..foundation.digests import digest
 from ..foundation.errors import FieldProblem
 from ..foundation.fields import StrictModel
-from ..foundation.storage import write_json, write_parquet, write_text
+from ..foundation.storage import write_parquet, write_text
 from ..schema import Scenario, scenario_from_dict
 from ..schema.loading import problems_from_validation
 from ..simulation.provenance import provenance
+from .chunks import DEFAULT_MAX_MEMORY
+from .launch import Launcher, LaunchSpec
+from .runner import JobKind, open_job
 from .tuning import (
     RobustnessSpec,
     TuneError,
@@ -56,9 +60,11 @@ from .tuning import (
     run_tune,
     score_summary,
 )
+from .tuning.evaluate import fly_members
 from .tuning.plan import _members
+from .tuning.run import TUNE
 
-__all__ = ["StudySpec", "load_study", "run_study"]
+__all__ = ["StudySpec", "check_holdout", "load_study", "plan_study", "run_study"]
 
 #: Columns of the comparison table: (column, aggregate) over the members of a set.
 TABLE = (
@@ -103,50 +109,97 @@ def load_study(path: str | Path) -> tuple[StudySpec, Scenario] | None:
     return spec, base
 
 
-def _flights(plan: TunePlan, controller: dict[str, Any], members: list[Scenario]) -> pd.DataFrame:
-    """One ``simulate()`` per member, as ``quadsim run`` flies a scenario file."""
-    from ..simulation.batch import simulate
-
-    rows = [
-        simulate(Scenario.model_validate({**m.resolved(), "controllers": [controller]})).summary
-        for m in members
-    ]
-    return pd.concat(rows, ignore_index=True)
+#: Lock file of a study folder (held by the one process running or resuming the study).
+LOCK_FILE = ".quadsim-study.lock"
 
 
-def run_study(
-    spec: StudySpec,
-    base: Scenario,
-    out: str | Path = "results",
-    *,
-    progress: Callable[[str, TunePlan], Callable[[int, float], None] | None] | None = None,
-    announce: Callable[[str], None] | None = None,
-    **options: Any,
-) -> pd.DataFrame:
-    """Tune every controller of the study alike, evaluate presets and tuned controllers.
+def _fingerprint_problem(manifest: dict[str, Any]) -> str | None:
+    # Studies recorded no fingerprint before the format field; every formatted one has it.
+    if "format" in manifest and not isinstance(manifest.get("fingerprint"), str):
+        return "lacks fingerprint"
+    return None
 
-    Parameters
-    ----------
-    spec, base
-        From :func:`load_study`.
-    out : path
-        Parent folder; the study goes to ``out/<study name>/`` (one tuning folder per
-        controller inside, each resumable as ``quadsim tune`` runs are).
-    progress : callable, optional
-        ``progress(controller, plan)`` returns the progress callback of that tuning run.
-    announce : callable, optional
-        Called with a line as each controller starts.
-    **options
-        Passed to :func:`quadsim.experiments.tuning.run_tune` (``max_memory``).
 
-    Returns
-    -------
-    pandas.DataFrame
-        The comparison table (also written as ``comparison.parquet`` and ``comparison.md``).
+#: The tuning study as a kind of resumable job (:mod:`.runner`); its tuning runs are jobs of
+#: their own, in subfolders.
+STUDY = JobKind(
+    name="study",
+    noun="tuning study",
+    unit="tuning run",
+    lock_file=LOCK_FILE,
+    written=r"comparison\.parquet|comparison\.md|manifest\.json",
+    subfolders=(),
+    error=TuneError,
+    legacy_kinds=("tune_study",),
+    elsewhere="another --out (or another study name)",
+    option_problem=TUNE.option_problem,
+    option_defaults=TUNE.option_defaults,
+    check=_fingerprint_problem,
+)
+
+
+def _label(table: pd.DataFrame, index: int) -> str:
+    """A member's parameter values, e.g. ``mass=2.5, seed=4``."""
+    row = table.iloc[index]
+    values = [f"{c.removeprefix('param_')}={row[c]:.6g}" for c in table if c.startswith("param_")]
+    return ", ".join(values) or "the base scenario"
+
+
+def check_holdout(plan: TunePlan, holdout: list[Scenario], holdout_table: pd.DataFrame) -> None:
+    """Refuse a held-out set that shares a member with the tuning set.
+
+    The held-out members are, by the study's definition, members the tuning never flew: a
+    score on a tuning member measures the search, not how the tuned gains generalise. Members
+    are compared as whole scenarios (their fingerprints: plant, environment, seed, ...).
+
+    Raises
+    ------
+    TuneError
+        Naming ``study.holdout`` and ``study.tune.robustness`` and the shared members.
     """
-    folder = Path(out) / spec.name
-    rows: list[dict[str, Any]] = []
-    tuned_runs: dict[str, TuneResult] = {}
+    tuning = {m.fingerprint(): i for i, m in enumerate(plan.members)}
+    shared = [
+        (h, tuning[m.fingerprint()]) for h, m in enumerate(holdout) if m.fingerprint() in tuning
+    ]
+    if not shared:
+        return
+    if len(shared) == len(holdout) == len(tuning):
+        problem = (
+            f"the held-out set is the tuning set (study.tune.robustness): the same "
+            f"{len(holdout)} member(s), so the held-out scores would be tuning scores"
+        )
+    else:
+        pairs = "; ".join(
+            f"held-out member {h} ({_label(holdout_table, h)}) is tuning member {t}"
+            for h, t in shared[:3]
+        )
+        more = f" and {len(shared) - 3} more" if len(shared) > 3 else ""
+        problem = (
+            f"{len(shared)} of the {len(holdout)} held-out member(s) are in the tuning set "
+            f"(study.tune.robustness): {pairs}{more}"
+        )
+    raise TuneError(
+        "study",
+        [
+            FieldProblem(
+                "study.holdout",
+                problem,
+                "held-out members the tuning does not fly: other draws (another seed), other "
+                "values, or another range than study.tune.robustness",
+            )
+        ],
+    )
+
+
+def plan_study(spec: StudySpec, base: Scenario) -> tuple[TuneSpec, dict[str, TunePlan]]:
+    """The shared tuning spec and every controller's tuning plan, all checked.
+
+    Raises
+    ------
+    TuneError
+        For a tuning spec or controller parameters the schema refuses, and for a held-out set
+        that shares members with the tuning set (:func:`check_holdout`).
+    """
     try:
         shared = TuneSpec.model_validate({**spec.tune, "params": {}})
     except ValidationError as exc:
@@ -154,6 +207,7 @@ def run_study(
         raise TuneError(
             "study.tune", [FieldProblem(p.location, p.problem, p.allowed) for p in problems]
         ) from None
+    plans = {}
     for preset, params in spec.controllers.items():
         tune_spec = merge_spec(shared, name=f"{spec.name}-{preset}", controller=preset)
         try:
@@ -164,54 +218,141 @@ def run_study(
                 f"study.controllers.{preset}",
                 [FieldProblem(p.location, p.problem, p.allowed) for p in problems],
             ) from None
-        plan = build_tune(tune_spec, base)
-        if announce is not None:
-            announce(
-                f"{preset}: {len(plan.parameters)} parameter(s), "
-                f"{plan.generations} generation(s) of {plan.sims_per_generation} simulations"
-            )
-        callback = progress(preset, plan) if progress is not None else None
-        result = run_tune(plan, folder, progress=callback, **options)
-        tuned_runs[preset] = result
-        holdout, _ = _members(spec.holdout, plan.base)
-        variants = {"preset": plan.controller}
-        if result.best is not None:
-            variants["tuned"] = result.best["controller"]
-        for variant, controller in variants.items():
-            for set_name, members in (("tuning", plan.members), ("holdout", holdout)):
-                summary = _flights(plan, controller, members)
-                score = score_summary(plan, summary, controller)
-                row = {
-                    "controller": preset,
-                    "type": controller["type"],
-                    "variant": variant,
-                    "set": set_name,
-                    "members": len(members),
-                    "objective": score["objective"],
-                    "feasible": score["feasible"],
-                }
-                table_plan = _table_plan(plan)
-                values = score_summary(table_plan, summary, controller)["aggregates"]
-                row.update({column: values[agg] for column, agg in TABLE})
-                if variant == "tuned":
-                    row["tuned"] = json.dumps(result.best["values"])
-                rows.append(row)
-    table = pd.DataFrame(rows)
-    write_parquet(table, folder / "comparison.parquet")
-    write_text(markdown_table(table, spec, shared), folder / "comparison.md")
-    write_json(
-        {
-            "kind": "tune_study",
+        plans[preset] = build_tune(tune_spec, base)
+    for plan in plans.values():
+        check_holdout(plan, *_members(spec.holdout, plan.base))
+    return shared, plans
+
+
+def study_fingerprint(spec: StudySpec, base: Scenario) -> str:
+    """Of the study block and the base scenario: a study folder holds one study."""
+    return digest({"study": spec.model_dump(mode="json"), "base": base.fingerprint()})
+
+
+def run_study(
+    spec: StudySpec,
+    base: Scenario,
+    out: str | Path = "results",
+    *,
+    max_memory: int = DEFAULT_MAX_MEMORY,
+    max_sims: int | None = None,
+    launch: LaunchSpec | Launcher | None = None,
+    progress: Callable[[str, TunePlan], Callable[[int, float], None] | None] | None = None,
+    announce: Callable[[str], None] | None = None,
+) -> pd.DataFrame:
+    """Tune every controller of the study alike, evaluate presets and tuned controllers.
+
+    Parameters
+    ----------
+    spec, base
+        From :func:`load_study`.
+    out : path
+        Parent folder; the study goes to ``out/<study name>/`` (one tuning folder per
+        controller inside, each resumable as ``quadsim tune`` runs are). The study folder is
+        a resumable job of its own (:mod:`.runner`): locked while it runs, its manifest holds
+        the study's fingerprint and recorded options.
+    max_memory, max_sims
+        Passed to :func:`quadsim.experiments.tuning.run_tune`.
+    launch : LaunchSpec or Launcher, optional
+        Where the chunks of every generation, and the flights of the comparison, run (one
+        launcher for the whole study; default this process).
+    progress : callable, optional
+        ``progress(controller, plan)`` returns the progress callback of that tuning run.
+    announce : callable, optional
+        Called with a line as each controller starts.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The comparison table (also written as ``comparison.parquet`` and ``comparison.md``).
+
+    Raises
+    ------
+    TuneError
+        See :func:`plan_study`; and a study folder that holds another study, a damaged
+        manifest, or is being run by another process.
+    """
+    shared, plans = plan_study(spec, base)
+    options = {"max_memory": int(max_memory), "max_sims": max_sims}
+    with open_job(
+        STUDY,
+        Path(out) / spec.name,
+        fingerprint=study_fingerprint(spec, base),
+        options=options,
+        launch=launch,
+    ) as job:
+        manifest = {
+            **(job.stored or {}),
             "name": spec.name,
             "study": spec.model_dump(mode="json"),
             "base_scenario": base.resolved(),
-            "tuning_folders": {k: str(v.folder) for k, v in tuned_runs.items()},
-            "best": {k: (v.best or {}).get("values") for k, v in tuned_runs.items()},
+            "fingerprint": study_fingerprint(spec, base),
+            "options": options,
+            "executor": job.launcher.description,
             "provenance": provenance(),
-        },
-        folder / "manifest.json",
-    )
+            "status": "running",
+        }
+        job.save(manifest)
+        rows: list[dict[str, Any]] = []
+        tuned_runs: dict[str, TuneResult] = {}
+        for preset, plan in plans.items():
+            if announce is not None:
+                announce(
+                    f"{preset}: {len(plan.parameters)} parameter(s), "
+                    f"{plan.generations} generation(s) of {plan.sims_per_generation} simulations"
+                )
+            callback = progress(preset, plan) if progress is not None else None
+            result = run_tune(
+                plan,
+                job.folder,
+                max_memory=max_memory,
+                max_sims=max_sims,
+                launch=job.launcher,
+                progress=callback,
+            )
+            tuned_runs[preset] = result
+            rows += _compare(spec, preset, plan, result, job.launcher)
+        table = pd.DataFrame(rows)
+        write_parquet(table, job.folder / "comparison.parquet")
+        write_text(markdown_table(table, spec, shared), job.folder / "comparison.md")
+        manifest.update(
+            status="complete",
+            tuning_folders={k: str(v.folder) for k, v in tuned_runs.items()},
+            best={k: (v.best or {}).get("values") for k, v in tuned_runs.items()},
+        )
+        job.save(manifest)
     return table
+
+
+def _compare(
+    spec: StudySpec, preset: str, plan: TunePlan, result: TuneResult, launcher: Launcher
+) -> list[dict[str, Any]]:
+    """The comparison rows of one controller: preset and tuned, on tuning and held-out members."""
+    holdout, _ = _members(spec.holdout, plan.base)
+    variants = {"preset": plan.controller}
+    if result.best is not None:
+        variants["tuned"] = result.best["controller"]
+    table_plan = _table_plan(plan)
+    rows = []
+    for variant, controller in variants.items():
+        for set_name, members in (("tuning", plan.members), ("holdout", holdout)):
+            summary = fly_members([m.resolved() for m in members], controller, launcher)
+            score = score_summary(plan, summary, controller)
+            row = {
+                "controller": preset,
+                "type": controller["type"],
+                "variant": variant,
+                "set": set_name,
+                "members": len(members),
+                "objective": score["objective"],
+                "feasible": score["feasible"],
+            }
+            values = score_summary(table_plan, summary, controller)["aggregates"]
+            row.update({column: values[agg] for column, agg in TABLE})
+            if variant == "tuned":
+                row["tuned"] = json.dumps(result.best["values"])
+            rows.append(row)
+    return rows
 
 
 def _table_plan(plan: TunePlan) -> TunePlan:

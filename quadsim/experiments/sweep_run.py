@@ -153,7 +153,7 @@ def run_sweep(
     scheduler: str | None = None,
     scheduler_file: str | None = None,
     scheduler_timeout: float = DEFAULT_CONNECT_TIMEOUT,
-    launcher: Launcher | None = None,
+    launch: LaunchSpec | Launcher | None = None,
     timeseries: bool = False,
     decimation: int | None = None,
     progress: SweepProgress | None = None,
@@ -176,8 +176,9 @@ def run_sweep(
         workers end when this process ends, however it ends; ``dask`` submits them to a Dask
         distributed cluster at ``scheduler`` (address) or ``scheduler_file``, waiting at most
         ``scheduler_timeout`` seconds for it (:mod:`.launch`). Only this process writes files.
-    launcher : Launcher, optional
-        An open launcher to use instead (the executor options are then ignored).
+    launch : LaunchSpec or Launcher, optional
+        Where the chunks run, given whole (the four executor options are then ignored); an
+        open launcher is left open.
     timeseries : bool
         Also write decimated time series (every ``decimation`` steps; default the base
         scenario's ``output.decimation``) as a dataset partitioned by controller.
@@ -213,7 +214,8 @@ def run_sweep(
     """
     start = time.perf_counter()
     every = (decimation or plan.base.output.decimation) if timeseries else None
-    launch = launcher or LaunchSpec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
+    if launch is None:
+        launch = LaunchSpec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
     with open_job(
         SWEEP,
         Path(out) / plan.folder_name(),

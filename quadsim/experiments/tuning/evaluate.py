@@ -21,7 +21,7 @@ from ..launch import InProcess, Launcher
 from ..objectives import aggregate_values
 from .plan import TunePlan
 
-__all__ = ["Evaluator", "TuneProgress", "fly_members"]
+__all__ = ["Evaluator", "TuneProgress", "fly_members", "generation_chunks"]
 
 
 TuneProgress = Callable[[int, float], None]  # (simulations done, best feasible objective)
@@ -219,3 +219,12 @@ def fly_members(
     for m, (summary, _, _) in launcher.results(run_chunk, jobs):
         rows[m] = summary.drop(columns="backend")
     return pd.concat([rows[m] for m in sorted(rows)], ignore_index=True)
+
+
+def generation_chunks(plan: TunePlan, max_memory: int, max_sims: int | None = None) -> int:
+    """How many chunks one generation of ``plan`` is simulated in.
+
+    Every candidate flies the members with the same controller type, so a generation costs
+    what ``population`` copies of the members cost (:func:`..chunks.plan_chunks`).
+    """
+    return len(plan_chunks(plan.members * plan.spec.population, max_memory, max_sims))
