@@ -39,10 +39,22 @@ app = typer.Typer(
 )
 
 
-console = Console()
+class _Console(Console):
+    """A rich console that leaves a closed pipe to the entry point (:mod:`quadsim.__main__`).
+
+    rich's own handling exits 1, like a failed command; quadsim ends quietly with the status
+    of a command stopped by SIGPIPE (141) instead.
+    """
+
+    def on_broken_pipe(self) -> None:
+        self.quiet = True
+        raise BrokenPipeError("the reader of quadsim's output has gone")
 
 
-err_console = Console(stderr=True, soft_wrap=True)
+console = _Console()
+
+
+err_console = _Console(stderr=True, soft_wrap=True)
 
 
 def progress_bar(*columns, quiet: bool) -> Progress:
