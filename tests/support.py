@@ -61,6 +61,25 @@ SWEEP_BASE: dict[str, Any] = {
 }
 
 
+#: A tuning problem of a few short simulations: FBL's altitude Kp over two plant masses.
+TUNE_BASE = {
+    **SWEEP_BASE,
+    "name": "kp_short",
+    "duration": 1.0,
+    "controllers": ["fbl_paper"],
+    "disturbances": [],
+}
+TUNE_BLOCK = {
+    "controller": "fbl",
+    "params": {"kp.z": "log(30, 300)"},
+    "objective": "mean(z_itae)",
+    "robustness": {"params": {"mass": [3.0, 4.0]}},
+    "population": 5,
+    "budget": 30,
+    "tol": 0.0,
+}
+
+
 #: A short run scenario for the command tests (YAML text).
 CLI_SCENARIO = """\
 name: cli_short

@@ -300,7 +300,7 @@ def _unreachable(spec: LaunchSpec, address: str, why: str) -> LaunchError:
         [
             FieldProblem(
                 option,
-                f"no Dask scheduler answered at {address} within {spec.timeout:g} s ({why})",
+                f"no Dask scheduler answered at {address} ({why})",
                 "the address of a running `dask scheduler` (check it is started and "
                 "reachable), or a longer --scheduler-timeout",
             )
@@ -309,23 +309,48 @@ def _unreachable(spec: LaunchSpec, address: str, why: str) -> LaunchError:
 
 
 def _probe(spec: LaunchSpec, address: str) -> None:
-    """Refuse at once a TCP address where nothing listens (Dask would retry until timeout)."""
+    """Ask the scheduler who it is, within ``spec.timeout``.
+
+    Dask's own client waits for a peer that accepts the connection but never answers (a
+    stopped process, another service on the port) with no time limit, and for a refused one
+    until its 30 s connect timeout; so this asks first, with a deadline: a TCP connection
+    (refused at once if nothing listens), then the scheduler's ``identity``.
+    """
+    import asyncio
+
     from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.core import rpc
 
     try:
         scheme, location = parse_address(address)
-        if scheme != "tcp":
-            return  # tls, ucx, ...: Dask's own connection attempt decides
-        host, port = parse_host_port(location)
+        host, port = parse_host_port(location) if scheme == "tcp" else (None, None)
     except ValueError as exc:
         raise LaunchError(
             address,
             [FieldProblem("--scheduler", str(exc), "an address like tcp://HOST:8786")],
         ) from None
+    if host is not None:
+        try:
+            socket.create_connection((host, port), timeout=spec.timeout).close()
+        except OSError as exc:
+            why = exc.strerror or f"no connection within {spec.timeout:g} s"
+            raise _unreachable(spec, address, why.lower()) from None
+
+    async def identity() -> dict[str, Any]:
+        peer = rpc(address)
+        try:
+            return await peer.identity()
+        finally:
+            await peer.close_rpc()
+
     try:
-        socket.create_connection((host, port), timeout=spec.timeout).close()
-    except OSError as exc:
-        raise _unreachable(spec, address, exc.strerror or type(exc).__name__) from None
+        found = asyncio.run(asyncio.wait_for(identity(), spec.timeout))
+    except (TimeoutError, OSError):
+        raise _unreachable(spec, address, f"no answer within {spec.timeout:g} s") from None
+    except Exception as exc:  # something answered, but not as a scheduler does
+        raise _unreachable(spec, address, f"not a Dask scheduler: {exc}") from None
+    if not isinstance(found, dict) or found.get("type") != "Scheduler":
+        raise _unreachable(spec, address, "the peer is not a Dask scheduler")
 
 
 class DaskCluster(Launcher):
@@ -351,10 +376,8 @@ class DaskCluster(Launcher):
         _probe(spec, address)
         try:
             self._client = Client(address, timeout=spec.timeout, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError) as exc:  # it answered the probe, then went away
             raise _unreachable(spec, address, str(exc)) from None
-        except Exception as exc:  # something answered, but not as a scheduler does
-            raise _unreachable(spec, address, f"not a Dask scheduler: {exc}") from None
         try:
             self._client.wait_for_workers(1, timeout=spec.timeout)
         except (OSError, TimeoutError):

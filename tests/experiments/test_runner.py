@@ -9,30 +9,12 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
-from support import SWEEP_BASE, invoke
+from support import SWEEP_BASE, TUNE_BASE, TUNE_BLOCK, invoke
 
 from quadsim.experiments.runner import FORMAT_VERSION, manifest_format
 from quadsim.experiments.study import StudySpec, plan_study, run_study
 from quadsim.experiments.tuning import TuneError, TuneSpec, build_tune, run_tune
 from quadsim.schema import scenario_from_dict
-
-#: A tuning problem of a few short simulations: FBL's altitude Kp over two plant masses.
-TUNE_BASE = {
-    **SWEEP_BASE,
-    "name": "kp_short",
-    "duration": 1.0,
-    "controllers": ["fbl_paper"],
-    "disturbances": [],
-}
-TUNE_BLOCK = {
-    "controller": "fbl",
-    "params": {"kp.z": "log(30, 300)"},
-    "objective": "mean(z_itae)",
-    "robustness": {"params": {"mass": [3.0, 4.0]}},
-    "population": 5,
-    "budget": 30,
-    "tol": 0.0,
-}
 
 
 @pytest.fixture
