@@ -21,7 +21,7 @@ import resource
 import tempfile
 import time
 
-from quadsim.cli.render import chunk_plan_summary
+from quadsim.experiments.sweep_run import plan_line
 from quadsim.experiments.chunks import parse_memory
 from quadsim.experiments.sweep import SweepSpec, expand
 from quadsim.experiments.sweep_run import run_sweep
@@ -59,7 +59,7 @@ def main() -> None:
         scenario_from_dict(base(args.duration, args.dt)),
     )
     budget = parse_memory(args.max_memory)
-    print(chunk_plan_summary(plan, budget // max(1, args.workers), None))
+    print(plan_line(plan, budget // max(1, args.workers), None, args.workers))
     steps = sum(s.n_steps * len(s.controllers) for s in plan.scenarios)
 
     runs = [("local", {"workers": args.workers})]

@@ -126,7 +126,8 @@ def sweep(
         raise typer.Exit(code=2) from None
     launch = launch_spec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
     if dry_run:
-        line = plan_line(plan, budget // max(1, workers), chunk_points)
+        slots = workers if executor == "local" else 1  # a cluster's size is not asked here
+        line = plan_line(plan, budget // slots, chunk_points, slots)
         table = Table(title=f"{spec.name}: {plan.n_points} points")
         for column in plan.points.columns:
             table.add_column(column, justify="right")

@@ -128,9 +128,12 @@ def chunk_line(plan: SweepPlan, chunks: dict[int, list[int]], done: set[int], bu
     )
 
 
-def plan_line(plan: SweepPlan, max_memory: int, max_points: int | None = None) -> str:
-    """One line for a plan not yet run: points, runs, chunks and the largest chunk's memory."""
-    chunks = dict(enumerate(plan_chunks(plan.scenarios, max_memory, max_points)))
+def plan_line(
+    plan: SweepPlan, max_memory: int, max_points: int | None = None, slots: int = 1
+) -> str:
+    """One line for a plan not yet run: points, runs, chunks and the largest chunk's memory
+    (``slots``: the workers the chunks will run on)."""
+    chunks = _plan_remaining(plan, {}, set(), max_memory, max_points, slots)
     return chunk_line(plan, chunks, set(), max_memory)
 
 
@@ -223,9 +226,9 @@ def run_sweep(
         options=_output_options(timeseries, every),
         launch=launch,
     ) as job:
-        slots = job.launcher.slots
         # Local workers share this machine's memory; a Dask worker holds its own chunk.
-        budget = max_memory // slots if job.launcher.shares_memory else max_memory
+        slots = job.launcher.slots if job.launcher.shares_memory else 1
+        budget = max_memory // slots
         return _run(plan, job, budget, max_points, every, progress, announce, start)
 
 
@@ -247,20 +250,31 @@ def _new_manifest(plan: SweepPlan, options: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+#: Chunks per parallel slot of a launcher when ``max_points`` is not given: a sweep that fits
+#: the memory budget in one chunk is still split so that every worker has work, and in more
+#: chunks than workers so that one slow chunk at the end keeps the others idle only briefly.
+CHUNKS_PER_SLOT = 4
+
+
 def _plan_remaining(
     plan: SweepPlan,
     stored: dict[int, list[int]],
     done: set[int],
     budget: int,
     max_points: int | None,
+    slots: int = 1,
 ) -> dict[int, list[int]]:
-    """The chunks of this call: the done ones, and the points still to run under ``budget``.
+    """The chunks of this call: the done ones, and the points still to run under ``budget``
+    (and, with several ``slots`` and no ``max_points``, in at least ``CHUNKS_PER_SLOT`` chunks
+    per slot).
 
     The plan of the manifest is kept where it is the same, so an unchanged resume writes the
     chunks of an uninterrupted run.
     """
     done_points = {p for i in done for p in stored[i]}
     pending = [p for p in range(plan.n_points) if p not in done_points]
+    if max_points is None and slots > 1 and pending:
+        max_points = -(-len(pending) // (CHUNKS_PER_SLOT * slots))
     fresh = [
         [pending[k] for k in chunk]
         for chunk in plan_chunks([plan.scenarios[p] for p in pending], budget, max_points)
@@ -295,7 +309,8 @@ def _run(
         frame = _completed(folder, i, pts)
         if frame is not None:
             frames[i] = frame
-    chunks = _plan_remaining(plan, stored, set(frames), budget, max_points)
+    slots = job.launcher.slots
+    chunks = _plan_remaining(plan, stored, set(frames), budget, max_points, slots)
     for i in {*stored, *chunks} - set(frames):
         _discard_chunk_files(folder, i)
     manifest["chunks"] = [

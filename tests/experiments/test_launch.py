@@ -183,3 +183,24 @@ def test_tuning_and_study_on_dask_equal_local(local_tuning, tmp_path, processes)
     for name in ("comparison.parquet", "comparison.md"):
         local_bytes = (tmp_path / "study-local" / "tiny" / name).read_bytes()
         assert (tmp_path / "study-dask" / "tiny" / name).read_bytes() == local_bytes
+
+
+def test_a_sweep_is_split_so_that_every_worker_has_chunks(tmp_path):
+    """Sixteen points fit one chunk of the memory budget; on two workers they are split into
+    CHUNKS_PER_SLOT chunks per worker (and the summary is the in-process one, to round-off)."""
+    from quadsim.experiments.sweep import SweepSpec, expand
+    from quadsim.experiments.sweep_run import CHUNKS_PER_SLOT, plan_line, run_sweep
+
+    plan = expand(
+        SweepSpec(name="split", params={"beta": "linspace(0.2,0.8,16)"}),
+        scenario_from_dict({**SWEEP_BASE, "duration": 0.5, "disturbances": []}),
+    )
+    alone = run_sweep(plan, tmp_path / "alone")
+    pooled = run_sweep(plan, tmp_path / "pool", launch=LaunchSpec(workers=2))
+    assert alone.chunks_run == 1
+    assert pooled.chunks_run == 2 * CHUNKS_PER_SLOT == 8
+    assert "in 8 chunk(s)" in plan_line(plan, 2**30, None, slots=2)
+    numbers = alone.summary.select_dtypes("number").columns.drop("chunk")
+    pd.testing.assert_frame_equal(
+        pooled.summary[numbers], alone.summary[numbers], check_exact=False, rtol=1e-12
+    )

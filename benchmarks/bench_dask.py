@@ -1,0 +1,318 @@
+"""Parallel efficiency of a real Dask cluster: two single-thread workers against one local thread.
+
+The script starts a ``dask scheduler`` and two ``dask worker --nthreads 1 --nworkers 1``
+processes on 127.0.0.1 (and stops them at the end, however it ends), then times the same job
+run locally on one thread and on the cluster, interleaved (local, dask, dask, local, ...) so
+that a change of the machine's load hits both alike::
+
+    efficiency = T(local, 1 thread) / (2 x T(dask, 2 workers))
+
+The job is a sweep of a FOSMC hover step (one lane per point), or with ``--tune`` a tuning run
+of FBL's altitude gains over a robustness set; both run through the same runner and launcher as
+``quadsim sweep`` / ``quadsim tune`` do. The workers get ``QUADSIM_NUM_THREADS=1`` and
+``NUMBA_NUM_THREADS=1`` and this process's numba cache folder (``QUADSIM_CACHE_DIR``), and a
+first, untimed run on each side loads the compiled loop there (it is reported as the cold
+start). Besides the wall times the script reports what the efficiency is lost to: the
+chunks' own compute time summed over the workers (from the manifest), the driver's CPU time
+while the cluster ran (decorating and writing chunks, serialising scenarios), and the load
+average of the machine during each run.
+
+Run::
+
+    .venv/bin/python benchmarks/bench_dask.py                         # sweep, 3 repeats
+    .venv/bin/python benchmarks/bench_dask.py --points 256 --duration 10 --repeats 5
+    .venv/bin/python benchmarks/bench_dask.py --tune --repeats 3
+
+Prints one line per run and the efficiency range, and writes them with the command, commit,
+machine and date to ``docs/results/bench_dask.json`` (``--json PATH`` elsewhere, ``--json ''``
+not at all).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _quiet_env() -> dict[str, str]:
+    """One thread everywhere: the compiled loop, numba's own pool and the BLAS."""
+    from quadsim.foundation.jit import cache_dir
+
+    env = dict(os.environ)
+    env.update(
+        QUADSIM_NUM_THREADS="1",
+        NUMBA_NUM_THREADS="1",
+        OMP_NUM_THREADS="1",
+        OPENBLAS_NUM_THREADS="1",
+        MKL_NUM_THREADS="1",
+    )
+    folder = cache_dir()
+    if folder is not None:
+        env["QUADSIM_CACHE_DIR"] = str(folder)  # the driver's warm cache
+    return env
+
+
+@contextmanager
+def loopback_cluster(workers: int, folder: Path):
+    """A ``dask scheduler`` and ``workers`` single-thread ``dask worker`` processes on
+    127.0.0.1; yields the scheduler file. Every process is stopped on the way out."""
+    dask = shutil.which("dask", path=str(Path(sys.executable).parent)) or "dask"
+    scheduler_file = folder / "scheduler.json"
+    log = open(folder / "cluster.log", "w")  # noqa: SIM115 - closed below
+    env = _quiet_env()
+    common = {"env": env, "stdout": log, "stderr": subprocess.STDOUT, "start_new_session": True}
+    procs = [
+        subprocess.Popen(
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+             "--scheduler-file", str(scheduler_file)],
+            **common,
+        )  # fmt: skip
+    ]
+    try:
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists():
+            if time.monotonic() > deadline or procs[0].poll() is not None:
+                raise RuntimeError(f"the scheduler did not start; see {folder / 'cluster.log'}")
+            time.sleep(0.1)
+        for _ in range(workers):
+            procs.append(
+                subprocess.Popen(
+                    [dask, "worker", "--scheduler-file", str(scheduler_file), "--nthreads", "1",
+                     "--nworkers", "1", "--host", "127.0.0.1", "--no-dashboard"],
+                    **common,
+                )  # fmt: skip
+            )
+        from distributed import Client
+
+        with Client(scheduler_file=str(scheduler_file), timeout=60) as client:
+            client.wait_for_workers(workers, timeout=120)
+        yield scheduler_file
+    finally:
+        for proc in reversed(procs):
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGTERM)
+        for proc in procs:
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+        log.close()
+
+
+def sweep_job(args: argparse.Namespace):
+    """The sweep, as ``run(launch, out) -> (wall s, chunk compute s, chunks)``."""
+    from quadsim.experiments.sweep import SweepSpec, expand
+    from quadsim.experiments.sweep_run import run_sweep
+    from quadsim.schema import scenario_from_dict
+
+    base = {
+        "name": "bench_dask",
+        "duration": args.duration,
+        "dt": args.dt,
+        "vehicle": "paper_2kg",
+        "plant": {"mass": 4.0},
+        "trajectory": {
+            "type": "hover",
+            "position": [0.0, 0.0, 2.0],
+            "step": {"time": 1.0, "position": [1.0, 0.0, 3.0], "transition_time": 1.0},
+        },
+        "controllers": ["fosmc_paper"],
+    }
+    spec = SweepSpec(name="bench_dask", params={"beta": f"linspace(0.05,0.95,{args.points})"})
+    plan = expand(spec, scenario_from_dict(base))
+    steps = sum(s.n_steps * len(s.controllers) for s in plan.scenarios)
+
+    def run(launch, out: Path) -> tuple[float, float, int]:
+        start = time.perf_counter()
+        result = run_sweep(plan, out, max_points=args.chunk_points, launch=launch)
+        wall = time.perf_counter() - start
+        return wall, result.manifest["chunk_time_s"], result.chunks_run
+
+    label = (
+        f"sweep: {plan.n_points} points x {plan.scenarios[0].n_steps} steps of FOSMC "
+        f"({steps:,} vehicle-steps), chunks of {args.chunk_points or 'auto'} points"
+    )
+    return run, label
+
+
+def tune_job(args: argparse.Namespace):
+    """The tuning run, as ``run(launch, out) -> (wall s, simulation s, batches)``."""
+    from quadsim.experiments.tuning import TuneSpec, build_tune, run_tune
+    from quadsim.schema import scenario_from_dict
+
+    base = {
+        "name": "bench_tune",
+        "duration": args.duration,
+        "dt": args.dt,
+        "vehicle": "paper_2kg",
+        "plant": {"mass": 4.0},
+        "trajectory": {
+            "type": "hover",
+            "position": [0.0, 0.0, 2.0],
+            "step": {"time": 1.0, "position": [1.0, 0.0, 3.0], "transition_time": 1.0},
+        },
+        "controllers": ["fbl_paper"],
+    }
+    members = args.members
+    spec = TuneSpec(
+        name="bench_tune",
+        controller="fbl",
+        params={"kp.z": "log(30, 300)", "kd.z": "linear(5, 40)"},
+        objective="mean(z_itae)",
+        robustness={"params": {"mass": f"linspace(2.5, 5, {members})"}},
+        population=args.population,
+        budget=args.population * members * args.generations,
+        tol=0.0,
+    )
+    plan = build_tune(spec, scenario_from_dict(base))
+
+    def run(launch, out: Path) -> tuple[float, float, int]:
+        start = time.perf_counter()
+        result = run_tune(plan, out, max_sims=args.chunk_sims, launch=launch, plot=False)
+        wall = time.perf_counter() - start
+        timing = result.manifest["timing"]
+        return wall, timing["simulation_s"], result.manifest["batches"]
+
+    label = (
+        f"tune: {args.generations} generations of {args.population} candidates x {members} "
+        f"members ({plan.base.n_steps} steps each), chunks of {args.chunk_sims or 'all'} sims"
+    )
+    return run, label
+
+
+def _machine() -> dict[str, Any]:
+    model = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "platform": platform.platform(),
+        "cpu": model,
+        "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "python": platform.python_version(),
+    }
+
+
+def _commit() -> str:
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+    except OSError:
+        return "unknown"
+    return head + ("-dirty" if dirty else "")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tune", action="store_true", help="a tuning run instead of a sweep")
+    parser.add_argument("--points", type=int, default=256, help="sweep points")
+    parser.add_argument("--duration", type=float, default=10.0, help="scenario length [s]")
+    parser.add_argument("--dt", type=float, default=0.001, help="[s]")
+    parser.add_argument("--chunk-points", type=int, default=None, help="sweep: points/chunk")
+    parser.add_argument("--population", type=int, default=16, help="tune: candidates")
+    parser.add_argument("--members", type=int, default=4, help="tune: robustness members")
+    parser.add_argument("--generations", type=int, default=8, help="tune: generations")
+    parser.add_argument("--chunk-sims", type=int, default=16, help="tune: simulations/chunk")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--workers", type=int, default=2, help="Dask workers (1 thread each)")
+    parser.add_argument("--json", default=str(ROOT / "docs" / "results" / "bench_dask.json"))
+    args = parser.parse_args()
+
+    from quadsim.experiments.launch import LaunchSpec
+    from quadsim.simulation import loop
+
+    loop.set_threads(1)  # the local reference: one thread
+    run, label = (tune_job if args.tune else sweep_job)(args)
+    print(label, flush=True)
+    runs: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="bench-dask-") as tmp:
+        tmp_path = Path(tmp)
+        with loopback_cluster(args.workers, tmp_path) as scheduler_file:
+            dask = LaunchSpec("dask", scheduler_file=str(scheduler_file), timeout=30)
+            local = LaunchSpec()
+            cold = {}
+            for name, launch in (("local", local), ("dask", dask)):
+                cold[name] = run(launch, tmp_path / f"cold-{name}")[0]
+            print(f"cold start (first run, untimed): local {cold['local']:.2f} s, "
+                  f"dask {cold['dask']:.2f} s", flush=True)  # fmt: skip
+            for rep in range(args.repeats):
+                order = (("local", local), ("dask", dask))
+                for name, launch in order if rep % 2 == 0 else order[::-1]:
+                    load = os.getloadavg()[0]
+                    cpu = time.process_time()
+                    wall, compute, pieces = run(launch, tmp_path / f"{name}-{rep}")
+                    entry = {
+                        "repeat": rep,
+                        "executor": name,
+                        "wall_s": round(wall, 3),
+                        "compute_s": round(compute, 3),
+                        "pieces": pieces,
+                        "driver_cpu_s": round(time.process_time() - cpu, 3),
+                        "load_before": round(load, 2),
+                        "load_after": round(os.getloadavg()[0], 2),
+                    }
+                    runs.append(entry)
+                    print(
+                        f"repeat {rep} {name:>5}: wall {wall:6.2f} s, compute {compute:6.2f} s "
+                        f"in {pieces} piece(s), driver CPU {entry['driver_cpu_s']:.2f} s, "
+                        f"load {load:.1f} -> {entry['load_after']:.1f}",
+                        flush=True,
+                    )
+    efficiencies = []
+    for rep in range(args.repeats):
+        wall = {r["executor"]: r["wall_s"] for r in runs if r["repeat"] == rep}
+        efficiencies.append(wall["local"] / (args.workers * wall["dask"]))
+    print(
+        "efficiency T(local, 1 thread) / (2 x T(dask, 2 workers)): "
+        + ", ".join(f"{e:.1%}" for e in efficiencies)
+        + f" (min {min(efficiencies):.1%}, median {sorted(efficiencies)[len(efficiencies) // 2]:.1%}"
+        f", max {max(efficiencies):.1%})"
+    )
+    if args.json:
+        record = {
+            "command": " ".join(["python", "benchmarks/bench_dask.py", *sys.argv[1:]]),
+            "commit": _commit(),
+            "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "machine": _machine(),
+            "job": label,
+            "cold_start_s": {k: round(v, 3) for k, v in cold.items()},
+            "runs": runs,
+            "efficiency": [round(e, 4) for e in efficiencies],
+        }
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        existing = json.loads(path.read_text()) if path.exists() else {}
+        key = "tune" if args.tune else "sweep"
+        existing[key] = record
+        path.write_text(json.dumps(existing, indent=2, sort_keys=True) + "\n")
+        print(f"written: {path} ({key})")
+
+
+if __name__ == "__main__":
+    main()
