@@ -77,8 +77,17 @@ def loopback_cluster(workers: int, folder: Path):
     common = {"env": env, "stdout": log, "stderr": subprocess.STDOUT, "start_new_session": True}
     procs = [
         subprocess.Popen(
-            [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(scheduler_file)],
+            [
+                dask,
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                str(scheduler_file),
+            ],
             **common,
         )  # fmt: skip
     ]
@@ -91,8 +100,19 @@ def loopback_cluster(workers: int, folder: Path):
         for _ in range(workers):
             procs.append(
                 subprocess.Popen(
-                    [dask, "worker", "--scheduler-file", str(scheduler_file), "--nthreads", "1",
-                     "--nworkers", "1", "--host", "127.0.0.1", "--no-dashboard"],
+                    [
+                        dask,
+                        "worker",
+                        "--scheduler-file",
+                        str(scheduler_file),
+                        "--nthreads",
+                        "1",
+                        "--nworkers",
+                        "1",
+                        "--host",
+                        "127.0.0.1",
+                        "--no-dashboard",
+                    ],
                     **common,
                 )  # fmt: skip
             )
@@ -288,11 +308,11 @@ def main() -> None:
     for rep in range(args.repeats):
         wall = {r["executor"]: r["wall_s"] for r in runs if r["repeat"] == rep}
         efficiencies.append(wall["local"] / (args.workers * wall["dask"]))
+    median = sorted(efficiencies)[len(efficiencies) // 2]
     print(
         "efficiency T(local, 1 thread) / (2 x T(dask, 2 workers)): "
         + ", ".join(f"{e:.1%}" for e in efficiencies)
-        + f" (min {min(efficiencies):.1%}, median {sorted(efficiencies)[len(efficiencies) // 2]:.1%}"
-        f", max {max(efficiencies):.1%})"
+        + f" (min {min(efficiencies):.1%}, median {median:.1%}, max {max(efficiencies):.1%})"
     )
     if args.json:
         record = {

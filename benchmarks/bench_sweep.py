@@ -21,10 +21,9 @@ import resource
 import tempfile
 import time
 
-from quadsim.experiments.sweep_run import plan_line
 from quadsim.experiments.chunks import parse_memory
 from quadsim.experiments.sweep import SweepSpec, expand
-from quadsim.experiments.sweep_run import run_sweep
+from quadsim.experiments.sweep_run import plan_line, run_sweep
 from quadsim.schema import scenario_from_dict
 
 
