@@ -45,6 +45,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from bench_sweep import base as hover_step  # the sweep benchmark's FOSMC hover step
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -66,10 +68,27 @@ def _quiet_env() -> dict[str, str]:
     return env
 
 
+def group_cpu(groups: list[int]) -> float:
+    """CPU time (user + system) of every live process in the process ``groups`` [s] (Linux)."""
+    ticks = os.sysconf("SC_CLK_TCK")
+    total = 0
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) in groups:  # pgrp; utime and stime are fields 14 and 15
+            total += int(fields[11]) + int(fields[12])
+    return total / ticks
+
+
 @contextmanager
 def loopback_cluster(workers: int, folder: Path):
     """A ``dask scheduler`` and ``workers`` single-thread ``dask worker`` processes on
-    127.0.0.1; yields the scheduler file. Every process is stopped on the way out."""
+    127.0.0.1; yields the scheduler file and the process groups (the scheduler's first).
+    Every process is stopped on the way out."""
     dask = shutil.which("dask", path=str(Path(sys.executable).parent)) or "dask"
     scheduler_file = folder / "scheduler.json"
     log = open(folder / "cluster.log", "w")  # noqa: SIM115 - closed below
@@ -120,7 +139,7 @@ def loopback_cluster(workers: int, folder: Path):
 
         with Client(scheduler_file=str(scheduler_file), timeout=60) as client:
             client.wait_for_workers(workers, timeout=120)
-        yield scheduler_file
+        yield scheduler_file, [proc.pid for proc in procs]
     finally:
         for proc in reversed(procs):
             if proc.poll() is None:
@@ -140,19 +159,7 @@ def sweep_job(args: argparse.Namespace):
     from quadsim.experiments.sweep_run import run_sweep
     from quadsim.schema import scenario_from_dict
 
-    base = {
-        "name": "bench_dask",
-        "duration": args.duration,
-        "dt": args.dt,
-        "vehicle": "paper_2kg",
-        "plant": {"mass": 4.0},
-        "trajectory": {
-            "type": "hover",
-            "position": [0.0, 0.0, 2.0],
-            "step": {"time": 1.0, "position": [1.0, 0.0, 3.0], "transition_time": 1.0},
-        },
-        "controllers": ["fosmc_paper"],
-    }
+    base = {**hover_step(args.duration, args.dt), "name": "bench_dask"}
     spec = SweepSpec(name="bench_dask", params={"beta": f"linspace(0.05,0.95,{args.points})"})
     plan = expand(spec, scenario_from_dict(base))
     steps = sum(s.n_steps * len(s.controllers) for s in plan.scenarios)
@@ -175,19 +182,8 @@ def tune_job(args: argparse.Namespace):
     from quadsim.experiments.tuning import TuneSpec, build_tune, run_tune
     from quadsim.schema import scenario_from_dict
 
-    base = {
-        "name": "bench_tune",
-        "duration": args.duration,
-        "dt": args.dt,
-        "vehicle": "paper_2kg",
-        "plant": {"mass": 4.0},
-        "trajectory": {
-            "type": "hover",
-            "position": [0.0, 0.0, 2.0],
-            "step": {"time": 1.0, "position": [1.0, 0.0, 3.0], "transition_time": 1.0},
-        },
-        "controllers": ["fbl_paper"],
-    }
+    base = {**hover_step(args.duration, args.dt), "name": "bench_tune"}
+    base["controllers"] = ["fbl_paper"]
     members = args.members
     spec = TuneSpec(
         name="bench_tune",
@@ -273,7 +269,7 @@ def main() -> None:
     runs: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="bench-dask-") as tmp:
         tmp_path = Path(tmp)
-        with loopback_cluster(args.workers, tmp_path) as scheduler_file:
+        with loopback_cluster(args.workers, tmp_path) as (scheduler_file, groups):
             dask = LaunchSpec("dask", scheduler_file=str(scheduler_file), timeout=30)
             local = LaunchSpec()
             cold = {}
@@ -286,6 +282,7 @@ def main() -> None:
                 for name, launch in order if rep % 2 == 0 else order[::-1]:
                     load = os.getloadavg()[0]
                     cpu = time.process_time()
+                    scheduler_cpu, workers_cpu = group_cpu(groups[:1]), group_cpu(groups[1:])
                     wall, compute, pieces = run(launch, tmp_path / f"{name}-{rep}")
                     entry = {
                         "repeat": rep,
@@ -294,14 +291,18 @@ def main() -> None:
                         "compute_s": round(compute, 3),
                         "pieces": pieces,
                         "driver_cpu_s": round(time.process_time() - cpu, 3),
+                        "scheduler_cpu_s": round(group_cpu(groups[:1]) - scheduler_cpu, 3),
+                        "workers_cpu_s": round(group_cpu(groups[1:]) - workers_cpu, 3),
                         "load_before": round(load, 2),
                         "load_after": round(os.getloadavg()[0], 2),
                     }
                     runs.append(entry)
                     print(
                         f"repeat {rep} {name:>5}: wall {wall:6.2f} s, compute {compute:6.2f} s "
-                        f"in {pieces} piece(s), driver CPU {entry['driver_cpu_s']:.2f} s, "
-                        f"load {load:.1f} -> {entry['load_after']:.1f}",
+                        f"in {pieces} piece(s); CPU: driver {entry['driver_cpu_s']:.2f} s, "
+                        f"workers {entry['workers_cpu_s']:.2f} s, scheduler "
+                        f"{entry['scheduler_cpu_s']:.2f} s; load {load:.1f} -> "
+                        f"{entry['load_after']:.1f}",
                         flush=True,
                     )
     efficiencies = []

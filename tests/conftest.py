@@ -9,6 +9,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+import yaml  # noqa: E402
+from support import SWEEP_BASE, TUNE_BASE, TUNE_BLOCK  # noqa: E402
 
 from quadsim.plant.model import VehicleParams  # noqa: E402
 
@@ -25,3 +27,19 @@ def paper_params() -> VehicleParams:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20250303)
+
+
+@pytest.fixture
+def sweep_file(tmp_path):
+    """:data:`support.SWEEP_BASE` as a scenario file (sweep it with ``-p``)."""
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(SWEEP_BASE))
+    return path
+
+
+@pytest.fixture
+def tune_file(tmp_path):
+    """A tuning file: :data:`support.TUNE_BASE` with the ``tune:`` block TUNE_BLOCK."""
+    path = tmp_path / "kp.yaml"
+    path.write_text(yaml.safe_dump({**TUNE_BASE, "tune": TUNE_BLOCK}))
+    return path

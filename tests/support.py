@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import copy
 import json
+import os
+import subprocess
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -165,3 +169,44 @@ def write_baseline(tmp_path: Path, frame: pd.DataFrame, rules=(), tol=None) -> P
     )
     update_baseline(frame, path)
     return path
+
+
+#: A run still going when a signal comes seconds after it started: 400 000 steps of 1 ms with
+#: 100 RK4 substeps each, about 9 s here (without substeps the two controllers, one per
+#: thread, took under 3 s, and a signal at 3 s could land after the run had ended).
+LONG_RUN: dict[str, Any] = {
+    **SWEEP_BASE,
+    "name": "long",
+    "duration": 400.0,
+    "dt": 0.001,
+    "substeps": 100,
+}
+
+
+def signal_when(
+    command: list[str], wait: Callable[[subprocess.Popen], None], sig: int
+) -> subprocess.CompletedProcess:
+    """Start ``command``, call ``wait(proc)``, send it ``sig`` and collect its end."""
+    proc = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ
+    )
+    try:
+        wait(proc)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return subprocess.CompletedProcess(command, proc.returncode, stdout, stderr)
+
+
+def until(ready: Callable[[], bool], timeout: float = 120.0) -> Callable[[subprocess.Popen], None]:
+    """A ``wait`` for :func:`signal_when`: until ``ready()`` (or the process ends, or timeout)."""
+
+    def wait(proc: subprocess.Popen) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and proc.poll() is None and not ready():
+            time.sleep(0.01)
+
+    return wait

@@ -7,7 +7,6 @@ Files that the ``run`` corpus (``tests/bad_scenarios``) cannot hold, other comma
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -19,8 +18,8 @@ from typing import Annotated, Literal
 import pytest
 import yaml
 from pydantic import Discriminator, Field, Tag, ValidationError
+from support import LONG_RUN, signal_when, summary_frame, write_baseline, write_results
 from support import SWEEP_BASE as BASE
-from support import summary_frame, write_baseline, write_results
 from typer.testing import CliRunner
 
 from quadsim.cli.app import app
@@ -458,31 +457,15 @@ def test_plot_nonexistent_says_it_does_not_exist(tmp_path):
 
 # --- 7: Ctrl-C -----------------------------------------------------------------------------
 
-#: Long enough that it still runs when the signal comes: 400 000 steps of 1 ms with 100 RK4
-#: substeps each, about 9 s here (without substeps the two controllers, one per thread, took
-#: under 3 s, and a signal at 3 s could land after the run had ended).
-LONG = {**BASE, "name": "long", "duration": 400.0, "dt": 0.001, "substeps": 100}
-
 
 def _interrupt(command: list[str], wait) -> subprocess.CompletedProcess:
-    proc = subprocess.Popen(
-        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ
-    )
-    try:
-        wait(proc)
-        assert proc.poll() is None, proc.communicate()
-        proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    return subprocess.CompletedProcess(command, proc.returncode, stdout, stderr)
+    return signal_when(command, wait, signal.SIGINT)
 
 
 @pytest.mark.parametrize("delay", [0.4, 3.0], ids=["during-imports", "while-simulating"])
 def test_ctrl_c_in_run_exits_130_with_one_line(tmp_path, delay):
     path = tmp_path / "long.yaml"
-    path.write_text(yaml.safe_dump(LONG))
+    path.write_text(yaml.safe_dump(LONG_RUN))
     out = tmp_path / "out"
     proc = _interrupt(
         [str(QUADSIM), "run", str(path), "-o", str(out), "-q"], lambda p: time.sleep(delay)

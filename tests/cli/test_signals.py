@@ -17,28 +17,14 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
-from support import SWEEP_BASE, TUNE_BASE, TUNE_BLOCK
+from support import LONG_RUN, SWEEP_BASE, TUNE_BASE, TUNE_BLOCK, signal_when, until
 
 QUADSIM = Path(sys.executable).with_name("quadsim")
 
-#: Long enough to be running when the signal comes (see test_input_errors_and_interrupts).
-LONG = {**SWEEP_BASE, "name": "long", "duration": 400.0, "dt": 0.001, "substeps": 100}
-
 
 def _terminate(command: list[str], ready: Callable[[], bool]) -> subprocess.CompletedProcess:
-    """Start ``command``, send SIGTERM once ``ready()``, and wait for it to end."""
-    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and proc.poll() is None and not ready():
-            time.sleep(0.01)
-        assert proc.poll() is None, proc.communicate()
-        proc.send_signal(signal.SIGTERM)
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    return subprocess.CompletedProcess(command, proc.returncode, stdout, stderr)
+    """Start ``command`` and send SIGTERM once ``ready()``."""
+    return signal_when(command, until(ready), signal.SIGTERM)
 
 
 def _temporaries(folder: Path) -> list[Path]:
@@ -48,7 +34,7 @@ def _temporaries(folder: Path) -> list[Path]:
 
 def test_sigterm_in_run_exits_143_with_one_line_and_no_partial_folder(tmp_path):
     path = tmp_path / "long.yaml"
-    path.write_text(yaml.safe_dump(LONG))
+    path.write_text(yaml.safe_dump(LONG_RUN))
     out = tmp_path / "out"
     started = time.monotonic()
     proc = _terminate(

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-import yaml
 from support import SWEEP_BASE, TUNE_BASE, TUNE_BLOCK, invoke
 
 from quadsim.experiments.launch import LaunchError, LaunchSpec, open_launcher
@@ -20,20 +19,6 @@ from quadsim.experiments.tuning import TuneSpec, build_tune, run_tune
 from quadsim.schema import scenario_from_dict
 
 distributed = pytest.importorskip("distributed")
-
-
-@pytest.fixture
-def sweep_file(tmp_path) -> Path:
-    path = tmp_path / "short.yaml"
-    path.write_text(yaml.safe_dump(SWEEP_BASE))
-    return path
-
-
-@pytest.fixture
-def tune_file(tmp_path) -> Path:
-    path = tmp_path / "kp.yaml"
-    path.write_text(yaml.safe_dump({**TUNE_BASE, "tune": TUNE_BLOCK}))
-    return path
 
 
 def _free_port() -> int:

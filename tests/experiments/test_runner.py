@@ -9,26 +9,12 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
-from support import SWEEP_BASE, TUNE_BASE, TUNE_BLOCK, invoke
+from support import TUNE_BASE, TUNE_BLOCK, invoke
 
 from quadsim.experiments.runner import FORMAT_VERSION, manifest_format
 from quadsim.experiments.study import StudySpec, plan_study, run_study
 from quadsim.experiments.tuning import TuneError, TuneSpec, build_tune, run_tune
 from quadsim.schema import scenario_from_dict
-
-
-@pytest.fixture
-def sweep_file(tmp_path) -> Path:
-    path = tmp_path / "short.yaml"
-    path.write_text(yaml.safe_dump(SWEEP_BASE))
-    return path
-
-
-@pytest.fixture
-def tune_file(tmp_path) -> Path:
-    path = tmp_path / "kp.yaml"
-    path.write_text(yaml.safe_dump({**TUNE_BASE, "tune": TUNE_BLOCK}))
-    return path
 
 
 def _sweep(path: Path, out: Path):
