@@ -19,6 +19,10 @@ A study file is a scenario with a ``study:`` block (``quadsim tune STUDY.yaml`` 
         samples: 16
         seed: 99
 
+The held-out members must be members the tuning does not fly: a held-out set that shares a
+member with the tuning set is refused before anything runs (:func:`check_holdout`). The study
+folder is a resumable job (:mod:`.runner`) holding a tuning folder per controller.
+
 Each controller is tuned by :func:`quadsim.experiments.tuning.run_tune` with the same objective,
 constraints, robustness set, population, budget and seed, so none gets more search than
 another. Every preset and its tuned controller are then flown on the tuning members and on the

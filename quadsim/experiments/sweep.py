@@ -42,7 +42,9 @@ chunks that exist; the manifest's fingerprint of the expanded points guards agai
 into a sweep whose base scenario or presets have changed since, and its ``options`` against a
 resume that would write other outputs (``timeseries``, ``decimation``). The remaining points are
 planned under the resuming call's memory budget. One process at a time holds the folder's lock
-(``.quadsim-sweep.lock``); it removes the temporary files a killed run left there.
+(``.quadsim-sweep.lock``); it removes the temporary files a killed run left there. That
+lifecycle is :mod:`quadsim.experiments.runner`'s, and where the chunks run
+:mod:`quadsim.experiments.launch`'s, both shared with tuning runs and studies.
 """
 
 from __future__ import annotations

@@ -19,8 +19,10 @@ A tuning run (``quadsim tune``) takes a base scenario, one of its controllers an
 
 The optimiser is :func:`scipy.optimize.differential_evolution` with ``vectorized=True`` and
 ``updating="deferred"``: it hands over a whole generation at once, and the generation times
-the robustness set is simulated as one batch (one :func:`quadsim.simulate` call, split only
-if it would exceed the memory budget). Constraints are scipy's (Lampinen's feasibility rules:
+the robustness set is simulated as one batch (split into chunks only by the memory budget and
+``max_sims``, both recorded; the chunks run at once on the launcher of
+:mod:`quadsim.experiments.launch`, in this process, a process pool or a Dask cluster, with the
+same bits wherever they run). Constraints are scipy's (Lampinen's feasibility rules:
 a feasible candidate beats an infeasible one, two infeasible ones are ranked by violation);
 a candidate whose objective is NaN (a diverged member) is infeasible. The budget is counted
 in simulations (candidates x members); it fixes the number of generations, and the search
@@ -36,7 +38,8 @@ Resuming after a kill
     vector with no stored result, and from there on it simulates as an uninterrupted run would.
     No optimiser state is pickled, so the replay is exact by construction, whatever scipy
     (or ``cma``) keeps internally. The folder's manifest holds a fingerprint of the spec and of
-    every member scenario; a resume into a folder of another spec is refused.
+    every member scenario; a resume into a folder of another spec is refused (the folder's
+    lifecycle is :mod:`quadsim.experiments.runner`'s, shared with sweeps and studies).
 
 Outputs, in ``OUT/<name>-<hash>/``::
 
