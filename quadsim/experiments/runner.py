@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from ..foundation.errors import FieldProblem, InputError
-from ..foundation.files import read_text_file
+from ..foundation.files import read_bytes
 from ..foundation.storage import FolderLock, FolderLockedError, remove_abandoned_temps, write_json
 from .launch import Launcher, LaunchSpec, open_launcher
 
@@ -50,6 +50,11 @@ FORMAT_VERSION = 1
 
 #: The manifest's file name in a job folder.
 MANIFEST = "manifest.json"
+
+#: Largest manifest read [bytes]. A manifest is quadsim's own file, not one a user writes, and
+#: a sweep's lists every point of every chunk: about 16 bytes a point, 16 MB at the largest
+#: sweep (:data:`quadsim.experiments.values.MAX_POINTS`), above the reader's cap for user files.
+MANIFEST_LIMIT = 256 * 2**20
 
 _FORMAT = re.compile(r"^quadsim-([a-z_]+)/(\d+)$")
 
@@ -267,9 +272,14 @@ def read_manifest(kind: JobKind, folder: Path) -> dict[str, Any] | None:
         )
 
     try:
-        text = read_text_file(path, kind.error, kind="JSON")
+        raw = read_bytes(path, kind.error, "JSON", limit=MANIFEST_LIMIT)
     except InputError as exc:
         raise damaged("; ".join(p.problem for p in exc.problems)) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        problem = f"is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})"
+        raise damaged(problem) from None
     if not text.strip():
         raise damaged("is empty")
     try:

@@ -69,7 +69,7 @@ DAMAGE = {
         lambda text: json.dumps({k: v for k, v in json.loads(text).items() if k != "fingerprint"}),
         "lacks fingerprint",
     ),
-    "not UTF-8": (lambda text: text.replace("}", "\udcff}", 1), "not a UTF-8 text file"),
+    "not UTF-8": (lambda text: text.replace("}", "\udcff}", 1), "is not UTF-8 text (byte 0xff"),
 }
 
 
@@ -116,6 +116,21 @@ def test_manifest_written_before_the_format_field_still_resumes(
         assert "0 chunk(s) run, 1 reused" in " ".join(again.output.split())
     else:
         assert "30 (30 from the folder)" in again.output  # replayed, nothing simulated
+
+
+def test_a_manifest_larger_than_a_user_file_is_read(tmp_path):
+    """A sweep's manifest lists every point: about 16 MB at the largest sweep, more than the
+    reader's cap for the files users write (foundation.files.MAX_FILE_BYTES)."""
+    from quadsim.experiments.runner import read_manifest
+    from quadsim.experiments.sweep_run import SWEEP
+    from quadsim.foundation.files import MAX_FILE_BYTES
+
+    points = list(range(1_000_000))
+    manifest = {"format": "quadsim-sweep/1", "kind": "sweep", "fingerprint": "0123456789"}
+    manifest["chunks"] = [{"index": 0, "points": points, "status": "done"}]
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    assert (tmp_path / "manifest.json").stat().st_size > MAX_FILE_BYTES
+    assert read_manifest(SWEEP, tmp_path)["chunks"][0]["points"] == points
 
 
 def test_tuning_run_resumes_an_older_manifest_without_max_sims(tmp_path):
