@@ -29,7 +29,6 @@ simulation code is loaded).
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import socket
@@ -40,7 +39,7 @@ from dataclasses import dataclass
 from typing import Any, Literal, TypeVar
 
 from ..foundation.errors import FieldProblem, ScenarioError
-from ..foundation.files import read_text_file
+from ..foundation.files import load_json_file
 from .workers import tie_to_parent
 
 __all__ = [
@@ -274,10 +273,7 @@ def _scheduler_address(spec: LaunchSpec) -> str:
                 )
             ],
         )
-    try:
-        data = json.loads(read_text_file(path, LaunchError, kind="JSON"))
-    except (ValueError, RecursionError):
-        data = None
+    data = load_json_file(path, LaunchError)  # unreadable, not JSON: the reader's message
     address = data.get("address") if isinstance(data, dict) else None
     if not isinstance(address, str):
         raise LaunchError(
