@@ -13,15 +13,18 @@ of FBL's altitude gains over a robustness set; both run through the same runner 
 ``NUMBA_NUM_THREADS=1`` and this process's numba cache folder (``QUADSIM_CACHE_DIR``), and a
 first, untimed run on each side loads the compiled loop there (it is reported as the cold
 start). Besides the wall times the script reports what the efficiency is lost to: the
-chunks' own compute time summed over the workers (from the manifest), the driver's CPU time
-while the cluster ran (decorating and writing chunks, serialising scenarios), and the load
-average of the machine during each run.
+chunks' own compute time summed over the workers (from the manifest), the CPU time each side
+spent (local: this process; dask: this process, which decorates and writes the chunks and
+serialises the scenarios, the workers with their nannies, and the scheduler; read from
+``/proc``), and the load average of the machine during each run. On a machine shared with other
+jobs the wall times follow the load; the CPU ratio local / dask follows it less (it is the
+overhead of running on the cluster, without the waits).
 
 Run::
 
-    .venv/bin/python benchmarks/bench_dask.py                         # sweep, 3 repeats
-    .venv/bin/python benchmarks/bench_dask.py --points 256 --duration 10 --repeats 5
-    .venv/bin/python benchmarks/bench_dask.py --tune --repeats 3
+    .venv/bin/python benchmarks/bench_dask.py                         # sweep, 4 repeats
+    .venv/bin/python benchmarks/bench_dask.py --points 256 --duration 10 --repeats 6
+    .venv/bin/python benchmarks/bench_dask.py --tune
 
 Prints one line per run and the efficiency range, and writes them with the command, commit,
 machine and date to ``docs/results/bench_dask.json`` (``--json PATH`` elsewhere, ``--json ''``
@@ -244,10 +247,16 @@ def _commit() -> str:
     return head + ("-dirty" if dirty else "")
 
 
+def _spread(values: list[float]) -> str:
+    median = sorted(values)[len(values) // 2]
+    listed = ", ".join(f"{v:.1%}" for v in values)
+    return f"{listed} (min {min(values):.1%}, median {median:.1%}, max {max(values):.1%})"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tune", action="store_true", help="a tuning run instead of a sweep")
-    parser.add_argument("--points", type=int, default=256, help="sweep points")
+    parser.add_argument("--points", type=int, default=512, help="sweep points")
     parser.add_argument("--duration", type=float, default=10.0, help="scenario length [s]")
     parser.add_argument("--dt", type=float, default=0.001, help="[s]")
     parser.add_argument("--chunk-points", type=int, default=None, help="sweep: points/chunk")
@@ -255,7 +264,7 @@ def main() -> None:
     parser.add_argument("--members", type=int, default=4, help="tune: robustness members")
     parser.add_argument("--generations", type=int, default=8, help="tune: generations")
     parser.add_argument("--chunk-sims", type=int, default=16, help="tune: simulations/chunk")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2, help="Dask workers (1 thread each)")
     parser.add_argument("--json", default=str(ROOT / "docs" / "results" / "bench_dask.json"))
     args = parser.parse_args()
@@ -305,16 +314,17 @@ def main() -> None:
                         f"{entry['load_after']:.1f}",
                         flush=True,
                     )
-    efficiencies = []
+    efficiencies, cpu_ratios = [], []
     for rep in range(args.repeats):
-        wall = {r["executor"]: r["wall_s"] for r in runs if r["repeat"] == rep}
-        efficiencies.append(wall["local"] / (args.workers * wall["dask"]))
-    median = sorted(efficiencies)[len(efficiencies) // 2]
-    print(
-        "efficiency T(local, 1 thread) / (2 x T(dask, 2 workers)): "
-        + ", ".join(f"{e:.1%}" for e in efficiencies)
-        + f" (min {min(efficiencies):.1%}, median {median:.1%}, max {max(efficiencies):.1%})"
-    )
+        by = {r["executor"]: r for r in runs if r["repeat"] == rep}
+        efficiencies.append(by["local"]["wall_s"] / (args.workers * by["dask"]["wall_s"]))
+        # The CPU the job cost on each side: the local run is the driver's; the cluster's is
+        # the driver's, the workers' (nannies included) and the scheduler's.
+        dask_cpu = sum(by["dask"][k] for k in ("driver_cpu_s", "workers_cpu_s", "scheduler_cpu_s"))
+        cpu_ratios.append(by["local"]["driver_cpu_s"] / dask_cpu)
+    print(f"efficiency T(local, 1 thread) / ({args.workers} x T(dask, {args.workers} workers)): "
+          + _spread(efficiencies))  # fmt: skip
+    print("CPU of the job, local / dask (driver + workers + scheduler): " + _spread(cpu_ratios))
     if args.json:
         record = {
             "command": " ".join(["python", "benchmarks/bench_dask.py", *sys.argv[1:]]),
@@ -325,6 +335,7 @@ def main() -> None:
             "cold_start_s": {k: round(v, 3) for k, v in cold.items()},
             "runs": runs,
             "efficiency": [round(e, 4) for e in efficiencies],
+            "cpu_ratio": [round(e, 4) for e in cpu_ratios],
         }
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
