@@ -8,8 +8,10 @@ that a change of the machine's load hits both alike::
     efficiency = T(local, 1 thread) / (2 x T(dask, 2 workers))
 
 The job is a sweep of a FOSMC hover step (one lane per point), or with ``--tune`` a tuning run
-of FBL's altitude gains over a robustness set; both run through the same runner and launcher as
-``quadsim sweep`` / ``quadsim tune`` do. The workers get ``QUADSIM_NUM_THREADS=1`` and
+of FOSMC's order and surface gain over a robustness set of plant masses (FOSMC rather than FBL,
+which runs about 3.5 times as many lane-steps per second: its generations are mostly the
+driver's bookkeeping); both run through the same runner and launcher as ``quadsim sweep`` and
+``quadsim tune`` do. The workers get ``QUADSIM_NUM_THREADS=1`` and
 ``NUMBA_NUM_THREADS=1`` and this process's numba cache folder (``QUADSIM_CACHE_DIR``), and a
 first, untimed run on each side loads the compiled loop there (it is reported as the cold
 start). Besides the wall times the script reports what the efficiency is lost to: the
@@ -186,12 +188,11 @@ def tune_job(args: argparse.Namespace):
     from quadsim.schema import scenario_from_dict
 
     base = {**hover_step(args.duration, args.dt), "name": "bench_tune"}
-    base["controllers"] = ["fbl_paper"]
     members = args.members
     spec = TuneSpec(
         name="bench_tune",
-        controller="fbl",
-        params={"kp.z": "log(30, 300)", "kd.z": "linear(5, 40)"},
+        controller="fosmc",
+        params={"beta": "linear(0.2, 0.9)", "lambda": "log(1, 20)"},
         objective="mean(z_itae)",
         robustness={"params": {"mass": f"linspace(2.5, 5, {members})"}},
         population=args.population,
@@ -262,7 +263,7 @@ def main() -> None:
     parser.add_argument("--chunk-points", type=int, default=None, help="sweep: points/chunk")
     parser.add_argument("--population", type=int, default=16, help="tune: candidates")
     parser.add_argument("--members", type=int, default=4, help="tune: robustness members")
-    parser.add_argument("--generations", type=int, default=8, help="tune: generations")
+    parser.add_argument("--generations", type=int, default=6, help="tune: generations")
     parser.add_argument("--chunk-sims", type=int, default=16, help="tune: simulations/chunk")
     parser.add_argument("--repeats", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2, help="Dask workers (1 thread each)")
