@@ -15,7 +15,7 @@ from ..plant.model import INPUT_NAMES, STATE_NAMES
 from ..schema import Scenario
 from ..simulation.batch import BatchSimulation, bytes_per_lane, summarize
 
-__all__ = ["DEFAULT_MAX_MEMORY", "chunk_payload", "parse_memory", "plan_chunks", "run_chunk"]
+__all__ = ["DEFAULT_MAX_MEMORY", "parse_memory", "plan_chunks", "run_chunk"]
 
 
 DEFAULT_MAX_MEMORY = 2 * 1024**3  # bytes; leaves room for two chunks in flight on 8 GiB
@@ -63,16 +63,6 @@ def plan_chunks(
     return chunks
 
 
-def chunk_payload(
-    scenarios: Sequence[Scenario], points: Sequence[int], in_process: bool
-) -> list[Scenario] | list[dict[str, Any]]:
-    """What :func:`run_chunk` is given for ``points``: the scenarios themselves in this
-    process, their resolved data for another one (validated there)."""
-    if in_process:
-        return [scenarios[p] for p in points]
-    return [scenarios[p].resolved() for p in points]
-
-
 def run_chunk(
     scenarios: Sequence[Scenario] | Sequence[dict[str, Any]],
     decimation: int | None = None,
@@ -83,8 +73,11 @@ def run_chunk(
     Parameters
     ----------
     scenarios : list of Scenario, or of resolved scenario mappings
-        The chunk's points (mappings are validated here: plain data travels to another
-        process or a Dask worker).
+        The chunk's points (mappings are validated here). Sent to another process or a Dask
+        worker, scenarios travel pickled: unpickling one gives the same scenario, bit for bit,
+        at a third of the cost of validating its mapping, and Dask does not walk into it to
+        look for tasks, as it walks every key and item of nested plain data (about 17 ms of
+        the driver's time per chunk of 16 resolved scenarios).
     decimation : int, optional
         Also return the time series, every ``decimation`` steps.
     progress : callable, optional

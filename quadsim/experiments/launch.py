@@ -391,6 +391,7 @@ class DaskCluster(Launcher):
         self.slots = max(1, sum(self._client.nthreads().values()))
         self._address = address
         self._token = f"quadsim-{os.getpid()}-{time.monotonic_ns()}"
+        self._submitted = 0
 
     @property
     def description(self) -> dict[str, Any]:
@@ -401,9 +402,12 @@ class DaskCluster(Launcher):
 
         keys = {}
         futures = []
-        for n, (key, args) in enumerate(jobs.items()):
-            # pure=False: a job is submitted once and always runs (no result cache by hash).
-            future = self._client.submit(fn, *args, key=f"{self._token}-{n}", pure=False)
+        for key, args in jobs.items():
+            # A task key names one result on the scheduler: every job gets a key of its own
+            # for the life of the connection (a key used again could be answered with the
+            # result of the job that had it before).
+            self._submitted += 1
+            future = self._client.submit(fn, *args, key=f"{self._token}-{self._submitted}")
             keys[future.key] = key
             futures.append(future)
         remaining = set(futures)

@@ -20,7 +20,7 @@ from ..schema import Scenario
 from ..schema.loading import problems_from_validation
 from ..simulation.batch import bytes_per_lane
 from ..simulation.provenance import provenance
-from .chunks import DEFAULT_MAX_MEMORY, chunk_payload, plan_chunks, run_chunk
+from .chunks import DEFAULT_MAX_MEMORY, plan_chunks, run_chunk
 from .launch import DEFAULT_CONNECT_TIMEOUT, Launcher, LaunchSpec
 from .runner import Job, JobKind, open_job
 from .sweep import SweepPlan, SweepResult, SweepSpec, expand, load_sweep
@@ -367,9 +367,7 @@ def _run(
         entry[i].update(status="done", wall_time_s=round(seconds, 3), lanes=len(frame))
         job.save(manifest)
 
-    # In this process a chunk takes the scenarios themselves; elsewhere their resolved data.
-    here = job.launcher.in_process
-    jobs = {i: (chunk_payload(plan.scenarios, chunks[i], here), every) for i in todo}
+    jobs = {i: ([plan.scenarios[p] for p in chunks[i]], every) for i in todo}
     for i, result in job.results(run_chunk, jobs, chunk_progress):
         finish(i, result)
         done["points"] += len(chunks[i])

@@ -189,3 +189,16 @@ def test_a_sweep_is_split_so_that_every_worker_has_chunks(tmp_path):
     pd.testing.assert_frame_equal(
         pooled.summary[numbers], alone.summary[numbers], check_exact=False, rtol=1e-12
     )
+
+
+def test_every_job_on_a_dask_cluster_gets_its_own_result():
+    """Jobs of successive calls (the generations of a tuning run, a study's flights) must not
+    be answered with an earlier job's result: each has a task key of its own."""
+    import operator
+
+    with distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None) as c:
+        with open_launcher(LaunchSpec("dask", scheduler=c.scheduler_address)) as launcher:
+            for i in range(30):
+                jobs = {"a": (i,), "b": (100 + i,)}
+                got = dict(launcher.results(operator.neg, jobs))
+                assert got == {"a": -i, "b": -100 - i}, i

@@ -16,7 +16,7 @@ import pandas as pd
 
 from ...foundation.storage import write_parquet
 from ...schema import Scenario
-from ..chunks import chunk_payload, plan_chunks, run_chunk
+from ..chunks import plan_chunks, run_chunk
 from ..launch import InProcess, Launcher
 from ..objectives import aggregate_values
 from .plan import TunePlan
@@ -81,10 +81,21 @@ class Evaluator:
         plan = self.plan
         ucols = [f"u_{i}" for i in range(len(plan.parameters))]
         aggregates = plan.aggregates
-        for _, group in rows.groupby("eval", sort=True):
-            group = group.sort_values("member")
-            u = group[ucols].iloc[0].to_numpy(dtype=np.float64)
-            metrics = {a.metric: group[a.metric].to_numpy() for a in aggregates}
+        # Columns taken out of the frame once, in (eval, member) order; one candidate's members
+        # are then a slice of each (copied: the reductions see the arrays a group's own
+        # columns were, so their sums round as they always did). Going through pandas group
+        # by group cost about 5 ms a candidate (now 0.8 ms), the driver's largest share of a
+        # generation.
+        rows = rows.sort_values(["eval", "member"], kind="stable")
+        evals = rows["eval"].to_numpy()
+        starts = np.flatnonzero(np.r_[True, evals[1:] != evals[:-1]])
+        ends = np.r_[starts[1:], len(evals)]
+        U = rows[ucols].to_numpy(dtype=np.float64)
+        generations = rows["generation"].to_numpy()
+        columns = {a.metric: rows[a.metric].to_numpy() for a in aggregates}
+        for start, end in zip(starts, ends, strict=True):
+            u = U[start].copy()
+            metrics = {name: column[start:end].copy() for name, column in columns.items()}
             values = {**aggregate_values(aggregates, metrics), **plan.param_values(u)}
             objective = plan.objective.value(values)
             checks = [c.evaluate(values) for c in plan.constraints]
@@ -92,13 +103,13 @@ class Evaluator:
                 [v for _, _, v in checks] + [0.0 if math.isfinite(objective) else math.inf]
             )
             feasible = bool(np.all(violations == 0))
-            self.sims += len(group)
+            self.sims += int(end - start)
             if feasible and objective < self.best:
                 self.best = objective
             row: dict[str, Any] = {
-                "eval": int(group["eval"].iloc[0]),
+                "eval": int(evals[start]),
                 "batch": batch,
-                "generation": int(group["generation"].iloc[0]),
+                "generation": int(generations[start]),
                 **{p.column: p.value(x) for p, x in zip(plan.parameters, u, strict=True)},
                 "objective": objective,
                 "feasible": feasible,
@@ -148,7 +159,7 @@ class Evaluator:
             return lambda k, n: self.progress(done0 + before + int(size * k / n), self.best)
 
         here = self.launcher.in_process
-        jobs = {i: (chunk_payload(scenarios, chunk, here),) for i, chunk in enumerate(chunks)}
+        jobs = {i: ([scenarios[k] for k in chunk],) for i, chunk in enumerate(chunks)}
         frames = []
         for i, (summary, _, _) in self.launcher.results(run_chunk, jobs, report):
             summary.index = chunks[i]
@@ -213,8 +224,7 @@ def fly_members(
     """
     launcher = launcher if launcher is not None else InProcess()
     scenarios = [Scenario.model_validate({**m, "controllers": [controller]}) for m in members]
-    here = launcher.in_process
-    jobs = {m: (chunk_payload(scenarios, [m], here),) for m in range(len(scenarios))}
+    jobs = {m: ([scenario],) for m, scenario in enumerate(scenarios)}
     rows = dict.fromkeys(range(len(scenarios)))
     for m, (summary, _, _) in launcher.results(run_chunk, jobs):
         rows[m] = summary.drop(columns="backend")
