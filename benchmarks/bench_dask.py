@@ -55,11 +55,25 @@ from bench_sweep import base as hover_step  # the sweep benchmark's FOSMC hover 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _quiet_env() -> dict[str, str]:
-    """One thread everywhere: the compiled loop, numba's own pool and the BLAS."""
+#: Dask settings of ``--lean``: no statistical profiler in the workers (it samples every thread
+#: every 10 ms) and the system and memory monitors every few seconds instead of 0.1-0.5 s. Idle,
+#: a default worker with its nanny used 0.055 of a core here, a lean one 0.038.
+LEAN = {
+    "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False",
+    "DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL": "5s",
+    "DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL": "1s",
+    "DASK_DISTRIBUTED__NANNY__MEMORY__MONITOR_INTERVAL": "1s",
+}
+
+
+def _quiet_env(lean: bool = False) -> dict[str, str]:
+    """One thread everywhere: the compiled loop, numba's own pool and the BLAS (and, ``lean``,
+    Dask's background work turned down: :data:`LEAN`)."""
     from quadsim.foundation.jit import cache_dir
 
     env = dict(os.environ)
+    if lean:
+        env.update(LEAN)
     env.update(
         QUADSIM_NUM_THREADS="1",
         NUMBA_NUM_THREADS="1",
@@ -90,14 +104,14 @@ def group_cpu(groups: list[int]) -> float:
 
 
 @contextmanager
-def loopback_cluster(workers: int, folder: Path):
+def loopback_cluster(workers: int, folder: Path, lean: bool = False):
     """A ``dask scheduler`` and ``workers`` single-thread ``dask worker`` processes on
     127.0.0.1; yields the scheduler file and the process groups (the scheduler's first).
     Every process is stopped on the way out."""
     dask = shutil.which("dask", path=str(Path(sys.executable).parent)) or "dask"
     scheduler_file = folder / "scheduler.json"
     log = open(folder / "cluster.log", "w")  # noqa: SIM115 - closed below
-    env = _quiet_env()
+    env = _quiet_env(lean)
     common = {"env": env, "stdout": log, "stderr": subprocess.STDOUT, "start_new_session": True}
     procs = [
         subprocess.Popen(
@@ -267,6 +281,7 @@ def main() -> None:
     parser.add_argument("--chunk-sims", type=int, default=16, help="tune: simulations/chunk")
     parser.add_argument("--repeats", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2, help="Dask workers (1 thread each)")
+    parser.add_argument("--lean", action="store_true", help="Dask's background work turned down")
     parser.add_argument("--json", default=str(ROOT / "docs" / "results" / "bench_dask.json"))
     args = parser.parse_args()
 
@@ -279,7 +294,7 @@ def main() -> None:
     runs: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="bench-dask-") as tmp:
         tmp_path = Path(tmp)
-        with loopback_cluster(args.workers, tmp_path) as (scheduler_file, groups):
+        with loopback_cluster(args.workers, tmp_path, args.lean) as (scheduler_file, groups):
             dask = LaunchSpec("dask", scheduler_file=str(scheduler_file), timeout=30)
             local = LaunchSpec()
             cold = {}
@@ -333,6 +348,7 @@ def main() -> None:
             "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "machine": _machine(),
             "job": label,
+            "dask_settings": LEAN if args.lean else "defaults",
             "cold_start_s": {k: round(v, 3) for k, v in cold.items()},
             "runs": runs,
             "efficiency": [round(e, 4) for e in efficiencies],
@@ -341,7 +357,7 @@ def main() -> None:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
         existing = json.loads(path.read_text()) if path.exists() else {}
-        key = "tune" if args.tune else "sweep"
+        key = ("tune" if args.tune else "sweep") + ("-lean" if args.lean else "")
         existing[key] = record
         path.write_text(json.dumps(existing, indent=2, sort_keys=True) + "\n")
         print(f"written: {path} ({key})")
