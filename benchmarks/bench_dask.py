@@ -20,7 +20,11 @@ spent (local: this process; dask: this process, which decorates and writes the c
 serialises the scenarios, the workers with their nannies, and the scheduler; read from
 ``/proc``), and the load average of the machine during each run. On a machine shared with other
 jobs the wall times follow the load; the CPU ratio local / dask follows it less (it is the
-overhead of running on the cluster, without the waits).
+overhead of running on the cluster, without the waits), and the workers' busy fraction (chunk
+time over the cluster's wall time) says how much of the wall the cluster waited for the driver,
+the scheduler or the last chunk. ``--lean`` turns Dask's background work down (:data:`LEAN`);
+``--chunk-points N`` gives both sides the same chunks (by default the local run chunks by the
+memory budget alone, the cluster into four chunks per worker).
 
 Run::
 
@@ -330,10 +334,12 @@ def main() -> None:
                         f"{entry['load_after']:.1f}",
                         flush=True,
                     )
-    efficiencies, cpu_ratios = [], []
+    efficiencies, cpu_ratios, busy = [], [], []
     for rep in range(args.repeats):
         by = {r["executor"]: r for r in runs if r["repeat"] == rep}
         efficiencies.append(by["local"]["wall_s"] / (args.workers * by["dask"]["wall_s"]))
+        # How much of the cluster's wall time its workers spent inside chunks.
+        busy.append(by["dask"]["compute_s"] / (args.workers * by["dask"]["wall_s"]))
         # The CPU the job cost on each side: the local run is the driver's; the cluster's is
         # the driver's, the workers' (nannies included) and the scheduler's.
         dask_cpu = sum(by["dask"][k] for k in ("driver_cpu_s", "workers_cpu_s", "scheduler_cpu_s"))
@@ -341,6 +347,7 @@ def main() -> None:
     print(f"efficiency T(local, 1 thread) / ({args.workers} x T(dask, {args.workers} workers)): "
           + _spread(efficiencies))  # fmt: skip
     print("CPU of the job, local / dask (driver + workers + scheduler): " + _spread(cpu_ratios))
+    print("workers busy (chunk time / (workers x wall)): " + _spread(busy))
     if args.json:
         record = {
             "command": " ".join(["python", "benchmarks/bench_dask.py", *sys.argv[1:]]),
@@ -353,11 +360,15 @@ def main() -> None:
             "runs": runs,
             "efficiency": [round(e, 4) for e in efficiencies],
             "cpu_ratio": [round(e, 4) for e in cpu_ratios],
+            "workers_busy": [round(e, 4) for e in busy],
         }
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
         existing = json.loads(path.read_text()) if path.exists() else {}
-        key = ("tune" if args.tune else "sweep") + ("-lean" if args.lean else "")
+        key = "tune" if args.tune else "sweep"
+        if not args.tune and args.chunk_points:
+            key += f"-chunks-of-{args.chunk_points}"
+        key += "-lean" if args.lean else ""
         existing[key] = record
         path.write_text(json.dumps(existing, indent=2, sort_keys=True) + "\n")
         print(f"written: {path} ({key})")
