@@ -21,7 +21,7 @@ import resource
 import tempfile
 import time
 
-from quadsim.experiments.chunks import parse_memory
+from quadsim.experiments.run_options import parse_memory
 from quadsim.experiments.sweep import SweepSpec, expand
 from quadsim.experiments.sweep_run import plan_line, run_sweep
 from quadsim.schema import scenario_from_dict
@@ -58,7 +58,7 @@ def main() -> None:
         scenario_from_dict(base(args.duration, args.dt)),
     )
     budget = parse_memory(args.max_memory)
-    print(plan_line(plan, budget // max(1, args.workers), None, args.workers))
+    print(plan_line(plan, budget, None, "local", args.workers))
     steps = sum(s.n_steps * len(s.controllers) for s in plan.scenarios)
 
     runs = [("local", {"workers": args.workers})]

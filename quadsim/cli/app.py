@@ -1,11 +1,19 @@
 """The ``quadsim`` typer app and what every command shares: consoles, progress bars, the
-exit-2 path for input errors, and reading a scenario with its ``--set`` overrides.
+exit-2 path for input errors, reading a scenario with its ``--set`` overrides, and the parsers
+that check an option's value against the library's range for it.
+
+An option's parser runs while typer reads the command line, before the command does anything,
+so a bad value ends the command with typer's usage error (exit 2) naming the option, the value
+and what is allowed. The ranges are the library's (a schema field's bounds or a table next to
+the code that uses the value, :mod:`quadsim.foundation.ranges`), read when the option is given,
+so that the command line's start-up imports no schema and nothing heavy.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -16,22 +24,43 @@ from rich.progress import (
     TimeElapsedColumn,
     TimeRemainingColumn,
 )
+from typer.core import TyperGroup
 
 from .. import __version__
 from ..foundation.errors import FieldProblem, InputError, ScenarioError
+from ..foundation.ranges import Choices, Range
 
 __all__ = [
     "FAIL_ON_DIVERGENCE",
     "SetOption",
     "app",
+    "choice_of",
     "console",
     "err_console",
+    "field_choice",
+    "field_number",
     "main",
+    "memory_size",
+    "number_in",
+    "parse_with",
     "progress_bar",
 ]
 
 
+class _Commands(TyperGroup):
+    """The command group: an :class:`InputError` that leaves any command is exit 2 with its
+    message (a path quadsim cannot write, a missing extra, a table without its columns),
+    wherever in the command it was raised."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except InputError as exc:
+            fail(exc)
+
+
 app = typer.Typer(
+    cls=_Commands,
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -91,12 +120,14 @@ def fail(exc: InputError) -> None:
     raise typer.Exit(code=2)
 
 
-def check_out(out: Path) -> None:
-    """Refuse an unusable output folder before any work (not after simulating)."""
+def check_out(out: Path, names: Sequence[str] = (), suffix: int = 0) -> None:
+    """Refuse an unusable ``--out`` before any work (not after simulating): see
+    :func:`quadsim.foundation.storage.check_output_folder` (``names``: the folders the command
+    creates in it; ``suffix``: bytes still appended to each)."""
     from ..foundation.storage import check_output_folder
 
     try:
-        check_output_folder(out)
+        check_output_folder(out, "--out", names, suffix)
     except InputError as exc:
         fail(exc)
 
@@ -115,16 +146,62 @@ FAIL_ON_DIVERGENCE = typer.Option(
 )
 
 
-#: ``--set`` of run and validate.
+#: ``--set`` of every command that reads a scenario.
 SetOption = Annotated[
     list[str] | None,
     typer.Option(
         "--set",
         "-s",
-        help="PATH=VALUE override in the sweep target grammar, e.g. plant.mass=3.5, "
-        "controllers.fosmc.beta=0.7, beta.z=0.6 (repeatable; validated like the file).",
+        help="PATH=VALUE override of the (base) scenario in the sweep target grammar, e.g. "
+        "plant.mass=3.5, controllers.fosmc.beta=0.7, beta.z=0.6 (repeatable; validated like "
+        "the file).",
     ),
 ]
+
+
+def parse_with(read: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    """Parser of an option read by the library's ``read``: its ValueError becomes typer's
+    usage error (exit 2, no traceback), so its message should say the value and what is
+    allowed."""
+
+    def parse(value: Any) -> Any:
+        try:
+            return read(value)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc)) from None
+
+    return parse
+
+
+def number_in(limits: Callable[[], Range]) -> Callable[[Any], int | float]:
+    """Parser of a number option within ``limits()`` (read when the option is parsed)."""
+    return parse_with(lambda value: limits().parse(value))
+
+
+def choice_of(choices: Callable[[], Choices]) -> Callable[[Any], str]:
+    """Parser of an option with one of ``choices()`` (read when the option is parsed)."""
+    return parse_with(lambda value: choices().parse(value))
+
+
+def field_number(model: Callable[[], type], name: str) -> Callable[[Any], int | float]:
+    """Parser of a number option within the bounds of field ``name`` of ``model()``."""
+    return number_in(lambda: Range.of_field(model(), name))
+
+
+def field_choice(model: Callable[[], type], name: str) -> Callable[[Any], str]:
+    """Parser of an option with one of the ``Literal`` values of field ``name`` of ``model()``."""
+    return choice_of(lambda: Choices.of_field(model(), name))
+
+
+def _memory(value: Any) -> int:
+    from ..experiments.run_options import parse_memory
+
+    return parse_memory(value)
+
+
+#: Parser of ``--max-memory``: a size within
+#: :data:`~quadsim.experiments.run_options.MEMORY`.
+memory_size = parse_with(_memory)
 
 
 def load_with_overrides(path: Path, overrides: list[str] | None):
@@ -150,10 +227,36 @@ def parse_param_option(text: str) -> tuple[str, str]:
 
 # -- where chunks run: the executor options of sweep and tune -----------------------------------
 
+
+def _executors() -> Choices:
+    from ..experiments.run_options import EXECUTORS
+
+    return EXECUTORS
+
+
+def _workers() -> Range:
+    from ..experiments.run_options import WORKERS
+
+    return WORKERS
+
+
+def _scheduler_timeout() -> Range:
+    from ..experiments.run_options import SCHEDULER_TIMEOUT
+
+    return SCHEDULER_TIMEOUT
+
+
 ExecutorOption = Annotated[
-    str, typer.Option(help="local (this process, or --workers processes) or dask.")
+    str,
+    typer.Option(
+        parser=choice_of(_executors),
+        help="local (this process, or --workers processes) or dask.",
+    ),
 ]
-WorkersOption = Annotated[int, typer.Option(help="Local worker processes (1: in-process).")]
+WorkersOption = Annotated[
+    int,
+    typer.Option(parser=number_in(_workers), help="Local worker processes (1: in-process)."),
+]
 SchedulerOption = Annotated[
     str | None, typer.Option(help="Dask scheduler address, e.g. tcp://127.0.0.1:8786.")
 ]
@@ -161,7 +264,12 @@ SchedulerFileOption = Annotated[
     str | None, typer.Option(help="Dask scheduler file (dask scheduler --scheduler-file).")
 ]
 SchedulerTimeoutOption = Annotated[
-    float, typer.Option(help="Seconds to wait for the Dask scheduler and its first worker.")
+    float,
+    typer.Option(
+        parser=number_in(_scheduler_timeout),
+        metavar="SECONDS",
+        help="Seconds to wait for the Dask scheduler and its first worker.",
+    ),
 ]
 
 

@@ -39,12 +39,13 @@ from dataclasses import dataclass
 from typing import Any, Literal, TypeVar
 
 from ..foundation.errors import FieldProblem, ScenarioError
+from ..foundation.extras import require_extra
 from ..foundation.files import load_json_file
+from .run_options import SCHEDULER_TIMEOUT, executor_problems
 from .workers import tie_to_parent
 
 __all__ = [
     "DEFAULT_CONNECT_TIMEOUT",
-    "EXECUTORS",
     "DaskCluster",
     "InProcess",
     "LaunchError",
@@ -61,9 +62,6 @@ JobProgress = Callable[[int, int], None]
 
 #: Seconds to wait for a Dask scheduler (and for its first worker) before giving up.
 DEFAULT_CONNECT_TIMEOUT = 5.0
-
-#: The values of ``--executor``.
-EXECUTORS = ("local", "dask")
 
 
 class LaunchError(ScenarioError):
@@ -99,17 +97,10 @@ class LaunchSpec:
 
     def problems(self) -> list[FieldProblem]:
         """What is wrong with these options (nothing is connected to find out)."""
-        found = []
-        if self.executor not in EXECUTORS:
-            found.append(
-                FieldProblem("--executor", f"unknown executor {self.executor!r}", "local or dask")
-            )
-        if self.workers < 1:
-            found.append(FieldProblem("--workers", f"{self.workers} workers", "at least 1"))
-        if not self.timeout > 0:
-            found.append(
-                FieldProblem("--scheduler-timeout", f"{self.timeout} s", "a positive number of s")
-            )
+        found = executor_problems(self.executor, self.workers)
+        timeout = SCHEDULER_TIMEOUT.field_problem("--scheduler-timeout", self.timeout)
+        if timeout is not None:
+            found.append(timeout)
         if self.executor == "dask":
             if self.scheduler and self.scheduler_file:
                 found.append(
@@ -355,19 +346,9 @@ class DaskCluster(Launcher):
     shares_memory = False  # each worker holds its own chunk, in its own memory
 
     def __init__(self, spec: LaunchSpec):
-        try:
-            from distributed import Client
-        except ImportError:
-            raise LaunchError(
-                "--executor dask",
-                [
-                    FieldProblem(
-                        "--executor dask",
-                        "needs dask.distributed",
-                        "pip install quadsim[distributed]",
-                    )
-                ],
-            ) from None
+        require_extra("distributed", "--executor dask")
+        from distributed import Client
+
         address = _scheduler_address(spec)
         _probe(spec, address)
         try:

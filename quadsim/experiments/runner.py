@@ -14,8 +14,10 @@ is written once, here (:func:`open_job`):
    written before the field existed is read by its ``kind``), with the keys the job needs. A
    damaged one (empty, truncated, not an object, another kind, a newer format, keys missing)
    is an input error naming the folder and what to do, never a traceback.
-4. **The fingerprint** of what the job computes (the expanded points, the members, the spec)
-   must equal the stored one: resuming into a folder of another job would mix results.
+4. **The ``--set`` items** applied to the base scenario must have the effect of the stored
+   ones (a refusal names both); then **the fingerprint** of what the job computes (the expanded
+   points, the members, the spec) must equal the stored one: resuming into a folder of another
+   job would mix results.
 5. **Recorded options** (those that change what is computed or written: time series,
    decimation, the batch split of a tuning run) must equal the stored ones; a refusal names the
    option and both values.
@@ -32,7 +34,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +42,14 @@ from typing import Any
 
 from ..foundation.errors import FieldProblem, InputError
 from ..foundation.files import read_bytes
-from ..foundation.storage import FolderLock, FolderLockedError, remove_abandoned_temps, write_json
+from ..foundation.storage import (
+    FolderLock,
+    FolderLockedError,
+    make_folder,
+    remove_abandoned_temps,
+    write_json,
+)
+from ..schema.overrides import Override, describe, effects
 from .launch import Launcher, LaunchSpec, open_launcher
 
 __all__ = ["FORMAT_VERSION", "MANIFEST", "Job", "JobKind", "manifest_format", "open_job"]
@@ -185,6 +194,7 @@ def open_job(
     *,
     fingerprint: str,
     options: dict[str, Any],
+    overrides: Sequence[Override] = (),
     launch: LaunchSpec | Launcher | None = None,
 ) -> Iterator[Job]:
     """Open (or resume) the job folder ``folder``: launcher, lock, manifest, temporaries.
@@ -198,6 +208,10 @@ def open_job(
         Of what the job computes; a stored manifest must hold the same.
     options : dict
         The recorded options of this call; a stored manifest must hold the same.
+    overrides : sequence of Override
+        The ``--set`` items applied to the job's base scenario; a stored manifest must hold
+        items of the same effect (checked before the fingerprint, which they change too, so
+        the refusal names ``--set`` rather than a hash).
     launch : LaunchSpec or Launcher, optional
         Where the job's pieces run (default: this process). A launcher given open is used and
         left open (a study shares one among its tuning runs); one made from a spec is closed
@@ -219,7 +233,7 @@ def open_job(
             launcher = launch
         else:
             launcher = stack.enter_context(open_launcher(launch or LaunchSpec()))
-        folder.mkdir(parents=True, exist_ok=True)
+        make_folder(folder)
         try:
             stack.enter_context(FolderLock(folder, kind.lock_file))
         except FolderLockedError as exc:
@@ -237,6 +251,7 @@ def open_job(
             ) from None
         stored = read_manifest(kind, folder)
         if stored is not None:
+            _check_overrides(kind, folder, stored, overrides)
             _check_fingerprint(kind, folder, stored, fingerprint)
             _check_options(kind, folder, stored, options)
             stored["options"] = dict(options)
@@ -321,6 +336,11 @@ def read_manifest(kind: JobKind, folder: Path) -> dict[str, Any] | None:
             raise damaged(
                 f"has {key} as a JSON {_json_type(data[key])}, not a {_json_name(expected)}"
             )
+    overrides = data.get("overrides", [])
+    if not isinstance(overrides, list) or not all(
+        isinstance(o, dict) and {"set", "addresses", "value"} <= set(o) for o in overrides
+    ):
+        raise damaged("has overrides that are not the --set items quadsim records")
     problem = kind.check(data) if kind.check is not None else None
     if problem:
         raise damaged(problem)
@@ -340,6 +360,24 @@ def _foreign(found: Any) -> str:
     if isinstance(found, str) and found in _NOUNS:
         return f"is the manifest of a {_NOUNS[found]}"
     return "is not a quadsim manifest (it names no quadsim kind of job)"
+
+
+def _check_overrides(
+    kind: JobKind, folder: Path, stored: dict, overrides: Sequence[Override]
+) -> None:
+    before = stored.get("overrides", [])
+    if effects(before) != effects(overrides):
+        raise kind.refuse(
+            folder,
+            [
+                FieldProblem(
+                    "--set",
+                    f"this {kind.noun} was started with {describe(before)}, now "
+                    f"{describe(overrides)}; resuming would mix results of both",
+                    f"the first run's ({describe(before)}), or {kind.elsewhere}",
+                )
+            ],
+        )
 
 
 def _check_fingerprint(kind: JobKind, folder: Path, stored: dict, fingerprint: str) -> None:

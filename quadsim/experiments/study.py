@@ -19,6 +19,12 @@ A study file is a scenario with a ``study:`` block (``quadsim tune STUDY.yaml`` 
         samples: 16
         seed: 99
 
+``quadsim tune STUDY.yaml`` may change the shared tuning spec (``--objective``,
+``--constraint``, ``--robust...``, ``--optimizer``, ``--population``, ``--budget``, ``--seed``,
+``--tol``), the study's name (``--name``) and its base scenario (``--set``):
+:func:`build_study`. The controllers and their parameters are the study's own, so
+``--controller`` and ``--param`` are refused.
+
 The held-out members must be members the tuning does not fly: a held-out set that shares a
 member with the tuning set is refused before anything runs (:func:`check_holdout`). The study
 folder is a resumable job (:mod:`.runner`) holding a tuning folder per controller.
@@ -35,7 +41,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +55,7 @@ from ..foundation.files import load_yaml_file
 from ..foundation.storage import write_parquet, write_text
 from ..schema import Scenario, scenario_from_dict
 from ..schema.loading import problems_from_validation
+from ..schema.overrides import Override, apply_overrides, effects
 from ..simulation.provenance import provenance
 from .chunks import DEFAULT_MAX_MEMORY
 from .launch import Launcher, LaunchSpec
@@ -65,10 +72,18 @@ from .tuning import (
     score_summary,
 )
 from .tuning.evaluate import fly_members
-from .tuning.plan import _members
+from .tuning.plan import _members, _on_tuned
 from .tuning.run import TUNE
 
-__all__ = ["StudySpec", "check_holdout", "load_study", "plan_study", "run_study"]
+__all__ = [
+    "StudySpec",
+    "build_study",
+    "check_holdout",
+    "load_study",
+    "merge_study",
+    "plan_study",
+    "run_study",
+]
 
 #: Columns of the comparison table: (column, aggregate) over the members of a set.
 TABLE = (
@@ -114,6 +129,97 @@ def load_study(path: str | Path) -> tuple[StudySpec, Scenario] | None:
         ) from None
     base = scenario_from_dict(data, source=str(path), folder=path.parent)
     return spec, base
+
+
+#: Options of ``quadsim tune`` that a study does not take: it names its own controllers and
+#: their parameters (``study.controllers``).
+NOT_FOR_STUDIES = {"controller": "--controller", "params": "--param"}
+
+
+def merge_study(spec: StudySpec, *, name: str | None = None, **fields: Any) -> StudySpec:
+    """The study with the caller's options merged (a new StudySpec; ``spec`` is left as is).
+
+    Parameters
+    ----------
+    spec : StudySpec
+        The study as read.
+    name : str, optional
+        A new study name (its folder).
+    **fields
+        Fields of the shared tuning spec, merged by
+        :func:`~quadsim.experiments.tuning.merge_spec` (``None`` keeps the study's).
+
+    Raises
+    ------
+    TuneError
+        For ``controller`` or ``params`` (a study's own), and for values the schema rejects.
+    """
+    refused = [
+        FieldProblem(option, "a study tunes the controllers and parameters of its "
+                     "study.controllers block", "no " + option)
+        for key, option in NOT_FOR_STUDIES.items()
+        if fields.get(key)
+    ]  # fmt: skip
+    if refused:
+        raise TuneError("study", refused)
+    # Validated as run_study reads it, so a bad value is refused before any tuning starts.
+    merged = merge_spec(_shared(spec), **fields)
+    # Only what was given: the study's tune block stays as written, with these changes.
+    given = {
+        k
+        for k, v in fields.items()
+        if v is not None and not (isinstance(v, dict) and all(x is None for x in v.values()))
+    }
+    tune = {**spec.tune, **merged.model_dump(mode="json", include=given)}
+    data = {**spec.model_dump(), "tune": tune}
+    if name is not None:
+        data["name"] = name
+    try:
+        return StudySpec.model_validate(data)
+    except ValidationError as exc:
+        problems = problems_from_validation(exc, StudySpec)
+        raise TuneError(
+            "study", [FieldProblem(f"study.{p.location}", p.problem, p.allowed) for p in problems]
+        ) from None
+
+
+def build_study(
+    source: str | Path, *, overrides: Sequence[str] = (), **fields: Any
+) -> tuple[StudySpec, Scenario, list[Override]] | None:
+    """The study of ``source`` with the caller's options merged, or None if it is no study.
+
+    Parameters
+    ----------
+    source : path
+        A file; a study is a file with a ``study:`` block (:func:`load_study`).
+    overrides : sequence of str
+        ``PATH=VALUE`` items (``--set``) applied to the base scenario, validated like the file.
+    **fields
+        Merged by :func:`merge_study`.
+
+    Returns
+    -------
+    (spec, base, applied) or None
+        The merged study, its base scenario with the overrides applied and what each override
+        changed (for :func:`run_study`).
+    """
+    study = load_study(source)
+    if study is None:
+        return None
+    spec, base = study
+    base, applied = apply_overrides(base, overrides, source=str(source))
+    return merge_study(spec, **fields), base, applied
+
+
+def _shared(spec: StudySpec) -> TuneSpec:
+    """The tuning spec every controller of the study shares (without parameters)."""
+    try:
+        return TuneSpec.model_validate({**spec.tune, "params": {}})
+    except ValidationError as exc:
+        problems = problems_from_validation(exc, TuneSpec)
+        raise TuneError(
+            "study.tune", [FieldProblem(p.location, p.problem, p.allowed) for p in problems]
+        ) from None
 
 
 #: Lock file of a study folder (held by the one process running or resuming the study).
@@ -198,22 +304,19 @@ def check_holdout(plan: TunePlan, holdout: list[Scenario], holdout_table: pd.Dat
     )
 
 
-def plan_study(spec: StudySpec, base: Scenario) -> tuple[TuneSpec, dict[str, TunePlan]]:
-    """The shared tuning spec and every controller's tuning plan, all checked.
+def plan_study(
+    spec: StudySpec, base: Scenario, overrides: Sequence[Override] = ()
+) -> tuple[TuneSpec, dict[str, tuple[TunePlan, list[Scenario]]]]:
+    """The shared tuning spec, and every controller's tuning plan and held-out members.
 
     Raises
     ------
     TuneError
-        For a tuning spec or controller parameters the schema refuses, and for a held-out set
-        that shares members with the tuning set (:func:`check_holdout`).
+        For a tuning spec or controller parameters the schema refuses, ``--set`` items that
+        set what a tuned, robustness or holdout parameter sets, and a held-out set that shares
+        members with the tuning set (:func:`check_holdout`).
     """
-    try:
-        shared = TuneSpec.model_validate({**spec.tune, "params": {}})
-    except ValidationError as exc:
-        problems = problems_from_validation(exc, TuneSpec)
-        raise TuneError(
-            "study.tune", [FieldProblem(p.location, p.problem, p.allowed) for p in problems]
-        ) from None
+    shared = _shared(spec)
     plans = {}
     for preset, params in spec.controllers.items():
         tune_spec = merge_spec(shared, name=f"{spec.name}-{preset}", controller=preset)
@@ -225,15 +328,21 @@ def plan_study(spec: StudySpec, base: Scenario) -> tuple[TuneSpec, dict[str, Tun
                 f"study.controllers.{preset}",
                 [FieldProblem(p.location, p.problem, p.allowed) for p in problems],
             ) from None
-        plans[preset] = build_tune(tune_spec, base)
-    for plan in plans.values():
-        check_holdout(plan, *_members(spec.holdout, plan.base))
+        plan = build_tune(tune_spec, base, overrides)
+        on_tuned = _on_tuned(overrides, base, plan.controller)
+        holdout, table = _members(spec.holdout, plan.base, on_tuned, "holdout")
+        check_holdout(plan, holdout, table)
+        plans[preset] = plan, holdout
     return shared, plans
 
 
-def study_fingerprint(spec: StudySpec, base: Scenario) -> str:
-    """Of the study block and the base scenario: a study folder holds one study."""
-    return digest({"study": spec.model_dump(mode="json"), "base": base.fingerprint()})
+def study_fingerprint(spec: StudySpec, base: Scenario, overrides: Sequence[Override] = ()) -> str:
+    """Of the study block, the base scenario and the ``--set`` items: a study folder holds one
+    study."""
+    data: dict[str, Any] = {"study": spec.model_dump(mode="json"), "base": base.fingerprint()}
+    if overrides:
+        data["overrides"] = effects(overrides)
+    return digest(data)
 
 
 def run_study(
@@ -246,6 +355,7 @@ def run_study(
     launch: LaunchSpec | Launcher | None = None,
     progress: Callable[[str, TunePlan], Callable[[int, float], None] | None] | None = None,
     announce: Callable[[str], None] | None = None,
+    overrides: Sequence[Override] = (),
 ) -> pd.DataFrame:
     """Tune every controller of the study alike, evaluate presets and tuned controllers.
 
@@ -267,6 +377,10 @@ def run_study(
         ``progress(controller, plan)`` returns the progress callback of that tuning run.
     announce : callable, optional
         Called with a line as each controller starts.
+    overrides : sequence of Override
+        The ``--set`` items applied to ``base`` (:func:`build_study`): recorded in the study's
+        manifest and in every tuning folder, and refused where a tuned, a robustness or a
+        holdout parameter sets the same field.
 
     Returns
     -------
@@ -279,21 +393,24 @@ def run_study(
         See :func:`plan_study`; and a study folder that holds another study, a damaged
         manifest, or is being run by another process.
     """
-    shared, plans = plan_study(spec, base)
+    shared, plans = plan_study(spec, base, overrides)
     options = {"max_memory": int(max_memory), "max_sims": max_sims}
+    fingerprint = study_fingerprint(spec, base, overrides)
     with open_job(
         STUDY,
         Path(out) / spec.name,
-        fingerprint=study_fingerprint(spec, base),
+        fingerprint=fingerprint,
         options=options,
+        overrides=overrides,
         launch=launch,
     ) as job:
         manifest = {
             **(job.stored or {}),
             "name": spec.name,
             "study": spec.model_dump(mode="json"),
+            "overrides": [o.record() for o in overrides],
             "base_scenario": base.resolved(),
-            "fingerprint": study_fingerprint(spec, base),
+            "fingerprint": fingerprint,
             "options": options,
             "executor": job.launcher.description,
             "provenance": provenance(),
@@ -302,7 +419,7 @@ def run_study(
         job.save(manifest)
         rows: list[dict[str, Any]] = []
         tuned_runs: dict[str, TuneResult] = {}
-        for preset, plan in plans.items():
+        for preset, (plan, holdout) in plans.items():
             if announce is not None:
                 announce(
                     f"{preset}: {len(plan.parameters)} parameter(s), "
@@ -318,7 +435,7 @@ def run_study(
                 progress=callback,
             )
             tuned_runs[preset] = result
-            rows += _compare(spec, preset, plan, result, job.launcher)
+            rows += _compare(preset, plan, holdout, result, job.launcher)
         table = pd.DataFrame(rows)
         write_parquet(table, job.folder / "comparison.parquet")
         write_text(markdown_table(table, spec, shared), job.folder / "comparison.md")
@@ -332,10 +449,9 @@ def run_study(
 
 
 def _compare(
-    spec: StudySpec, preset: str, plan: TunePlan, result: TuneResult, launcher: Launcher
+    preset: str, plan: TunePlan, holdout: list[Scenario], result: TuneResult, launcher: Launcher
 ) -> list[dict[str, Any]]:
     """The comparison rows of one controller: preset and tuned, on tuning and held-out members."""
-    holdout, _ = _members(spec.holdout, plan.base)
     variants = {"preset": plan.controller}
     if result.best is not None:
         variants["tuned"] = result.best["controller"]

@@ -1,6 +1,12 @@
 """Running a sweep into its folder, resumably: chunks, the manifest, statistics.
 
-See :mod:`quadsim.experiments.sweep` for what a sweep is and the folder it writes.
+See :mod:`quadsim.experiments.sweep` for what a sweep is and the folder it writes. The folder's
+lifecycle (lock, manifest, resume checks) is :mod:`.runner`'s and where the chunks run
+:mod:`.launch`'s. The module is still longer than most (about 550 lines) because what is left
+is one protocol: the chunk plan, which the manifest's plan, the memory budget and the workers
+read one another for, the chunk files that prove a chunk done, and the summary and statistics
+they are assembled into; the entry points that build a sweep from a file and the caller's
+options (:func:`build_spec`, :func:`sweep`) come last.
 """
 
 from __future__ import annotations
@@ -18,14 +24,16 @@ from ..foundation.errors import FieldProblem, ScenarioError
 from ..foundation.storage import write_parquet
 from ..schema import Scenario
 from ..schema.loading import problems_from_validation
+from ..schema.overrides import Override, apply_overrides
 from ..simulation.batch import bytes_per_lane
 from ..simulation.provenance import provenance
 from .chunks import DEFAULT_MAX_MEMORY, plan_chunks, run_chunk
 from .launch import DEFAULT_CONNECT_TIMEOUT, Launcher, LaunchSpec
+from .run_options import chunk_budget, run_options_problems
 from .runner import Job, JobKind, open_job
 from .sweep import SweepPlan, SweepResult, SweepSpec, expand, load_sweep
 
-__all__ = ["run_sweep", "sweep"]
+__all__ = ["build_spec", "run_sweep", "sweep"]
 
 
 SweepProgress = Callable[[float, int], None]  # (points done, vehicle-steps done)
@@ -129,12 +137,18 @@ def chunk_line(plan: SweepPlan, chunks: dict[int, list[int]], done: set[int], bu
 
 
 def plan_line(
-    plan: SweepPlan, max_memory: int, max_points: int | None = None, slots: int = 1
+    plan: SweepPlan,
+    max_memory: int,
+    max_points: int | None = None,
+    executor: str = "local",
+    workers: int = 1,
 ) -> str:
     """One line for a plan not yet run: points, runs, chunks and the largest chunk's memory
-    (``slots``: the workers the chunks will run on)."""
-    chunks = _plan_remaining(plan, {}, set(), max_memory, max_points, slots)
-    return chunk_line(plan, chunks, set(), max_memory)
+    (on a Dask cluster, whose size is not asked for this, as if on one worker)."""
+    budget = chunk_budget(max_memory, executor, workers)
+    slots = workers if executor == "local" else 1
+    chunks = _plan_remaining(plan, {}, set(), budget, max_points, slots)
+    return chunk_line(plan, chunks, set(), budget)
 
 
 def _discard_chunk_files(folder: Path, index: int) -> None:
@@ -197,10 +211,14 @@ def run_sweep(
 
     Raises
     ------
+    ScenarioError
+        For options out of their ranges
+        (:func:`~quadsim.experiments.run_options.run_options_problems`), before anything is
+        written.
     SweepFolderError
         If the folder holds a sweep of another fingerprint or a damaged manifest, was started
-        with another ``timeseries`` or ``decimation``, or another process is running this
-        sweep now.
+        with other ``--set`` items, another ``timeseries`` or ``decimation``, or another
+        process is running this sweep now.
     LaunchError
         For executor options that cannot be used (a scheduler that does not answer).
 
@@ -216,14 +234,26 @@ def run_sweep(
     once the first finishes, running it again resumes with nothing lost.
     """
     start = time.perf_counter()
-    every = (decimation or plan.base.output.decimation) if timeseries else None
     if launch is None:
         launch = LaunchSpec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
+    if isinstance(launch, LaunchSpec):
+        executor, workers = launch.executor, launch.workers
+    problems = run_options_problems(
+        max_memory=max_memory, max_points=max_points, executor=executor, workers=workers,
+        timeseries=timeseries, decimation=decimation,
+    )  # fmt: skip
+    if problems:
+        raise ScenarioError("sweep", problems)
+    if not timeseries:
+        every = None
+    else:
+        every = plan.base.output.decimation if decimation is None else decimation
     with open_job(
         SWEEP,
         Path(out) / plan.folder_name(),
         fingerprint=plan.fingerprint(),
         options=_output_options(timeseries, every),
+        overrides=plan.overrides,
         launch=launch,
     ) as job:
         # Local workers share this machine's memory; a Dask worker holds its own chunk.
@@ -238,6 +268,7 @@ def _new_manifest(plan: SweepPlan, options: dict[str, Any]) -> dict[str, Any]:
         "spec": plan.spec.model_dump(mode="json"),
         "definition": plan.definition(),
         "fingerprint": plan.fingerprint(),
+        "overrides": [o.record() for o in plan.overrides],
         "base_scenario": plan.base.resolved(),
         "base_fingerprint": plan.base.fingerprint(),
         "n_points": plan.n_points,
@@ -445,6 +476,7 @@ def sweep(
     params: dict[str, Any] | None = None,
     *,
     out: str | Path = "results",
+    overrides: Sequence[str] = (),
     mode: Literal["grid", "zip"] | None = None,
     samples: int | None = None,
     seed: int | None = None,
@@ -460,6 +492,8 @@ def sweep(
         A sweep file, a scenario file (with or without a ``sweep:`` block) or a scenario.
     params : dict, optional
         Parameter name -> values, added to (and overriding) the file's ``params``.
+    overrides : sequence of str
+        ``PATH=VALUE`` items (``--set``) applied to the base scenario before expansion.
     mode, samples, seed, lhs, name
         Override the file's sweep settings when given.
     **options
@@ -470,22 +504,54 @@ def sweep(
     >>> result = quadsim.sweep("scenarios/hover.yaml", {"beta": "linspace(0.1,0.9,9)"})
     ... # doctest: +SKIP
     """
-    spec = build_spec(source, params, mode=mode, samples=samples, seed=seed, lhs=lhs, name=name)
-    return run_sweep(expand(*spec), out, **options)
+    spec, base, applied = build_spec(
+        source, params, overrides=overrides, mode=mode, samples=samples, seed=seed, lhs=lhs,
+        name=name,
+    )  # fmt: skip
+    return run_sweep(expand(spec, base, applied), out, **options)
 
 
 def build_spec(
-    source: str | Path | Scenario, params: dict[str, Any] | None = None, **overrides: Any
-) -> tuple[SweepSpec, Scenario]:
-    """The sweep spec and base scenario of ``source`` with ``params`` and overrides merged."""
+    source: str | Path | Scenario,
+    params: dict[str, Any] | None = None,
+    *,
+    overrides: Sequence[str] = (),
+    **fields: Any,
+) -> tuple[SweepSpec, Scenario, list[Override]]:
+    """The sweep spec and base scenario of ``source``, with the caller's options merged.
+
+    Parameters
+    ----------
+    source : path or Scenario
+        A sweep file, a scenario file (with or without a ``sweep:`` block) or a scenario.
+    params : dict, optional
+        Parameter name -> values, added to (and overriding) the file's ``params``.
+    overrides : sequence of str
+        ``PATH=VALUE`` items (``--set``, :mod:`quadsim.schema.overrides`) applied to the base
+        scenario in order and validated like the file.
+    **fields
+        :class:`~quadsim.experiments.sweep.SweepSpec` fields; ``None`` keeps the file's.
+
+    Returns
+    -------
+    spec, base, applied
+        The merged spec, the base scenario with the overrides applied, and what each override
+        changed (for :func:`~quadsim.experiments.sweep.expand`).
+
+    Raises
+    ------
+    ScenarioError
+        For an unreadable file, a bad override or a spec field the schema rejects.
+    """
     if isinstance(source, Scenario):
-        spec, base = SweepSpec(name=source.name), source
+        spec, base, where = SweepSpec(name=source.name), source, source.name
     else:
-        spec, base = load_sweep(source)
-    update = {k: v for k, v in overrides.items() if v is not None}
+        (spec, base), where = load_sweep(source), str(source)
+    base, applied = apply_overrides(base, overrides, source=where)
+    update = {k: v for k, v in fields.items() if v is not None}
     update["params"] = {**spec.params, **(params or {})}
     try:
         spec = SweepSpec.model_validate({**spec.model_dump(), **update})
     except ValidationError as exc:
         raise ScenarioError("sweep", problems_from_validation(exc, SweepSpec)) from None
-    return spec, base
+    return spec, base, applied

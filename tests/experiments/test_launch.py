@@ -184,7 +184,7 @@ def test_a_sweep_is_split_so_that_every_worker_has_chunks(tmp_path):
     pooled = run_sweep(plan, tmp_path / "pool", launch=LaunchSpec(workers=2))
     assert alone.chunks_run == 1
     assert pooled.chunks_run == 2 * CHUNKS_PER_SLOT == 8
-    assert "in 8 chunk(s)" in plan_line(plan, 2**30, None, slots=2)
+    assert "in 8 chunk(s)" in plan_line(plan, 2**30, None, "local", 2)
     numbers = alone.summary.select_dtypes("number").columns.drop("chunk")
     pd.testing.assert_frame_equal(
         pooled.summary[numbers], alone.summary[numbers], check_exact=False, rtol=1e-12

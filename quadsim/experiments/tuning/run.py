@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,12 +18,13 @@ from ...schema import Scenario
 from ...simulation.provenance import provenance
 from ..chunks import DEFAULT_MAX_MEMORY
 from ..launch import Launcher, LaunchSpec
+from ..run_options import CHUNK_SIMS, MEMORY
 from ..runner import JobKind, open_job
 from .evaluate import Evaluator, TuneProgress
 from .optimizers import run_cma, run_de
 from .outputs import best_candidate, evaluate_preset, plot_convergence, write_best
 from .plan import TunePlan, build_tune
-from .spec import TuneError, TuneSpec, load_tune, merge_spec
+from .spec import TuneError, build_spec
 
 __all__ = ["TuneResult", "run_tune", "tune"]
 
@@ -116,18 +118,27 @@ def run_tune(
     Raises
     ------
     TuneError
-        If the folder holds another tuning run or a damaged manifest, was started with another
-        ``max_memory`` or ``max_sims``, or another process is tuning into it now.
+        For a ``max_memory`` or ``max_sims`` out of their ranges
+        (:mod:`quadsim.experiments.run_options`), if the
+        folder holds another tuning run or a damaged manifest, was started with other ``--set``
+        items or another ``max_memory`` or ``max_sims``, or another process is tuning into it
+        now.
     LaunchError
         For executor options that cannot be used (a scheduler that does not answer).
     """
     start = time.perf_counter()
+    problems = [MEMORY.field_problem("--max-memory", max_memory)]
+    if max_sims is not None:
+        problems.append(CHUNK_SIMS.field_problem("--chunk-sims", max_sims))
+    if any(problems):
+        raise TuneError("tune", [p for p in problems if p is not None])
     options = {"max_memory": int(max_memory), "max_sims": max_sims}
     with open_job(
         TUNE,
         Path(out) / plan.folder_name(),
         fingerprint=plan.fingerprint(),
         options=options,
+        overrides=plan.overrides,
         launch=launch,
     ) as job:
         folder = job.folder
@@ -206,6 +217,7 @@ def _new_manifest(plan: TunePlan, options: dict[str, Any]) -> dict[str, Any]:
         "constraints": [c.text for c in plan.constraints],
         "members": json.loads(plan.member_table.to_json(orient="records")),
         "member_fingerprints": [m.fingerprint() for m in plan.members],
+        "overrides": [o.record() for o in plan.overrides],
         "base_scenario": plan.base.resolved(),
         "budget": {
             "simulations": plan.spec.budget,
@@ -222,9 +234,15 @@ def _new_manifest(plan: TunePlan, options: dict[str, Any]) -> dict[str, Any]:
 def tune(
     source: str | Path | Scenario,
     out: str | Path = "results",
-    **overrides: Any,
+    *,
+    overrides: Sequence[str] = (),
+    **fields: Any,
 ) -> TuneResult:
-    """Load, plan and run a tuning run in one call (``overrides``: :class:`TuneSpec` fields).
+    """Load, plan and run a tuning run in one call.
+
+    ``overrides`` are ``--set`` items applied to the base scenario; ``fields`` are
+    :class:`~.spec.TuneSpec` fields (merged by :func:`~.spec.merge_spec`) and the options of
+    :func:`run_tune` (``max_memory``, ``max_sims``, ``launch``, ``progress``, ``plot``).
 
     Examples
     --------
@@ -232,13 +250,9 @@ def tune(
     ...     params={"kp.z": "log(10, 1000)"}, objective="mean(z_ise)")  # doctest: +SKIP
     """
     run_options = {
-        k: overrides.pop(k)
+        k: fields.pop(k)
         for k in ("max_memory", "max_sims", "launch", "progress", "plot")
-        if k in overrides
+        if k in fields
     }
-    if isinstance(source, Scenario):
-        spec, base = TuneSpec(name=source.name), source
-    else:
-        spec, base = load_tune(source)
-    spec = merge_spec(spec, **overrides)
-    return run_tune(build_tune(spec, base), out, **run_options)
+    spec, base, applied = build_spec(source, overrides=overrides, **fields)
+    return run_tune(build_tune(spec, base, applied), out, **run_options)
