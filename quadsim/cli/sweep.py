@@ -184,7 +184,6 @@ def sweep(
         fail(exc)
     if executor == "dask":
         require_extra("distributed", "quadsim sweep --executor dask")
-    launch = launch_spec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
     check_out(out, [plan.folder_name()])
     if dry_run:
         line = plan_line(plan, max_memory, chunk_points, executor, workers)
@@ -200,6 +199,7 @@ def sweep(
         console.print(line)
         console.print(f"folder: {out / plan.folder_name()} (dry run: nothing written)")
         return
+    launch = launch_spec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
 
     class StepsPerSecond(ProgressColumn):
         def render(self, task) -> Text:

@@ -80,7 +80,7 @@ class LaunchSpec:
         ``local``: this process (``workers = 1``) or a process pool of ``workers``; ``dask``: a
         Dask cluster at ``scheduler`` or ``scheduler_file``.
     workers : int
-        Local worker processes (``local`` only).
+        Local worker processes (``local`` only; a Dask cluster has its own).
     scheduler : str, optional
         Dask scheduler address, e.g. ``tcp://127.0.0.1:8786``.
     scheduler_file : str, optional
@@ -114,14 +114,6 @@ class LaunchSpec:
                         "--executor dask",
                         "no scheduler to send the jobs to",
                         "--scheduler ADDRESS or --scheduler-file PATH",
-                    )
-                )
-            if self.workers != 1:
-                found.append(
-                    FieldProblem(
-                        "--workers",
-                        "counts local processes; the Dask cluster has its own workers",
-                        "leave it out with --executor dask",
                     )
                 )
         elif self.scheduler or self.scheduler_file:

@@ -93,11 +93,11 @@ def test_scheduler_file_missing_or_not_one(sweep_file, tune_file, tmp_path):
 @pytest.mark.parametrize(
     "options, fragment",
     [
-        (["--executor", "slurm"], "unknown executor 'slurm'"),
+        (["--executor", "slurm"], "'slurm' is not local or dask"),
         (["--executor", "dask"], "--scheduler ADDRESS or --scheduler-file PATH"),
         (["--scheduler", "tcp://127.0.0.1:8786"], "needs --executor dask"),
-        (["--executor", "dask", "--scheduler", "a:1", "--workers", "3"], "own workers"),
-        (["--workers", "0"], "at least 1"),
+        (["--workers", "0"], "0 is not an integer from 1 to 512"),
+        (["--executor", "dask", "--scheduler", "a:1", "--scheduler-timeout", "0"], "> 0"),
     ],
 )
 @pytest.mark.parametrize("kind", ["sweep", "tune"])

@@ -177,7 +177,8 @@ def test_tune_resume_with_other_set_is_refused_naming_the_option(files, tmp_path
     code, text = invoke("tune", base, *TUNE, "-o", out, "--set", "plant.mass=3.0")
     assert code == 2, text
     assert (
-        "- --set: this run was started with --set plant.mass=3.5, now --set plant.mass=3.0" in text
+        "- --set: this tuning run was started with --set plant.mass=3.5, now "
+        "--set plant.mass=3.0" in " ".join(text.split())
     )
     assert (_only(out) / "manifest.json").read_bytes() == manifest_before
 
