@@ -26,6 +26,12 @@ the scheduler or the last chunk. ``--lean`` turns Dask's background work down (:
 ``--chunk-points N`` gives both sides the same chunks (by default the local run chunks by the
 memory budget alone, the cluster into four chunks per worker).
 
+For a sweep the script also times a *pair*: two local single-thread processes started together,
+each on half the points, with no Dask at all. ``T(local) / (2 x T(pair))`` is what the two
+cores give two independent jobs: the ceiling of any launcher on this machine (two threads of
+one physical core, or two cores sharing a cache and memory bus, give less than twice one), and
+``T(pair) / T(dask)`` how close the cluster comes to it.
+
 Run::
 
     .venv/bin/python benchmarks/bench_dask.py                         # sweep, 4 repeats
@@ -200,6 +206,57 @@ def sweep_job(args: argparse.Namespace):
     return run, label
 
 
+def _half(args: argparse.Namespace) -> None:
+    """A process of the pair (``--half K``): the local sweep of half the points on one thread,
+    run once to warm up, then again, timed, when the parent says go."""
+    from quadsim.experiments.launch import LaunchSpec
+    from quadsim.simulation import loop
+
+    loop.set_threads(1)
+    args.points //= 2
+    run, _ = sweep_job(args)
+    folder = Path(args.half_folder)
+    run(LaunchSpec(), folder / f"warm-{args.half}")
+    (folder / f"ready-{args.half}").touch()
+    while not (folder / "go").exists():
+        time.sleep(0.002)
+    wall = run(LaunchSpec(), folder / f"run-{args.half}")[0]
+    (folder / f"wall-{args.half}").write_text(f"{wall}\n")
+
+
+def pair_run(args: argparse.Namespace, folder: Path) -> tuple[float, float, int]:
+    """Two local processes at once, each on half the points (``--half``), started together:
+    what the machine's two cores give two independent single-thread jobs, with no Dask. Returns
+    (wall s, the two processes' own sweep times summed, 2)."""
+    folder.mkdir()
+    job = ["--points", str(args.points), "--duration", str(args.duration), "--dt", str(args.dt)]
+    if args.chunk_points:
+        job += ["--chunk-points", str(args.chunk_points)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, __file__, *job, "--half", str(k), "--half-folder", str(folder)],
+            env=_quiet_env(),
+        )
+        for k in range(2)
+    ]
+    try:
+        while not all((folder / f"ready-{k}").exists() for k in range(2)):
+            if any(p.poll() is not None for p in procs):
+                raise RuntimeError("a process of the pair ended before it was ready")
+            time.sleep(0.01)
+        start = time.perf_counter()
+        (folder / "go").touch()
+        for proc in procs:
+            proc.wait()
+        wall = time.perf_counter() - start
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+    own = sum(float((folder / f"wall-{k}").read_text()) for k in range(2))
+    return wall, own, 2
+
+
 def tune_job(args: argparse.Namespace):
     """The tuning run, as ``run(launch, out) -> (wall s, simulation s, batches)``."""
     from quadsim.experiments.tuning import TuneSpec, build_tune, run_tune
@@ -287,7 +344,12 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2, help="Dask workers (1 thread each)")
     parser.add_argument("--lean", action="store_true", help="Dask's background work turned down")
     parser.add_argument("--json", default=str(ROOT / "docs" / "results" / "bench_dask.json"))
+    parser.add_argument("--half", type=int, help=argparse.SUPPRESS)  # a process of the pair
+    parser.add_argument("--half-folder", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.half is not None:
+        _half(args)
+        return
 
     from quadsim.experiments.launch import LaunchSpec
     from quadsim.simulation import loop
@@ -306,13 +368,18 @@ def main() -> None:
                 cold[name] = run(launch, tmp_path / f"cold-{name}")[0]
             print(f"cold start (first run, untimed): local {cold['local']:.2f} s, "
                   f"dask {cold['dask']:.2f} s", flush=True)  # fmt: skip
+            order = [("local", local), ("dask", dask)]
+            if not args.tune:  # a tuning run cannot be split in two independent halves
+                order.append(("pair", None))
             for rep in range(args.repeats):
-                order = (("local", local), ("dask", dask))
                 for name, launch in order if rep % 2 == 0 else order[::-1]:
                     load = os.getloadavg()[0]
                     cpu = time.process_time()
                     scheduler_cpu, workers_cpu = group_cpu(groups[:1]), group_cpu(groups[1:])
-                    wall, compute, pieces = run(launch, tmp_path / f"{name}-{rep}")
+                    if name == "pair":
+                        wall, compute, pieces = pair_run(args, tmp_path / f"pair-{rep}")
+                    else:
+                        wall, compute, pieces = run(launch, tmp_path / f"{name}-{rep}")
                     entry = {
                         "repeat": rep,
                         "executor": name,
@@ -347,7 +414,16 @@ def main() -> None:
     print(f"efficiency T(local, 1 thread) / ({args.workers} x T(dask, {args.workers} workers)): "
           + _spread(efficiencies))  # fmt: skip
     print("CPU of the job, local / dask (driver + workers + scheduler): " + _spread(cpu_ratios))
-    print("workers busy (chunk time / (workers x wall)): " + _spread(busy))
+    if not args.tune:  # (a tuning run's "compute" is the driver's simulation phase)
+        print("workers busy (chunk time / (workers x wall)): " + _spread(busy))
+    ceiling, of_ceiling = [], []
+    if not args.tune:
+        for rep in range(args.repeats):
+            wall = {r["executor"]: r["wall_s"] for r in runs if r["repeat"] == rep}
+            ceiling.append(wall["local"] / (2 * wall["pair"]))
+            of_ceiling.append(wall["pair"] / wall["dask"])
+        print("two independent processes, T(local) / (2 x T(pair)): " + _spread(ceiling))
+        print("dask against them, T(pair) / T(dask): " + _spread(of_ceiling))
     if args.json:
         record = {
             "command": " ".join(["python", "benchmarks/bench_dask.py", *sys.argv[1:]]),
@@ -361,6 +437,8 @@ def main() -> None:
             "efficiency": [round(e, 4) for e in efficiencies],
             "cpu_ratio": [round(e, 4) for e in cpu_ratios],
             "workers_busy": [round(e, 4) for e in busy],
+            "pair_efficiency": [round(e, 4) for e in ceiling],
+            "dask_of_pair": [round(e, 4) for e in of_ceiling],
         }
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
