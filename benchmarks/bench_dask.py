@@ -34,22 +34,20 @@ one physical core, or two cores sharing a cache and memory bus, give less than t
 
 Run::
 
-    .venv/bin/python benchmarks/bench_dask.py                         # sweep, 4 repeats
-    .venv/bin/python benchmarks/bench_dask.py --points 256 --duration 10 --repeats 6
-    .venv/bin/python benchmarks/bench_dask.py --tune
+    python benchmarks/bench_dask.py                         # sweep, 4 repeats
+    python benchmarks/bench_dask.py --points 256 --duration 10 --repeats 6
+    python benchmarks/bench_dask.py --tune
 
-Prints one line per run and the efficiency range, and writes them with the command, commit,
-machine and date to ``docs/results/bench_dask.json`` (``--json PATH`` elsewhere, ``--json ''``
-not at all).
+Prints one line per run and the efficiency range; ``--json PATH`` writes them
+(``python -m tools.gendocs measure bench_dask_sweep`` and ``bench_dask_tune`` record them with
+the machine, load, date and commit in docs/results/).
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
 import shutil
 import signal
 import subprocess
@@ -290,39 +288,6 @@ def tune_job(args: argparse.Namespace):
     return run, label
 
 
-def _machine() -> dict[str, Any]:
-    model = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "platform": platform.platform(),
-        "cpu": model,
-        "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-        "python": platform.python_version(),
-    }
-
-
-def _commit() -> str:
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-        ).stdout.strip()
-    except OSError:
-        return "unknown"
-    return head + ("-dirty" if dirty else "")
-
-
 def _spread(values: list[float]) -> str:
     median = sorted(values)[len(values) // 2]
     listed = ", ".join(f"{v:.1%}" for v in values)
@@ -343,7 +308,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2, help="Dask workers (1 thread each)")
     parser.add_argument("--lean", action="store_true", help="Dask's background work turned down")
-    parser.add_argument("--json", default=str(ROOT / "docs" / "results" / "bench_dask.json"))
+    parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     parser.add_argument("--half", type=int, help=argparse.SUPPRESS)  # a process of the pair
     parser.add_argument("--half-folder", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -424,13 +389,10 @@ def main() -> None:
             of_ceiling.append(wall["pair"] / wall["dask"])
         print("two independent processes, T(local) / (2 x T(pair)): " + _spread(ceiling))
         print("dask against them, T(pair) / T(dask): " + _spread(of_ceiling))
-    if args.json:
+    if args.json is not None:
         record = {
-            "command": " ".join(["python", "benchmarks/bench_dask.py", *sys.argv[1:]]),
-            "commit": _commit(),
-            "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-            "machine": _machine(),
             "job": label,
+            "workers": args.workers,
             "dask_settings": LEAN if args.lean else "defaults",
             "cold_start_s": {k: round(v, 3) for k, v in cold.items()},
             "runs": runs,
@@ -440,16 +402,7 @@ def main() -> None:
             "pair_efficiency": [round(e, 4) for e in ceiling],
             "dask_of_pair": [round(e, 4) for e in of_ceiling],
         }
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        existing = json.loads(path.read_text()) if path.exists() else {}
-        key = "tune" if args.tune else "sweep"
-        if not args.tune and args.chunk_points:
-            key += f"-chunks-of-{args.chunk_points}"
-        key += "-lean" if args.lean else ""
-        existing[key] = record
-        path.write_text(json.dumps(existing, indent=2, sort_keys=True) + "\n")
-        print(f"written: {path} ({key})")
+        args.json.write_text(json.dumps(record, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ start-up cost plus that.
 from __future__ import annotations
 
 import argparse
+import json
 import subprocess
 import sys
 import tempfile
@@ -36,6 +37,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="10000,100000,1000000")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     with tempfile.TemporaryDirectory() as folder:
@@ -62,6 +64,9 @@ def main() -> None:
     for size in sizes:
         r, c = reader[size], command[size]
         print(f"{size:>10}  {min(r):7.3f} - {max(r):7.3f}  {min(c):9.3f} - {max(c):9.3f}")
+    if args.json is not None:
+        rows = [{"size": s, "reader_s": reader[s], "validate_s": command[s]} for s in sizes]
+        args.json.write_text(json.dumps({"repeats": args.repeats, "sizes": rows}, indent=1) + "\n")
 
 
 if __name__ == "__main__":

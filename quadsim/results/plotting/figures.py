@@ -16,7 +16,7 @@ from ...simulation.columns import SWEEP_METRICS
 from ..figure_files import figure_problems
 from ..tables import RunData, check_results_folder, load_run
 from .runs import errors_figure, inputs_figure, path_figure, position_figure
-from .style import PlotError
+from .style import PlotError, run_scenario
 from .sweeps import (
     distribution_figure,
     map_figure,
@@ -77,7 +77,7 @@ def _sweep_figures(run: RunData, metrics: Sequence[str] | None) -> dict[str, Dra
         for param in by:
             for metric in chosen:
                 name = f"{prefix}_{metric}_vs_{param.removeprefix('param_')}"
-                figures[name] = partial(sweep_figure, run.summary, metric, param)
+                figures[name] = partial(sweep_figure, run.summary, metric, param, run_scenario(run))
     if not by:
         for metric in chosen:
             figures[f"{prefix}_distribution_{metric}"] = partial(distribution_figure, run, metric)
