@@ -45,6 +45,7 @@ nav:
   - User guide:
       - Scenarios: scenarios.md
       - Running and what a run writes: running.md
+      - "Jobs: executors, resuming, stopping": jobs.md
       - Sweeps: sweeps.md
       - Naming any field (--set, sweeps, tuning): targets.md
       - Command-line options: command_line.md

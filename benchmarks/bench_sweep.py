@@ -62,7 +62,7 @@ def main() -> None:
         scenario_from_dict(base(args.duration, args.dt)),
     )
     budget = parse_memory(args.max_memory)
-    print(plan_line(plan, budget // max(1, args.workers)))
+    print(plan_line(plan, budget, None, "local", args.workers))
     steps = sum(s.n_steps * len(s.controllers) for s in plan.scenarios)
     found["points"], found["steps"] = plan.n_points, plan.scenarios[0].n_steps
 

@@ -68,10 +68,22 @@ app = typer.Typer(
 )
 
 
-console = Console()
+class _Console(Console):
+    """A rich console that leaves a closed pipe to the entry point (:mod:`quadsim.__main__`).
+
+    rich's own handling exits 1, like a failed command; quadsim ends quietly with the status
+    of a command stopped by SIGPIPE (141) instead.
+    """
+
+    def on_broken_pipe(self) -> None:
+        self.quiet = True
+        raise BrokenPipeError("the reader of quadsim's output has gone")
 
 
-err_console = Console(stderr=True, soft_wrap=True)
+console = _Console()
+
+
+err_console = _Console(stderr=True, soft_wrap=True)
 
 
 def progress_bar(*columns, quiet: bool) -> Progress:
@@ -211,3 +223,68 @@ def parse_param_option(text: str) -> tuple[str, str]:
             "sweep", [FieldProblem(f"--param {text}", "expected NAME=VALUES, e.g. beta=0.3,0.5")]
         )
     return name.strip(), values.strip()
+
+
+# -- where chunks run: the executor options of sweep and tune -----------------------------------
+
+
+def _executors() -> Choices:
+    from ..experiments.run_options import EXECUTORS
+
+    return EXECUTORS
+
+
+def _workers() -> Range:
+    from ..experiments.run_options import WORKERS
+
+    return WORKERS
+
+
+def _scheduler_timeout() -> Range:
+    from ..experiments.run_options import SCHEDULER_TIMEOUT
+
+    return SCHEDULER_TIMEOUT
+
+
+ExecutorOption = Annotated[
+    str,
+    typer.Option(
+        parser=choice_of(_executors),
+        help="local (this process, or --workers processes) or dask.",
+    ),
+]
+WorkersOption = Annotated[
+    int,
+    typer.Option(parser=number_in(_workers), help="Local worker processes (1: in-process)."),
+]
+SchedulerOption = Annotated[
+    str | None, typer.Option(help="Dask scheduler address, e.g. tcp://127.0.0.1:8786.")
+]
+SchedulerFileOption = Annotated[
+    str | None, typer.Option(help="Dask scheduler file (dask scheduler --scheduler-file).")
+]
+SchedulerTimeoutOption = Annotated[
+    float,
+    typer.Option(
+        parser=number_in(_scheduler_timeout),
+        metavar="SECONDS",
+        help="Seconds to wait for the Dask scheduler and its first worker.",
+    ),
+]
+
+
+def launch_spec(
+    executor: str,
+    workers: int,
+    scheduler: str | None,
+    scheduler_file: str | None,
+    timeout: float,
+):
+    """The checked :class:`~quadsim.experiments.launch.LaunchSpec` of the executor options."""
+    from ..experiments.launch import LaunchError, LaunchSpec
+
+    spec = LaunchSpec(executor, workers, scheduler, scheduler_file, timeout)  # type: ignore[arg-type]
+    problems = spec.problems()
+    if problems:
+        fail(LaunchError("executor", problems))
+    return spec

@@ -11,21 +11,27 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from ..experiments.launch import DEFAULT_CONNECT_TIMEOUT
 from ..foundation.errors import ScenarioError
 from ..foundation.extras import require_extra
-from ..foundation.ranges import Choices, Range
+from ..foundation.ranges import Range
 from ..simulation.columns import SWEEP_METRICS
 from .app import (
     FAIL_ON_DIVERGENCE,
+    ExecutorOption,
+    SchedulerFileOption,
+    SchedulerOption,
+    SchedulerTimeoutOption,
     SetOption,
+    WorkersOption,
     app,
     check_out,
-    choice_of,
     console,
     err_console,
     fail,
     field_choice,
     field_number,
+    launch_spec,
     memory_size,
     number_in,
     parse_param_option,
@@ -52,18 +58,6 @@ def _chunk_points() -> Range:
     from ..experiments.run_options import CHUNK_POINTS
 
     return CHUNK_POINTS
-
-
-def _executors() -> Choices:
-    from ..experiments.run_options import EXECUTORS
-
-    return EXECUTORS
-
-
-def _workers() -> Range:
-    from ..experiments.run_options import WORKERS
-
-    return WORKERS
 
 
 @app.command()
@@ -126,15 +120,11 @@ def sweep(
         int | None,
         typer.Option(parser=number_in(_chunk_points), help="At most this many points per chunk."),
     ] = None,
-    executor: Annotated[
-        str, typer.Option(parser=choice_of(_executors), help="local or dask.")
-    ] = "local",
-    workers: Annotated[
-        int,
-        typer.Option(parser=number_in(_workers), help="Local worker processes (1: in-process)."),
-    ] = 1,
-    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
-    scheduler_file: Annotated[str | None, typer.Option(help="Dask scheduler file.")] = None,
+    executor: ExecutorOption = "local",
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
+    scheduler_file: SchedulerFileOption = None,
+    scheduler_timeout: SchedulerTimeoutOption = DEFAULT_CONNECT_TIMEOUT,
     timeseries: Annotated[
         bool, typer.Option("--timeseries", help="Also write decimated time series.")
     ] = False,
@@ -210,6 +200,7 @@ def sweep(
         console.print(line)
         console.print(f"folder: {out / plan.folder_name()} (dry run: nothing written)")
         return
+    launch = launch_spec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
 
     class StepsPerSecond(ProgressColumn):
         def render(self, task) -> Text:
@@ -234,8 +225,7 @@ def sweep(
                 plan,
                 out,
                 **run_options,
-                scheduler=scheduler,
-                scheduler_file=scheduler_file,
+                launch=launch,
                 progress=progress,
                 # the plan that runs, which on resume is the manifest's done chunks + the rest
                 announce=lambda text: err_console.print(text, markup=False, highlight=False),

@@ -12,9 +12,17 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from ..experiments.launch import DEFAULT_CONNECT_TIMEOUT
 from ..foundation.errors import InputError, ScenarioError
+from ..foundation.extras import require_extra
+from ..foundation.ranges import Range
 from .app import (
+    ExecutorOption,
+    SchedulerFileOption,
+    SchedulerOption,
+    SchedulerTimeoutOption,
     SetOption,
+    WorkersOption,
     app,
     check_out,
     console,
@@ -22,13 +30,21 @@ from .app import (
     fail,
     field_choice,
     field_number,
+    launch_spec,
     memory_size,
+    number_in,
     parse_param_option,
     progress_bar,
 )
 from .render import format_value
 
 __all__ = ["tune"]
+
+
+def _chunk_sims() -> Range:
+    from ..experiments.run_options import CHUNK_SIMS
+
+    return CHUNK_SIMS
 
 
 def _tune_spec() -> type:
@@ -127,6 +143,18 @@ def tune(
             help="Memory budget of one simulated batch, e.g. 2GiB, 512MiB.",
         ),
     ] = "2GiB",  # type: ignore[assignment]  (the parser reads it)
+    chunk_sims: Annotated[
+        int | None,
+        typer.Option(
+            parser=number_in(_chunk_sims),
+            help="At most this many simulations per chunk: a generation on several workers.",
+        ),
+    ] = None,
+    executor: ExecutorOption = "local",
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
+    scheduler_file: SchedulerFileOption = None,
+    scheduler_timeout: SchedulerTimeoutOption = DEFAULT_CONNECT_TIMEOUT,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     overrides: SetOption = None,
 ) -> None:
@@ -137,8 +165,12 @@ def tune(
     """
     from ..experiments.study import build_study
     from ..experiments.tuning import build_spec, build_tune, run_tune
+    from ..experiments.tuning.evaluate import generation_chunks
 
     check_out(out)
+    if executor == "dask":
+        require_extra("distributed", "quadsim tune --executor dask")
+    launch = launch_spec(executor, workers, scheduler, scheduler_file, scheduler_timeout)
     try:
         fields = {
             "controller": controller,
@@ -161,7 +193,7 @@ def tune(
         study = build_study(source, overrides=overrides or [], **fields)
         if study is not None:
             _check_study_outputs(study[0], out)
-            _run_study(study, out, max_memory, quiet)
+            _run_study(study, out, max_memory, chunk_sims, launch, quiet)
             return
         spec, base, applied = build_spec(source, overrides=overrides or [], **fields)
         plan = build_tune(spec, base, applied)
@@ -171,7 +203,8 @@ def tune(
     err_console.print(
         f"{spec.name}: {len(plan.parameters)} parameter(s), population {spec.population} x "
         f"{plan.n_members} member(s) = {plan.sims_per_generation} simulations per generation, "
-        f"{plan.generations} generation(s) in a budget of {spec.budget}",
+        f"{plan.generations} generation(s) in a budget of {spec.budget}; "
+        f"{generation_chunks(plan, max_memory, chunk_sims)} chunk(s) per generation",
         markup=False,
         highlight=False,
     )
@@ -188,7 +221,14 @@ def tune(
             )
 
         try:
-            result = run_tune(plan, out, max_memory=max_memory, progress=progress)
+            result = run_tune(
+                plan,
+                out,
+                max_memory=max_memory,
+                max_sims=chunk_sims,
+                launch=launch,
+                progress=progress,
+            )
         except ScenarioError as exc:
             fail(exc)
     view = Table(title=f"{spec.name}: {plan.objective.text}")
@@ -222,7 +262,7 @@ def _check_study_outputs(spec, out: Path) -> None:
     check_out(out / spec.name, tunings, FOLDER_SUFFIX_BYTES)
 
 
-def _run_study(study, out: Path, memory: int, quiet: bool) -> None:
+def _run_study(study, out: Path, memory: int, chunk_sims: int | None, launch, quiet: bool) -> None:
     from ..experiments.study import run_study
 
     spec, base, applied = study
@@ -251,6 +291,8 @@ def _run_study(study, out: Path, memory: int, quiet: bool) -> None:
             announce=lambda line: err_console.print(line, markup=False, highlight=False),
             overrides=applied,
             max_memory=memory,
+            max_sims=chunk_sims,
+            launch=launch,
         )
     view = Table(title=f"{spec.name}: preset vs tuned")
     columns = ["controller", "variant", "set", "objective", "altitude_error_m"]

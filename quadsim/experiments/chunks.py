@@ -15,7 +15,7 @@ from ..schema import Scenario
 from ..simulation.batch import BatchSimulation, summarize
 from ..simulation.memory import BatchBytes
 
-__all__ = ["DEFAULT_MAX_MEMORY"]
+__all__ = ["DEFAULT_MAX_MEMORY", "plan_chunks", "run_chunk"]
 
 
 DEFAULT_MAX_MEMORY = 2 * 1024**3  # bytes; leaves room for two chunks in flight on 8 GiB
@@ -55,16 +55,27 @@ def plan_chunks(
 
 
 def run_chunk(
-    scenarios: list[dict[str, Any]],
+    scenarios: Sequence[Scenario] | Sequence[dict[str, Any]],
     decimation: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame | None, float]:
     """Simulate one chunk as one batch: (summary rows, decimated time series or None, seconds).
 
-    Takes and returns plain data so it can run in another process or on a Dask worker.
+    Parameters
+    ----------
+    scenarios : list of Scenario, or of resolved scenario mappings
+        The chunk's points (mappings are validated here). Sent to another process or a Dask
+        worker, scenarios travel pickled: unpickling one gives the same scenario, bit for bit,
+        at a third of the cost of validating its mapping, and Dask does not walk into it to
+        look for tasks, as it walks every key and item of nested plain data (about 17 ms of
+        the driver's time per chunk of 16 resolved scenarios).
+    decimation : int, optional
+        Also return the time series, every ``decimation`` steps.
+    progress : callable, optional
+        ``progress(step, n_steps)``, as :meth:`BatchSimulation.run` calls it.
     """
     start = time.perf_counter()
-    batch = [Scenario.model_validate(s) for s in scenarios]
+    batch = [s if isinstance(s, Scenario) else Scenario.model_validate(s) for s in scenarios]
     sim = BatchSimulation(batch)
     result = sim.integrate(progress, series=decimation)
     # Which time loop ran (numpy or numba) goes with the rows, for the manifest and report.

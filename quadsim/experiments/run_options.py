@@ -18,8 +18,10 @@ from .values import MAX_POINTS
 
 __all__ = [
     "CHUNK_POINTS",
+    "CHUNK_SIMS",
     "EXECUTORS",
     "MEMORY",
+    "SCHEDULER_TIMEOUT",
     "WORKERS",
     "chunk_budget",
     "decimation_range",
@@ -37,6 +39,14 @@ WORKERS = Range(int, 1, 512)
 
 #: Points per chunk (``--chunk-points``): from one to the most a sweep may have.
 CHUNK_POINTS = Range(int, 1, MAX_POINTS)
+
+#: Simulations per chunk of a tuning generation (``--chunk-sims``): at least one; the top is a
+#: typo guard (a generation of a million simulations is a day of the machine).
+CHUNK_SIMS = Range(int, 1, MAX_POINTS)
+
+#: Seconds to wait for a Dask scheduler and its first worker (``--scheduler-timeout``): more
+#: than nothing, at most an hour.
+SCHEDULER_TIMEOUT = Range(float, 0, 3600, low_open=True)
 
 #: A memory budget [bytes]: at least one byte (a chunk always holds one point, whatever its
 #: size), at most 1 PiB, a typo guard above any one machine's memory.

@@ -42,12 +42,13 @@ chunks that exist; the manifest's fingerprint of the expanded points guards agai
 into a sweep whose base scenario or presets have changed since, and its ``options`` against a
 resume that would write other outputs (``timeseries``, ``decimation``). The remaining points are
 planned under the resuming call's memory budget. One process at a time holds the folder's lock
-(``.quadsim-sweep.lock``); it removes the temporary files a killed run left there.
+(``.quadsim-sweep.lock``); it removes the temporary files a killed run left there. That
+lifecycle is :mod:`quadsim.experiments.runner`'s, and where the chunks run
+:mod:`quadsim.experiments.launch`'s, both shared with tuning runs and studies.
 """
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import json
 from collections.abc import Sequence
@@ -59,6 +60,7 @@ import numpy as np
 import pandas as pd
 from pydantic import Field, ValidationError, model_serializer
 
+from ..foundation.digests import digest
 from ..foundation.errors import FieldProblem, ScenarioError
 from ..foundation.fields import MAX_NAME_LENGTH, StrictModel
 from ..foundation.files import load_yaml_file
@@ -174,7 +176,7 @@ class SweepPlan:
         ]
 
     def folder_name(self) -> str:
-        return f"{self.spec.name}-{_digest(self.definition())}"
+        return f"{self.spec.name}-{digest(self.definition())}"
 
     def fingerprint(self) -> str:
         """Hash of the definition, the ``--set`` items and every expanded point (changes if
@@ -186,7 +188,7 @@ class SweepPlan:
         }
         if self.overrides:  # left out when there are none: older folders keep theirs
             data["overrides"] = effects(self.overrides)
-        return _digest(data)
+        return digest(data)
 
 
 @dataclass
@@ -201,11 +203,6 @@ class SweepResult:
     chunks_reused: int
     vehicle_steps: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
-
-
-def _digest(data: Any) -> str:
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
 def load_sweep(path: str | Path) -> tuple[SweepSpec, Scenario]:

@@ -224,3 +224,38 @@ def bench_sweep_memory(results: Results) -> str:
         + "\n\n"
         + measured_on(record)
     )
+
+
+def _spread(values: list[float]) -> str:
+    """Median and range of fractions, in per cent."""
+    if not values:
+        return "–"
+    ordered = sorted(values)
+    median = ordered[len(ordered) // 2]
+    return f"{100 * median:.0f} % ({100 * ordered[0]:.0f}–{100 * ordered[-1]:.0f})"
+
+
+@block("bench_dask.table", "bench_dask_sweep", "bench_dask_tune", timing=True)
+def bench_dask(results: Results) -> str:
+    rows, labels = [], []
+    for name in ("bench_dask_sweep", "bench_dask_tune"):
+        record = results[name]
+        f = record["figures"]
+        rows.append(
+            [
+                f["job"],
+                _spread(f["efficiency"]),
+                _spread(f["pair_efficiency"]),
+                _spread(f["dask_of_pair"]),
+                _spread(f["cpu_ratio"]),
+            ]
+        )
+        labels.append(measured_on(record))
+    header = [
+        "job",
+        "efficiency T(local) / (2 T(dask))",
+        "two processes T(local) / (2 T(pair))",
+        "T(pair) / T(dask)",
+        "CPU local / dask",
+    ]
+    return table(header, rows) + "\n\n" + "\n\n".join(labels)

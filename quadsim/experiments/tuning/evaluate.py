@@ -14,17 +14,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ...foundation.storage import (
-    write_parquet,
-)
+from ...foundation.storage import write_parquet
 from ...schema import Scenario
-from ..chunks import plan_chunks
-from ..objectives import (
-    aggregate_values,
-)
+from ..chunks import plan_chunks, run_chunk
+from ..launch import InProcess, Launcher
+from ..objectives import aggregate_values
 from .plan import TunePlan
 
-__all__ = ["TuneProgress"]
+__all__ = ["Evaluator", "TuneProgress", "fly_members", "generation_chunks"]
 
 
 TuneProgress = Callable[[int, float], None]  # (simulations done, best feasible objective)
@@ -51,8 +48,12 @@ class Evaluator:
         folder: Path,
         max_memory: int,
         progress: TuneProgress | None,
+        max_sims: int | None = None,
+        launcher: Launcher | None = None,
     ):
         self.plan, self.folder, self.max_memory = plan, folder, max_memory
+        self.max_sims = max_sims
+        self.launcher = launcher if launcher is not None else InProcess()
         self.progress = progress
         self.cache: dict[bytes, Evaluated] = {}
         self.candidates: list[dict[str, Any]] = []  # history rows, in evaluation order
@@ -80,10 +81,21 @@ class Evaluator:
         plan = self.plan
         ucols = [f"u_{i}" for i in range(len(plan.parameters))]
         aggregates = plan.aggregates
-        for _, group in rows.groupby("eval", sort=True):
-            group = group.sort_values("member")
-            u = group[ucols].iloc[0].to_numpy(dtype=np.float64)
-            metrics = {a.metric: group[a.metric].to_numpy() for a in aggregates}
+        # Columns taken out of the frame once, in (eval, member) order; one candidate's members
+        # are then a slice of each (copied: the reductions see the arrays a group's own
+        # columns were, so their sums round as they always did). Going through pandas group
+        # by group cost about 5 ms a candidate (now 0.8 ms), the driver's largest share of a
+        # generation.
+        rows = rows.sort_values(["eval", "member"], kind="stable")
+        evals = rows["eval"].to_numpy()
+        starts = np.flatnonzero(np.r_[True, evals[1:] != evals[:-1]])
+        ends = np.r_[starts[1:], len(evals)]
+        U = rows[ucols].to_numpy(dtype=np.float64)
+        generations = rows["generation"].to_numpy()
+        columns = {a.metric: rows[a.metric].to_numpy() for a in aggregates}
+        for start, end in zip(starts, ends, strict=True):
+            u = U[start].copy()
+            metrics = {name: column[start:end].copy() for name, column in columns.items()}
             values = {**aggregate_values(aggregates, metrics), **plan.param_values(u)}
             objective = plan.objective.value(values)
             checks = [c.evaluate(values) for c in plan.constraints]
@@ -91,13 +103,13 @@ class Evaluator:
                 [v for _, _, v in checks] + [0.0 if math.isfinite(objective) else math.inf]
             )
             feasible = bool(np.all(violations == 0))
-            self.sims += len(group)
+            self.sims += int(end - start)
             if feasible and objective < self.best:
                 self.best = objective
             row: dict[str, Any] = {
-                "eval": int(group["eval"].iloc[0]),
+                "eval": int(evals[start]),
                 "batch": batch,
-                "generation": int(group["generation"].iloc[0]),
+                "generation": int(generations[start]),
                 **{p.column: p.value(x) for p, x in zip(plan.parameters, u, strict=True)},
                 "objective": objective,
                 "feasible": feasible,
@@ -129,8 +141,6 @@ class Evaluator:
         return [self.cache[_key(u)] for u in U]
 
     def _simulate(self, candidates: list[np.ndarray]) -> None:
-        from ...simulation.batch import simulate
-
         plan = self.plan
         start = time.perf_counter()
         first_eval = len(self.candidates)
@@ -138,20 +148,25 @@ class Evaluator:
         for u in candidates:
             scenarios += plan.scenarios(u)
         done0 = self.sims
-        frames = []
-        chunks = plan_chunks(scenarios, self.max_memory)
+        chunks = plan_chunks(scenarios, self.max_memory, self.max_sims)
         completed = 0
-        for chunk in chunks:
-            batch = [scenarios[i] for i in chunk]
 
-            def report(k: int, n: int, _done: int = completed, _size: int = len(chunk)) -> None:
-                if self.progress is not None:
-                    self.progress(done0 + _done + int(_size * k / n), self.best)
+        def report(i: int) -> Callable[[int, int], None] | None:
+            """In-process chunks report within the chunk (``k`` of ``n`` steps)."""
+            if self.progress is None:
+                return None
+            before, size = completed, len(chunks[i])
+            return lambda k, n: self.progress(done0 + before + int(size * k / n), self.best)
 
-            summary = simulate(batch, progress=report).summary
-            summary.index = chunk
-            frames.append(summary)
-            completed += len(batch)
+        here = self.launcher.in_process
+        jobs = {i: ([scenarios[k] for k in chunk],) for i, chunk in enumerate(chunks)}
+        frames = []
+        for i, (summary, _, _) in self.launcher.results(run_chunk, jobs, report):
+            summary.index = chunks[i]
+            frames.append(summary.drop(columns="backend"))
+            completed += len(chunks[i])
+            if self.progress is not None and not here:
+                self.progress(done0 + completed, self.best)
         summary = pd.concat(frames).sort_index()
         m = plan.n_members
         front = pd.DataFrame(
@@ -189,3 +204,37 @@ class Evaluator:
             self._seen_2d = True
             return np.array([e.violations for e in self.evaluate(x.T)]).T
         return self.evaluate(x[None, :])[0].violations
+
+
+def fly_members(
+    members: list[dict[str, Any]], controller: dict[str, Any], launcher: Launcher | None = None
+) -> pd.DataFrame:
+    """Summary rows of ``controller`` flying each member alone, in member order.
+
+    One simulation per member, as ``quadsim run`` flies a scenario file, so the values are
+    exactly those a user gets by running the member files with the controller. The flights
+    are independent jobs on ``launcher`` (default this process).
+
+    Parameters
+    ----------
+    members : list of dict
+        Resolved member scenarios (their controllers are replaced).
+    controller : dict
+        A resolved controller mapping.
+    """
+    launcher = launcher if launcher is not None else InProcess()
+    scenarios = [Scenario.model_validate({**m, "controllers": [controller]}) for m in members]
+    jobs = {m: ([scenario],) for m, scenario in enumerate(scenarios)}
+    rows = dict.fromkeys(range(len(scenarios)))
+    for m, (summary, _, _) in launcher.results(run_chunk, jobs):
+        rows[m] = summary.drop(columns="backend")
+    return pd.concat([rows[m] for m in sorted(rows)], ignore_index=True)
+
+
+def generation_chunks(plan: TunePlan, max_memory: int, max_sims: int | None = None) -> int:
+    """How many chunks one generation of ``plan`` is simulated in.
+
+    Every candidate flies the members with the same controller type, so a generation costs
+    what ``population`` copies of the members cost (:func:`..chunks.plan_chunks`).
+    """
+    return len(plan_chunks(plan.members * plan.spec.population, max_memory, max_sims))

@@ -4,7 +4,6 @@ fields, the robustness set drawn once, the aggregates to record, and the fingerp
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from collections.abc import Sequence
@@ -15,6 +14,7 @@ import numpy as np
 import pandas as pd
 from pydantic import ValidationError
 
+from ...foundation.digests import DIGEST_LENGTH, digest
 from ...foundation.errors import FieldProblem
 from ...foundation.extras import require_extra
 from ...schema import Scenario
@@ -117,7 +117,7 @@ class TunePlan:
 
     def folder_name(self) -> str:
         """``<name>-<hash>``: :data:`FOLDER_SUFFIX_BYTES` more than the tuning's name."""
-        return f"{self.spec.name}-{_digest(self.definition())}"
+        return f"{self.spec.name}-{digest(self.definition())}"
 
     def fingerprint(self) -> str:
         """Hash of the spec, the ``--set`` items, the tuned controller and every member
@@ -129,7 +129,7 @@ class TunePlan:
         }
         if self.overrides:  # left out when there are none: older folders keep theirs
             data["overrides"] = effects(self.overrides)
-        return _digest(data)
+        return digest(data)
 
     def param_values(self, u: np.ndarray) -> dict[Param, float]:
         """The ``param(name)`` terms of the objective and constraints for vector ``u``."""
@@ -186,12 +186,7 @@ class TunePlan:
 
 
 #: Bytes a tuning folder's name adds to the tuning's name: ``-`` and the 10-character hash.
-FOLDER_SUFFIX_BYTES = 11
-
-
-def _digest(data: Any) -> str:
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:10]
+FOLDER_SUFFIX_BYTES = 1 + DIGEST_LENGTH
 
 
 def _pick_controller(base: Scenario, name: str | None) -> dict[str, Any]:
