@@ -106,6 +106,7 @@ __all__ = [
     "ROT_DRAG",
     "SIN_PHI",
     "SIN_THETA",
+    "STANDARD_DIAGNOSTICS",
     "SWITCH_CODES",
     "TIME",
     "Y",
@@ -142,6 +143,11 @@ NAME_MAX_LENGTH = 64
 
 #: Codes of the switching functions in a law's parameter row.
 SWITCH_CODES = {"sign": 0, "sat": 1, "tanh": 2}
+
+#: Diagnostics the cascade records for every lane: desired roll and pitch (the command
+#: filter's output) and whether the singularity guard floored cos(phi) cos(theta). A law's
+#: own diagnostics must use other names.
+STANDARD_DIAGNOSTICS = ("phi_d", "theta_d", "guard")
 
 
 # -- schema -----------------------------------------------------------------------------------
@@ -263,6 +269,9 @@ class Controller:
         Short sweep names -> spec field (by alias), e.g. ``{"lambda": "lambda"}``.
     preset : str or None
         Name of a shipped preset of this type (``configs/controllers``), if any.
+    layout : ParamLayout or None
+        The layout of the parameter row, if the type has one: the registry then checks that
+        :meth:`params` returns rows of its size.
     """
 
     type: ClassVar[str]
@@ -273,6 +282,7 @@ class Controller:
     diagnostics: ClassVar[tuple[str, ...]] = ()
     sweep_names: ClassVar[dict[str, str]] = {}
     preset: ClassVar[str | None] = None
+    layout: ClassVar[ParamLayout | None] = None
 
     @classmethod
     def params(cls, specs: list, design: VehicleParams, dt: float) -> np.ndarray:

@@ -17,7 +17,13 @@ Why a decorator of quadsim's own rather than ``numba.njit``:
    ``$XDG_CACHE_HOME/quadsim``, else ``~/.cache/quadsim``, else a folder in the temporary
    directory); where none is writable, quadsim compiles without a disk cache.
 
-Plugin controllers use the same decorator (``from quadsim.foundation.jit import jit``).
+Plugin controllers use the same decorator (``from quadsim.jit import jit``).
+
+Two services for the code around a compiled function: :func:`python_form` gives the plain
+Python form of a ``@jit`` function and of everything it calls (the first-use check of a
+control law runs it on numpy arrays, and an author can debug a law with it), and
+:class:`GuardedDispatcher` announces a compilation on one line while it runs and hands a
+compile error to a translator that says what failed and where.
 """
 
 from __future__ import annotations
@@ -26,17 +32,23 @@ import hashlib
 import os
 import sys
 import tempfile
-from collections.abc import Callable
+import threading
+import types
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "GuardedDispatcher",
     "LazyFunction",
     "bind_dispatchers",
+    "build_flags",
     "cache_dir",
     "compiled",
     "jit",
+    "module_digest",
     "numba_module",
+    "python_form",
     "source_digest",
 ]
 
@@ -131,18 +143,34 @@ def _record_module(name: str) -> None:
     _module_digests[name] = hashlib.sha256(data).hexdigest()
 
 
+def module_digest(name: str) -> str | None:
+    """SHA-256 of module ``name``'s file as it was imported, if it defines ``@jit`` functions."""
+    return _module_digests.get(name)
+
+
 def source_digest(packages: tuple[str, ...], extra: str = "") -> str:
     """A digest of the modules with ``@jit`` functions in ``packages`` (top-level names), as
     they were imported, and of ``extra``.
 
     The compiled loops are cached under names that carry it: numba checks a cached function
-    against its own file only, while a loop inlines code of many modules.
+    against its own file only, while a loop inlines code of many modules. Once numba is
+    imported, the digest also covers :func:`build_flags`: numba's index of a cached function
+    does not, so a loop built with bounds checks would otherwise load one built without.
     """
-    digest = hashlib.sha256(extra.encode())
+    digest = hashlib.sha256((extra + build_flags()).encode())
     for name in sorted(_module_digests):
         if name.split(".")[0] in packages:
             digest.update(f"{name}:{_module_digests[name]};".encode())
     return digest.hexdigest()
+
+
+def build_flags() -> str:
+    """numba's settings that change the machine code of a function but not numba's cache key:
+    ``NUMBA_BOUNDSCHECK`` and ``NUMBA_OPT`` (empty before numba is imported)."""
+    if _numba is None:
+        return ""
+    config = _numba.config
+    return f";boundscheck={config.BOUNDSCHECK};opt={config.OPT}"
 
 
 def bind_dispatchers(namespace: dict[str, Any] | None = None) -> None:
@@ -242,3 +270,166 @@ def cache_dir() -> Path | None:
             file=sys.stderr,
         )
     return _cache_dir
+
+
+# -- the Python form of compiled code ---------------------------------------------------------
+
+
+def _python_function(value: Any) -> Callable[..., Any] | None:
+    """The plain function behind a ``@jit`` function or a numba dispatcher, else None."""
+    if isinstance(value, LazyFunction):
+        return value.py_func
+    py_func = getattr(value, "py_func", None)
+    if callable(py_func) and type(value).__module__.startswith("numba"):
+        return py_func
+    return None
+
+
+def _global_names(code: types.CodeType) -> set[str]:
+    """Names a code object and the code nested in it (comprehensions, inner functions) may
+    look up as globals."""
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            names |= _global_names(const)
+    return names
+
+
+def python_form(
+    func: Callable[..., Any], substitutes: Mapping[Any, Any] | None = None
+) -> Callable[..., Any]:
+    """The plain-Python form of a ``@jit`` function and of every ``@jit`` function it calls.
+
+    The result runs the same code object in Python, with each global of its module that is a
+    ``@jit`` function (a :class:`LazyFunction` or a numba dispatcher) replaced by that
+    function's own Python form, recursively. Nothing is compiled, and every array index is
+    numpy's: an index outside an array raises ``IndexError`` where compiled code would read or
+    write whatever memory lies there.
+
+    Parameters
+    ----------
+    func : LazyFunction, numba dispatcher or function
+    substitutes : mapping, optional
+        Objects to replace wherever a function reached refers to them as a global, keyed by
+        the object itself (a module, e.g. ``math``) or by the ``@jit`` function (its
+        :class:`LazyFunction`, dispatcher or plain function): the value is used as it is.
+
+    Returns
+    -------
+    callable
+        A function of the same arguments. Globals are copied when it is made; module
+        constants read later are those of that moment.
+    """
+    by_id = {}
+    for key, value in (substitutes or {}).items():
+        by_id[id(key)] = value
+        inner = _python_function(key)
+        if inner is not None:
+            by_id[id(inner)] = value
+    made: dict[int, Callable[..., Any]] = {}
+
+    def convert(function: Callable[..., Any]) -> Callable[..., Any]:
+        if id(function) in by_id:
+            return by_id[id(function)]
+        if id(function) in made:
+            return made[id(function)]
+        namespace = dict(function.__globals__)
+        clone = types.FunctionType(
+            function.__code__, namespace, function.__name__, function.__defaults__,
+            function.__closure__,
+        )  # fmt: skip
+        clone.__kwdefaults__ = function.__kwdefaults__
+        clone.__qualname__ = function.__qualname__
+        clone.__doc__ = function.__doc__
+        clone.__module__ = function.__module__
+        made[id(function)] = clone
+        for name in _global_names(function.__code__):
+            if name not in namespace:
+                continue
+            value = namespace[name]
+            if id(value) in by_id:
+                namespace[name] = by_id[id(value)]
+                continue
+            inner = _python_function(value)
+            if inner is not None:
+                namespace[name] = convert(inner)
+        return clone
+
+    base = _python_function(func) or func
+    return convert(base)
+
+
+# -- announcing compilations and explaining their errors -----------------------------------------
+
+_announced: dict[int, str] = {}  # id(dispatcher) -> what it is, until its compilation starts
+_listener_installed = False
+_announce_lock = threading.Lock()
+
+
+def _install_listener() -> None:
+    """Register, once, a numba listener that prints one line when a guarded dispatcher starts
+    compiling (numba loads a cached function before it raises this event, so a cache hit
+    prints nothing)."""
+    global _listener_installed
+    if _listener_installed:
+        return
+    event = numba_module().core.event
+
+    class _Announce(event.Listener):
+        def on_start(self, ev: Any) -> None:
+            dispatcher = (ev.data or {}).get("dispatcher")
+            with _announce_lock:
+                what = _announced.pop(id(dispatcher), None)
+            if what is not None:
+                where = "first use only" if cache_dir() is not None else "no disk cache"
+                print(f"quadsim: compiling {what} ({where})", file=sys.stderr, flush=True)
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    event.register("numba:compile", _Announce())
+    _listener_installed = True
+
+
+class GuardedDispatcher:
+    """A numba dispatcher that says when it compiles and explains why it could not.
+
+    Calls go to the dispatcher. Until a call has succeeded, the start of a compilation prints
+    ``quadsim: compiling <description> (first use only)`` on stderr (a disk-cache hit prints
+    nothing), and an exception raised while nothing is compiled yet (numba's typing and
+    lowering errors) is passed to ``translate``, whose result is raised instead, with numba's
+    traceback left out. Other attributes are the dispatcher's (``signatures``, ...).
+
+    Parameters
+    ----------
+    dispatcher : numba dispatcher
+    description : str
+        What compiles, e.g. ``"the fosmc loop"``.
+    translate : callable
+        ``translate(error) -> Exception`` for an error raised by the compilation.
+    """
+
+    def __init__(
+        self, dispatcher: Any, description: str, translate: Callable[[BaseException], Exception]
+    ):
+        self._dispatcher = dispatcher
+        self._translate = translate
+        self._ready = False
+        _install_listener()
+        with _announce_lock:
+            _announced[id(dispatcher)] = description
+
+    def __call__(self, *args: Any) -> Any:
+        if self._ready:
+            return self._dispatcher(*args)
+        try:
+            result = self._dispatcher(*args)
+        except Exception as error:
+            if self._dispatcher.signatures:  # compiled: an error of the code at run time
+                raise
+            raise self._translate(error) from None
+        self._ready = True
+        return result
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._dispatcher, name)

@@ -27,20 +27,15 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..controllers import sweep_names
+from ..controllers.registry import SCENARIO_SHORT_NAMES
 
 __all__ = ["Target", "TargetError", "resolve_target", "set_path", "short_names"]
 
 Address = tuple[str | int, ...]
 
-#: Short names of single scenario fields.
-_FIELD_ALIASES: dict[str, str] = {
-    "mass": "plant.mass",
-    "design_mass": "vehicle.mass",
-    "mass_scale": "plant.mass_scale",
-    "inertia_scale": "plant.inertia_scale",
-    "drag_scale": "plant.drag_scale",
-    "altitude": "trajectory.altitude",
-}
+#: Short names of single scenario fields (declared with the registry, which keeps controllers'
+#: sweep names off them).
+_FIELD_ALIASES: dict[str, str] = SCENARIO_SHORT_NAMES
 
 
 def _controller_fields() -> dict[str, tuple[tuple[str, ...], str]]:

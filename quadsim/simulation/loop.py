@@ -53,6 +53,7 @@ from ..controllers.base import (
     MASS,
     N_SIGNALS,
     N_WORK,
+    STANDARD_DIAGNOSTICS,
     TIME,
     attitude_command,
     cascade_signals,
@@ -80,11 +81,6 @@ __all__ = [
     "set_threads",
     "threads",
 ]
-
-#: Diagnostics the cascade records for every lane: desired roll and pitch (the command
-#: filter's output) and whether the singularity guard floored cos(phi) cos(theta).
-STANDARD_DIAGNOSTICS = ("phi_d", "theta_d", "guard")
-
 
 class Grid(NamedTuple):
     """The time grid and the integrator: dt [s], RK step h = dt / substeps [s], the tableau."""
