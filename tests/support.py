@@ -146,3 +146,19 @@ def write_baseline(tmp_path: Path, frame: pd.DataFrame, rules=(), tol=None) -> P
     )
     update_baseline(frame, path)
     return path
+
+
+def install_plugin(site: Path, distribution: str, module: str, source: str | None,
+                   entry_points: dict[str, str]) -> None:  # fmt: skip
+    """Install a controller plugin into the folder ``site`` (to be put on ``PYTHONPATH``): the
+    module ``module`` with ``source`` (None: a module found elsewhere on the path) and a
+    distribution's metadata naming ``entry_points`` (label -> ``module:attribute``) in the
+    group ``quadsim.controllers``, which is all ``importlib.metadata`` reads."""
+    site.mkdir(parents=True, exist_ok=True)
+    if source is not None:
+        (site / f"{module}.py").write_text(source)
+    info = site / f"{distribution.replace('-', '_')}-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {distribution}\nVersion: 0.1.0\n")
+    lines = "".join(f"{label} = {target}\n" for label, target in entry_points.items())
+    (info / "entry_points.txt").write_text(f"[quadsim.controllers]\n{lines}")

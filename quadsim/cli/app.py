@@ -19,7 +19,7 @@ from rich.progress import (
 from rich.table import Table
 
 from .. import __version__
-from ..foundation.errors import InputError, ScenarioError
+from ..foundation.errors import ControllerError, InputError, ScenarioError
 from ..simulation.columns import HEADLINE_METRICS, OPTIONAL_METRICS
 
 app = typer.Typer(
@@ -199,6 +199,8 @@ def run(
         task = bar.add_task(f"{spec.name}", total=spec.n_steps)
         try:
             result = simulate(spec, progress=lambda k, n: bar.update(task, completed=k))
+        except ControllerError as exc:  # a controller's law breaks the contract
+            _fail(exc)
         except ScenarioError as exc:  # a combination only the simulation can judge
             _fail(ScenarioError(str(scenario), exc.problems))
     folder = write_run(result, out, overrides=[o.record() for o in applied])

@@ -127,8 +127,10 @@ def _spec_problems(cls: type[Controller]) -> list[str]:
         except Exception as error:  # pydantic's errors for an annotation it cannot resolve
             return [f"spec {name} cannot be built by pydantic ({_first_line(error)})"]
     field = spec.model_fields.get("type")
-    if field is None or typing.get_origin(field.annotation) is not Literal or (
-        typing.get_args(field.annotation) != (cls.type,)
+    if (
+        field is None
+        or typing.get_origin(field.annotation) is not Literal
+        or (typing.get_args(field.annotation) != (cls.type,))
     ):
         return [f"spec {name} needs the field type: Literal[{cls.type!r}]"]
     return undocumented_fields(spec, cls.type)

@@ -55,7 +55,6 @@ from .base import (
     COS_TILT,
     DRAG,
     DT,
-    E,
     E_DOT,
     ETA_DOT,
     GRAVITY,
@@ -67,8 +66,9 @@ from .base import (
     SIN_PHI,
     SIN_THETA,
     TIME,
-    Y,
     Controller,
+    E,
+    Y,
 )
 
 __all__ = [
@@ -322,7 +322,11 @@ def _where(error: BaseException) -> str:
 
 
 def _fail(cls: type[Controller], where: str, problem: str) -> ControllerError:
-    return ControllerError(type_label(cls), [FieldProblem(where, problem + "; nothing was run")])
+    return ControllerError(type_label(cls), [FieldProblem(where, problem)])
+
+
+def _floats(n: int) -> str:
+    return f"{n} float{'' if n == 1 else 's'}"
 
 
 def _declared_rows(cls: type[Controller], params: np.ndarray) -> np.ndarray:
@@ -401,8 +405,8 @@ def check_law(
             except LawIndexError as error:
                 raise _fail(
                     cls, f"law at {_where(error)}",
-                    f"{error.action} {error.label}[{error.index}], outside its {error.size} "
-                    f"floats ({error.declared})",
+                    f"{error.action} {error.label}[{error.index}], outside {error.label}, which "
+                    f"has {_floats(error.size)} ({error.declared})",
                 ) from None  # fmt: skip
             except Exception:  # not a verdict on the contract (see the module docstring)
                 break

@@ -31,6 +31,8 @@ from .checks import behaviour_problems, declaration_problems, sweep_name_problem
 
 __all__ = [
     "ENTRY_POINT_GROUP",
+    "DeclarationError",
+    "NameClashError",
     "RESERVED_SHORT_NAMES",
     "SCENARIO_SHORT_NAMES",
     "controller_types",
@@ -38,6 +40,7 @@ __all__ = [
     "on_register",
     "plugin_errors",
     "plugin_sources",
+    "refused_types",
     "register",
     "spec_union",
     "sweep_names",
@@ -64,9 +67,19 @@ RESERVED_SHORT_NAMES = frozenset(SCENARIO_SHORT_NAMES) | {
     "metrics", "output", "envelope", "thrust_limit", "rotors", "sensors",
 }  # fmt: skip
 
+
+class DeclarationError(TypeError):
+    """A declaration that breaks the controller contract."""
+
+
+class NameClashError(ValueError):
+    """A sweep short name that a scenario field or another type already means."""
+
+
 _types: dict[str, type[Controller]] = {}
 _plugins_loaded = False
 _plugin_errors: dict[str, str] = {}
+_refused_types: dict[str, str] = {}  # type of a refused plugin -> "<entry> (<dist>), refused: why"
 _plugin_sources: dict[str, dict[str, str]] = {}
 _listeners: list = []
 
@@ -100,8 +113,10 @@ def register(cls: type[Controller]) -> type[Controller]:
     """
     problems = declaration_problems(cls)
     name = getattr(cls, "__qualname__", repr(cls))
+    if isinstance(getattr(cls, "type", None), str):
+        name = f"{name} (type {cls.type!r})"
     if problems:
-        raise TypeError(f"controller {name}: {'; '.join(problems)}")
+        raise DeclarationError(f"controller {name}: {'; '.join(problems)}")
     known = _types.get(cls.type)
     if known is not None and known is not cls:
         raise ValueError(
@@ -110,7 +125,7 @@ def register(cls: type[Controller]) -> type[Controller]:
         )
     clashes = sweep_name_problems(cls, _short_names(cls.type), RESERVED_SHORT_NAMES)
     if clashes:
-        raise ValueError(f"controller {name}: {'; '.join(clashes)}")
+        raise NameClashError(f"controller {name}: {'; '.join(clashes)}")
     _types[cls.type] = cls
     if known is None:
         try:
@@ -118,7 +133,9 @@ def register(cls: type[Controller]) -> type[Controller]:
         except Exception as error:
             del _types[cls.type]
             _notify()
-            raise TypeError(f"controller {name}: its spec breaks the scenario schema: {error}")
+            raise DeclarationError(
+                f"controller {name}: its spec breaks the scenario schema: {error}"
+            ) from error
     return cls
 
 
@@ -146,10 +163,12 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def _load_entry(entry: metadata.EntryPoint) -> None:
-    """Load one plugin entry point; on any failure restore the registry and raise."""
+def _load_entry(entry: metadata.EntryPoint, declared: list[str]) -> None:
+    """Load one plugin entry point, appending the type it declares to ``declared``."""
     loaded = entry.load()
     if isinstance(loaded, type) and issubclass(loaded, Controller):
+        if isinstance(getattr(loaded, "type", None), str):
+            declared.append(loaded.type)
         register(loaded)
     elif not isinstance(loaded, type(sys)):
         raise TypeError(
@@ -167,10 +186,12 @@ def _load_plugins() -> None:
         before = dict(_types)
         dist = getattr(entry, "dist", None)
         label = f"{dist.name} {dist.version}" if dist is not None else entry.value
+        declared: list[str] = []
         try:
-            _load_entry(entry)
+            _load_entry(entry, declared)
             new = [t for t in _types if t not in before]
-            problems = [f"{t}: {p}" for t in new for p in behaviour_problems(_types[t])]
+            declared += new
+            problems = [f"type {t!r}: {p}" for t in new for p in behaviour_problems(_types[t])]
             if problems:
                 raise _Refused("; ".join(problems))
         except (Exception, SystemExit) as error:  # a broken plugin must not break the others
@@ -178,7 +199,7 @@ def _load_plugins() -> None:
                 _types.clear()
                 _types.update(before)
                 _notify()
-            if isinstance(error, _Refused):
+            if isinstance(error, _Refused | DeclarationError | NameClashError):
                 reason = str(error)
             elif isinstance(error, SystemExit):
                 reason = f"SystemExit({error.code!r}) while importing {entry.value}"
@@ -186,6 +207,9 @@ def _load_plugins() -> None:
                 reason = f"{type(error).__name__}: {error}"
             reason = _one_line(reason)
             _plugin_errors[entry.name] = f"{entry.value}: {reason}"
+            for type_name in declared:
+                if type_name not in before:
+                    _refused_types[type_name] = f"{entry.name} ({label}), refused: {reason}"
             print(
                 f"quadsim: controller plugin {entry.name!r} ({label}) refused: {reason}",
                 file=sys.stderr,
@@ -229,6 +253,12 @@ def plugin_errors() -> dict[str, str]:
     """Plugins of the entry-point group that were refused, with the reason."""
     _load_plugins()
     return dict(_plugin_errors)
+
+
+def refused_types() -> dict[str, str]:
+    """Types declared by refused plugins -> which plugin, and why it was refused."""
+    _load_plugins()
+    return dict(_refused_types)
 
 
 def plugin_sources() -> dict[str, dict[str, str]]:

@@ -65,7 +65,7 @@ def problems_from_validation(exc: ValidationError, model: type[BaseModel]) -> li
             tag_field = error["ctx"]["discriminator"].strip("'")
             message = f"unknown {tag_field} {error['ctx']['tag']!r}"
             if loc[:1] == ("controllers",):
-                message += _plugin_hint()
+                message += _plugin_hint(str(error["ctx"]["tag"]))
             problems.append(
                 FieldProblem(
                     _dotted(model, loc + (tag_field,)),
@@ -91,11 +91,16 @@ def problems_from_validation(exc: ValidationError, model: type[BaseModel]) -> li
     return _merge_channels(problems)
 
 
-def _plugin_hint() -> str:
-    """Why a controller type may be unknown: a plugin that failed to load, or is missing."""
-    from ..controllers.registry import ENTRY_POINT_GROUP, plugin_errors
+def _plugin_hint(type_name: str) -> str:
+    """Why a controller type may be unknown: its plugin was refused, a plugin that failed to
+    import may provide it, or its plugin is missing."""
+    from ..controllers.registry import ENTRY_POINT_GROUP, plugin_errors, refused_types
 
-    broken = plugin_errors()
+    refused = refused_types().get(type_name)
+    if refused is not None:
+        return f"; it is the type of plugin {refused}"
+    broken = {n: e for n, e in plugin_errors().items()
+              if n not in {r.split(" ", 1)[0] for r in refused_types().values()}}  # fmt: skip
     if broken:
         return "; plugin(s) failed to load: " + "; ".join(f"{n}: {e}" for n, e in broken.items())
     return f"; a plugin's type needs the plugin installed (entry-point group {ENTRY_POINT_GROUP})"

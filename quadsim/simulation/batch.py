@@ -36,6 +36,7 @@ import numpy as np
 
 from ..controllers import registry
 from ..controllers.base import N_CASCADE_STATE, cascade_params
+from ..controllers.dry_run import ensure_checked
 from ..foundation.allocator import POOL, owner, tune_allocator
 from ..foundation.errors import FieldProblem, ScenarioError
 from ..fractional import make_online_operator
@@ -255,6 +256,7 @@ class BatchSimulation:
             ]
             design = self.design.take(ids)
             params = np.ascontiguousarray(cls.params(specs, design, self.dt), dtype=float)
+            ensure_checked(cls, params, design, self.dt)  # the law's first-use check
             orders = cls.fractional_orders(params)
             if len(orders) != cls.n_fractional:
                 raise RuntimeError(
