@@ -35,6 +35,7 @@ component, is a Fortran-ordered view they use without a copy.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import re
@@ -59,7 +60,8 @@ from ..controllers.base import (
     cascade_signals,
     filter_update,
 )
-from ..foundation.jit import bind_dispatchers, numba_module, source_digest
+from ..controllers.compile_errors import compile_error
+from ..foundation.jit import GuardedDispatcher, bind_dispatchers, numba_module, source_digest
 from ..fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
 from ..plant.integrators import combine, stage_state
 from ..plant.model import plant_derivative
@@ -81,6 +83,7 @@ __all__ = [
     "set_threads",
     "threads",
 ]
+
 
 class Grid(NamedTuple):
     """The time grid and the integrator: dt [s], RK step h = dt / substeps [s], the tableau."""
@@ -501,7 +504,11 @@ def compiled_loop(controller: type) -> Any:
     function.__qualname__ = name
     function.__module__ = __name__
     function.__doc__ = _advance.__doc__
-    dispatcher = numba.njit(cache=cache_dir() is not None, nogil=True, _nrt=False)(function)
+    dispatcher = GuardedDispatcher(
+        numba.njit(cache=cache_dir() is not None, nogil=True, _nrt=False)(function),
+        f"the {controller.type} loop",
+        functools.partial(compile_error, controller),  # the law's file, line and the reason
+    )
     _loops[key] = dispatcher
     return dispatcher
 
