@@ -76,6 +76,7 @@ __all__ = [
     "ArgumentArray",
     "check_law",
     "ensure_checked",
+    "lane_arguments",
     "law_python_form",
     "random_signals",
     "type_label",
@@ -329,6 +330,47 @@ def _floats(n: int) -> str:
     return f"{n} float{'' if n == 1 else 's'}"
 
 
+def _argument_rows(
+    cls: type[Controller], params_row: np.ndarray, state_row: np.ndarray
+) -> tuple[ArgumentArray, ArgumentArray]:
+    width = np.shape(params_row)[0]
+    return (
+        ArgumentArray.of(params_row, "params", f"the {width} floats of a params() row"),
+        ArgumentArray.of(state_row, "state", f"state_size = {cls.state_size}"),
+    )
+
+
+def lane_arguments(
+    cls: type[Controller],
+    params_row: np.ndarray,
+    state_row: np.ndarray,
+    signals_row: np.ndarray,
+    lane: int,
+    k: int,
+) -> tuple:
+    """The nine arguments of one call of the law, each of exactly its declared size.
+
+    ``(params, state, signals, ops, lane, k, u, diag, work)``: the arrays are
+    :class:`ArgumentArray` (the rows given, copied unless they are ArgumentArrays already;
+    ``u``, ``diag`` and ``work`` filled with NaN), ``ops`` one probe per declared fractional
+    operator (order 0, for :func:`law_python_form`).
+    """
+    if not isinstance(params_row, ArgumentArray) or not isinstance(state_row, ArgumentArray):
+        params_row, state_row = _argument_rows(cls, params_row, state_row)
+    n_diag = len(cls.diagnostics)
+    return (
+        params_row,
+        state_row,
+        ArgumentArray.of(signals_row, "signals", f"N_SIGNALS = {N_SIGNALS}"),
+        _Operators(_OperatorProbe(i, lane, k) for i in range(cls.n_fractional)),
+        lane,
+        k,
+        ArgumentArray.of(np.full(4, np.nan), "u", "4: the thrust and three torques"),
+        ArgumentArray.of(np.full(n_diag, np.nan), "diag", f"its {n_diag} diagnostics"),
+        ArgumentArray.of(np.full(N_WORK, np.nan), "work", f"N_WORK = {N_WORK}"),
+    )
+
+
 def _declared_rows(cls: type[Controller], params: np.ndarray) -> np.ndarray:
     """``init(params)`` as rows of ``state_size``, or the ControllerError that says why not."""
     state = np.asarray(cls.init(params), dtype=float)
@@ -387,21 +429,14 @@ def check_law(
     lanes = sorted({round(i * (n_lanes - 1) / max(1, LANES - 1)) for i in range(LANES)})
     signals = random_signals(design.take(np.array(lanes)), dt, samples,
                              np.random.default_rng(seed))  # fmt: skip
-    width = params.shape[1]
-    n_diag = len(cls.diagnostics)
     for column, j in enumerate(lanes):
-        p = ArgumentArray.of(params[j], "params", f"the {width} floats of a params() row")
-        s = ArgumentArray.of(state[j], "state", f"state_size = {cls.state_size}")
+        p, s = _argument_rows(cls, params[j], state[j])
         for k in range(samples):
-            sig = ArgumentArray.of(signals[k, column], "signals", f"N_SIGNALS = {N_SIGNALS}")
-            u = ArgumentArray.of(np.full(4, np.nan), "u", "4: the thrust and three torques")
-            diag = ArgumentArray.of(np.full(n_diag, np.nan), "diag",
-                                    f"its {n_diag} diagnostics")  # fmt: skip
-            work = ArgumentArray.of(np.full(N_WORK, np.nan), "work", f"N_WORK = {N_WORK}")
-            ops = _Operators(_OperatorProbe(i, j, k) for i in range(cls.n_fractional))
+            args = lane_arguments(cls, p, s, signals[k, column], j, k)
+            _, _, _, ops, _, _, u, diag, _ = args
             try:
                 with np.errstate(all="ignore"):
-                    law(p, s, sig, ops, j, k, u, diag, work)
+                    law(*args)
             except LawIndexError as error:
                 raise _fail(
                     cls, f"law at {_where(error)}",

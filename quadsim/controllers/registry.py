@@ -44,6 +44,7 @@ __all__ = [
     "register",
     "spec_union",
     "sweep_names",
+    "sweep_names_of",
 ]
 
 #: The entry-point group plugins register their controllers under.
@@ -95,7 +96,7 @@ def _notify() -> None:
 
 
 def _short_names(exclude: str) -> dict[str, tuple[tuple[str, ...], str]]:
-    return _sweep_names({t: c for t, c in _types.items() if t != exclude})
+    return sweep_names_of({t: c for t, c in _types.items() if t != exclude})
 
 
 def register(cls: type[Controller]) -> type[Controller]:
@@ -275,7 +276,10 @@ def spec_union() -> Any:
     return Annotated[union, Field(discriminator="type")]
 
 
-def _sweep_names(types: dict[str, type[Controller]]) -> dict[str, tuple[tuple[str, ...], str]]:
+def sweep_names_of(
+    types: dict[str, type[Controller]],
+) -> dict[str, tuple[tuple[str, ...], str]]:
+    """The short sweep names of ``types`` (see :func:`sweep_names`)."""
     out: dict[str, tuple[list[str], str]] = {}
     for type_name, cls in types.items():
         for short, field in cls.sweep_names.items():
@@ -295,4 +299,4 @@ def sweep_names() -> dict[str, tuple[tuple[str, ...], str]]:
     A short name applies to every registered type that declares it, so ``kp`` reaches FBL and
     PID alike, ``beta`` every fractional sliding-mode type.
     """
-    return _sweep_names(controller_types())
+    return sweep_names_of(controller_types())

@@ -381,8 +381,7 @@ def _install_listener() -> None:
             with _announce_lock:
                 what = _announced.pop(id(dispatcher), None)
             if what is not None:
-                where = "first use only" if cache_dir() is not None else "no disk cache"
-                print(f"quadsim: compiling {what} ({where})", file=sys.stderr, flush=True)
+                print(f"quadsim: compiling {what}", file=sys.stderr, flush=True)
 
         def on_end(self, ev: Any) -> None:
             pass
@@ -407,17 +406,24 @@ class GuardedDispatcher:
         What compiles, e.g. ``"the fosmc loop"``.
     translate : callable
         ``translate(error) -> Exception`` for an error raised by the compilation.
+    cached : bool
+        Whether the dispatcher caches on disk (the notice then says "first use only").
     """
 
     def __init__(
-        self, dispatcher: Any, description: str, translate: Callable[[BaseException], Exception]
+        self,
+        dispatcher: Any,
+        description: str,
+        translate: Callable[[BaseException], Exception],
+        cached: bool = True,
     ):
         self._dispatcher = dispatcher
         self._translate = translate
         self._ready = False
         _install_listener()
+        where = "first use only" if cached and cache_dir() is not None else "once per process"
         with _announce_lock:
-            _announced[id(dispatcher)] = description
+            _announced[id(dispatcher)] = f"{description} ({where})"
 
     def __call__(self, *args: Any) -> Any:
         if self._ready:

@@ -1,23 +1,19 @@
 """Every registered controller type is complete: preset, schema, sweep names, memory estimate,
 compiled loop; the registry refuses duplicates and takes a controller registered in-process.
 
-The walk covers plugins too (whatever is installed registers through the entry point), so a
-plugin's author gets the same checks by running this file.
+The walk covers plugins too (whatever is installed registers through the entry point). The
+checks themselves are :mod:`quadsim.testing`'s, which a plugin's own tests call on its type.
 """
 
 from __future__ import annotations
 
-import copy
-import re
-import tracemalloc
-import types
-import typing
 from typing import Any, Literal
 
 import numpy as np
 import pytest
-from pydantic import BaseModel, Field
+from pydantic import Field
 
+from quadsim import testing
 from quadsim.controllers import (
     Controller,
     ControllerSpecBase,
@@ -27,92 +23,24 @@ from quadsim.controllers import (
 )
 from quadsim.controllers.base import COS_TILT, E_DOT, GRAVITY, MASS, E, label_field
 from quadsim.foundation.errors import ScenarioError
-from quadsim.foundation.fields import PositivePerChannel, _Channels
+from quadsim.foundation.fields import PositivePerChannel
 from quadsim.foundation.jit import jit
-from quadsim.schema import presets, scenario_from_dict
 from quadsim.schema.targets import resolve_target
-from quadsim.simulation.batch import BatchSimulation, bytes_per_lane, simulate
-from quadsim.simulation.loop import STANDARD_DIAGNOSTICS, compiled_loop
+from quadsim.simulation.batch import BatchSimulation
+from quadsim.simulation.loop import compiled_loop
 
 TYPES = sorted(controller_types())
-UNIT = re.compile(r"\[[^\]]+\]|\bunitless\b|\bdimensionless\b")
 
 
 def _builtin(cls: type[Controller]) -> bool:
     return cls.__module__.startswith("quadsim.")
 
 
-def _entry(type_name: str) -> Any:
-    """A scenario entry of this type: its preset, else the spec's defaults."""
-    cls = controller_types()[type_name]
-    return cls.preset if cls.preset is not None else {"type": type_name}
-
-
 def _scenario(controllers: list, duration: float = 0.2, **extra: Any) -> Any:
-    return scenario_from_dict(
-        {
-            "name": "registry",
-            "duration": duration,
-            "dt": 0.001,
-            "vehicle": "paper_2kg",
-            "plant": {"mass": 2.5},
-            "trajectory": {
-                "type": "hover",
-                "position": [0.0, 0.0, 1.0],
-                "step": {"time": 0.02, "position": [0.2, 0.1, 1.2], "transition_time": 0.1},
-            },
-            "controllers": controllers,
-            "output": {"timeseries": False},
-            **extra,
-        }
-    )
+    return testing.check_scenario(controllers, duration, **extra)
 
 
-def _strip(annotation: Any) -> Any:
-    """The type inside Annotated[...] and Optional[...]."""
-    while True:
-        origin = typing.get_origin(annotation)
-        if origin is typing.Annotated:
-            annotation = typing.get_args(annotation)[0]
-            continue
-        if origin in (typing.Union, types.UnionType):
-            args = [a for a in typing.get_args(annotation) if a is not type(None)]
-            if len(args) == 1:
-                annotation = args[0]
-                continue
-        return annotation
-
-
-def _numeric(annotation: Any) -> bool:
-    """A float, an int, a per-channel gain or a tuple of them: a quantity with a unit."""
-    annotation = _strip(annotation)
-    if annotation in (float, int):
-        return True
-    if isinstance(annotation, type) and issubclass(annotation, _Channels):
-        return True
-    if typing.get_origin(annotation) is tuple:
-        return all(_numeric(a) for a in typing.get_args(annotation))
-    return False
-
-
-def _undocumented(model: type[BaseModel], path: str) -> list[str]:
-    """Fields without a description, and quantities whose description names no unit."""
-    problems = []
-    for name, field in model.model_fields.items():
-        where = f"{path}.{field.alias or name}"
-        annotation = _strip(field.annotation)
-        description = field.description or ""
-        if not description.strip():
-            problems.append(f"{where}: no description")
-        elif _numeric(annotation) and not UNIT.search(description):
-            problems.append(f"{where}: no unit in {description!r}")
-        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-            if not issubclass(annotation, _Channels):
-                problems += _undocumented(annotation, where)
-    return problems
-
-
-# -- every registered type ----------------------------------------------------------------------
+# -- every registered type (the checks of quadsim.testing, which plugins run on their own) ------
 
 
 def test_the_builtins_and_the_registry_agree():
@@ -127,98 +55,32 @@ def test_the_builtins_and_the_registry_agree():
 
 @pytest.mark.parametrize("type_name", TYPES)
 def test_preset(type_name):
-    cls = controller_types()[type_name]
-    if cls.preset is None:
-        # Plugins may rely on their spec's defaults instead; built-ins ship a preset.
-        assert not _builtin(cls), f"built-in {type_name} has no preset in configs/controllers"
-    else:
-        assert cls.preset in presets.available("controllers")
-        data = presets.load_preset("controllers", cls.preset)
-        assert data["type"] == type_name
-    spec = _scenario([_entry(type_name)]).controllers[0]
-    assert isinstance(spec, cls.spec) and spec.type == type_name
+    assert testing.preset_problems(type_name) == []
 
 
 @pytest.mark.parametrize("type_name", TYPES)
 def test_schema(type_name):
-    cls = controller_types()[type_name]
-    field = cls.spec.model_fields["type"]
-    assert typing.get_origin(field.annotation) is Literal
-    assert typing.get_args(field.annotation) == (type_name,)
-    assert issubclass(cls.spec, ControllerSpecBase)
-    assert _undocumented(cls.spec, type_name) == []
-    # Next to another type in one scenario, and with an unknown key refused.
-    other = "fbl_paper" if type_name != "fbl" else "pid"
-    scenario = _scenario([other, _entry(type_name)])
-    assert scenario.controllers[1].type == type_name
-    bad = copy.deepcopy(scenario.resolved()["controllers"][1])
-    bad["no_such_gain"] = 1.0
-    with pytest.raises(ValueError, match="no_such_gain"):
-        _scenario([bad])
+    assert testing.schema_problems(type_name) == []
 
 
 @pytest.mark.parametrize("type_name", TYPES)
 def test_sweep_names_resolve(type_name):
-    cls = controller_types()[type_name]
-    scenario = _scenario(["fbl_paper" if type_name != "fbl" else "pid", _entry(type_name)])
-    data = scenario.resolved()
-    aliases = {f.alias or n for n, f in cls.spec.model_fields.items()}
-    for short, field in cls.sweep_names.items():
-        assert field in aliases, f"{type_name}: sweep name {short} -> unknown field {field}"
-        addresses = resolve_target(short, data).dotted()
-        assert f"controllers[1].{field}" in addresses, (short, addresses)
+    assert testing.sweep_problems(type_name) == []
 
 
 @pytest.mark.parametrize("type_name", TYPES)
 def test_declaration_is_consistent(type_name):
-    # What the loop relies on: the parameter rows, the state rows, the operators' orders, and
-    # diagnostics that do not collide with the cascade's.
-    cls = controller_types()[type_name]
-    sim = BatchSimulation([_scenario([_entry(type_name)])])
-    specs = [sim.scenarios[0].controllers[0]]
-    params = cls.params(specs, sim.design, sim.dt)
-    assert params.ndim == 2 and params.shape[0] == 1 and np.all(np.isfinite(params))
-    assert cls.init(params).shape == (1, cls.state_size)
-    orders = cls.fractional_orders(params)
-    assert len(orders) == cls.n_fractional
-    for order in orders:
-        assert order.shape == (1, 4) and np.all(np.abs(order) <= 1)
-    assert len(set(cls.diagnostics)) == len(cls.diagnostics)
-    assert not set(cls.diagnostics) & set(STANDARD_DIAGNOSTICS)
-
-
-def _peak_bytes(scenario: Any) -> int:
-    """Peak traced allocation of simulate() (numpy reports its buffers to tracemalloc)."""
-    tracemalloc.start()
-    try:
-        tracemalloc.reset_peak()
-        simulate(scenario)
-        return tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    # What the loop relies on: the parameter rows, the state rows, the operators' orders, the
+    # law's first-use check and diagnostics that do not collide with the cascade's.
+    assert testing.declaration_consistency_problems(type_name) == []
 
 
 @pytest.mark.parametrize("type_name", TYPES)
 def test_memory_estimate(type_name):
-    short, long = _scenario([_entry(type_name)], 1.0), _scenario([_entry(type_name)], 2.0)
-    estimate = bytes_per_lane(long, type_name)
-    assert 0 < bytes_per_lane(short, type_name) < estimate
-    # Measured against what a lane really costs: the peak of three lanes minus one lane's,
-    # halved, over a 10 s run (the records and the operators' histories grow with it).
-    entries = []
-    for i in range(3):
-        entry = _entry(type_name)
-        entry = {"preset": entry} if isinstance(entry, str) else dict(entry)
-        entries.append({**entry, "name": f"lane{i}"})
-    one, three = _scenario(entries[:1], 10.0), _scenario(entries, 10.0)
-    simulate(one)  # compiled and warm: the compilation's allocations are not the run's
-    measured = (_peak_bytes(three) - _peak_bytes(one)) / 2
-    # The estimate decides when a batch fits and how sweeps chunk: it must not undercount a
-    # lane, nor overcount by 2x and halve the chunks. Every type (built-ins and the stsmc
-    # plugin) measured 1.20-1.29; a type whose fractional operators went uncounted would fall
-    # to about 0.6 (an FOSMC lane costs 2.5 times an FBL lane).
-    ratio = bytes_per_lane(one, type_name) / measured
-    assert 1.0 <= ratio <= 2.0, f"estimate / measured = {ratio:.2f}"
+    # Every type (built-ins and the stsmc plugin) measured 1.20-1.29; a type whose fractional
+    # operators went uncounted would fall to about 0.6 (an FOSMC lane costs 2.5 times an FBL
+    # lane).
+    assert testing.memory_problems(type_name) == []
 
 
 @pytest.mark.parametrize("type_name", TYPES)
@@ -226,12 +88,27 @@ def test_loop_compiles_and_runs(type_name):
     cls = controller_types()[type_name]
     dispatcher = compiled_loop(cls)
     assert compiled_loop(cls) is dispatcher  # once per process
-    result = simulate(_scenario([_entry(type_name)]))
-    assert len(dispatcher.signatures) >= 1  # this dispatcher ran, compiled
-    summary = result.summary
-    assert list(summary["controller_type"]) == [type_name]
-    assert not summary["diverged"].any()
-    assert np.isfinite(summary["z_rmse"]).all()
+    assert testing.run_problems(type_name) == []
+    assert len(dispatcher.signatures) == 1  # this dispatcher ran, compiled once
+
+
+def test_the_checks_find_what_they_check(scratch_registry):
+    # Each check fails on a declaration that breaks what it checks (a check that cannot fail
+    # proves nothing): a field without a unit, a sweep name of no field, a preset of another
+    # type, a state that init makes the wrong size.
+    class NoUnitSpec(HoldSpec):
+        type: Literal["toy_hold"] = Field(description="controller type")
+        gain: float = Field(1.0, description="a gain")
+
+    no_unit = type("NoUnit", (Hold,), {"spec": NoUnitSpec})
+    assert any("names no unit" in p for p in testing.schema_problems(no_unit))
+    stray = type("Stray", (Hold,), {"sweep_names": {"kq": "kq"}})
+    assert any("no field of the spec" in p for p in testing.schema_problems(stray))
+    other = type("Other", (Hold,), {"preset": "fbl_paper"})
+    assert testing.preset_problems(other) == ["preset 'fbl_paper' is of another type"]
+    short = type("Short", (Hold,), {"init": classmethod(lambda cls, p: np.zeros((len(p), 3)))})
+    registry.register(short)  # in-process registration runs the static checks only
+    assert any("state_size = 1" in p for p in testing.declaration_consistency_problems(short))
 
 
 # -- registration -------------------------------------------------------------------------------

@@ -1,36 +1,26 @@
-"""The super-twisting plugin: registration, its compiled law against an independent numpy
-implementation, and closed-loop properties with closed forms.
+"""The super-twisting plugin: registration and completeness, its compiled law against an
+independent numpy implementation, a hover check, and closed-loop properties with closed forms.
 
-The oracle loop is quadsim's own (``tests/oracle`` of the quadsim checkout this example lives
-in); set ``QUADSIM_CHECKOUT`` to the checkout if the plugin was moved out of it.
+Only an installed quadsim is needed (its public :mod:`quadsim.testing`), not its checkout.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
-import os
-import sys
 from importlib import metadata
-from pathlib import Path
 
 import numpy as np
 import pytest
 from quadsim_stsmc.controller import DEFAULT_K1, DEFAULT_K2, DEFAULT_L, SuperTwisting
+from stsmc_reference import SuperTwistingReference
 
 from quadsim.controllers import ENTRY_POINT_GROUP, controller_types
 from quadsim.io import provenance
 from quadsim.schema import scenario_from_dict
-from quadsim.simulation import BatchSimulation, summarize
+from quadsim.simulation import BatchSimulation
+from quadsim.testing import check_controller, compare_law, hover_check
 
-CHECKOUT = Path(os.environ.get("QUADSIM_CHECKOUT", Path(__file__).resolve().parents[4]))
-if not (CHECKOUT / "tests" / "oracle" / "loop.py").is_file():
-    pytest.skip(f"no quadsim checkout with tests/oracle at {CHECKOUT}", allow_module_level=True)
-sys.path.insert(0, str(CHECKOUT / "tests"))
-
-from oracle.loop import ORACLE_CONTROLLERS, oracle_records  # noqa: E402
-from stsmc_oracle import SuperTwistingOracle  # noqa: E402
-
-ORACLES = {**ORACLE_CONTROLLERS, "stsmc": SuperTwistingOracle}
 DESIGN_MASS = 2.0  # [kg], paper_2kg
 
 
@@ -52,29 +42,6 @@ def _scenario(controllers: list, **extra) -> object:
     return scenario_from_dict(data)
 
 
-def _assert_equals_oracle(scenarios: list) -> dict:
-    """Compiled records equal the numpy oracle's: 1e-12 relative to each record's peak."""
-    sim = BatchSimulation(scenarios)
-    out = sim.run()
-    ref = oracle_records(BatchSimulation(scenarios), ORACLES)
-    assert set(ref) == set(out)
-    np.testing.assert_array_equal(ref["diverged_at"], out["diverged_at"])
-    for key in ref:
-        a, b = ref[key], out[key]
-        if a.dtype.kind != "f":
-            continue
-        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=key)
-        scale = np.nanmax(np.abs(a), axis=0, initial=0.0) + 1e-300
-        rel = np.nanmax(np.abs(a - b) / scale, initial=0.0)
-        assert rel <= 1e-12, f"{key}: relative difference {rel:.2e}"
-    s_ref, s_out = summarize(sim, ref), summarize(sim, out)
-    numeric = s_ref.select_dtypes("number").columns
-    np.testing.assert_allclose(
-        s_out[numeric].to_numpy(float), s_ref[numeric].to_numpy(float), rtol=1e-9, atol=1e-9
-    )
-    return out
-
-
 # -- registration -------------------------------------------------------------------------------
 
 
@@ -82,9 +49,19 @@ def test_registered_through_the_entry_point():
     names = {e.name: e.value for e in metadata.entry_points(group=ENTRY_POINT_GROUP)}
     assert names.get("stsmc") == "quadsim_stsmc.controller:SuperTwisting"
     assert controller_types()["stsmc"] is SuperTwisting
-    # Results computed by the plugin name its distribution and version in their manifest.
-    version = metadata.version("quadsim-stsmc")
-    assert provenance()["controller_plugins"]["stsmc"] == f"quadsim-stsmc {version}"
+    # Results computed by the plugin name its distribution, version and source in their
+    # manifest: the digest covers the package's modules, so an edited editable install shows.
+    recorded = provenance()["controller_plugins"]["stsmc"]
+    assert recorded["distribution"] == "quadsim-stsmc"
+    assert recorded["version"] == metadata.version("quadsim-stsmc")
+    assert len(recorded["source_sha256"]) == len(hashlib.sha256().hexdigest())
+
+
+def test_complete():
+    # What quadsim checks of its own built-ins: defaults that make a complete entry, a spec
+    # with a unit in every field, sweep names that resolve, consistent sizes, the law's
+    # first-use check, the memory estimate, a loop that compiles and runs.
+    check_controller("stsmc")
 
 
 def test_default_gains_are_levants_choice():
@@ -97,39 +74,44 @@ def test_default_gains_are_levants_choice():
     assert spec.k2.as_tuple() == tuple(DEFAULT_K2.values())
 
 
-# -- compiled law == numpy oracle ---------------------------------------------------------------
+# -- compiled law == numpy reference --------------------------------------------------------------
+
+#: Lanes of the comparison: the defaults, per-channel gains, soft gains.
+LANES = [
+    {},
+    {"lambda": 3.0, "k1": 4.0, "k2": {"z": 9.0, "roll": 30.0, "pitch": 25.0, "yaw": 5.0}},
+    {"k1": {"z": 2.0, "roll": 8.0, "pitch": 7.0, "yaw": 1.0}, "k2": 3.0},
+]
 
 
-def test_compiled_law_equals_numpy_oracle_per_lane_parameters():
-    # Three runs of different plant masses; per-lane, per-channel gains; an FOSMC lane in the
-    # same batch (a second controller group, interleaved lanes).
-    controllers = [
-        [{"type": "stsmc"}, {"preset": "fosmc_paper"}],
-        [{"type": "stsmc", "lambda": 3.0, "k1": 4.0, "k2": {"z": 9.0, "roll": 30.0,
-                                                            "pitch": 25.0, "yaw": 5.0}}],
-        [{"type": "stsmc", "name": "soft", "k1": {"z": 2.0, "roll": 8.0, "pitch": 7.0,
-                                                  "yaw": 1.0}, "k2": 3.0,
-          "outer": {"kp": 1.5, "kd": 2.5, "filter_bandwidth": 30.0}}],
-    ]  # fmt: skip
-    scenarios = [
-        _scenario(c, name=f"run{i}", plant={"mass": 2.0 + 0.9 * i})
-        for i, c in enumerate(controllers)
-    ]
-    out = _assert_equals_oracle(scenarios)
-    # The comparison covered the law's switching: S changed sign and z moved on some lane.
-    assert np.any(np.diff(np.sign(out["s_z"]), axis=0) != 0)
-    assert np.nanmax(np.abs(out["integral_theta"])) > 0
+def test_compiled_law_equals_numpy_reference():
+    # Round-off agreement (1e-12 of each output's peak) over 400 random samples of three lanes
+    # with their own gains and design models.
+    result = compare_law("stsmc", SuperTwistingReference, LANES, samples=400)
+    # The samples reached the law's switching: S changed sign and z moved on every lane.
+    s_z = result.compiled[:, :, result.names.index("s_z")]
+    integral = result.compiled[:, :, result.names.index("integral_theta")]
+    assert np.all(np.any(np.diff(np.sign(s_z), axis=0) != 0, axis=0))
+    assert np.all(np.abs(integral[-1]) > 0)
 
 
-def test_compiled_law_equals_numpy_oracle_with_sensors_wind_and_a_disturbance():
-    extra = {
-        "sensors": {"noise_std": {"position": 0.01, "rates": 0.02}, "delay": 0.002},
-        "seed": 7,
-        "wind": {"constant": [1.0, -0.5, 0.0]},
-        "disturbances": [{"kind": "step", "target": "force", "axis": "z", "magnitude": 3.0,
-                          "t_start": 0.2}],
-    }  # fmt: skip
-    _assert_equals_oracle([_scenario([{"type": "stsmc"}], **extra)])
+class _StepsBeforeUse(SuperTwistingReference):
+    """The reference with z stepped before it is used: a plausible slip of a real author."""
+
+    def step(self, x):
+        self.integral = self.integral - x.dt * self.k2 * np.sign(x.error_rate + self.lam * x.error)
+        return super().step(x)
+
+
+def test_the_comparison_catches_a_state_stepped_before_use():
+    with pytest.raises(AssertionError, match="integral_z"):
+        compare_law("stsmc", _StepsBeforeUse, LANES, samples=50)
+
+
+def test_holds_hover_with_thrust_equal_to_weight():
+    # Nominal vehicle: after the step it rests at the reference within 1 cm, where the thrust
+    # must balance the weight (1 % of m g) and the torques vanish.
+    hover_check({"type": "stsmc"})
 
 
 # -- closed-loop properties ---------------------------------------------------------------------
