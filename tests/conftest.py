@@ -25,3 +25,16 @@ def paper_params() -> VehicleParams:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20250303)
+
+
+@pytest.fixture
+def scratch_registry():
+    """Controller types registered inside the test are gone afterwards (the schema rebuilt)."""
+    from quadsim.controllers import registry
+
+    saved = dict(registry.controller_types())
+    yield registry
+    registry._types.clear()
+    registry._types.update(saved)
+    for callback in registry._listeners:
+        callback()

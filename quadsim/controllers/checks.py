@@ -120,7 +120,7 @@ def _spec_problems(cls: type[Controller]) -> list[str]:
     spec = cls.spec
     if not (isinstance(spec, type) and issubclass(spec, ControllerSpecBase)):
         return [f"spec {spec!r} is not a ControllerSpecBase subclass"]
-    name = spec.__qualname__
+    name = spec.__name__
     if not spec.__pydantic_complete__:
         try:
             spec.model_rebuild(raise_errors=True)

@@ -47,7 +47,15 @@ from .completeness import (
     sweep_problems,
 )
 from .hover import HoverResult, hover_check
-from .law import LawComparison, LawInputs, Reference, compare_law, fractional_reference
+from .law import (
+    LawComparison,
+    LawInputs,
+    Reference,
+    compare_law,
+    fractional_reference,
+    lanes_design,
+    make_spec,
+)
 
 __all__ = [
     "ArgumentArray",
@@ -63,7 +71,9 @@ __all__ = [
     "fractional_reference",
     "hover_check",
     "law_arguments",
+    "lanes_design",
     "law_python_form",
+    "make_spec",
     "memory_problems",
     "preset_problems",
     "random_signals",

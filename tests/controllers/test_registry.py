@@ -114,17 +114,6 @@ def test_the_checks_find_what_they_check(scratch_registry):
 # -- registration -------------------------------------------------------------------------------
 
 
-@pytest.fixture
-def scratch_registry():
-    """Types registered inside the test are gone afterwards (the schema union rebuilt)."""
-    saved = dict(registry.controller_types())
-    yield
-    registry._types.clear()
-    registry._types.update(saved)
-    for callback in registry._listeners:
-        callback()
-
-
 def test_a_second_class_with_a_known_type_is_refused(scratch_registry):
     fosmc = controller_types()["fosmc"]
     impostor = type("Impostor", (fosmc,), {})
