@@ -12,7 +12,7 @@ numba says                            the reading
 ``zeros``, ``empty``, ... not found   the law allocates an array; take a view of ``work``
 for a signature; "Only accept
 returning of array passed into the
-function"
+function"; "NRT required"
 ``NameError: name 'X' is not          ``X`` is a global numba cannot freeze as a constant
 defined``; "Untyped global name"      (a Python object such as a ``ParamLayout``), or a plain
                                       Python function without ``@jit``
@@ -120,9 +120,10 @@ def explain(text: str, law_globals: dict[str, Any]) -> str:
                 f"module-level ints, LAM = LAYOUT.lam, and use those)"
             )
         return f"uses the name {name}, which is not defined in the law's module"
-    called = re.search(r"Function\(<built-in function (\w+)>\)", text)
-    if (called and called.group(1) in _ALLOCATING) or "Only accept returning of array" in text:
-        what = f"np.{called.group(1)}" if called else "a new array"
+    called = re.search(r"Function\(<(?:built-in )?function (\w+)", text)
+    allocating = "Only accept returning of array" in text or "NRT required" in text
+    if (called and called.group(1) in _ALLOCATING) or allocating:
+        what = f"np.{called.group(1)}" if called else "a list or a new array"
         return (
             f"allocates an array ({what}): the compiled loop runs without numba's memory "
             "manager and a law runs once per lane and sample, so it allocates nothing; take a "
@@ -136,7 +137,7 @@ def explain(text: str, law_globals: dict[str, Any]) -> str:
             f"calls numpy's {unsupported.group(1)}, which numba does not compile: write it with "
             "math, loops and indexing (or an @jit helper)"
         )
-    unify = re.search(r"Cannot unify (.+?) and (.+?) for '(\w+)'", text)
+    unify = re.search(r"Cannot unify (.+?) and (.+?) for '(\w+)[.\w]*'", text)
     if unify:
         return (
             f"gives {unify.group(3)} values of two types ({unify.group(1)} and {unify.group(2)}) "

@@ -305,7 +305,8 @@ def random_signals(
 
 def type_label(cls: type[Controller]) -> str:
     """``controller type 'x'`` for messages."""
-    return f"controller type {getattr(cls, 'type', cls.__name__)!r}"
+    name = cls.type if isinstance(getattr(cls, "type", None), str) else cls.__name__
+    return f"controller type {name!r}"
 
 
 def _law_file(cls: type[Controller]) -> str:

@@ -1,0 +1,104 @@
+"""The services of quadsim.foundation.jit around compiled code: the Python form of a @jit
+function, the build flags in the loops' cache names, the one-line compile notice and the
+translation of compile errors; errors that pickle intact (sweep workers raise them)."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from quadsim.foundation import jit
+from quadsim.foundation.errors import ControllerError, FieldProblem, ScenarioError
+
+
+@jit.jit(inline="always")
+def _inner(a, i):
+    return a[i]
+
+
+@jit.jit
+def _outer(a, i):
+    return 2.0 * _inner(a, i)
+
+
+def test_python_form_replaces_every_jit_callee_by_its_python_form():
+    form = jit.python_form(_outer)
+    assert form(np.arange(3.0), 2) == 4.0
+    inner = form.__globals__["_inner"]
+    assert inner is not _inner and not isinstance(inner, jit.LazyFunction)
+    assert inner.__code__ is _inner.py_func.__code__  # the same code, run by Python
+    with pytest.raises(IndexError):  # numpy's index checks, where compiled code has none
+        form(np.arange(3.0), 3)
+    # A substitute replaces a callee by identity, wherever it is reached.
+    stand_in = jit.python_form(_outer, {_inner: lambda a, i: -1.0})
+    assert stand_in(np.arange(3.0), 0) == -2.0
+
+
+def test_loop_cache_names_carry_the_bounds_check_setting(monkeypatch):
+    numba = jit.numba_module()
+    monkeypatch.setattr(numba.config, "BOUNDSCHECK", 0)
+    off = jit.source_digest(("quadsim",))
+    monkeypatch.setattr(numba.config, "BOUNDSCHECK", 1)
+    on = jit.source_digest(("quadsim",))
+    # numba's own cache index does not depend on NUMBA_BOUNDSCHECK: without this a bounds-
+    # checked run would load the unchecked loop from the cache.
+    assert off != on
+
+
+def test_the_compile_notice_is_one_line_and_silent_on_a_cache_hit(tmp_path):
+    module = tmp_path / "noticed.py"
+    module.write_text(
+        textwrap.dedent("""
+        import numpy as np
+        from quadsim.foundation.jit import GuardedDispatcher, numba_module
+
+        def twice(a):
+            a[0] = 2.0 * a[0]
+
+        numba = numba_module()
+        guarded = GuardedDispatcher(numba.njit(cache=True)(twice), "the twice function",
+                                    lambda error: RuntimeError("unreachable"))
+        guarded(np.ones(1))
+        guarded(np.ones(1))
+    """)
+    )
+    env = {**os.environ, "QUADSIM_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": str(tmp_path)}
+    env.pop("NUMBA_CACHE_DIR", None)
+    command = [sys.executable, "-c", "import noticed"]
+    runs = [subprocess.run(command, capture_output=True, text=True, env=env, timeout=300,
+                           check=True) for _ in range(2)]  # fmt: skip
+    assert runs[0].stderr == "quadsim: compiling the twice function (first use only)\n"
+    assert runs[1].stderr == ""  # loaded from the disk cache: no compilation, no notice
+
+
+def test_a_compile_error_is_translated_and_numba_s_traceback_left_out():
+    numba = jit.numba_module()
+
+    def allocates(a):
+        a[0] = np.zeros(3)[0]
+
+    seen = []
+
+    def translate(error):
+        seen.append(error)
+        return ValueError("explained")
+
+    guarded = jit.GuardedDispatcher(numba.njit(_nrt=False)(allocates), "x", translate)
+    with pytest.raises(ValueError, match="explained") as caught:
+        guarded(np.ones(1))
+    assert caught.value.__cause__ is None and caught.value.__suppress_context__
+    assert type(seen[0]).__name__ == "TypingError"
+
+
+def test_input_errors_pickle_with_their_fields():
+    problems = [FieldProblem("law at x.py:3", "writes state[2]")]
+    for error in (ScenarioError("a.yaml", problems), ControllerError("type 'x'", problems, "more")):
+        copy = pickle.loads(pickle.dumps(error))
+        assert type(copy) is type(error) and copy.format() == error.format()
+        assert copy.problems == problems
