@@ -28,6 +28,7 @@ A controller type is one subclass of :class:`Controller` in one module, register
 2. Implement :meth:`Controller.params`: the specs of a batch of lanes and their design model ->
    one row of floats per lane (gains, switching codes, anything derived once per run). Name
    the offsets of the row as module constants; the law reads them as compile-time constants.
+   Declare the row's :class:`ParamLayout` as ``layout`` and registration checks its width.
 3. Declare ``state_size`` and, if the state does not start at zero, implement
    :meth:`Controller.init` (params -> initial state rows). The loop owns the state; the law
    receives its lane's row and writes the new state into it. There is no other hidden state.
@@ -45,9 +46,15 @@ A controller type is one subclass of :class:`Controller` in one module, register
    arrays, ``math``, and other ``@jit`` functions (:func:`rotational_drift`, :func:`switch`).
 6. Declare ``diagnostics`` (names of per-sample signals recorded in the time series, e.g.
    ``s_z``) and ``sweep_names`` (short sweep names -> spec fields, e.g. ``{"beta": "beta"}``).
-7. Test it: against a closed form or an independent implementation (the built-ins are checked
-   against the numpy oracle of ``tests/oracle`` to 1e-12), and with
-   ``tests/controllers/test_registry.py``, which checks that every registered type is complete.
+7. Test it with :mod:`quadsim.testing`: ``check_controller`` (what quadsim checks of every
+   registered type), ``compare_law`` against an independent numpy implementation of the law
+   (1e-12 on random samples; the built-ins also meet it against ``tests/oracle``),
+   ``hover_check``, and a closed form of the law's own.
+
+Registration checks a declaration against these rules (:mod:`.checks`; a plugin that fails is
+refused with one warning line), and before a type's loop first runs, the law's Python form
+runs on arrays of exactly the declared sizes (:mod:`.dry_run`): an index outside an argument
+is an error naming it, not a write into another lane's memory.
 
 Signals of one sample (``signals`` argument of a law)
 -----------------------------------------------------

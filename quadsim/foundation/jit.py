@@ -114,8 +114,9 @@ def jit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
         function against its own file only, so a function called from Python whose compiled
         code takes in helpers of other modules (a test driver of the loop's pieces) can
         otherwise run stale code after those modules change. The compiled loops have no such
-        problem (:func:`quadsim.simulation.loop.compiled_loop` names them by a digest of every
-        module).
+        problem: :func:`quadsim.simulation.loop.compiled_loop` names them by a digest of the
+        modules they take code from (:func:`source_digest`; a ``@jit`` helper of a third
+        package is the one thing it does not cover, ``docs/controllers.md`` rule 6).
 
     Returns
     -------
@@ -130,6 +131,19 @@ def jit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
 
 
 def _record_module(name: str) -> None:
+    """Record the digest of module ``name`` and, outside quadsim, of every module of its
+    top-level package imported so far: a plugin's law may read constants of a module that
+    defines no ``@jit`` function (its offsets, say), which are frozen into the loop."""
+    top = name.split(".")[0]
+    if top == "quadsim":
+        _record_file(name)
+        return
+    for other in [m for m in list(sys.modules) if m == top or m.startswith(top + ".")]:
+        _record_file(other)
+    _record_file(name)
+
+
+def _record_file(name: str) -> None:
     # Read while the module is being imported: the digest is of the code that runs, even if
     # the file is edited later in the life of the process.
     if name in _module_digests:
@@ -144,13 +158,15 @@ def _record_module(name: str) -> None:
 
 
 def module_digest(name: str) -> str | None:
-    """SHA-256 of module ``name``'s file as it was imported, if it defines ``@jit`` functions."""
+    """SHA-256 of module ``name``'s file as it was imported, if recorded: quadsim's modules
+    with ``@jit`` functions, and every module of another package imported before one of its
+    ``@jit`` functions was defined."""
     return _module_digests.get(name)
 
 
 def source_digest(packages: tuple[str, ...], extra: str = "") -> str:
-    """A digest of the modules with ``@jit`` functions in ``packages`` (top-level names), as
-    they were imported, and of ``extra``.
+    """A digest of the recorded modules (:func:`module_digest`) of ``packages`` (top-level
+    names), as they were imported, and of ``extra``.
 
     The compiled loops are cached under names that carry it: numba checks a cached function
     against its own file only, while a loop inlines code of many modules. Once numba is

@@ -208,6 +208,7 @@ class SuperTwisting(Controller):
     sweep_names = {"lambda": "lambda", "lam": "lambda", "k1": "k1", "k2": "k2"}
     # The spec's defaults are the justified gains; no preset file is needed.
     preset = None
+    layout = LAYOUT
 
     @classmethod
     def params(cls, specs: list, design: VehicleParams, dt: float) -> np.ndarray:
