@@ -89,7 +89,9 @@ class LazyFunction:
         if self._dispatcher is None:
             numba = numba_module()
             options = dict(self.options)
-            cache = options.pop("cache", True) and cache_dir() is not None
+            # A function without a source file (``python -c``, ``exec``) cannot be cached.
+            source = Path(self.py_func.__code__.co_filename)
+            cache = options.pop("cache", True) and cache_dir() is not None and source.is_file()
             self._dispatcher = numba.njit(cache=cache, **options)(self.py_func)
         return self._dispatcher
 

@@ -1,0 +1,239 @@
+"""Compile time: cold and re-edit ``quadsim run`` per scenario, and where a loop's compile goes.
+
+Usage::
+
+    python benchmarks/bench_compile.py                  # all three parts below, one invocation
+    python benchmarks/bench_compile.py --part runs      # cold and warm `quadsim run`
+    python benchmarks/bench_compile.py --part edit      # re-run after editing a plugin's law
+    python benchmarks/bench_compile.py --part passes    # per controller type: numba's passes
+
+``runs``
+    ``quadsim run SCENARIO`` as a subprocess, first with a fresh temporary numba cache (cold:
+    every loop compiles), then again with that cache (warm: every loop loads); the difference
+    is what compilation costs a first-time user.
+``edit``
+    The super-twisting example plugin, copied into a temporary folder and installed there (a
+    module on ``PYTHONPATH`` and its metadata): a cold run of ``stsmc_hover.yaml``, then the
+    same run after appending a statement to the law (what an author does between runs), then
+    a warm run.
+``passes``
+    In this process, with a fresh cache: the compile of each built-in type's loop (and of a
+    loop whose law only writes its outputs, the share every type pays), split into numba's
+    own passes (``pipeline_times``) and the time under LLVM's lock; the loops' signatures
+    (one per type: the hardware blocks are run-time branches of one loop, not variants).
+
+Compile time depends on the machine's load: figures measured while other work shares the
+cores are marked so in ``docs/benchmarks.md``; compare figures of one invocation only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ("scenarios/paper_square.yaml", "scenarios/os4_rotors_sensors.yaml")
+EXAMPLE = ROOT / "examples" / "plugins"
+
+
+class Timing(NamedTuple):
+    """Wall time and CPU time (user + system, the process and its threads) [s]."""
+
+    wall: float
+    cpu: float
+
+    def __sub__(self, other: Timing) -> Timing:
+        return Timing(self.wall - other.wall, self.cpu - other.cpu)
+
+    def __format__(self, spec: str) -> str:
+        return format(f"{self.wall:.1f} ({self.cpu:.1f})", spec)
+
+
+def _run(args: list[str], env: dict[str, str], cwd: Path = ROOT) -> Timing:
+    """Wall and CPU time of one ``quadsim`` command (a failure ends the benchmark).
+
+    Compilation runs on one thread at a time (numba's compiler lock), so on a quiet machine
+    its CPU time is its wall time; on a shared one the CPU time is the steadier figure.
+    """
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "quadsim", *args], env=env, cwd=cwd,
+                          capture_output=True, text=True)  # fmt: skip
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode != 0:
+        raise SystemExit(f"quadsim {' '.join(args)} failed:\n{done.stderr}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return Timing(wall, cpu)
+
+
+def _env(cache: Path, **extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env.update(QUADSIM_CACHE_DIR=str(cache), **extra)
+    return env
+
+
+def runs(scratch: Path) -> None:
+    print("cold and warm `quadsim run` (fresh numba cache per scenario): wall (CPU) [s]")
+    print(f"{'scenario':<36} {'cold':>14} {'warm':>12} {'compile (cold - warm)':>22}")
+    for scenario in SCENARIOS:
+        cache = Path(tempfile.mkdtemp(prefix="cache-", dir=scratch))
+        out = scratch / "out"
+        args = ["run", scenario, "--quiet", "--out", str(out)]
+        cold = _run(args, _env(cache))
+        warm = _run(args, _env(cache))
+        print(f"{scenario:<36} {cold:>14} {warm:>12} {cold - warm:>22}")
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def _install_example(site: Path) -> Path:
+    """The example plugin's package and metadata in ``site``; returns the law's module."""
+    package = site / "quadsim_stsmc"
+    shutil.copytree(EXAMPLE / "quadsim-stsmc" / "src" / "quadsim_stsmc", package)
+    info = site / "quadsim_stsmc-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: quadsim-stsmc\nVersion: 0.1.0\n")
+    (info / "entry_points.txt").write_text(
+        "[quadsim.controllers]\nstsmc = quadsim_stsmc.controller:SuperTwisting\n"
+    )
+    return package / "controller.py"
+
+
+def edit(scratch: Path) -> None:
+    site = scratch / "site"
+    law = _install_example(site)
+    cache = Path(tempfile.mkdtemp(prefix="cache-", dir=scratch))
+    env = _env(cache, PYTHONPATH=str(site))
+    args = ["run", str(EXAMPLE / "stsmc_hover.yaml"), "--quiet", "--out", str(scratch / "out")]
+    cold = _run(args, env)
+    # An edit of the law's body: the loop of stsmc must compile again, FOSMC's not.
+    text = law.read_text()
+    marker = "    correction = work[0:4]"
+    assert marker in text
+    law.write_text(text.replace(marker, "    scale = 1.0\n" + marker, 1))
+    edited = _run(args, env)
+    warm = _run(args, env)
+    print("`quadsim run examples/plugins/stsmc_hover.yaml` (stsmc + fosmc): wall (CPU) [s]")
+    print(f"  cold {cold}, after editing the stsmc law {edited}, warm {warm} "
+          f"(re-edit compile {edited - warm})")  # fmt: skip
+
+
+PASSES = textwrap.dedent(
+    """
+    import json, sys, time
+    from quadsim.controllers import registry
+    from quadsim.schema import scenario_from_dict
+    from quadsim.simulation import loop
+    from quadsim.simulation.batch import simulate
+
+    presets = sys.argv[1].split(",")
+    base = {"name": "compile", "duration": 0.01, "dt": 0.001, "vehicle": "paper_2kg",
+            "trajectory": {"type": "hover", "position": [0, 0, 1]},
+            "output": {"timeseries": False}}
+    if "outputs_only" in presets:  # a law that writes its outputs and nothing else
+        from typing import Literal
+        import numpy as np
+        from pydantic import Field
+        from quadsim.controllers import Controller, ControllerSpecBase
+        from quadsim.controllers.base import label_field
+        from quadsim.jit import jit
+
+        class OutputsOnlySpec(ControllerSpecBase):
+            type: Literal["outputs_only"] = Field(description="controller type")
+            name: str = label_field("outputs_only")
+
+        @jit
+        def outputs_only(params, state, signals, ops, lane, k, u, diag, work):
+            for c in range(4):
+                u[c] = 0.0
+
+        class OutputsOnly(Controller):
+            type = "outputs_only"
+            spec = OutputsOnlySpec
+            law = outputs_only
+
+            @classmethod
+            def params(cls, specs, design, dt):
+                return np.zeros((len(specs), 1))
+
+        registry.register(OutputsOnly)
+        presets[presets.index("outputs_only")] = {"type": "outputs_only"}
+    rows = []
+    for preset in presets:
+        scenario = scenario_from_dict({**base, "controllers": [preset]})
+        cls = registry.get(scenario.controllers[0].type)
+        start = time.perf_counter()
+        simulate(scenario)
+        wall = time.perf_counter() - start
+        dispatcher = loop.compiled_loop(cls)
+        meta = dispatcher.get_metadata(dispatcher.signatures[0])
+        passes = {k.split("_", 1)[1]: v.init + v.run + v.finalize
+                  for k, v in meta["pipeline_times"]["nopython"].items()}
+        rows.append({"preset": str(preset.get("type") if isinstance(preset, dict) else preset),
+                     "wall": wall, "llvm": meta["timers"]["llvm_lock"],
+                     "compiler": meta["timers"]["compiler_lock"], "passes": passes,
+                     "signatures": len(dispatcher.signatures)})
+    print(json.dumps(rows))
+    """
+)
+
+
+def passes(scratch: Path) -> None:
+    import json
+
+    presets = ["outputs_only", "fbl_paper", "smc_classical", "pid", "fosmc_paper", "fopid",
+               "robust_fosmc", "adaptive_fosmc", "ft_fosmc"]  # fmt: skip
+    cache = Path(tempfile.mkdtemp(prefix="cache-", dir=scratch))
+    script = scratch / "compile_passes.py"
+    script.write_text(PASSES)
+    done = subprocess.run([sys.executable, str(script), ",".join(presets)], env=_env(cache),
+                          cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    if done.returncode != 0:
+        raise SystemExit(done.stderr)
+    rows = json.loads(done.stdout.strip().splitlines()[-1])
+    top = ("native_lowering", "inline_inlinables", "nopython_type_inference",
+           "nopython_rewrites", "reconstruct_ssa")  # fmt: skip
+    print(
+        "first simulate() of each type in one process, fresh cache [s] (the first row also "
+        "compiles what every type shares once: the far-field blocks, the trajectory code)"
+    )
+    print(
+        f"{'preset':<16} {'wall':>6} {'numba':>6} {'llvm':>6} "
+        + " ".join(f"{name[:16]:>16}" for name in top)
+        + f" {'signatures':>10}"
+    )
+    for row in rows:
+        print(f"{row['preset']:<16} {row['wall']:>6.1f} {row['compiler']:>6.1f} "
+              f"{row['llvm']:>6.1f} "
+              + " ".join(f"{row['passes'].get(name, 0.0):>16.2f}" for name in top)
+              + f" {row['signatures']:>10}")  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--part", choices=("runs", "edit", "passes", "all"), default="all")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="quadsim-compile-") as folder:
+        scratch = Path(folder)
+        print(f"cpus usable: {len(os.sched_getaffinity(0))}, load average "
+              f"{os.getloadavg()[0]:.2f} at start")  # fmt: skip
+        if args.part in ("runs", "all"):
+            runs(scratch)
+        if args.part in ("edit", "all"):
+            edit(scratch)
+        if args.part in ("passes", "all"):
+            passes(scratch)
+        print(f"load average {os.getloadavg()[0]:.2f} at the end")
+
+
+if __name__ == "__main__":
+    main()
