@@ -6,6 +6,7 @@ Usage::
     python benchmarks/bench_compile.py --part runs      # cold and warm `quadsim run`
     python benchmarks/bench_compile.py --part edit      # re-run after editing a plugin's law
     python benchmarks/bench_compile.py --part passes    # per controller type: numba's passes
+    python benchmarks/bench_compile.py --part inlining  # what inlining costs, and buys
 
 ``runs``
     ``quadsim run SCENARIO`` as a subprocess, first with a fresh temporary numba cache (cold:
@@ -21,6 +22,11 @@ Usage::
     loop whose law only writes its outputs, the share every type pays), split into numba's
     own passes (``pipeline_times``) and the time under LLVM's lock; the loops' signatures
     (one per type: the hardware blocks are run-time branches of one loop, not variants).
+``inlining``
+    Copies of quadsim in which the shared helpers (plant, RK stages, rotors, sensors, cascade)
+    and the fractional step are compiled once and called instead of inlined into every
+    type's loop: the compile CPU time per type, and the loop's CPU time per vehicle-step
+    (one thread), each variant in its own process, in turn.
 
 Compile time depends on the machine's load: figures measured while other work shares the
 cores are marked so in ``docs/benchmarks.md``; compare figures of one invocation only.
@@ -218,9 +224,116 @@ def passes(scratch: Path) -> None:
               + f" {row['signatures']:>10}")  # fmt: skip
 
 
+#: Decorators the ``inlining`` part rewrites: the shared helpers every loop inlines, and the
+#: fractional step each operator of a law inlines.
+HELPERS = {
+    "plant/model.py": ("plant_derivative",),
+    "plant/integrators.py": ("stage_state", "combine"),
+    "plant/rotors.py": ("mix_one", "rotor_command", "rotor_speed_at"),
+    "plant/sensors.py": ("sensor_measure",),
+    "controllers/base.py": ("cascade_signals", "attitude_command", "filter_update"),
+}
+STEP = {"fractional/compiled.py": ("step4",)}
+
+COMPILE_AND_RUN = textwrap.dedent(
+    """
+    import os, sys, time
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    import numpy as np
+    from quadsim.schema import scenario_from_dict
+    from quadsim.simulation import loop
+    from quadsim.simulation.batch import BatchSimulation, simulate
+
+    def batch(controller, n, steps):
+        return [scenario_from_dict({"name": "b", "duration": steps * 0.001, "dt": 0.001,
+                "vehicle": "paper_2kg", "plant": {"mass": float(m)},
+                "trajectory": {"type": "hover", "position": [0, 0, 1], "step": {"time": 0.2,
+                "position": [0.5, 0.0, 1.5], "transition_time": 0.5}},
+                "controllers": [controller], "output": {"timeseries": False}})
+                for m in np.linspace(1.5, 5.0, n)]
+
+    loop.set_threads(1)
+    compiled, ns = [], []
+    for controller in sys.argv[1].split(","):
+        start = time.process_time()
+        simulate(batch(controller, 1, 10))
+        compiled.append(time.process_time() - start)
+    for controller in sys.argv[2].split(","):
+        scenarios, cpus = batch(controller, 256, 1000), []
+        for _ in range(5):
+            sim = BatchSimulation(scenarios)
+            start = time.process_time()
+            sim.run()
+            cpus.append(time.process_time() - start)
+        ns.append(1e9 * min(cpus) / (256 * 1000))
+    print(" ".join(f"{c:.1f}" for c in compiled), "|", " ".join(f"{n:.0f}" for n in ns))
+    """
+)
+
+
+def _variant(scratch: Path, name: str, decorators: dict) -> Path:
+    """A copy of quadsim whose listed ``@jit(inline="always")`` functions are compiled on their
+    own and called (``@jit(nogil=True, _nrt=False)``, as the far-field blocks already are)."""
+    folder = scratch / name
+    shutil.copytree(ROOT / "quadsim", folder / "quadsim")
+    shutil.copytree(ROOT / "configs", folder / "configs")
+    for path, names in decorators.items():
+        module = folder / "quadsim" / path
+        text = module.read_text()
+        for function in names:
+            old = f'@jit(inline="always")\ndef {function}('
+            assert old in text, (path, function)
+            text = text.replace(old, f"@jit(nogil=True, _nrt=False)\ndef {function}(")
+        module.write_text(text)
+    return folder
+
+
+def inlining(scratch: Path) -> None:
+    compile_types = ["fbl_paper", "smc_classical", "pid", "fosmc_paper", "robust_fosmc"]
+    loop_types = ["fbl_paper", "fosmc_paper"]
+    variants = {
+        "inlined (as shipped)": None,
+        "step4 called": _variant(scratch, "step", STEP),
+        "helpers + step4 called": _variant(scratch, "helpers", {**HELPERS, **STEP}),
+    }
+    script = scratch / "compile_and_run.py"
+    script.write_text(COMPILE_AND_RUN)
+    print(
+        "inlined or called: CPU time of each type's first simulate() in one process (fresh "
+        "cache; the os4 scenario's types) [s], and of the loop, one thread, 256 lanes x 1000 "
+        "steps, best of 5 [ns per vehicle-step]; variants measured in turn, twice"
+    )
+    print(
+        f"{'variant':<24} "
+        + " ".join(f"{t.split('_')[0]:>7}" for t in compile_types)
+        + f" {'sum':>6} | "
+        + " ".join(f"{t.split('_')[0]:>7}" for t in loop_types)
+    )
+    for _ in range(2):
+        for name, folder in variants.items():
+            env = _env(Path(tempfile.mkdtemp(prefix="cache-", dir=scratch)))
+            if folder is not None:
+                env["PYTHONPATH"] = str(folder)
+            done = subprocess.run(
+                [sys.executable, str(script), ",".join(compile_types), ",".join(loop_types)],
+                env=env, cwd=scratch, capture_output=True, text=True,
+            )  # fmt: skip
+            if done.returncode != 0:
+                raise SystemExit(done.stderr)
+            compiled, ns = done.stdout.strip().splitlines()[-1].split("|")
+            seconds = [float(v) for v in compiled.split()]
+            print(
+                f"{name:<24} "
+                + " ".join(f"{v:>7.1f}" for v in seconds)
+                + f" {sum(seconds):>6.1f} | "
+                + " ".join(f"{v:>7}" for v in ns.split())
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--part", choices=("runs", "edit", "passes", "all"), default="all")
+    parser.add_argument("--part", choices=("runs", "edit", "passes", "inlining", "all"),
+                        default="all")  # fmt: skip
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="quadsim-compile-") as folder:
         scratch = Path(folder)
@@ -232,6 +345,8 @@ def main() -> None:
             edit(scratch)
         if args.part in ("passes", "all"):
             passes(scratch)
+        if args.part in ("inlining", "all"):
+            inlining(scratch)
         print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
 
