@@ -118,7 +118,8 @@ def edit(scratch: Path) -> None:
     site = scratch / "site"
     law = _install_example(site)
     cache = Path(tempfile.mkdtemp(prefix="cache-", dir=scratch))
-    env = _env(cache, PYTHONPATH=str(site))
+    path = os.pathsep.join(p for p in (str(site), os.environ.get("PYTHONPATH", "")) if p)
+    env = _env(cache, PYTHONPATH=path)
     args = ["run", str(EXAMPLE / "stsmc_hover.yaml"), "--quiet", "--out", str(scratch / "out")]
     cold = _run(args, env)
     # An edit of the law's body: the loop of stsmc must compile again, FOSMC's not.
@@ -313,7 +314,9 @@ def inlining(scratch: Path) -> None:
         for name, folder in variants.items():
             env = _env(Path(tempfile.mkdtemp(prefix="cache-", dir=scratch)))
             if folder is not None:
-                env["PYTHONPATH"] = str(folder)
+                env["PYTHONPATH"] = os.pathsep.join(
+                    p for p in (str(folder), os.environ.get("PYTHONPATH", "")) if p
+                )
             done = subprocess.run(
                 [sys.executable, str(script), ",".join(compile_types), ",".join(loop_types)],
                 env=env, cwd=scratch, capture_output=True, text=True,
