@@ -38,7 +38,7 @@ from ..foundation.errors import ControllerError, FieldProblem
 from .base import Controller
 from .dry_run import type_label
 
-__all__ = ["compile_error", "explain"]
+__all__ = ["compile_error", "explain", "run_error"]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 _LOCATIONS = (
@@ -167,4 +167,18 @@ def compile_error(cls: type[Controller], error: BaseException) -> ControllerErro
         f"{type_label(cls)}: its loop does not compile",
         [FieldProblem(f"{where}{quoted}", reading)],
         detail,
+    )
+
+
+def run_error(cls: type[Controller], error: BaseException) -> ControllerError:
+    """The :class:`ControllerError` for an exception raised by the compiled loop of ``cls``
+    while it runs: with ``NUMBA_BOUNDSCHECK=1``, numba's ``IndexError`` for an index outside
+    an array, which names neither the array nor the line; the law's Python form does."""
+    hint = (
+        "run the law's Python form on arrays of its declared sizes to see which array and "
+        "line (quadsim.testing.law_arguments and law_python_form, docs/controllers.md rule 6)"
+    )
+    return ControllerError(
+        f"{type_label(cls)}: its loop raised {type(error).__name__}: {error}",
+        [FieldProblem(f"law in {_law_function(cls).__code__.co_filename}", hint)],
     )

@@ -411,11 +411,12 @@ def _install_listener() -> None:
 class GuardedDispatcher:
     """A numba dispatcher that says when it compiles and explains why it could not.
 
-    Calls go to the dispatcher. Until a call has succeeded, the start of a compilation prints
-    ``quadsim: compiling <description> (first use only)`` on stderr (a disk-cache hit prints
-    nothing), and an exception raised while nothing is compiled yet (numba's typing and
-    lowering errors) is passed to ``translate``, whose result is raised instead, with numba's
-    traceback left out. Other attributes are the dispatcher's (``signatures``, ...).
+    Calls go to the dispatcher. The start of a compilation prints ``quadsim: compiling
+    <description> (first use only)`` on stderr (a disk-cache hit prints nothing). An exception
+    raised while nothing is compiled yet (numba's typing and lowering errors) is passed to
+    ``translate``, whose result is raised instead, with numba's traceback left out; one raised
+    by the compiled code (with ``NUMBA_BOUNDSCHECK=1``, an index outside an array) is passed
+    to ``translate_run``, if given. Other attributes are the dispatcher's (``signatures``, ...).
 
     Parameters
     ----------
@@ -426,6 +427,8 @@ class GuardedDispatcher:
         ``translate(error) -> Exception`` for an error raised by the compilation.
     cached : bool
         Whether the dispatcher caches on disk (the notice then says "first use only").
+    translate_run : callable, optional
+        ``translate_run(error) -> Exception`` for an error raised by the compiled code.
     """
 
     def __init__(
@@ -434,26 +437,25 @@ class GuardedDispatcher:
         description: str,
         translate: Callable[[BaseException], Exception],
         cached: bool = True,
+        translate_run: Callable[[BaseException], Exception] | None = None,
     ):
         self._dispatcher = dispatcher
         self._translate = translate
-        self._ready = False
+        self._translate_run = translate_run
         _install_listener()
         where = "first use only" if cached and cache_dir() is not None else "once per process"
         with _announce_lock:
             _announced[id(dispatcher)] = f"{description} ({where})"
 
     def __call__(self, *args: Any) -> Any:
-        if self._ready:
-            return self._dispatcher(*args)
         try:
-            result = self._dispatcher(*args)
+            return self._dispatcher(*args)
         except Exception as error:
-            if self._dispatcher.signatures:  # compiled: an error of the code at run time
+            if not self._dispatcher.signatures:  # nothing compiled: the compilation failed
+                raise self._translate(error) from None
+            if self._translate_run is None:
                 raise
-            raise self._translate(error) from None
-        self._ready = True
-        return result
+            raise self._translate_run(error) from error
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._dispatcher, name)

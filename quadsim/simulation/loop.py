@@ -60,7 +60,7 @@ from ..controllers.base import (
     cascade_signals,
     filter_update,
 )
-from ..controllers.compile_errors import compile_error
+from ..controllers.compile_errors import compile_error, run_error
 from ..foundation.jit import GuardedDispatcher, bind_dispatchers, numba_module, source_digest
 from ..fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
 from ..plant.integrators import combine, stage_state
@@ -508,6 +508,7 @@ def compiled_loop(controller: type) -> Any:
         numba.njit(cache=cache_dir() is not None, nogil=True, _nrt=False)(function),
         f"the {controller.type} loop",
         functools.partial(compile_error, controller),  # the law's file, line and the reason
+        translate_run=functools.partial(run_error, controller),  # NUMBA_BOUNDSCHECK=1
     )
     _loops[key] = dispatcher
     return dispatcher

@@ -212,6 +212,31 @@ def test_the_paper_scenario_the_example_and_sweeps_run_with_them_installed(site,
         assert len(_warnings(done.stderr)) == len(REFUSED)
 
 
+def test_a_late_write_outside_the_state_is_caught_by_a_bounds_checked_loop(tmp_path):
+    # A write the first-use check's samples never reach (sample 150): NUMBA_BOUNDSCHECK=1 builds
+    # a checked loop (its own cache entry) whose IndexError names the type, not a traceback.
+    site = tmp_path / "site"
+    late = [
+        ("    state[0] += 1.0", "    state[0] += 1.0\n    if k == 150:\n        state[3] = 1.0")
+    ]
+    install_plugin(
+        site, "quadsim-late", "toy_late", _source("late", late), {"late": "toy_late:Toy"}
+    )
+    env = {**os.environ, "PYTHONPATH": str(site), "NUMBA_BOUNDSCHECK": "1"}
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "quadsim", "run", str(_scenario(tmp_path, [{"type": "toy_late"}])),
+         "--out", str(out), "--quiet"],
+        capture_output=True, text=True, env=env, cwd=ROOT, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    assert "controller type 'toy_late': its loop raised IndexError: index is out of bounds" in (
+        done.stderr
+    )
+    assert not out.exists()
+
+
 def test_provenance_records_a_digest_of_the_plugin_source(tmp_path):
     # An editable plugin keeps its version while its code changes: the digest does not.
     site = tmp_path / "site"
