@@ -8,8 +8,9 @@ checks, over the last second of the run, that
 
 - no lane diverged and every recorded state is finite;
 - the position error is below ``position_tolerance`` [m] on each axis;
-- the mean thrust is :math:`m g` to ``thrust_tolerance`` (relative), the mean torques below
-  ``thrust_tolerance`` :math:`m g` times the arm of a unit [m].
+- the mean thrust is :math:`m g` to ``thrust_tolerance`` (relative), and each mean torque
+  is below ``thrust_tolerance`` :math:`\times m g \times` 1 m [N m] (at rest it is zero: the
+  design model's drift terms vanish with the rates).
 
 The default tolerances (1 cm, 1 %) hold for every built-in type after 8 s; a law that tracks
 more loosely can pass larger ones. It is a smoke test of the whole path (schema, parameters,
