@@ -178,15 +178,15 @@ PASSES = textwrap.dedent(
     for preset in presets:
         scenario = scenario_from_dict({**base, "controllers": [preset]})
         cls = registry.get(scenario.controllers[0].type)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         simulate(scenario)
-        wall = time.perf_counter() - start
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu
         dispatcher = loop.compiled_loop(cls)
         meta = dispatcher.get_metadata(dispatcher.signatures[0])
         passes = {k.split("_", 1)[1]: v.init + v.run + v.finalize
                   for k, v in meta["pipeline_times"]["nopython"].items()}
         rows.append({"preset": str(preset.get("type") if isinstance(preset, dict) else preset),
-                     "wall": wall, "llvm": meta["timers"]["llvm_lock"],
+                     "wall": wall, "cpu": cpu, "llvm": meta["timers"]["llvm_lock"],
                      "compiler": meta["timers"]["compiler_lock"], "passes": passes,
                      "signatures": len(dispatcher.signatures)})
     print(json.dumps(rows))
@@ -210,16 +210,18 @@ def passes(scratch: Path) -> None:
     top = ("native_lowering", "inline_inlinables", "nopython_type_inference",
            "nopython_rewrites", "reconstruct_ssa")  # fmt: skip
     print(
-        "first simulate() of each type in one process, fresh cache [s] (the first row also "
-        "compiles what every type shares once: the far-field blocks, the trajectory code)"
+        "first simulate() of each type in one process, fresh cache [s]: CPU time, wall time, "
+        "numba's own timers (wall: under numba's compiler lock, under LLVM's, per pass); "
+        "outputs_only is a law that only writes u, the loop every type compiles around its law "
+        "(its row also pays what a process compiles once)"
     )
     print(
-        f"{'preset':<16} {'wall':>6} {'numba':>6} {'llvm':>6} "
+        f"{'preset':<16} {'cpu':>6} {'wall':>6} {'numba':>6} {'llvm':>6} "
         + " ".join(f"{name[:16]:>16}" for name in top)
         + f" {'signatures':>10}"
     )
     for row in rows:
-        print(f"{row['preset']:<16} {row['wall']:>6.1f} {row['compiler']:>6.1f} "
+        print(f"{row['preset']:<16} {row['cpu']:>6.1f} {row['wall']:>6.1f} {row['compiler']:>6.1f} "
               f"{row['llvm']:>6.1f} "
               + " ".join(f"{row['passes'].get(name, 0.0):>16.2f}" for name in top)
               + f" {row['signatures']:>10}")  # fmt: skip
