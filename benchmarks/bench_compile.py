@@ -29,7 +29,10 @@ Usage::
     (one thread), each variant in its own process, in turn.
 
 Compile time depends on the machine's load: figures measured while other work shares the
-cores are marked so in ``docs/benchmarks.md``; compare figures of one invocation only.
+cores are marked so in ``docs/benchmarks.md``; compare figures of one invocation only. To
+measure another checkout, put it first: ``PYTHONPATH=/path/to/checkout python
+benchmarks/bench_compile.py`` (every command runs in a scratch folder, so this checkout does
+not shadow it; the script prints which quadsim it measured).
 """
 
 from __future__ import annotations
@@ -64,11 +67,14 @@ class Timing(NamedTuple):
         return format(f"{self.wall:.1f} ({self.cpu:.1f})", spec)
 
 
-def _run(args: list[str], env: dict[str, str], cwd: Path = ROOT) -> Timing:
+def _run(args: list[str], env: dict[str, str], cwd: Path) -> Timing:
     """Wall and CPU time of one ``quadsim`` command (a failure ends the benchmark).
 
     Compilation runs on one thread at a time (numba's compiler lock), so on a quiet machine
-    its CPU time is its wall time; on a shared one the CPU time is the steadier figure.
+    its CPU time is its wall time; on a shared one the CPU time is the steadier figure. ``cwd``
+    is a scratch folder, not the checkout: ``python -m`` puts the working directory first on
+    the path, which would shadow a quadsim given on ``PYTHONPATH`` (another checkout measured
+    with this script).
     """
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
@@ -94,9 +100,9 @@ def runs(scratch: Path) -> None:
     for scenario in SCENARIOS:
         cache = Path(tempfile.mkdtemp(prefix="cache-", dir=scratch))
         out = scratch / "out"
-        args = ["run", scenario, "--quiet", "--out", str(out)]
-        cold = _run(args, _env(cache))
-        warm = _run(args, _env(cache))
+        args = ["run", str(ROOT / scenario), "--quiet", "--out", str(out)]
+        cold = _run(args, _env(cache), scratch)
+        warm = _run(args, _env(cache), scratch)
         print(f"{scenario:<36} {cold:>14} {warm:>12} {cold - warm:>22}")
         shutil.rmtree(out, ignore_errors=True)
 
@@ -121,14 +127,14 @@ def edit(scratch: Path) -> None:
     path = os.pathsep.join(p for p in (str(site), os.environ.get("PYTHONPATH", "")) if p)
     env = _env(cache, PYTHONPATH=path)
     args = ["run", str(EXAMPLE / "stsmc_hover.yaml"), "--quiet", "--out", str(scratch / "out")]
-    cold = _run(args, env)
+    cold = _run(args, env, scratch)
     # An edit of the law's body: the loop of stsmc must compile again, FOSMC's not.
     text = law.read_text()
     marker = "    correction = work[0:4]"
     assert marker in text
     law.write_text(text.replace(marker, "    scale = 1.0\n" + marker, 1))
-    edited = _run(args, env)
-    warm = _run(args, env)
+    edited = _run(args, env, scratch)
+    warm = _run(args, env, scratch)
     print("`quadsim run examples/plugins/stsmc_hover.yaml` (stsmc + fosmc): wall (CPU) [s]")
     print(f"  cold {cold}, after editing the stsmc law {edited}, warm {warm} "
           f"(re-edit compile {edited - warm})")  # fmt: skip
@@ -203,7 +209,7 @@ def passes(scratch: Path) -> None:
     script = scratch / "compile_passes.py"
     script.write_text(PASSES)
     done = subprocess.run([sys.executable, str(script), ",".join(presets)], env=_env(cache),
-                          cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+                          cwd=scratch, capture_output=True, text=True)  # fmt: skip
     if done.returncode != 0:
         raise SystemExit(done.stderr)
     rows = json.loads(done.stdout.strip().splitlines()[-1])
@@ -342,8 +348,10 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="quadsim-compile-") as folder:
         scratch = Path(folder)
-        print(f"cpus usable: {len(os.sched_getaffinity(0))}, load average "
-              f"{os.getloadavg()[0]:.2f} at start")  # fmt: skip
+        probe = [sys.executable, "-c", "import quadsim; print(quadsim.__file__)"]
+        which = subprocess.run(probe, cwd=scratch, capture_output=True, text=True).stdout.strip()
+        print(f"quadsim measured: {which}; cpus usable: {len(os.sched_getaffinity(0))}, load "
+              f"average {os.getloadavg()[0]:.2f} at start")  # fmt: skip
         if args.part in ("runs", "all"):
             runs(scratch)
         if args.part in ("edit", "all"):
