@@ -115,11 +115,21 @@ def test_shipped_studies_are_the_ones_the_readme_describes():
     assert grid.points["param_beta"].nunique() >= 20 and grid.points["param_mass"].nunique() >= 20
 
 
-def test_readme_sweep_short_names_match_the_registry():
+def test_readme_is_a_front_page_a_newcomer_reads():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 200
+    # The site is built with --strict: the README (docs/index.md) links only into docs/ or out.
+    for target in re.findall(r"\]\(([^)]+)\)", readme):
+        assert target.startswith(("docs/", "http://", "https://", "#")), target
+        path = target.split("#")[0]
+        assert not path.startswith("docs/") or (ROOT / path).exists(), target
+
+
+def test_sweep_short_names_table_matches_the_registry():
     from quadsim.controllers import controller_types
     from quadsim.schema.targets import _FIELD_ALIASES
 
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "sweeps.md").read_text()
     block = readme.split("<!-- sweep-short-names", 1)[1].split("<!-- /sweep-short-names -->")[0]
     listed = {}
     for row in block.splitlines():
@@ -139,4 +149,43 @@ def test_readme_sweep_short_names_match_the_registry():
         assert listed.pop(short) == f"`{field}` of every {kinds} controller", short
     for short, path in _FIELD_ALIASES.items():
         assert listed.pop(short) == f"`{path}`", short
-    assert not listed, f"README lists short names the code does not have: {sorted(listed)}"
+    assert not listed, f"docs/sweeps.md lists short names the code does not have: {sorted(listed)}"
+
+
+def _option_rows() -> list[tuple[list[str], str, str, str]]:
+    """(commands, option, allowed, source) of the table in docs/command_line.md."""
+    text = (ROOT / "docs" / "command_line.md").read_text()
+    rows = []
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 4 and cells[1].startswith("`--"):
+            commands, option, allowed, source = cells
+            rows.append(([c.strip() for c in commands.split(",")], option.strip("`"), allowed,
+                         source.strip("`")))  # fmt: skip
+    return rows
+
+
+def test_command_line_doc_states_the_librarys_ranges():
+    import importlib
+
+    import typer.main
+
+    from quadsim.cli.app import app
+    from quadsim.foundation.ranges import Choices, Range
+
+    rows = _option_rows()
+    assert len(rows) >= 19
+    commands = typer.main.get_command(app).commands
+    for names, option, allowed, source in rows:
+        module, _, attribute = source.partition(":")
+        owner = importlib.import_module(module)
+        if "." in attribute:  # Model.field: the field's bounds or Literal values
+            model, field = attribute.split(".")
+            annotation = str(getattr(owner, model).model_fields[field].annotation)
+            kind = Choices if "Literal" in annotation else Range
+            limits = kind.of_field(getattr(owner, model), field)
+        else:
+            limits = getattr(owner, attribute)
+        assert allowed.startswith(limits.describe()), (option, allowed, limits.describe())
+        for name in names:
+            assert option in {p.opts[0] for p in commands[name].params}, (name, option)

@@ -279,6 +279,9 @@ class Controller:
     layout : ParamLayout or None
         The layout of the parameter row, if the type has one: the registry then checks that
         :meth:`params` returns rows of its size.
+    color : str or None
+        Its colour in every figure, a hex RGB string such as ``"#0072B2"``; None lets the
+        figures pick one from a fixed palette (:func:`quadsim.results.plotting.controller_colors`).
     """
 
     type: ClassVar[str]
@@ -290,6 +293,7 @@ class Controller:
     sweep_names: ClassVar[dict[str, str]] = {}
     preset: ClassVar[str | None] = None
     layout: ClassVar[ParamLayout | None] = None
+    color: ClassVar[str | None] = None
 
     @classmethod
     def params(cls, specs: list, design: VehicleParams, dt: float) -> np.ndarray:
