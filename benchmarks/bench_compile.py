@@ -7,6 +7,8 @@ Usage::
     python benchmarks/bench_compile.py --part edit      # re-run after editing a plugin's law
     python benchmarks/bench_compile.py --part passes    # per controller type: numba's passes
     python benchmarks/bench_compile.py --part inlining  # what inlining costs, and buys
+    python benchmarks/bench_compile.py --part targets --against CHECKOUT --json PATH
+        # runs and edit of this checkout and of another, in turn, written to PATH
 
 ``runs``
     ``quadsim run SCENARIO`` as a subprocess, first with a fresh temporary numba cache (cold:
@@ -38,6 +40,7 @@ not shadow it; the script prints which quadsim it measured).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import shutil
@@ -88,23 +91,35 @@ def _run(args: list[str], env: dict[str, str], cwd: Path) -> Timing:
     return Timing(wall, cpu)
 
 
-def _env(cache: Path, **extra: str) -> dict[str, str]:
+def _env(cache: Path, checkout: Path | None = None, first: str = "") -> dict[str, str]:
+    """The environment of a measured command: its own numba cache, and ``first`` then
+    ``checkout`` ahead of the inherited ``PYTHONPATH``."""
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env.update(QUADSIM_CACHE_DIR=str(cache), **extra)
+    env["QUADSIM_CACHE_DIR"] = str(cache)
+    path = [first, str(checkout) if checkout else "", os.environ.get("PYTHONPATH", "")]
+    if any(path[:2]):
+        env["PYTHONPATH"] = os.pathsep.join(p for p in path if p)
     return env
 
 
-def runs(scratch: Path) -> None:
+def _seconds(t: Timing) -> dict[str, float]:
+    return {"wall_s": round(t.wall, 2), "cpu_s": round(t.cpu, 2)}
+
+
+def runs(scratch: Path, checkout: Path | None = None) -> dict:
     print("cold and warm `quadsim run` (fresh numba cache per scenario): wall (CPU) [s]")
     print(f"{'scenario':<36} {'cold':>14} {'warm':>12} {'compile (cold - warm)':>22}")
+    found = {}
     for scenario in SCENARIOS:
         cache = Path(tempfile.mkdtemp(prefix="cache-", dir=scratch))
         out = scratch / "out"
         args = ["run", str(ROOT / scenario), "--quiet", "--out", str(out)]
-        cold = _run(args, _env(cache), scratch)
-        warm = _run(args, _env(cache), scratch)
+        cold = _run(args, _env(cache, checkout), scratch)
+        warm = _run(args, _env(cache, checkout), scratch)
         print(f"{scenario:<36} {cold:>14} {warm:>12} {cold - warm:>22}")
         shutil.rmtree(out, ignore_errors=True)
+        found[scenario] = {"cold": _seconds(cold), "warm": _seconds(warm)}
+    return found
 
 
 def _install_example(site: Path) -> Path:
@@ -120,12 +135,11 @@ def _install_example(site: Path) -> Path:
     return package / "controller.py"
 
 
-def edit(scratch: Path) -> None:
-    site = scratch / "site"
+def edit(scratch: Path, checkout: Path | None = None) -> dict:
+    site = Path(tempfile.mkdtemp(prefix="site-", dir=scratch))
     law = _install_example(site)
     cache = Path(tempfile.mkdtemp(prefix="cache-", dir=scratch))
-    path = os.pathsep.join(p for p in (str(site), os.environ.get("PYTHONPATH", "")) if p)
-    env = _env(cache, PYTHONPATH=path)
+    env = _env(cache, checkout, first=str(site))
     args = ["run", str(EXAMPLE / "stsmc_hover.yaml"), "--quiet", "--out", str(scratch / "out")]
     cold = _run(args, env, scratch)
     # An edit of the law's body: the loop of stsmc must compile again, FOSMC's not.
@@ -138,6 +152,7 @@ def edit(scratch: Path) -> None:
     print("`quadsim run examples/plugins/stsmc_hover.yaml` (stsmc + fosmc): wall (CPU) [s]")
     print(f"  cold {cold}, after editing the stsmc law {edited}, warm {warm} "
           f"(re-edit compile {edited - warm})")  # fmt: skip
+    return {"cold": _seconds(cold), "edited": _seconds(edited), "warm": _seconds(warm)}
 
 
 PASSES = textwrap.dedent(
@@ -200,9 +215,7 @@ PASSES = textwrap.dedent(
 )
 
 
-def passes(scratch: Path) -> None:
-    import json
-
+def passes(scratch: Path) -> list[dict]:
     presets = ["outputs_only", "fbl_paper", "smc_classical", "pid", "fosmc_paper", "fopid",
                "robust_fosmc", "adaptive_fosmc", "ft_fosmc"]  # fmt: skip
     cache = Path(tempfile.mkdtemp(prefix="cache-", dir=scratch))
@@ -231,6 +244,7 @@ def passes(scratch: Path) -> None:
               f"{row['llvm']:>6.1f} "
               + " ".join(f"{row['passes'].get(name, 0.0):>16.2f}" for name in top)
               + f" {row['signatures']:>10}")  # fmt: skip
+    return rows
 
 
 #: Decorators the ``inlining`` part rewrites: the shared helpers every loop inlines, and the
@@ -341,26 +355,47 @@ def inlining(scratch: Path) -> None:
             )
 
 
+def _which(scratch: Path, checkout: Path | None) -> dict[str, str]:
+    """The quadsim a command in ``scratch`` imports, and its checkout's commit."""
+    probe = [sys.executable, "-c", "import quadsim; print(quadsim.__file__)"]
+    env = _env(scratch, checkout)
+    where = subprocess.run(probe, cwd=scratch, env=env, capture_output=True, text=True)
+    folder = Path(where.stdout.strip()).parent
+    commit = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=folder,
+                            capture_output=True, text=True).stdout.strip()  # fmt: skip
+    return {"quadsim": str(folder), "commit": commit or "unknown"}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--part", choices=("runs", "edit", "passes", "inlining", "all"),
-                        default="all")  # fmt: skip
+    parser.add_argument("--part", choices=("runs", "edit", "passes", "inlining", "targets", "all"),
+                        default="all", help="targets: runs and edit")  # fmt: skip
+    parser.add_argument("--against", type=Path, default=None,
+                        help="another checkout: its runs and edit measured in turn")  # fmt: skip
+    parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     args = parser.parse_args()
+    found: dict = {}
     with tempfile.TemporaryDirectory(prefix="quadsim-compile-") as folder:
         scratch = Path(folder)
-        probe = [sys.executable, "-c", "import quadsim; print(quadsim.__file__)"]
-        which = subprocess.run(probe, cwd=scratch, capture_output=True, text=True).stdout.strip()
-        print(f"quadsim measured: {which}; cpus usable: {len(os.sched_getaffinity(0))}, load "
-              f"average {os.getloadavg()[0]:.2f} at start")  # fmt: skip
-        if args.part in ("runs", "all"):
-            runs(scratch)
-        if args.part in ("edit", "all"):
-            edit(scratch)
+        sides = {"this": None} | ({"against": args.against.resolve()} if args.against else {})
+        for side, checkout in sides.items():
+            found[side] = _which(scratch, checkout)
+            print(f"{side}: quadsim {found[side]['quadsim']} (commit {found[side]['commit']})")
+        print(f"cpus usable: {len(os.sched_getaffinity(0))}, load average "
+              f"{os.getloadavg()[0]:.2f} at start")  # fmt: skip
+        for side, checkout in sides.items():  # in turn: the load changes alike for both
+            if args.part in ("runs", "targets", "all"):
+                print(f"-- {side}")
+                found[side]["runs"] = runs(scratch, checkout)
+            if args.part in ("edit", "targets", "all"):
+                found[side]["edit"] = edit(scratch, checkout)
         if args.part in ("passes", "all"):
-            passes(scratch)
+            found["this"]["passes"] = passes(scratch)
         if args.part in ("inlining", "all"):
             inlining(scratch)
         print(f"load average {os.getloadavg()[0]:.2f} at the end")
+    if args.json is not None:
+        args.json.write_text(json.dumps(found, indent=1) + "\n")
 
 
 if __name__ == "__main__":

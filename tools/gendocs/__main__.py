@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import tempfile
 from pathlib import Path
@@ -69,6 +70,9 @@ def main(argv: list[str] | None = None) -> int:
     p_measure = commands.add_parser("measure", help="run sources, write their results files")
     p_measure.add_argument("names", nargs="*")
     p_measure.add_argument("--all", action="store_true")
+    p_measure.add_argument(
+        "--script-args", default="", help="more arguments of a script source, e.g. '--against DIR'"
+    )
     p_render = commands.add_parser("render", help="rewrite the generated blocks")
     p_render.add_argument("--check", action="store_true", help="write nothing, exit 1 on change")
     p_check = commands.add_parser("check", help="re-measure, exit 1 if a block would change")
@@ -83,8 +87,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:24s} {kind:18s} {source.command}")
         return 0
     if args.command == "measure":
+        extra = tuple(shlex.split(args.script_args))
         for name in _names(" ".join(args.names), args.all, False):
-            measure(SOURCES[name])
+            measure(SOURCES[name], script_args=extra)
         return 0
     if args.command == "render":
         changes = render_tree(load_results(), write=not args.check, skip_missing=not args.check)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from .tables import Results, block, measured_on, num, table
 
 # -- benchmarks (timings: labelled with the machine, never checked) ----------------------------
@@ -134,3 +136,45 @@ def reader_scaling(results: Results) -> str:
     return (
         table(["token", "reader [s]", "quadsim validate [s]"], rows) + "\n\n" + measured_on(record)
     )
+
+
+@block("bench_compile.table", "bench_compile", timing=True)
+def bench_compile(results: Results) -> str:
+    record = results["bench_compile"]
+    f = record["figures"]
+    sides = [s for s in ("against", "this") if s in f]
+    header = ["`quadsim run …`", "target", *(f"commit `{f[s]['commit']}`" for s in sides)]
+
+    def cell(side: str, path: tuple[str, ...]) -> str:
+        value: Any = f[side]
+        for key in path:
+            value = value[key]
+        return f"{num(value['wall_s'], 3)} s (CPU {num(value['cpu_s'], 3)} s)"
+
+    rows = []
+    for scenario, target in (
+        ("scenarios/paper_square.yaml", "≤ 15 s"),
+        ("scenarios/os4_rotors_sensors.yaml", "≤ 20 s"),
+    ):
+        for state, goal in (("cold", target), ("warm", "no slower")):
+            rows.append(
+                [
+                    f"`{scenario}`, {state}",
+                    goal,
+                    *(cell(s, ("runs", scenario, state)) for s in sides),
+                ]
+            )
+    for state, goal in (
+        ("cold", "–"),
+        ("edited", "≤ 5 s"),
+        ("warm", "no slower"),
+    ):
+        label = {"cold": "cold", "edited": "after editing the stsmc law", "warm": "warm"}[state]
+        rows.append(
+            [
+                f"`examples/plugins/stsmc_hover.yaml`, {label}",
+                goal,
+                *(cell(s, ("edit", state)) for s in sides),
+            ]
+        )
+    return table(header, rows) + "\n\n" + measured_on(record)

@@ -124,6 +124,8 @@ SOURCES: dict[str, Source] = {
         Source("bench_closed_loop", "script", "benchmarks/bench_closed_loop.py",
                deterministic=False),
         Source("bench_tune", "script", "benchmarks/bench_tune.py", deterministic=False),
+        Source("bench_compile", "script", "benchmarks/bench_compile.py", deterministic=False,
+               args=("--part", "targets")),
         Source("reader_scaling", "script", "benchmarks/reader_scaling.py", deterministic=False,
                args=("--repeats", "2")),
         Source("bench_sweep", "script", "benchmarks/bench_sweep.py", deterministic=False,
@@ -317,23 +319,25 @@ def measure(
     into: Path = RESULTS,
     log: Callable[[str], None] = print,
     checking: bool = False,
+    script_args: tuple[str, ...] = (),
 ) -> dict[str, Any]:
     """Run ``source``'s command and write its results file into ``into``; return the record.
 
     ``checking`` adds the source's ``check_args`` (a re-measurement writes nothing into the
-    repository).
+    repository); ``script_args`` are more arguments of a script, recorded in its command
+    (e.g. another checkout to measure beside this one).
     """
     started = time.time()
     load_start = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix=f"gendocs-{source.name}-") as tmp:
         if source.kind == "script":
-            extra = source.check_args if checking else ()
+            extra = (source.check_args if checking else ()) + tuple(script_args)
             figures = _measure_script(source, Path(tmp), log, extra)
         else:
             figures = _MEASURE[source.kind](source, Path(tmp), log)
     record = {
         "name": source.name,
-        "command": source.command,
+        "command": " ".join([source.command, *script_args]),
         "commit": commit(),
         "date": time.strftime("%Y-%m-%d", time.gmtime()),
         "wall_time_s": round(time.time() - started, 1),
