@@ -50,3 +50,16 @@ def tune_file(tmp_path):
     path = tmp_path / "kp.yaml"
     path.write_text(yaml.safe_dump({**TUNE_BASE, "tune": TUNE_BLOCK}))
     return path
+
+
+@pytest.fixture
+def scratch_registry():
+    """Controller types registered inside the test are gone afterwards (the schema rebuilt)."""
+    from quadsim.controllers import registry
+
+    saved = dict(registry.controller_types())
+    yield registry
+    registry._types.clear()
+    registry._types.update(saved)
+    for callback in registry._listeners:
+        callback()

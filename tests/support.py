@@ -229,6 +229,22 @@ def until(ready: Callable[[], bool], timeout: float = 120.0) -> Callable[[subpro
     return wait
 
 
+def install_plugin(site: Path, distribution: str, module: str, source: str | None,
+                   entry_points: dict[str, str]) -> None:  # fmt: skip
+    """Install a controller plugin into the folder ``site`` (to be put on ``PYTHONPATH``): the
+    module ``module`` with ``source`` (None: a module found elsewhere on the path) and a
+    distribution's metadata naming ``entry_points`` (label -> ``module:attribute``) in the
+    group ``quadsim.controllers``, which is all ``importlib.metadata`` reads."""
+    site.mkdir(parents=True, exist_ok=True)
+    if source is not None:
+        (site / f"{module}.py").write_text(source)
+    info = site / f"{distribution.replace('-', '_')}-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {distribution}\nVersion: 0.1.0\n")
+    lines = "".join(f"{label} = {target}\n" for label, target in entry_points.items())
+    (info / "entry_points.txt").write_text(f"[quadsim.controllers]\n{lines}")
+
+
 @contextlib.contextmanager
 def read_only_folder(path: Path):
     """A folder no file can be created in, for this user, removed after the block.

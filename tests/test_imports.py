@@ -91,6 +91,7 @@ def test_every_module_belongs_to_a_layer_or_is_public_api():
     top = {m for m in _import_graph() if _layer(m) is None}
     # The package itself, its command entry point, the shims and the public testing kit.
     allowed = {"quadsim", "quadsim.__main__", "quadsim.testing", *SHIMS}
+    top = {m for m in top if not m.startswith("quadsim.testing.")}  # the kit's own modules
     assert top <= allowed, f"modules outside the layer folders: {sorted(top - allowed)}"
 
 

@@ -11,7 +11,7 @@ from rich.progress import (
     TextColumn,
 )
 
-from ..foundation.errors import ScenarioError
+from ..foundation.errors import ControllerError, ScenarioError
 from .app import (
     FAIL_ON_DIVERGENCE,
     SetOption,
@@ -45,6 +45,8 @@ def run(
         task = bar.add_task(f"{spec.name}", total=spec.n_steps)
         try:
             result = simulate(spec, progress=lambda k, n: bar.update(task, completed=k))
+        except ControllerError as exc:  # a controller's law breaks the contract
+            fail(exc)
         except ScenarioError as exc:  # a combination only the simulation can judge
             fail(ScenarioError(str(scenario), exc.problems))
     folder = write_run(result, out, overrides=[o.record() for o in applied])

@@ -28,6 +28,7 @@ A controller type is one subclass of :class:`Controller` in one module, register
 2. Implement :meth:`Controller.params`: the specs of a batch of lanes and their design model ->
    one row of floats per lane (gains, switching codes, anything derived once per run). Name
    the offsets of the row as module constants; the law reads them as compile-time constants.
+   Declare the row's :class:`ParamLayout` as ``layout`` and registration checks its width.
 3. Declare ``state_size`` and, if the state does not start at zero, implement
    :meth:`Controller.init` (params -> initial state rows). The loop owns the state; the law
    receives its lane's row and writes the new state into it. There is no other hidden state.
@@ -45,9 +46,15 @@ A controller type is one subclass of :class:`Controller` in one module, register
    arrays, ``math``, and other ``@jit`` functions (:func:`rotational_drift`, :func:`switch`).
 6. Declare ``diagnostics`` (names of per-sample signals recorded in the time series, e.g.
    ``s_z``) and ``sweep_names`` (short sweep names -> spec fields, e.g. ``{"beta": "beta"}``).
-7. Test it: against a closed form or an independent implementation (the built-ins are checked
-   against the numpy oracle of ``tests/oracle`` to 1e-12), and with
-   ``tests/controllers/test_registry.py``, which checks that every registered type is complete.
+7. Test it with :mod:`quadsim.testing`: ``check_controller`` (what quadsim checks of every
+   registered type), ``compare_law`` against an independent numpy implementation of the law
+   (1e-12 on random samples; the built-ins also meet it against ``tests/oracle``),
+   ``hover_check``, and a closed form of the law's own.
+
+Registration checks a declaration against these rules (:mod:`.checks`; a plugin that fails is
+refused with one warning line), and before a type's loop first runs, the law's Python form
+runs on arrays of exactly the declared sizes (:mod:`.dry_run`): an index outside an argument
+is an error naming it, not a write into another lane's memory.
 
 Signals of one sample (``signals`` argument of a law)
 -----------------------------------------------------
@@ -106,6 +113,7 @@ __all__ = [
     "ROT_DRAG",
     "SIN_PHI",
     "SIN_THETA",
+    "STANDARD_DIAGNOSTICS",
     "SWITCH_CODES",
     "TIME",
     "Y",
@@ -142,6 +150,11 @@ NAME_MAX_LENGTH = 64
 
 #: Codes of the switching functions in a law's parameter row.
 SWITCH_CODES = {"sign": 0, "sat": 1, "tanh": 2}
+
+#: Diagnostics the cascade records for every lane: desired roll and pitch (the command
+#: filter's output) and whether the singularity guard floored cos(phi) cos(theta). A law's
+#: own diagnostics must use other names.
+STANDARD_DIAGNOSTICS = ("phi_d", "theta_d", "guard")
 
 
 # -- schema -----------------------------------------------------------------------------------
@@ -263,6 +276,9 @@ class Controller:
         Short sweep names -> spec field (by alias), e.g. ``{"lambda": "lambda"}``.
     preset : str or None
         Name of a shipped preset of this type (``configs/controllers``), if any.
+    layout : ParamLayout or None
+        The layout of the parameter row, if the type has one: the registry then checks that
+        :meth:`params` returns rows of its size.
     color : str or None
         Its colour in every figure, a hex RGB string such as ``"#0072B2"``; None lets the
         figures pick one from a fixed palette (:func:`quadsim.results.plotting.controller_colors`).
@@ -276,6 +292,7 @@ class Controller:
     diagnostics: ClassVar[tuple[str, ...]] = ()
     sweep_names: ClassVar[dict[str, str]] = {}
     preset: ClassVar[str | None] = None
+    layout: ClassVar[ParamLayout | None] = None
     color: ClassVar[str | None] = None
 
     @classmethod

@@ -57,6 +57,7 @@ from pydantic import BaseModel, ValidationError
 from pydantic.fields import FieldInfo
 
 from ..controllers import sweep_names
+from ..controllers.registry import SCENARIO_SHORT_NAMES
 from ..foundation.fields import field_unit
 from .loading import _candidates
 from .scenario import Scenario
@@ -72,15 +73,9 @@ __all__ = [
 
 Address = tuple[str | int, ...]
 
-#: Short names of single scenario fields.
-_FIELD_ALIASES: dict[str, str] = {
-    "mass": "plant.mass",
-    "design_mass": "vehicle.mass",
-    "mass_scale": "plant.mass_scale",
-    "inertia_scale": "plant.inertia_scale",
-    "drag_scale": "plant.drag_scale",
-    "altitude": "trajectory.altitude",
-}
+#: Short names of single scenario fields (declared with the registry, which keeps controllers'
+#: sweep names off them).
+_FIELD_ALIASES: dict[str, str] = SCENARIO_SHORT_NAMES
 
 
 def _controller_fields() -> dict[str, tuple[tuple[str, ...], str]]:

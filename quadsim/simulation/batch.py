@@ -42,6 +42,7 @@ import numpy as np
 
 from ..controllers import registry
 from ..controllers.base import N_CASCADE_STATE, cascade_params
+from ..controllers.dry_run import ensure_checked
 from ..foundation.allocator import POOL, owner, paused_collector, tune_allocator
 from ..fractional import make_online_operator
 from ..plant.integrators import RK4
@@ -375,6 +376,7 @@ class BatchSimulation:
             specs = [self.controller_specs[i] for i in lane_ids]
             design = self.design.take(ids)
             params = np.ascontiguousarray(cls.params(specs, design, self.dt), dtype=float)
+            ensure_checked(cls, params, design, self.dt)  # the law's first-use check
             orders = cls.fractional_orders(params)
             if len(orders) != cls.n_fractional:
                 raise RuntimeError(

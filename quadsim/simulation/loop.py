@@ -38,6 +38,7 @@ Metrics and records
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -59,12 +60,14 @@ from ..controllers.base import (
     MASS,
     N_SIGNALS,
     N_WORK,
+    STANDARD_DIAGNOSTICS,
     TIME,
     attitude_command,
     cascade_signals,
     filter_update,
 )
-from ..foundation.jit import bind_dispatchers, numba_module, source_digest
+from ..controllers.compile_errors import compile_error, run_error
+from ..foundation.jit import GuardedDispatcher, bind_dispatchers, numba_module, source_digest
 from ..fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
 from ..plant.integrators import combine, stage_state
 from ..plant.model import ground_contact, plant_derivative
@@ -100,10 +103,6 @@ __all__ = [
     "set_threads",
     "threads",
 ]
-
-#: Diagnostics the cascade records for every lane: desired roll and pitch (the command
-#: filter's output) and whether the singularity guard floored cos(phi) cos(theta).
-STANDARD_DIAGNOSTICS = ("phi_d", "theta_d", "guard")
 
 
 class Grid(NamedTuple):
@@ -577,7 +576,12 @@ def compiled_loop(controller: type) -> Any:
     function.__qualname__ = name
     function.__module__ = __name__
     function.__doc__ = _advance.__doc__
-    dispatcher = numba.njit(cache=cache_dir() is not None, nogil=True, _nrt=False)(function)
+    dispatcher = GuardedDispatcher(
+        numba.njit(cache=cache_dir() is not None, nogil=True, _nrt=False)(function),
+        f"the {controller.type} loop",
+        functools.partial(compile_error, controller),  # the law's file, line and the reason
+        translate_run=functools.partial(run_error, controller),  # NUMBA_BOUNDSCHECK=1
+    )
     _loops[key] = dispatcher
     return dispatcher
 
