@@ -1,6 +1,6 @@
 """Differential evolution vs CMA-ES on the same tuning problem, the same budget and seeds.
 
-The question of issue 13: is CMA-ES (the ``cma`` package) better than scipy's differential
+The question: is CMA-ES (the ``cma`` package) better than scipy's differential
 evolution for ``quadsim tune``, enough to ship it as an optional extra? The problem is the
 study's FOSMC search (beta, lambda, eta, k within the study's bounds; objective
 ``mean(z_itae) + 0.05 * mean(u1_chattering)``; constraints ``max(max_tilt_deg) <= 30`` and

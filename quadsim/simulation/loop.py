@@ -592,7 +592,7 @@ def compiled_loop(controller: type) -> Any:
 #: (fewer lanes in all, with several controller groups, run a group per thread instead). With
 #: 512-sample chunks, FOSMC on two threads against one: 1.43-1.47x at 8 lanes (4000 and 20 000
 #: steps), 1.35x at 12 lanes x 2000 steps, 1.41x at 4 lanes x 20 000 steps but 0.84x at 4 lanes
-#: x 4000 steps, no gain at 2 lanes. (It was 16 with the 64-sample chunks of the first pass.)
+#: x 4000 steps, no gain at 2 lanes.
 MIN_LANES_PER_THREAD = 4
 _threads: int | None = None  # set_threads(); None: QUADSIM_NUM_THREADS or the usable cores
 _pool: ThreadPoolExecutor | None = None

@@ -1,4 +1,4 @@
-"""Bad input of issue 11: one message naming the file and the fix, exit 2, nothing written.
+"""Bad input: one message naming the file and the fix, exit 2, nothing written.
 
 Files that the ``run`` corpus (``tests/bad_scenarios``) cannot hold, other commands (``validate``,
 ``sweep``, ``compare``, ``plot``), ``--out``, sweep sizes and Ctrl-C.
@@ -60,7 +60,7 @@ def good(tmp_path) -> Path:
 
 # --- 1, 2, 8: files that are not UTF-8, nested too deep or with a key twice -------------------
 
-#: Corpus files added for issue 11: refused alike by run (test_bad_input), validate and sweep.
+#: Corpus files refused alike by run (test_bad_input), validate and sweep.
 NEW_CORPUS = [
     "not_utf8.yaml",
     "binary_file.yaml",

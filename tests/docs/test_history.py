@@ -6,8 +6,6 @@ import importlib.util
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -49,12 +47,6 @@ def test_readme_and_docs_narrate_no_history():
     assert not hits, "\n".join(hits)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="comments and test docstrings of quadsim/ and tests/ still narrate history or cite "
-    "issue numbers (python tools/history_phrases.py quadsim tests lists them); remove this "
-    "marker once they are rewritten",
-)
 def test_code_and_tests_narrate_no_history():
-    hits = _checker().hits([ROOT / "quadsim", ROOT / "tests"])
+    hits = _checker().hits([ROOT / d for d in ("quadsim", "tests", "benchmarks", "tools")])
     assert not hits, "\n".join(hits)

@@ -101,7 +101,7 @@ def test_zip_pairs_values_and_rejects_unequal_lengths(base):
 
 
 def test_zip_pairs_each_draw_with_one_list_value(base):
-    # Issue 11: zip with --samples crossed the 4 seeds with the 4 draws (16 points).
+    # zip with --samples pairs the 4 seeds with the 4 draws (4 points), not crossed (16).
     zipped = _plan(base, {"seed": "range(0,4,1)", "mass": "uniform(3,5)"}, mode="zip", samples=4)
     crossed = _plan(base, {"seed": "range(0,4,1)", "mass": "uniform(3,5)"}, samples=4)
     assert zipped.n_points == 4 and crossed.n_points == 16

@@ -1,5 +1,5 @@
 """Resuming a sweep safely: changed options, one process per folder, what kills leave behind,
-and worker processes that die with their parent (issue 11, items 3, 5, 6, 7)."""
+and worker processes that die with their parent."""
 
 from __future__ import annotations
 
@@ -84,7 +84,7 @@ def test_decimation_is_recorded_in_the_manifest(base_file, tmp_path):
 
 
 def test_resume_with_another_budget_runs_the_plan_it_prints(base_file, tmp_path):
-    """Issue 11: a resume with another --max-memory printed a plan and ran the stored one."""
+    """A resume with another --max-memory runs the plan it prints."""
     out = tmp_path / "o"
     first = sweep(base_file, out, "--chunk-points", "2")
     assert first.exit_code == 0
