@@ -80,6 +80,7 @@ offset                content
 
 from __future__ import annotations
 
+import builtins
 import math
 from typing import Any, ClassVar
 
@@ -285,7 +286,7 @@ class Controller:
     """
 
     type: ClassVar[str]
-    spec: ClassVar[type[ControllerSpecBase]]
+    spec: ClassVar[builtins.type[ControllerSpecBase]]  # (``type`` here is the attribute above)
     law: ClassVar[LazyFunction]
     state_size: ClassVar[int] = 0
     n_fractional: ClassVar[int] = 0

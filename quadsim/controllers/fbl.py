@@ -56,7 +56,7 @@ class FBLSpec(ControllerSpecBase):
         description="proportional gains Kp per channel (z, roll, pitch, yaw) [1/s^2], > 0"
     )
     kd: PositivePerChannel = Field(description="derivative gains Kd per channel [1/s], > 0")
-    ki: NonNegativePerChannel = Field(
+    ki: NonNegativePerChannel = Field(  # type: ignore[assignment]  # a number, broadcast
         0.0, description="integral gains Ki per channel [1/s^3], >= 0 (paper: 0)"
     )
 

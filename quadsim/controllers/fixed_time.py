@@ -109,10 +109,10 @@ class FixedTimeFOSMCSpec(SlidingModeSpecBase):
     b: float = Field(
         1.5, gt=1, le=3, description="exponent b of the fixed-time term [-], 1 < b <= 3"
     )
-    eta: NonNegativePerChannel = Field(
+    eta: NonNegativePerChannel = Field(  # type: ignore[assignment]  # a number, broadcast
         0.0, description="optional linear reaching gain eta per channel [1/s], >= 0"
     )
-    k: NonNegativePerChannel = Field(
+    k: NonNegativePerChannel = Field(  # type: ignore[assignment]  # a number, broadcast
         0.0,
         description=(
             "optional switching gain k per channel (bound of a matched disturbance) "

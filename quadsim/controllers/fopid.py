@@ -100,7 +100,7 @@ class FOPIDSpec(ControllerSpecBase):
     d_order: UnitOrderPerChannel = Field(
         description="order mu of the derivative D^mu per channel [-], in (0, 1]"
     )
-    integral_limit: PositivePerChannel = Field(
+    integral_limit: PositivePerChannel = Field(  # type: ignore[assignment]  # a number, broadcast
         1.0, description="clamp of |ki * I^lambda e| per channel [m/s^2 or rad/s^2], > 0"
     )
 

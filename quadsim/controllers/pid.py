@@ -51,7 +51,7 @@ class PIDSpec(ControllerSpecBase):
     kp: PositivePerChannel = Field(description="proportional gains per channel [1/s^2], > 0")
     kd: PositivePerChannel = Field(description="derivative gains per channel [1/s], > 0")
     ki: NonNegativePerChannel = Field(description="integral gains per channel [1/s^3], >= 0")
-    integral_limit: PositivePerChannel = Field(
+    integral_limit: PositivePerChannel = Field(  # type: ignore[assignment]  # a number, broadcast
         1.0, description="clamp of |ki * integral| per channel [m/s^2 or rad/s^2], > 0"
     )
 

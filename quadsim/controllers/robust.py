@@ -118,7 +118,7 @@ class RobustFOSMCSpec(SlidingModeSpecBase):
     beta: OrderPerChannel = Field(
         description="fractional order beta per channel [-], 0 <= beta < 1"
     )
-    k: NonNegativePerChannel = Field(
+    k: NonNegativePerChannel = Field(  # type: ignore[assignment]  # a number, broadcast
         0.0,
         description=(
             "unused [m/s^2 for z, rad/s^2 for angles]: k is derived from the bounds (kept for a "
@@ -148,10 +148,10 @@ class AdaptiveFOSMCSpec(SlidingModeSpecBase):
     gamma: NonNegativePerChannel = Field(
         description="adaptation rate gamma per channel [gain units per (S units s)], >= 0"
     )
-    dead_zone: NonNegativePerChannel = Field(
+    dead_zone: NonNegativePerChannel = Field(  # type: ignore[assignment]  # a number, broadcast
         0.01, description="no adaptation while |S| <= this [units of S], >= 0"
     )
-    k_max: PositivePerChannel = Field(
+    k_max: PositivePerChannel = Field(  # type: ignore[assignment]  # a number, broadcast
         50.0,
         description="upper bound of the adapted gain (projection) per channel [units of k], > 0",
     )

@@ -14,7 +14,7 @@ from __future__ import annotations
 import operator
 import re
 import weakref
-from typing import Annotated, Any
+from typing import Annotated, Any, cast
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 from pydantic.fields import FieldInfo
@@ -138,7 +138,8 @@ def _contents(container: list | dict) -> tuple:
     """A container's elements (a dict's keys, then its values), in order."""
     if type(container) is list:
         return tuple(container)
-    return (*container.keys(), *container.values())
+    mapping = cast(dict, container)
+    return (*mapping.keys(), *mapping.values())
 
 
 class StrictModel(CountedModel):
@@ -230,6 +231,9 @@ class OrderChannels(_Channels):
     yaw: float = Field(ge=0, lt=1, description="yaw channel, 0 <= beta < 1")
 
 
+#: A per-channel field: one number for every channel, or a mapping of channels. A field's default
+#: may be one number (validated, so broadcast, like a value given); type checkers see the
+#: channels' model only, hence the ``type: ignore[assignment]`` of such defaults.
 NonNegativePerChannel = Annotated[NonNegativeChannels, BeforeValidator(_broadcast_channels)]
 PositivePerChannel = Annotated[PositiveChannels, BeforeValidator(_broadcast_channels)]
 OrderPerChannel = Annotated[OrderChannels, BeforeValidator(_broadcast_channels)]

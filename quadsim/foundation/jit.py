@@ -230,7 +230,7 @@ def numba_module() -> Any:
 
         if folder is not None:
             # Also when numba was imported before, or NUMBA_CACHE_DIR names an unwritable folder.
-            numba.config.CACHE_DIR = str(folder)
+            numba.config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]  # set at run time
 
         @typeof_impl.register(LazyFunction)
         def _typeof_lazy(value: LazyFunction, context: Any) -> Any:
@@ -392,8 +392,9 @@ def _install_listener() -> None:
     if _listener_installed:
         return
     event = numba_module().core.event
+    listener: Any = event.Listener
 
-    class _Announce(event.Listener):
+    class _Announce(listener):
         def on_start(self, ev: Any) -> None:
             dispatcher = (ev.data or {}).get("dispatcher")
             with _announce_lock:

@@ -24,8 +24,9 @@ biased, delayed measurement; rotors (:mod:`quadsim.plant.rotors`) between the co
 plant, which then gets the thrust and torques of the clipped, lagged rotor speeds and their
 residual speed Omega for the gyroscopic term; and a thrust limit ``thrust_limit``.
 
-A numpy reference loop of the same model is the test suite's oracle (``tests/oracle``): every controller, fractional method and hardware block is checked against
-it to 1e-12 (``tests/simulation/test_compiled_equals_oracle.py``).
+A numpy reference loop of the same model is the test suite's oracle (``tests/oracle``):
+every controller, fractional method and hardware block is checked against it to 1e-12
+(``tests/simulation/test_compiled_equals_oracle.py``).
 """
 
 from __future__ import annotations
