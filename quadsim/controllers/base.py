@@ -87,7 +87,7 @@ from typing import Any, ClassVar
 import numpy as np
 from pydantic import Field
 
-from ..foundation.fields import StrictModel
+from ..foundation.fields import MAX_GAIN, StrictModel
 from ..foundation.jit import LazyFunction, jit
 from ..plant.model import VehicleParams
 
@@ -161,22 +161,31 @@ STANDARD_DIAGNOSTICS = ("phi_d", "theta_d", "guard")
 # -- schema -----------------------------------------------------------------------------------
 
 
+#: Largest command-filter bandwidth [rad/s] (16 kHz): beyond any attitude loop, and small
+#: enough that the filter's parameters (its square) and derivatives stay far from overflow.
+MAX_FILTER_BANDWIDTH = 1e5
+
+
 class OuterLoopSpec(StrictModel):
     """Position loop shared by every attitude-based controller (x/y errors -> roll/pitch)."""
 
     kp: float = Field(
-        1.0, gt=0, description="x/y position gain Kp [1/s^2], > 0 (natural frequency^2)"
+        1.0,
+        gt=0,
+        le=MAX_GAIN,
+        description="x/y position gain Kp [1/s^2], in (0, 1e6] (natural frequency^2)",
     )
-    kd: float = Field(2.0, gt=0, description="x/y velocity gain Kd [1/s], > 0")
+    kd: float = Field(2.0, gt=0, le=MAX_GAIN, description="x/y velocity gain Kd [1/s], in (0, 1e6]")
     tilt_limit_deg: float = Field(
         30.0, gt=0, lt=85, description="clamp of the commanded |roll|, |pitch| [deg], in (0, 85)"
     )
     filter_bandwidth: float = Field(
         40.0,
         gt=0,
+        le=MAX_FILTER_BANDWIDTH,
         description=(
             "natural frequency of the critically damped command filter that produces the desired "
-            "roll/pitch and their first two derivatives [rad/s], > 0"
+            "roll/pitch and their first two derivatives [rad/s], in (0, 1e5]"
         ),
     )
 
