@@ -417,7 +417,9 @@ class GuardedDispatcher:
     raised while nothing is compiled yet (numba's typing and lowering errors) is passed to
     ``translate``, whose result is raised instead, with numba's traceback left out; one raised
     by the compiled code (with ``NUMBA_BOUNDSCHECK=1``, an index outside an array) is passed
-    to ``translate_run``, if given. Other attributes are the dispatcher's (``signatures``, ...).
+    to ``translate_run``, if given. ``OSError`` and ``MemoryError`` (a full disk while the
+    loop is cached, memory exhausted) pass unchanged: they are the machine's, for the caller's
+    storage errors to report. Other attributes are the dispatcher's (``signatures``, ...).
 
     Parameters
     ----------
@@ -451,6 +453,8 @@ class GuardedDispatcher:
     def __call__(self, *args: Any) -> Any:
         try:
             return self._dispatcher(*args)
+        except (OSError, MemoryError):
+            raise  # the machine's (a full disk while caching the loop), not the code's
         except Exception as error:
             if not self._dispatcher.signatures:  # nothing compiled: the compilation failed
                 raise self._translate(error) from None

@@ -96,6 +96,33 @@ def test_a_compile_error_is_translated_and_numba_s_traceback_left_out():
     assert type(seen[0]).__name__ == "TypingError"
 
 
+class _Compiled:
+    """A stand-in dispatcher that has compiled (it has a signature) and raises ``error``."""
+
+    signatures = ["(float64[::1],)"]
+
+    def __init__(self, error: BaseException):
+        self.error = error
+
+    def __call__(self, *args):
+        raise self.error
+
+
+def test_a_machine_error_passes_untranslated_and_a_run_error_is_translated():
+    def translate_run(error):
+        return ValueError(f"law: {error}")
+
+    for error in (OSError(27, "File too large"), MemoryError()):
+        guarded = jit.GuardedDispatcher(_Compiled(error), "y", RuntimeError, False, translate_run)
+        with pytest.raises(type(error)) as caught:
+            guarded(np.ones(1))
+        assert caught.value is error  # for the storage errors to report a full disk as such
+    guarded = jit.GuardedDispatcher(_Compiled(IndexError("index 9")), "y", RuntimeError, False,
+                                    translate_run)  # fmt: skip
+    with pytest.raises(ValueError, match="law: index 9"):
+        guarded(np.ones(1))
+
+
 def test_input_errors_pickle_with_their_fields():
     problems = [FieldProblem("law at x.py:3", "writes state[2]")]
     for error in (ScenarioError("a.yaml", problems), ControllerError("type 'x'", problems, "more")):
