@@ -65,7 +65,7 @@ SCENARIO_SHORT_NAMES: dict[str, str] = {
 RESERVED_SHORT_NAMES = frozenset(SCENARIO_SHORT_NAMES) | {
     "name", "description", "duration", "dt", "substeps", "seed", "vehicle", "plant",
     "trajectory", "wind", "disturbances", "initial", "controllers", "fractional", "backend",
-    "metrics", "output", "envelope", "thrust_limit", "rotors", "sensors",
+    "metrics", "output", "envelope", "thrust_limit", "rotors", "sensors", "ground",
 }  # fmt: skip
 
 

@@ -19,7 +19,14 @@ from support import SWEEP_BASE
 from typer.testing import CliRunner
 
 from quadsim.cli.app import app
-from quadsim.experiments.run_options import CHUNK_POINTS, EXECUTORS, MEMORY, WORKERS
+from quadsim.experiments.run_options import (
+    CHUNK_POINTS,
+    CHUNK_SIMS,
+    EXECUTORS,
+    MEMORY,
+    SCHEDULER_TIMEOUT,
+    WORKERS,
+)
 from quadsim.experiments.sweep import SweepSpec
 from quadsim.experiments.tuning.spec import RobustnessSpec, TuneSpec
 from quadsim.foundation.ranges import Choices, Range
@@ -45,6 +52,11 @@ def _counts(limits: Range) -> list[str]:
     return bad
 
 
+def _seconds(limits: Range) -> list[str]:
+    """Bad values of a time out: none, negative, past the top, not finite, not a number."""
+    return ["0", "-1", str(limits.high * 2), "nan", "inf", "abc"]
+
+
 def _seeds(limits: Range) -> list[str]:
     """Zero is a seed; negative, past numpy's range and non-integers are not."""
     return ["-1", str(int(limits.high) + 1), HUGE, "abc", "2.5"]
@@ -61,6 +73,7 @@ BAD: dict[str, dict[str, tuple[str, list[str]]]] = {
         "--chunk-points": (CHUNK_POINTS.describe(), _counts(CHUNK_POINTS)),
         "--executor": (EXECUTORS.describe(), ["k8s", "LOCAL", "0"]),
         "--workers": (WORKERS.describe(), _counts(WORKERS)),
+        "--scheduler-timeout": (SCHEDULER_TIMEOUT.describe(), _seconds(SCHEDULER_TIMEOUT)),
         "--decimation": ((r := Range.of_field(OutputSpec, "decimation")).describe(), _counts(r)),
     },
     "tune": {
@@ -76,6 +89,10 @@ BAD: dict[str, dict[str, tuple[str, list[str]]]] = {
         "--seed": ((r := Range.of_field(TuneSpec, "seed")).describe(), _seeds(r)),
         "--tol": (Range.of_field(TuneSpec, "tol").describe(), ["-1", "-1e-9", "nan", "inf", "x"]),
         "--max-memory": ("a memory size", ["0", "-1", "0.5", "2048TiB", "lots", "1e9"]),
+        "--chunk-sims": (CHUNK_SIMS.describe(), _counts(CHUNK_SIMS)),
+        "--executor": (EXECUTORS.describe(), ["k8s", "LOCAL", "0"]),
+        "--workers": (WORKERS.describe(), _counts(WORKERS)),
+        "--scheduler-timeout": (SCHEDULER_TIMEOUT.describe(), _seconds(SCHEDULER_TIMEOUT)),
     },
     "plot": {
         "--format": (FORMATS.describe(), ["gif", "png,,svg", ",", "0", "PNG"]),

@@ -11,12 +11,12 @@ from pydantic import Field
 from schema_leaves import check_leaf, leaves
 from support import invoke
 
-from quadsim.controllers import registry
 from quadsim.controllers.base import Controller, ControllerSpecBase, label_field
 from quadsim.experiments.sweep import SweepSpec, expand
 from quadsim.experiments.tuning import TuneSpec, build_tune
 from quadsim.foundation.errors import ScenarioError
 from quadsim.foundation.fields import PositivePerChannel, StrictModel
+from quadsim.foundation.jit import jit
 from quadsim.schema import scenario_from_dict
 from quadsim.schema.overrides import apply_overrides
 from quadsim.schema.targets import TargetError, resolve_target, set_path
@@ -199,8 +199,9 @@ class ReachSpec(ControllerSpecBase):
     extra: ExtraSpec | None = Field(None, description="extra term (none: off)")
 
 
-def _never_flown(*args):  # the law of a type that is only validated and addressed here
-    raise AssertionError("not flown")
+@jit
+def _never_flown(params, state, signals, ops, lane, k, u, diag, work):  # validated, not flown
+    pass
 
 
 class Reach(Controller):
@@ -211,14 +212,8 @@ class Reach(Controller):
 
 
 @pytest.fixture
-def reach_registered():
-    saved = dict(registry.controller_types())
-    registry.register(Reach)
-    yield
-    registry._types.clear()
-    registry._types.update(saved)
-    for callback in registry._listeners:
-        callback()
+def reach_registered(scratch_registry):
+    scratch_registry.register(Reach)
 
 
 def test_a_plugins_fields_are_leaves_and_reachable(reach_registered):
