@@ -42,11 +42,15 @@ def _base(controller: str, duration: float, method: str | None) -> str:
 
 
 def _run(args: list[str], env: dict | None = None) -> tuple[float, float, str]:
-    """Wall time [s], peak resident set [MiB] and standard output of one child process."""
+    """Wall time [s], peak resident set [MiB] and standard output of one child process.
+
+    It runs in a scratch folder: ``python -m`` puts the working directory first on the path,
+    where this checkout would shadow another one given on ``PYTHONPATH`` (``--against``).
+    """
     start = time.perf_counter()
     env = dict(os.environ if env is None else env, COLUMNS="300")  # one line per message
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=env, cwd=ROOT)  # fmt: skip
+                            env=env, cwd=tempfile.gettempdir())  # fmt: skip
     output = proc.stdout.read() if proc.stdout else ""
     _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
@@ -79,6 +83,7 @@ def mass_sweeps(points: int, duration: float) -> list[dict]:
 
 
 def study(against: str | None) -> dict:
+    import numpy as np
     import pandas as pd
 
     study_file = ROOT / "scenarios" / "studies" / "monte_carlo_mass_wind.yaml"
@@ -90,6 +95,8 @@ def study(against: str | None) -> dict:
         env = dict(os.environ)
         if checkout is not None:
             env["PYTHONPATH"] = str(checkout)
+        probe = [sys.executable, "-c", "import quadsim; print(quadsim.__file__)"]
+        measured = _run(probe, env)[2].strip()
         with tempfile.TemporaryDirectory() as folder:
             wall, rss, output = _run(
                 [*QUADSIM, "sweep", str(study_file), "--quiet", "--out", folder], env
@@ -97,9 +104,9 @@ def study(against: str | None) -> dict:
             (result,) = Path(folder).glob("monte_carlo_mass_wind-*")
             tables[label] = pd.read_parquet(result / "statistics.parquet")
             plan_line = next((ln for ln in output.splitlines() if "chunk(s)" in ln), "")
-        out[label] = {"wall_s": round(wall, 1), "peak_rss_mib": round(rss),
+        out[label] = {"quadsim": measured, "wall_s": round(wall, 1), "peak_rss_mib": round(rss),
                       "plan": plan_line.strip()}  # fmt: skip
-        print(f"monte_carlo_mass_wind ({label}): {wall:.1f} s, peak RSS {rss:.0f} MiB; "
+        print(f"monte_carlo_mass_wind ({label}, {measured}): {wall:.1f} s, peak RSS {rss:.0f} MiB; "
               f"{plan_line.strip()}")  # fmt: skip
     if "against" in tables:
         a, b = tables["this"], tables["against"]
@@ -107,11 +114,11 @@ def study(against: str | None) -> dict:
         same = list(a.columns) == list(b.columns) and a.drop(columns=numeric).equals(
             b.drop(columns=numeric)
         )
-        difference = (a[numeric] - b[numeric]).abs().to_numpy()
-        scale = b[numeric].abs().to_numpy()
-        with_nan = (a[numeric].isna().to_numpy() == b[numeric].isna().to_numpy()).all()
-        largest = float(pd.DataFrame(difference / scale.clip(min=1e-300)).max().max())
-        out["statistics_identical"] = bool(same and with_nan and (difference == 0).all())
+        x, y = a[numeric].to_numpy(dtype=float), b[numeric].to_numpy(dtype=float)
+        difference = np.abs(x - y)
+        largest = float(np.nanmax(difference / np.abs(y).clip(min=1e-300), initial=0.0))
+        # Identical: every number equal, NaN (undefined, e.g. not settled) at the same places.
+        out["statistics_identical"] = bool(same and np.array_equal(x, y, equal_nan=True))
         out["statistics_largest_relative_difference"] = largest
         print(f"statistics.parquet identical: {out['statistics_identical']} "
               f"(largest relative difference {largest:.1e})")  # fmt: skip
