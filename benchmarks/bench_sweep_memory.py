@@ -110,18 +110,26 @@ def study(against: str | None) -> dict:
               f"{plan_line.strip()}")  # fmt: skip
     if "against" in tables:
         a, b = tables["this"], tables["against"]
-        numeric = a.select_dtypes("number").columns
-        same = list(a.columns) == list(b.columns) and a.drop(columns=numeric).equals(
-            b.drop(columns=numeric)
-        )
-        x, y = a[numeric].to_numpy(dtype=float), b[numeric].to_numpy(dtype=float)
+        # A row is named by the columns up to its metric's unit (the grouping, the controller,
+        # the metric); the figures follow.
+        keys = list(a.columns[: list(a.columns).index("unit") + 1])
+        numeric = [c for c in a.select_dtypes("number").columns if c in b.columns and c not in keys]
+        # The rows both versions have (a newer version may add metrics: more rows), by key.
+        both = a.merge(b, on=keys, how="inner", suffixes=("", "_against"))
+        x = both[numeric].to_numpy(dtype=float)
+        y = both[[f"{c}_against" for c in numeric]].to_numpy(dtype=float)
         difference = np.abs(x - y)
         largest = float(np.nanmax(difference / np.abs(y).clip(min=1e-300), initial=0.0))
         # Identical: every number equal, NaN (undefined, e.g. not settled) at the same places.
-        out["statistics_identical"] = bool(same and np.array_equal(x, y, equal_nan=True))
+        out["statistics_identical"] = bool(
+            len(both) == len(b) and np.array_equal(x, y, equal_nan=True)
+        )
+        out["statistics_rows_compared"] = len(both)
+        out["statistics_rows_only_here"] = len(a) - len(both)
         out["statistics_largest_relative_difference"] = largest
-        print(f"statistics.parquet identical: {out['statistics_identical']} "
-              f"(largest relative difference {largest:.1e})")  # fmt: skip
+        print(f"statistics.parquet: {len(both)} rows in both, identical: "
+              f"{out['statistics_identical']} (largest relative difference {largest:.1e}); "
+              f"{len(a) - len(both)} rows only here")  # fmt: skip
     return out
 
 
