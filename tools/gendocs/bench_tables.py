@@ -211,21 +211,27 @@ def bench_sweep_memory(results: Results) -> str:
         for s in f.get("mass_sweeps", [])
     ]
     study = f.get("monte_carlo_mass_wind", {})
-    if "this" in study:
-        s = study["this"]
-        rows.append(
-            [
-                "`quadsim sweep scenarios/studies/monte_carlo_mass_wind.yaml`",
-                s["plan"].replace("|", "\\|") or "–",
-                f"{num(s['wall_s'], 3)} s",
-                f"{s['peak_rss_mib']} MiB",
-            ]
+    for side, label in (("this", ""), ("against", ", the `--against` checkout")):
+        if side in study:
+            s = study[side]
+            rows.append(
+                [
+                    f"`quadsim sweep scenarios/studies/monte_carlo_mass_wind.yaml`{label}",
+                    s["plan"].replace("|", "\\|") or "–",
+                    f"{num(s['wall_s'], 3)} s",
+                    f"{s['peak_rss_mib']} MiB",
+                ]
+            )
+    text = table(["sweep (no time series)", "plan (`--dry-run`)", "wall", "peak RSS"], rows)
+    if "statistics_rows_compared" in study:
+        same = "identical" if study["statistics_identical"] else "not bitwise identical"
+        text += (
+            f"\n\nThe study's `statistics.parquet` against the `--against` checkout's: "
+            f"{study['statistics_rows_compared']} rows in both, {same}, largest relative "
+            f"difference {num(study['statistics_largest_relative_difference'], 2)}; "
+            f"{study['statistics_rows_only_here']} rows only here (metrics the other lacks)."
         )
-    return (
-        table(["sweep (no time series)", "plan (`--dry-run`)", "wall", "peak RSS"], rows)
-        + "\n\n"
-        + measured_on(record)
-    )
+    return text + "\n\n" + measured_on(record)
 
 
 def _spread(values: list[float]) -> str:
