@@ -14,7 +14,7 @@ from __future__ import annotations
 import operator
 import re
 import weakref
-from typing import Annotated, Any, cast
+from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 from pydantic.fields import FieldInfo
@@ -136,10 +136,9 @@ _LEAVES = frozenset({float, int, str, bool, type(None)})
 
 def _contents(container: list | dict) -> tuple:
     """A container's elements (a dict's keys, then its values), in order."""
-    if type(container) is list:
-        return tuple(container)
-    mapping = cast(dict, container)
-    return (*mapping.keys(), *mapping.values())
+    if type(container) is dict:
+        return (*container.keys(), *container.values())
+    return tuple(container)
 
 
 class StrictModel(CountedModel):
