@@ -146,7 +146,15 @@ def test_the_committed_docs_are_what_the_committed_results_give():
 def test_every_results_file_names_its_command_and_commit():
     for name, record in sources.load_results().items():
         assert name in sources.SOURCES, f"docs/results/{name}.json has no source"
-        assert record["command"] == sources.SOURCES[name].command
+        source = sources.SOURCES[name]
+        # Its command, with the script arguments given to ``measure --script-args`` after it;
+        # a deterministic source is measured exactly as the check re-runs it.
+        command = record["command"]
+        assert command == source.command or (
+            not source.deterministic
+            and source.kind == "script"
+            and command.startswith(source.command + " ")
+        ), (name, command)
         assert record["commit"] and record["date"] and record["machine"]["cores"]
 
 
