@@ -261,9 +261,8 @@ def run_sweep(
         overrides=plan.overrides,
         launch=launch,
     ) as job:
-        # Local workers share this machine's memory; a Dask worker holds its own chunk.
-        slots = job.launcher.slots if job.launcher.shares_memory else 1
-        budget = max_memory // slots
+        where = job.launcher.description  # the launcher opened: its executor and workers
+        budget = chunk_budget(max_memory, where["executor"], where["workers"])
         return _run(plan, job, budget, max_points, every, progress, announce, start)
 
 

@@ -9,6 +9,11 @@ from .tables import Results, block, measured_on, num, table
 # -- benchmarks (timings: labelled with the machine, never checked) ----------------------------
 
 
+def _percent(median: float, low: float, high: float) -> str:
+    """A fraction's median and range, in per cent: ``82 % (66–89)``."""
+    return f"{100 * median:.0f} % ({100 * low:.0f}–{100 * high:.0f})"
+
+
 @block("bench_closed_loop.table", "bench_closed_loop", timing=True)
 def bench_closed_loop(results: Results) -> str:
     record = results["bench_closed_loop"]
@@ -154,8 +159,7 @@ def bench_online_metrics(results: Results) -> str:
             [
                 f"{controller}, 4096 × 500: whole `simulate()` / loop alone (throughput)",
                 "≥ 85 %",
-                f"{100 * ratio['median']:.0f} % "
-                f"({100 * ratio['min']:.0f}–{100 * ratio['max']:.0f})",
+                _percent(ratio["median"], ratio["min"], ratio["max"]),
             ]
         )
         rate = m["simulate_vehicle_steps_per_s"]
@@ -239,8 +243,7 @@ def _spread(values: list[float]) -> str:
     if not values:
         return "–"
     ordered = sorted(values)
-    median = ordered[len(ordered) // 2]
-    return f"{100 * median:.0f} % ({100 * ordered[0]:.0f}–{100 * ordered[-1]:.0f})"
+    return _percent(ordered[len(ordered) // 2], ordered[0], ordered[-1])
 
 
 @block("bench_dask.table", "bench_dask_sweep", "bench_dask_tune", timing=True)
@@ -295,12 +298,11 @@ def bench_compile(results: Results) -> str:
                     *(cell(s, ("runs", scenario, state)) for s in sides),
                 ]
             )
-    for state, goal in (
-        ("cold", "–"),
-        ("edited", "≤ 5 s"),
-        ("warm", "no slower"),
+    for state, label, goal in (
+        ("cold", "cold", "–"),
+        ("edited", "after editing the stsmc law", "≤ 5 s"),
+        ("warm", "warm", "no slower"),
     ):
-        label = {"cold": "cold", "edited": "after editing the stsmc law", "warm": "warm"}[state]
         rows.append(
             [
                 f"`examples/plugins/stsmc_hover.yaml`, {label}",
