@@ -45,7 +45,7 @@ import numpy as np  # noqa: E402
 
 from quadsim import load_scenario, simulate  # noqa: E402
 from quadsim.schema import scenario_from_dict  # noqa: E402
-from quadsim.simulation import loop as kernels  # noqa: E402
+from quadsim.simulation import driver as kernels  # noqa: E402
 from quadsim.simulation.batch import BatchSimulation  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -264,7 +264,7 @@ COMPILE_AND_RUN = textwrap.dedent(
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     import numpy as np
     from quadsim.schema import scenario_from_dict
-    from quadsim.simulation import loop
+    from quadsim.simulation import driver
     from quadsim.simulation.batch import BatchSimulation, simulate
 
     def batch(controller, n, steps):
@@ -275,7 +275,7 @@ COMPILE_AND_RUN = textwrap.dedent(
                 "controllers": [controller], "output": {"timeseries": False}})
                 for m in np.linspace(1.5, 5.0, n)]
 
-    loop.set_threads(1)
+    driver.set_threads(1)
     compiled, ns = [], []
     for controller in sys.argv[1].split(","):
         start = time.process_time()

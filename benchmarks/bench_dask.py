@@ -208,9 +208,9 @@ def _half(args: argparse.Namespace) -> None:
     """A process of the pair (``--half K``): the local sweep of half the points on one thread,
     run once to warm up, then again, timed, when the parent says go."""
     from quadsim.experiments.launch import LaunchSpec
-    from quadsim.simulation import loop
+    from quadsim.simulation import driver
 
-    loop.set_threads(1)
+    driver.set_threads(1)
     args.points //= 2
     run, _ = sweep_job(args)
     folder = Path(args.half_folder)
@@ -317,9 +317,9 @@ def main() -> None:
         return
 
     from quadsim.experiments.launch import LaunchSpec
-    from quadsim.simulation import loop
+    from quadsim.simulation import driver
 
-    loop.set_threads(1)  # the local reference: one thread
+    driver.set_threads(1)  # the local reference: one thread
     run, label = (tune_job if args.tune else sweep_job)(args)
     print(label, flush=True)
     runs: list[dict[str, Any]] = []

@@ -33,9 +33,12 @@ from quadsim.schema import scenario_from_dict  # noqa: E402
 from quadsim.simulation.batch import BatchSimulation  # noqa: E402
 
 try:
-    from quadsim.simulation import loop as threads_module
-except ImportError:  # before the registry: the kernels module
-    from quadsim import kernels as threads_module  # type: ignore[no-redef]
+    from quadsim.simulation import driver as threads_module
+except ImportError:  # the loop held its threads; before the registry, the kernels module
+    try:
+        from quadsim.simulation import loop as threads_module  # type: ignore[no-redef]
+    except ImportError:
+        from quadsim import kernels as threads_module  # type: ignore[no-redef]
 
 
 def batch(n: int, steps: int, controller: str) -> list:

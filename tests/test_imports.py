@@ -120,10 +120,10 @@ def test_layers_do_not_import_the_shims():
 
 
 #: The simulation's modules, lowest first: each imports only those before it (the metrics'
-#: settings and the records under the online metrics, under the loop, under the tables and the
-#: memory estimate, under the batch).
-SIMULATION_ORDER = ("metric_settings", "records", "online_metrics", "metrics", "loop", "summary",
-                    "timeseries", "memory", "batch")  # fmt: skip
+#: settings and the records under the online metrics, under the loop, under its threaded driver,
+#: under the tables and the memory estimate, under the batch).
+SIMULATION_ORDER = ("metric_settings", "records", "online_metrics", "metrics", "loop", "driver",
+                    "summary", "timeseries", "memory", "batch")  # fmt: skip
 
 
 def test_the_simulation_modules_point_one_way():

@@ -11,7 +11,7 @@ interface for all of them (the split of Hydra's sweeper and launcher plugins):
   (:mod:`.workers`);
 - :class:`DaskCluster` submits them to a Dask distributed scheduler (``--scheduler ADDRESS`` or
   ``--scheduler-file PATH``), where each task runs its compiled loop on one thread (the
-  workers' threads already cover the cores; :func:`quadsim.simulation.loop.threads`).
+  workers' threads already cover the cores; :func:`quadsim.simulation.driver.threads`).
 
 A job is a module-level function and plain arguments, so it can be pickled; its result comes
 back to this process, which alone writes files. :meth:`Launcher.results` yields ``(key,
@@ -188,7 +188,7 @@ def _init_worker(threads: int, creator: int) -> None:
     line, keeps what is done and ends the workers, so a worker ignores both instead of printing
     a traceback of its own. It still ends with the parent (:func:`.workers.tie_to_parent`).
     """
-    from ..simulation.loop import set_threads
+    from ..simulation.driver import set_threads
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -200,7 +200,7 @@ class ProcessPool(Launcher):
     """Jobs in ``workers`` local processes, each with ``cores // workers`` kernel threads."""
 
     def __init__(self, workers: int):
-        from ..simulation.loop import threads as kernel_threads
+        from ..simulation.driver import threads as kernel_threads
 
         self.slots = workers
         # `workers` processes of all-core thread pools would oversubscribe the machine.

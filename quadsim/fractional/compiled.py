@@ -333,10 +333,10 @@ def far_fft_blocks(history, far, spectra, offsets, sizes, first, r0, r1, done, l
     lane_group : int64 ndarray, (rows,)
         Each row's order (row of ``spectra``).
 
-    Compiled without the GIL, so the threads of :mod:`quadsim.simulation.loop` run their far fields
-    in parallel; through scipy.fft, two threads making small FFT calls at once handed the GIL to
-    each other at every call, and the six-controller paper square spent 0.31 s there against
-    0.21 s on one thread.
+    Compiled without the GIL, so the threads of :mod:`quadsim.simulation.driver` run their far
+    fields in parallel; through scipy.fft, two threads making small FFT calls at once hand the
+    GIL to each other at every call, and the six-controller paper square spent 0.31 s there
+    against 0.21 s on one thread.
     """
     n_total = far.shape[1]
     if done >= n_total:

@@ -154,7 +154,7 @@ class PartitionedOperator(OnlineFractionalOperator):
             One past the last sample pushed.
         rows : (int, int), optional
             Only the flat lanes ``start <= row < stop`` (default: all). Lanes are independent,
-            so disjoint row ranges may be updated concurrently (``quadsim.simulation.loop`` does).
+            so disjoint row ranges may be updated concurrently (``quadsim.simulation.driver`` does).
         """
         start, stop = (0, self._n_lanes) if rows is None else rows
         far_fft_blocks(self._history, self._far_field, self._spectra, self._spectrum_offsets,

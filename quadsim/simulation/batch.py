@@ -51,7 +51,7 @@ from ..plant.sensors import STATE_GROUPS, SensorNoise, sensor_seed_sequence
 from ..plant.wind import scenario_wind_series
 from ..schema import Scenario, VehicleSpec
 from ..schema.scenario import SinusoidDisturbance, StepDisturbance
-from . import loop
+from . import driver, loop
 from . import online_metrics as online
 from . import records as kept
 from .memory import MEMORY_SHARE, SeriesRequest, bytes_per_lane, check_memory, series_of
@@ -573,7 +573,9 @@ class BatchSimulation:
                 diag_slot=slots,
             )
             banks = tuple(op.compiled_bank() for op in operators)
-            runs.append(loop.GroupRun(loop.compiled_loop(cls), group, operators, banks, len(slots)))
+            runs.append(
+                driver.GroupRun(loop.compiled_loop(cls), group, operators, banks, len(slots))
+            )
 
         chunks = {op.chunk_length for _, _, _, _, ops in self._groups for op in ops}
         chunks.discard(None)
@@ -593,7 +595,7 @@ class BatchSimulation:
         def before_chunk(k0: int, k1: int) -> loop.Hardware:
             return self.hardware._replace(sensor_normals=noise.block(k1 - k0))
 
-        loop.run_chunks(runs, n_samples, chunk, shared,
+        driver.run_chunks(runs, n_samples, chunk, shared,
                         before_chunk if noise is not None else None, progress)  # fmt: skip
         diverged_at = status.diverged_at
         kept.mask_after_divergence(buffers, diverged_at, n_samples)

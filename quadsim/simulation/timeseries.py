@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..plant.model import INPUT_NAMES, STATE_NAMES
-from . import loop
+from . import driver
 from .records import RunOutput, lane_columns
 
 if TYPE_CHECKING:
@@ -108,7 +108,7 @@ def timeseries_columns(sim: Any, result: RunOutput) -> dict[str, np.ndarray | li
         return cols
 
     # Each lane's gathers release the GIL: a few lanes share the loop's threads.
-    return _stack_blocks(loop.map_on_threads(lane_table, lanes))
+    return _stack_blocks(driver.map_on_threads(lane_table, lanes))
 
 
 def _stack_blocks(blocks: list[dict[str, np.ndarray | str]]) -> dict[str, np.ndarray | list]:

@@ -12,7 +12,7 @@ from quadsim.experiments.chunks import run_chunk
 from quadsim.experiments.sweep import SweepSpec, expand
 from quadsim.experiments.sweep_run import run_sweep
 from quadsim.schema import scenario_from_dict
-from quadsim.simulation import loop as kernels
+from quadsim.simulation import driver as kernels
 
 distributed = pytest.importorskip("distributed")
 

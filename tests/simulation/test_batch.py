@@ -165,19 +165,19 @@ def test_online_metrics_are_independent_of_the_threads(monkeypatch):
     """The accumulators are per lane and per chunk, so splitting the lanes over two threads
     changes no arithmetic: the summary is bitwise that of one thread."""
     from quadsim.simulation import batch as simulation
-    from quadsim.simulation import loop
+    from quadsim.simulation import driver
 
     scenarios = varied_scenarios() * 2  # 12 lanes in three controller groups
-    monkeypatch.setattr(loop, "MIN_LANES_PER_THREAD", 1)
+    monkeypatch.setattr(driver, "MIN_LANES_PER_THREAD", 1)
     try:
-        loop.set_threads(2)
+        driver.set_threads(2)
         sim = simulation.BatchSimulation(scenarios)
         threaded = simulation.summarize(sim, sim.integrate())
-        loop.set_threads(1)
+        driver.set_threads(1)
         sim = simulation.BatchSimulation(scenarios)
         serial = simulation.summarize(sim, sim.integrate())
     finally:
-        loop.set_threads(None)
+        driver.set_threads(None)
     pd.testing.assert_frame_equal(threaded, serial)
     assert serial["z_rmse"].notna().all()
 

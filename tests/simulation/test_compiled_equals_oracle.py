@@ -18,7 +18,7 @@ from oracle.loop import ORACLE_CONTROLLERS, oracle_records
 from quadsim import simulate
 from quadsim.controllers import controller_types
 from quadsim.schema import scenario_from_dict
-from quadsim.simulation import loop
+from quadsim.simulation import driver
 from quadsim.simulation.batch import BatchSimulation, summarize
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -292,10 +292,10 @@ def test_backend_is_recorded_and_not_fingerprinted():
 @pytest.fixture
 def lane_threads(monkeypatch):
     """The loop splits even these few lanes over two threads."""
-    monkeypatch.setattr(loop, "MIN_LANES_PER_THREAD", 1)
-    loop.set_threads(2)
+    monkeypatch.setattr(driver, "MIN_LANES_PER_THREAD", 1)
+    driver.set_threads(2)
     yield
-    loop.set_threads(None)
+    driver.set_threads(None)
 
 
 @pytest.mark.parametrize("case", ["fosmc", "smc_sat"])
@@ -310,7 +310,7 @@ def test_threaded_records_equal_serial_exactly(lane_threads):
     controllers = [*CASES["fosmc"], *CASES["fbl"]]
     extras = [{}, {}, {"envelope": {"velocity": 0.3}}, {}, {}, {}]
     threaded = BatchSimulation(_batch(controllers, extras)).run()
-    loop.set_threads(1)
+    driver.set_threads(1)
     serial = BatchSimulation(_batch(controllers, extras)).run()
     assert set(threaded) == set(serial)
     for key in serial:
@@ -319,24 +319,24 @@ def test_threaded_records_equal_serial_exactly(lane_threads):
 
 def test_groups_on_threads_equal_serial_exactly(monkeypatch):
     # Too few lanes to split: each thread takes whole controller groups through every chunk
-    # (loop._run_groups_concurrently). The six built-ins with sensor noise (drawn per chunk,
+    # (driver._run_groups_concurrently). The six built-ins with sensor noise (drawn per chunk,
     # in order, whichever group asks first) give bitwise the records of one thread.
     from quadsim import load_scenario
 
     scenario = load_scenario(ROOT / "scenarios" / "all_controllers_sensors.yaml")
     scenario = scenario_from_dict({**scenario.resolved(), "duration": 1.5})
     calls = []
-    concurrent = loop._run_groups_concurrently
-    monkeypatch.setattr(loop, "_run_groups_concurrently",
+    concurrent = driver._run_groups_concurrently
+    monkeypatch.setattr(driver, "_run_groups_concurrently",
                         lambda *a, **k: calls.append(1) or concurrent(*a, **k))  # fmt: skip
-    loop.set_threads(2)
+    driver.set_threads(2)
     try:
         threaded = BatchSimulation([scenario]).run()
         assert calls, "the batch did not run its groups on threads"
-        loop.set_threads(1)
+        driver.set_threads(1)
         serial = BatchSimulation([scenario]).run()
     finally:
-        loop.set_threads(None)
+        driver.set_threads(None)
     assert len(calls) == 1
     assert set(threaded) == set(serial)
     for key in serial:
@@ -345,4 +345,4 @@ def test_groups_on_threads_equal_serial_exactly(monkeypatch):
 
 def test_set_threads_rejects_zero():
     with pytest.raises(ValueError, match="at least one thread"):
-        loop.set_threads(0)
+        driver.set_threads(0)
