@@ -258,7 +258,14 @@ def open_job(
         # This process holds the lock, so every temporary file of ours in the folder is one that
         # a killed run left.
         freed = remove_abandoned_temps(folder, kind.written, list(kind.subfolders))
-        yield Job(kind, folder, stored, freed, launcher)
+        try:
+            yield Job(kind, folder, stored, freed, launcher)
+        except BaseException:
+            # However the job ends early (Ctrl-C, SIGTERM, an error), none of its temporaries
+            # outlives it, even one a signal caught between its creation and its removal: the
+            # lock is still held, so every temporary of the job's files here is this process's.
+            remove_abandoned_temps(folder, kind.written, list(kind.subfolders))
+            raise
 
 
 def read_manifest(kind: JobKind, folder: Path) -> dict[str, Any] | None:
