@@ -49,7 +49,7 @@ __all__ = ["POOL", "ArrayPool", "owner", "paused_collector", "tune_allocator"]
 
 
 @contextlib.contextmanager
-def paused_collector() -> Iterator[None]:
+def paused_collector(kept: bool = False) -> Iterator[None]:
     """Python's cyclic garbage collector paused for the block (left as it was after).
 
     For code that makes many small container objects and keeps them (thousands of scenarios,
@@ -57,12 +57,27 @@ def paused_collector() -> Iterator[None]:
     object alive, a heap that grows as they are made (a full collection of a process holding
     4096 scenarios takes tens of milliseconds). What the block frees, reference counting frees
     as usual; only reference cycles wait for the next collection.
+
+    With ``kept=True`` (for a block whose objects outlive it: the scenarios it returns), every
+    object the collector tracks is moved to its oldest generation on the way out
+    (``gc.freeze()`` then ``gc.unfreeze()``, two list splices). The objects made in the block
+    are otherwise all in the youngest generation, and the first allocation after the block
+    makes the collector scan them all and then scan them again in the middle generation:
+    about 50 objects per scenario, 0.13 s of the 0.4 s that 4096 scenarios take to build
+    (``benchmarks/bench_closed_loop.py --targets``). In the oldest generation they are scanned
+    by full collections only, as every long-lived object is; a reference cycle among them, or
+    among the other young objects moved with them, is freed by the next full collection. A
+    process that froze objects itself (``gc.freeze()`` before a fork) keeps them frozen: the
+    block then moves nothing.
     """
     paused = gc.isenabled()
     gc.disable()
     try:
         yield
     finally:
+        if kept and not gc.get_freeze_count():
+            gc.freeze()
+            gc.unfreeze()
         if paused:
             gc.enable()
 

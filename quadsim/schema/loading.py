@@ -62,9 +62,11 @@ def scenarios_from_dicts(
     the collector scan the growing heap again and again (about half the time of building
     4096). Everything made here is kept (the scenarios; the validation's temporaries are freed
     by reference counting as usual), so pausing the collector delays nothing it would free.
-    An error names the item: ``<source>[i]``.
+    An error names the item: ``<source>[i]``. The scenarios go to the collector's oldest
+    generation as they are returned (:func:`~quadsim.foundation.allocator.paused_collector`
+    with ``kept=True``), not through two scans of the younger ones.
     """
-    with paused_collector():
+    with paused_collector(kept=True):
         return [scenario_from_dict(data, f"{source}[{i}]", folder) for i, data in enumerate(items)]
 
 

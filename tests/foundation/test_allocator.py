@@ -136,3 +136,45 @@ def test_reused_memory_does_not_leak_into_results(monkeypatch):
     )
     assert reused.timeseries.equals(fresh.timeseries)
     POOL.clear()
+
+
+# -- the paused collector ------------------------------------------------------------------
+
+
+def test_kept_objects_go_to_the_oldest_generation_and_cycles_are_still_freed():
+    import gc
+    import weakref
+
+    from quadsim.foundation.allocator import paused_collector
+
+    class Node:
+        pass
+
+    with paused_collector(kept=True):
+        assert not gc.isenabled()
+        kept = [[i] for i in range(1000)]
+        cycle = Node()
+        cycle.self = cycle  # garbage only a collection frees
+        dead = weakref.ref(cycle)
+        del cycle
+    assert gc.isenabled()
+    oldest = {id(o) for o in gc.get_objects(generation=2)}
+    assert all(id(item) in oldest for item in kept)
+    assert dead() is not None  # moved, not collected
+    gc.collect()
+    assert dead() is None  # a full collection frees it
+
+
+def test_a_frozen_process_stays_frozen():
+    import gc
+
+    from quadsim.foundation.allocator import paused_collector
+
+    gc.freeze()
+    try:
+        frozen = gc.get_freeze_count()
+        with paused_collector(kept=True):
+            [[i] for i in range(100)]
+        assert gc.get_freeze_count() == frozen
+    finally:
+        gc.unfreeze()
