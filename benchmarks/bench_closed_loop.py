@@ -44,8 +44,10 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadsim import load_scenario, simulate  # noqa: E402
+from quadsim.foundation.allocator import POOL, owner  # noqa: E402
 from quadsim.schema import scenario_from_dict  # noqa: E402
 from quadsim.simulation import driver as kernels  # noqa: E402
+from quadsim.simulation import records as kept  # noqa: E402
 from quadsim.simulation.batch import BatchSimulation  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -78,6 +80,19 @@ def _batch(n: int, steps: int, controller: str, method: str) -> list:
     return [scenario_from_dict(d) for d in _dicts(n, steps, controller, method)]
 
 
+def _loop_alone(scenarios: list) -> float:
+    """Seconds of :meth:`BatchSimulation.integrate` on a freshly built batch. Its large arrays
+    then go back to the pool, as ``simulate()`` gives back its own: the next ``simulate()``
+    finds the memory a batch of one shape reuses, as in a sweep, not pages to fault in anew."""
+    sim = BatchSimulation(scenarios)
+    start = time.perf_counter()
+    result = sim.integrate()
+    seconds = time.perf_counter() - start
+    owners = [] if result.series is None else [owner(a) for a in kept.arrays(result.series)]
+    POOL.give(owners + sim.release_buffers())
+    return seconds
+
+
 def throughput(batches: list[int], steps: int, controller: str, method: str, repeats: int) -> None:
     """Print, per batch size, the throughput of the whole ``simulate()`` and of the loop alone.
 
@@ -103,11 +118,7 @@ def throughput(batches: list[int], steps: int, controller: str, method: str, rep
             result = simulate(scenarios)
             whole.append(time.perf_counter() - start)
             del result
-            sim = BatchSimulation(scenarios)
-            start = time.perf_counter()
-            result = sim.integrate()
-            loop.append(time.perf_counter() - start)
-            del result, sim
+            loop.append(_loop_alone(scenarios))
         w, lp = statistics.median(whole), statistics.median(loop)
         print(
             f"{n:>6} {w:>12.3f} {f'({min(whole):.2f}-{max(whole):.2f})':>13} "
@@ -240,11 +251,7 @@ def _whole_and_loop(scenarios: list, repeats: int) -> dict:
         start = time.perf_counter()
         simulate(scenarios)
         whole.append(time.perf_counter() - start)
-        sim = BatchSimulation(scenarios)
-        start = time.perf_counter()
-        sim.integrate()
-        alone.append(time.perf_counter() - start)
-        del sim
+        alone.append(_loop_alone(scenarios))
         ratios.append(alone[-1] / whole[-1])
     steps = len(scenarios) * scenarios[0].n_steps
     return {

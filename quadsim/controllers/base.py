@@ -82,6 +82,8 @@ from __future__ import annotations
 
 import builtins
 import math
+import operator
+from itertools import chain
 from typing import Any, ClassVar
 
 import numpy as np
@@ -323,7 +325,10 @@ class Controller:
     @staticmethod
     def per_channel(specs: list, field: str) -> np.ndarray:
         """Gains of one per-channel field as an (L, 4) array."""
-        return np.array([getattr(s, field).as_tuple() for s in specs], dtype=float)
+        gains = map(operator.attrgetter(field), specs)
+        # one C-level pass over thousands of specs: floats straight into the array
+        values = chain.from_iterable(map(operator.methodcaller("as_tuple"), gains))
+        return np.fromiter(values, float, count=4 * len(specs)).reshape(len(specs), 4)
 
     @staticmethod
     def switch_codes(specs: list) -> np.ndarray:
@@ -340,6 +345,13 @@ N_CASCADE_PARAMS = 12
 N_CASCADE_STATE = 6
 
 
+#: The fields of a spec :func:`cascade_params` reads, in one call per spec.
+_CASCADE_FIELDS = operator.attrgetter(
+    "outer.kp", "outer.kd", "outer.filter_bandwidth", "outer.tilt_limit_deg",
+    "singularity_limit_deg",
+)  # fmt: skip
+
+
 def cascade_params(specs: list, dt: float) -> np.ndarray:
     r"""Cascade parameter rows (L, :data:`N_CASCADE_PARAMS`) from controller specs.
 
@@ -348,15 +360,16 @@ def cascade_params(specs: list, dt: float) -> np.ndarray:
     :math:`\Phi = e^{-a}\begin{pmatrix}1+a & h\\ -\omega a & 1-a\end{pmatrix}`,
     :math:`\Gamma = (1 - e^{-a}(1+a),\; \omega a e^{-a})^T`.
     """
-    outer = [s.outer for s in specs]
-    w = np.array([o.filter_bandwidth for o in outer], dtype=float)
+    read = map(_CASCADE_FIELDS, specs)
+    rows = np.fromiter(chain.from_iterable(read), float, count=5 * len(specs)).reshape(-1, 5)
+    w = rows[:, 2]
     a = w * dt
     decay = np.exp(-a)
     out = np.empty((len(specs), N_CASCADE_PARAMS))
-    out[:, 0] = [o.kp for o in outer]
-    out[:, 1] = [o.kd for o in outer]
-    out[:, 2] = np.deg2rad([o.tilt_limit_deg for o in outer])
-    out[:, 3] = np.cos(np.deg2rad([s.singularity_limit_deg for s in specs]))
+    out[:, 0] = rows[:, 0]
+    out[:, 1] = rows[:, 1]
+    out[:, 2] = np.deg2rad(rows[:, 3])
+    out[:, 3] = np.cos(np.deg2rad(rows[:, 4]))
     out[:, 4] = w * w
     out[:, 5] = 2.0 * w
     out[:, 6] = decay * (1 + a)

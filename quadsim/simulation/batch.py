@@ -54,7 +54,14 @@ from ..schema.scenario import SinusoidDisturbance, StepDisturbance
 from . import driver, loop
 from . import online_metrics as online
 from . import records as kept
-from .memory import MEMORY_SHARE, SeriesRequest, bytes_per_lane, check_memory, series_of
+from .memory import (
+    MEMORY_SHARE,
+    SeriesRequest,
+    bytes_per_lane,
+    check_memory,
+    series_of,
+    trajectory_json,
+)
 from .metrics import MetricSettings
 from .records import RunOutput
 from .summary import summarize, summary_columns
@@ -176,19 +183,17 @@ class _Runs(NamedTuple):
 
 
 def _read_runs(runs: Sequence[Scenario]) -> _Runs:
-    return _Runs(*map(list, zip(*map(_READ_RUN, runs), strict=True)))
+    # a list per field, each made by one C-level pass (a zip of per-run tuples costs 4x more)
+    return _Runs(*(list(map(operator.attrgetter(f), runs)) for f in _RUN_FIELDS))
 
 
 def _check_compatible(runs: list[Scenario]) -> None:
     """Runs of one batch share their time grid and fractional method."""
-    first = runs[0]
-    grid, fractional = (first.duration, first.dt, first.substeps), first.fractional
-    for s in runs[1:]:
-        if (s.duration, s.dt, s.substeps) != grid:
-            for key in ("duration", "dt", "substeps"):
-                if getattr(s, key) != getattr(first, key):
-                    raise ValueError(f"runs of one batch must share {key}")
-        other = s.fractional
+    for key in ("duration", "dt", "substeps"):
+        if len(set(map(operator.attrgetter(key), runs))) > 1:
+            raise ValueError(f"runs of one batch must share {key}")
+    fractional = runs[0].fractional
+    for other in map(operator.attrgetter("fractional"), runs):
         if other is not fractional and (
             other.method != fractional.method or other.options != fractional.options
         ):
@@ -295,7 +300,7 @@ class BatchSimulation:
         self._lane_start = np.concatenate([[0], np.cumsum(per_run)])
         self.controller_specs = [c for s in runs for c in s.controllers]
         self._runs = fields = _read_runs(runs)
-        trajectory_keys = [t.model_dump_json() for t in fields.trajectory]
+        trajectory_keys = list(map(trajectory_json, fields.trajectory))
         check_memory(runs, "output", trajectory_keys)
 
         design, plant = _run_parameters(fields.vehicle, fields.plant)

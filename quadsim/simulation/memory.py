@@ -21,6 +21,7 @@ and the wind history of each run with turbulence or gusts (3 doubles per sample)
 
 from __future__ import annotations
 
+import operator
 import os
 from collections.abc import Sequence
 from functools import lru_cache
@@ -42,6 +43,7 @@ __all__ = [
     "bytes_per_lane",
     "check_memory",
     "series_of",
+    "trajectory_json",
 ]
 
 #: Which samples a run keeps: ``"output"`` (each scenario's time series, if any), ``"full"``
@@ -138,35 +140,53 @@ class BatchBytes:
     def cost(self, scenario: Scenario, trajectory_key: Any = None) -> int:
         """What adding ``scenario`` would add [bytes] (``trajectory_key``: its trajectory's
         pydantic JSON, if known)."""
-        samples = scenario.n_steps + 1
-        output, fractional = scenario.output, scenario.fractional
+        controllers, duration, dt, fractional, rotors, sensors, output, wind = _COST_FIELDS(
+            scenario
+        )
+        options = fractional.options
         # the runs of a batch mostly share this: their lanes' cost is computed once
         run = (
-            tuple(c.type for c in scenario.controllers),
-            samples,
+            tuple(map(_TYPE, controllers)),
+            duration,
+            dt,
             fractional.method,
-            tuple(sorted(fractional.options.items())) if fractional.options else (),
-            scenario.rotors.enabled,
-            scenario.sensors is not None,
+            rotors.enabled,
+            sensors is None,
             output.timeseries,
             output.decimation,
+            tuple(sorted(options.items())) if options else (),
         )
         lanes = self._lanes.get(run)
         if lanes is None:
             lanes = self._lanes[run] = _run_lanes_bytes(scenario, run[0], self.every)
+        if trajectory_key is None:
+            trajectory_key = trajectory_json(scenario.trajectory)
         shared = 0
-        key = scenario.trajectory.model_dump_json() if trajectory_key is None else trajectory_key
-        if key not in self._trajectories:
-            shared += 8 * 12 * samples  # positions, velocities, accelerations, yaw and rates
-        wind = scenario.wind
+        if trajectory_key not in self._trajectories:
+            # positions, velocities, accelerations, yaw and its rates
+            shared += 8 * 12 * (scenario.n_steps + 1)
         if wind.turbulence is not None or wind.gusts:
-            shared += 8 * 3 * samples
+            shared += 8 * 3 * (scenario.n_steps + 1)
         return lanes + shared
 
     def add(self, scenario: Scenario, trajectory_key: Any = None) -> None:
-        key = scenario.trajectory.model_dump_json() if trajectory_key is None else trajectory_key
-        self.total += self.cost(scenario, key)
-        self._trajectories.add(key)
+        if trajectory_key is None:
+            trajectory_key = trajectory_json(scenario.trajectory)
+        self.total += self.cost(scenario, trajectory_key)
+        self._trajectories.add(trajectory_key)
+
+
+#: What :meth:`BatchBytes.cost` reads of a scenario, in one call.
+_COST_FIELDS = operator.attrgetter(
+    "controllers", "duration", "dt", "fractional", "rotors", "sensors", "output", "wind"
+)
+_TYPE = operator.attrgetter("type")
+
+
+def trajectory_json(trajectory: Any) -> bytes:
+    """A trajectory spec's pydantic JSON: equal for equal specs, the key that tells a batch's
+    distinct references apart."""
+    return trajectory.__pydantic_serializer__.to_json(trajectory)
 
 
 def _run_lanes_bytes(scenario: Scenario, types: tuple[str, ...], every: SeriesRequest) -> int:
