@@ -36,6 +36,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import chain
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -49,7 +50,7 @@ from ..plant.integrators import RK4
 from ..plant.model import PHI, THETA, VehicleParams
 from ..plant.sensors import STATE_GROUPS, SensorNoise, sensor_seed_sequence
 from ..plant.wind import scenario_wind_series
-from ..schema import Scenario, VehicleSpec
+from ..schema import PlantSpec, Scenario, VehicleSpec
 from ..schema.scenario import SinusoidDisturbance, StepDisturbance
 from . import driver, loop
 from . import online_metrics as online
@@ -124,28 +125,29 @@ def _per_lane(values: list, run_of_lane: np.ndarray) -> np.ndarray:
 
 
 def _run_parameters(vehicles: list, plants: list) -> tuple[VehicleParams, VehicleParams]:
-    """The design and plant parameters of each run: the distinct vehicle objects read once
-    (the runs of a sweep often share one), the plant's deviations applied column by column."""
-    index: dict[int, int] = {}
-    distinct: list[tuple] = []
-    vehicle_of_run = []
+    """The design and plant parameters of each run: the distinct design models read once (the
+    runs of a sweep often share one), the plant's deviations applied column by column."""
+    read = list(map(_PARAMETERS, vehicles))
+    index = {row: i for i, row in enumerate(dict.fromkeys(read))}
+    rows = np.array([(m, *i, *d, *k, j, g) for m, i, d, k, j, g in index], dtype=float)
+    design = rows[list(map(index.__getitem__, read))]
+    plant = design.copy()
     changed: dict[str, tuple[list, list]] = {}
-    for run, (vehicle, deviations) in enumerate(zip(vehicles, plants, strict=True)):
-        i = index.get(id(vehicle))
-        if i is None:
-            i = index[id(vehicle)] = len(distinct)
-            distinct.append(_PARAMETERS(vehicle))
-        vehicle_of_run.append(i)
-        for name, value in deviations.updates(vehicle).items():
+    deviating = [r for r, row in enumerate(map(_DEVIATIONS, plants)) if row != _NO_DEVIATION]
+    for run in deviating:
+        for name, value in plants[run].updates(vehicles[run]).items():
             runs, values = changed.setdefault(name, ([], []))
             runs.append(run)
             values.append(value)
-    rows = np.array([(m, *i, *d, *k, j, g) for m, i, d, k, j, g in distinct], dtype=float)
-    design = rows[vehicle_of_run]
-    plant = design.copy()
     for name, (runs, values) in changed.items():
         plant[runs, _PARAM_COLUMNS[name]] = values
     return _parameters(design), _parameters(plant)
+
+
+#: Every field of a plant spec that may change the design model, and their values when none
+#: does (:meth:`quadsim.schema.PlantSpec.updates`).
+_DEVIATIONS = operator.attrgetter(*PlantSpec.model_fields)
+_NO_DEVIATION = (None,) * len(PlantSpec.model_fields)
 
 
 #: Columns of each vehicle parameter in a flat row (mass, inertia, drag, rot_drag, Jr, g).
@@ -158,15 +160,20 @@ def _parameters(flat: np.ndarray) -> VehicleParams:
                             for f in _PARAM_FIELDS})  # fmt: skip
 
 
-#: The fields of a scenario the batch reads, in one C-level call per run.
-_RUN_FIELDS = ("vehicle", "plant", "trajectory", "wind", "disturbances", "initial", "envelope",
-               "thrust_limit", "rotors", "sensors", "ground", "metrics", "output")  # fmt: skip
-_READ_RUN = operator.attrgetter(*_RUN_FIELDS)
+#: The fields of a scenario the batch reads, each once per run.
+_RUN_FIELDS = ("duration", "dt", "substeps", "fractional", "controllers", "vehicle", "plant",
+               "trajectory", "wind", "disturbances", "initial", "envelope", "thrust_limit",
+               "rotors", "sensors", "ground", "metrics", "output")  # fmt: skip
 
 
 class _Runs(NamedTuple):
     """The runs' fields, one list per field (run order)."""
 
+    duration: list
+    dt: list
+    substeps: list
+    fractional: list
+    controllers: list
     vehicle: list
     plant: list
     trajectory: list
@@ -187,17 +194,15 @@ def _read_runs(runs: Sequence[Scenario]) -> _Runs:
     return _Runs(*(list(map(operator.attrgetter(f), runs)) for f in _RUN_FIELDS))
 
 
-def _check_compatible(runs: list[Scenario]) -> None:
+def _check_compatible(runs: _Runs) -> None:
     """Runs of one batch share their time grid and fractional method."""
     for key in ("duration", "dt", "substeps"):
-        if len(set(map(operator.attrgetter(key), runs))) > 1:
+        if len(set(getattr(runs, key))) > 1:
             raise ValueError(f"runs of one batch must share {key}")
-    fractional = runs[0].fractional
-    for other in map(operator.attrgetter("fractional"), runs):
-        if other is not fractional and (
-            other.method != fractional.method or other.options != fractional.options
-        ):
-            raise ValueError("runs of one batch must share the fractional method")
+    methods = list(map(operator.attrgetter("method"), runs.fractional))
+    options = list(map(operator.attrgetter("options"), runs.fractional))
+    if len(set(methods)) > 1 or options.count(options[0]) < len(options):
+        raise ValueError("runs of one batch must share the fractional method")
 
 
 class Lane(NamedTuple):
@@ -287,19 +292,19 @@ class BatchSimulation:
             raise ValueError("nothing to simulate: the batch is empty")
         self.scenarios = runs = list(scenarios)
         first = runs[0]
-        _check_compatible(runs)
+        # What every lane of a run shares, read once per run; the lanes take it by index.
+        self._runs = fields = _read_runs(runs)
+        _check_compatible(fields)
         self.dt = first.dt
         self.n_steps = first.n_steps
         self.substeps = first.substeps
         self.t = np.arange(self.n_steps + 1) * self.dt
         self.backend = "numba"
-        # What every lane of a run shares, read once per run; the lanes take it by index.
-        per_run = [len(s.controllers) for s in runs]
+        per_run = list(map(len, fields.controllers))
         self.lanes = [Lane(r, c) for r, n in enumerate(per_run) for c in range(n)]
         self.run_of_lane = run_of_lane = np.repeat(np.arange(len(runs)), per_run)
         self._lane_start = np.concatenate([[0], np.cumsum(per_run)])
-        self.controller_specs = [c for s in runs for c in s.controllers]
-        self._runs = fields = _read_runs(runs)
+        self.controller_specs = list(chain.from_iterable(fields.controllers))
         trajectory_keys = list(map(trajectory_json, fields.trajectory))
         check_memory(runs, "output", trajectory_keys)
 
@@ -368,9 +373,12 @@ class BatchSimulation:
             self.wind_series = scenario_wind_series(self.scenarios, self.t, altitudes)
 
     def _build_controllers(self) -> None:
+        types = list(map(operator.attrgetter("type"), self.controller_specs))
         groups: dict[str, list[int]] = {}
-        for i, spec in enumerate(self.controller_specs):
-            groups.setdefault(spec.type, []).append(i)
+        if types.count(types[0]) == len(types):  # one type: the usual sweep
+            groups[types[0]] = list(range(len(types)))
+        for i, type_name in enumerate(types) if len(groups) == 0 else ():
+            groups.setdefault(type_name, []).append(i)
         fractional = self.scenarios[0].fractional
         self.controllers: list[tuple[type, np.ndarray]] = []
         self._groups = []
