@@ -89,7 +89,7 @@ from typing import Any, ClassVar
 import numpy as np
 from pydantic import Field
 
-from ..foundation.fields import MAX_GAIN, StrictModel
+from ..foundation.fields import MAX_GAIN, StrictModel, channel_tuples
 from ..foundation.jit import LazyFunction, jit
 from ..plant.model import VehicleParams
 
@@ -325,9 +325,9 @@ class Controller:
     @staticmethod
     def per_channel(specs: list, field: str) -> np.ndarray:
         """Gains of one per-channel field as an (L, 4) array."""
-        gains = map(operator.attrgetter(field), specs)
+        gains = list(map(operator.attrgetter(field), specs))
         # one C-level pass over thousands of specs: floats straight into the array
-        values = chain.from_iterable(map(operator.methodcaller("as_tuple"), gains))
+        values = chain.from_iterable(channel_tuples(gains))
         return np.fromiter(values, float, count=4 * len(specs)).reshape(len(specs), 4)
 
     @staticmethod

@@ -14,6 +14,7 @@ from __future__ import annotations
 import operator
 import re
 import weakref
+from collections.abc import Iterator
 from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
@@ -201,6 +202,14 @@ class _Channels(StrictModel):
 
     def as_tuple(self) -> tuple[float, float, float, float]:
         return _CHANNEL_VALUES(self)
+
+
+def channel_tuples(values: list[Any]) -> Iterator[tuple[float, ...]]:
+    """``v.as_tuple()`` of each of ``values``, without a Python call per value when they are
+    all per-channel models of this module (thousands of lanes' gains)."""
+    if all(issubclass(kind, _Channels) for kind in set(map(type, values))):
+        return map(_CHANNEL_VALUES, values)
+    return map(operator.methodcaller("as_tuple"), values)
 
 
 #: Largest per-channel gain [SI units of the gain]. A gain of 1e6 already commands the
