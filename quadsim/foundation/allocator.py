@@ -63,12 +63,12 @@ def paused_collector(kept: bool = False) -> Iterator[None]:
     (``gc.freeze()`` then ``gc.unfreeze()``, two list splices). The objects made in the block
     are otherwise all in the youngest generation, and the first allocation after the block
     makes the collector scan them all and then scan them again in the middle generation:
-    about 50 objects per scenario, 0.13 s of the 0.4 s that 4096 scenarios take to build
-    (``benchmarks/bench_closed_loop.py --targets``). In the oldest generation they are scanned
-    by full collections only, as every long-lived object is; a reference cycle among them, or
-    among the other young objects moved with them, is freed by the next full collection. A
-    process that froze objects itself (``gc.freeze()`` before a fork) keeps them frozen: the
-    block then moves nothing.
+    about 50 objects per scenario, a third of the time building thousands of scenarios takes
+    (``benchmarks/bench_closed_loop.py --targets`` times it). In the oldest generation they
+    are scanned by full collections only, as every long-lived object is; a reference cycle
+    among them, or among the other young objects moved with them, is freed by the next full
+    collection. A process that froze objects itself (``gc.freeze()`` before a fork) keeps them
+    frozen: the block then moves nothing.
     """
     paused = gc.isenabled()
     gc.disable()

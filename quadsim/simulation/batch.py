@@ -190,7 +190,7 @@ class _Runs(NamedTuple):
 
 
 def _read_runs(runs: Sequence[Scenario]) -> _Runs:
-    # a list per field, each made by one C-level pass (a zip of per-run tuples costs 4x more)
+    # a list per field, each made by one C-level pass (no per-run tuples to take apart)
     return _Runs(*(list(map(operator.attrgetter(f), runs)) for f in _RUN_FIELDS))
 
 
