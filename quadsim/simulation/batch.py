@@ -58,6 +58,7 @@ from . import records as kept
 from .memory import (
     MEMORY_SHARE,
     SeriesRequest,
+    batch_runs_bytes,
     bytes_per_lane,
     check_memory,
     series_of,
@@ -132,20 +133,29 @@ def _run_parameters(vehicles: list, plants: list) -> tuple[VehicleParams, Vehicl
     rows = np.array([(m, *i, *d, *k, j, g) for m, i, d, k, j, g in index], dtype=float)
     design = rows[list(map(index.__getitem__, read))]
     plant = design.copy()
-    changed: dict[str, tuple[list, list]] = {}
-    deviating = [r for r, row in enumerate(map(_DEVIATIONS, plants)) if row != _NO_DEVIATION]
-    for run in deviating:
-        for name, value in plants[run].updates(vehicles[run]).items():
-            runs, values = changed.setdefault(name, ([], []))
-            runs.append(run)
-            values.append(value)
-    for name, (runs, values) in changed.items():
-        plant[runs, _PARAM_COLUMNS[name]] = values
+    deviations = list(map(_DEVIATIONS, plants))
+    deviating = [r for r, row in enumerate(deviations) if row != _NO_DEVIATION]
+    # PlantSpec.updates, a field at a time: `q` replaces the design's q, `q_scale` scales it
+    # (never both: the schema refuses that)
+    columns = zip(*deviations, strict=True) if deviating else ()
+    for name, column in zip(PlantSpec.model_fields, columns, strict=bool(deviating)):
+        runs = [r for r in deviating if column[r] is not None]
+        if not runs:
+            continue
+        values = np.array([column[r] for r in runs], dtype=float)
+        quantity = name.removesuffix("_scale")
+        where = _PARAM_COLUMNS[quantity]
+        if quantity == name:
+            plant[runs, where] = values
+        else:
+            plant[runs, where] = design[runs, where] * (
+                values if quantity == "mass" else values[:, None]
+            )
     return _parameters(design), _parameters(plant)
 
 
-#: Every field of a plant spec that may change the design model, and their values when none
-#: does (:meth:`quadsim.schema.PlantSpec.updates`).
+#: Every field of a plant spec (:meth:`quadsim.schema.PlantSpec.updates`), and their values
+#: when the plant is the design model.
 _DEVIATIONS = operator.attrgetter(*PlantSpec.model_fields)
 _NO_DEVIATION = (None,) * len(PlantSpec.model_fields)
 
@@ -306,7 +316,9 @@ class BatchSimulation:
         self._lane_start = np.concatenate([[0], np.cumsum(per_run)])
         self.controller_specs = list(chain.from_iterable(fields.controllers))
         trajectory_keys = list(map(trajectory_json, fields.trajectory))
-        check_memory(runs, "output", trajectory_keys)
+        need = batch_runs_bytes(runs, fields.controllers, fields.rotors, fields.sensors,
+                                fields.output, fields.wind, trajectory_keys)  # fmt: skip
+        check_memory(runs, "output", need=need)
 
         design, plant = _run_parameters(fields.vehicle, fields.plant)
         self.design = design.take(run_of_lane)

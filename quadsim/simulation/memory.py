@@ -23,8 +23,10 @@ from __future__ import annotations
 
 import operator
 import os
+from collections import Counter
 from collections.abc import Sequence
 from functools import lru_cache
+from itertools import repeat
 from typing import Any, Literal
 
 from ..controllers import registry
@@ -40,6 +42,7 @@ __all__ = [
     "MEMORY_SHARE",
     "SeriesRequest",
     "batch_bytes",
+    "batch_runs_bytes",
     "bytes_per_lane",
     "check_memory",
     "series_of",
@@ -163,10 +166,9 @@ class BatchBytes:
             trajectory_key = trajectory_json(scenario.trajectory)
         shared = 0
         if trajectory_key not in self._trajectories:
-            # positions, velocities, accelerations, yaw and its rates
-            shared += 8 * 12 * (scenario.n_steps + 1)
-        if wind.turbulence is not None or wind.gusts:
-            shared += 8 * 3 * (scenario.n_steps + 1)
+            shared += _reference_bytes(scenario.n_steps + 1)
+        if _windy(wind):
+            shared += _wind_bytes(scenario.n_steps + 1)
         return lanes + shared
 
     def add(self, scenario: Scenario, trajectory_key: Any = None) -> None:
@@ -181,6 +183,62 @@ _COST_FIELDS = operator.attrgetter(
     "controllers", "duration", "dt", "fractional", "rotors", "sensors", "output", "wind"
 )
 _TYPE = operator.attrgetter("type")
+
+
+def _reference_bytes(samples: int) -> int:
+    """A distinct trajectory's references: positions, velocities, accelerations, yaw, its
+    rate and acceleration."""
+    return 8 * 12 * samples
+
+
+def _wind_bytes(samples: int) -> int:
+    """A windy run's wind history (three components)."""
+    return 8 * 3 * samples
+
+
+def _windy(wind: Any) -> bool:
+    """Whether a wind spec makes a history (turbulence or gusts), not a constant."""
+    return wind.turbulence is not None or bool(wind.gusts)
+
+
+def batch_runs_bytes(
+    scenarios: Sequence[Scenario],
+    controllers: Sequence[Sequence[Any]],
+    rotors: Sequence[Any],
+    sensors: Sequence[Any],
+    outputs: Sequence[Any],
+    winds: Sequence[Any],
+    trajectory_keys: Sequence[Any],
+) -> int:
+    """:func:`batch_bytes` of one batch's runs (one time grid and fractional method, each
+    keeping its own time series) from the fields the batch has read already, one list per
+    field in run order: the runs are grouped by what decides their lanes' cost and each
+    group is costed once, with no Python call per run."""
+    keys = list(
+        zip(
+            [tuple(map(_TYPE, c)) for c in controllers],
+            map(_ENABLED, rotors),
+            map(operator.is_not, sensors, repeat(None)),
+            map(_TIMESERIES, outputs),
+            map(_DECIMATION, outputs),
+            strict=True,
+        )
+    )
+    backwards = range(len(keys) - 1, -1, -1)
+    first = dict(zip(reversed(keys), backwards, strict=True))  # each key's first run
+    total = sum(
+        count * _run_lanes_bytes(scenarios[first[key]], key[0], "output")
+        for key, count in Counter(keys).items()
+    )
+    samples = scenarios[0].n_steps + 1
+    total += len(set(trajectory_keys)) * _reference_bytes(samples)
+    total += sum(map(_windy, winds)) * _wind_bytes(samples)
+    return total
+
+
+_ENABLED = operator.attrgetter("enabled")
+_TIMESERIES = operator.attrgetter("timeseries")
+_DECIMATION = operator.attrgetter("decimation")
 
 
 def trajectory_json(trajectory: Any) -> bytes:
@@ -251,9 +309,12 @@ def check_memory(
     scenarios: Sequence[Scenario],
     every: SeriesRequest = "output",
     trajectory_keys: Sequence[Any] | None = None,
+    need: int | None = None,
 ) -> None:
-    """Refuse, before allocating anything, a batch that cannot fit in memory."""
-    need = batch_bytes(scenarios, every, trajectory_keys)
+    """Refuse, before allocating anything, a batch that cannot fit in memory (``need``: its
+    :func:`batch_bytes`, if known)."""
+    if need is None:
+        need = batch_bytes(scenarios, every, trajectory_keys)
     if need < SMALL_SHARE * physical_memory():
         return  # not worth reading /proc/meminfo (0.05 ms, a tenth of a one-lane run) for
     available = _available_memory()

@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from support import make_scenario
 
-from quadsim.simulation.batch import simulate
+from quadsim.simulation.batch import BatchSimulation, simulate
 
 #: Columns that legitimately differ between a batch and a single run (the lane's position).
 POSITION_COLUMNS = ["run_index"]
@@ -207,3 +209,44 @@ def test_input_range_columns_cover_the_decimation_windows():
     # than the change from one kept sample to the next (measured: 1.68 vs 0.042 N m)
     spread = (table["u_theta_max"] - table["u_theta_min"]).to_numpy()
     assert np.median(spread) > 10 * np.median(np.abs(np.diff(table["u_theta"].to_numpy())))
+
+
+_DEVIATION_VALUES = {
+    "mass": st.floats(0.5, 8.0),
+    "mass_scale": st.floats(0.1, 5.0),
+    "inertia": st.tuples(*[st.floats(0.01, 3.0)] * 3),
+    "inertia_scale": st.floats(0.1, 5.0),
+    "drag": st.tuples(*[st.floats(0.0, 1.0)] * 3),
+    "drag_scale": st.floats(0.0, 5.0),
+    "rot_drag": st.tuples(*[st.floats(0.0, 1.0)] * 3),
+    "rotor_inertia": st.floats(0.0, 1e-3),
+}
+
+
+@st.composite
+def _plant_deviations(draw):
+    """A plant block: any of the absolute values or scales, never both of one quantity."""
+    block = {}
+    for quantity in ("mass", "inertia", "drag"):
+        kind = draw(st.sampled_from(["", quantity, f"{quantity}_scale"]))
+        if kind:
+            block[kind] = draw(_DEVIATION_VALUES[kind])
+    for name in ("rot_drag", "rotor_inertia"):
+        if draw(st.booleans()):
+            block[name] = draw(_DEVIATION_VALUES[name])
+    return block
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(["paper_2kg", "os4"]), _plant_deviations()),
+                min_size=1, max_size=6))  # fmt: skip
+def test_each_lane_flies_the_plant_the_schema_describes(runs):
+    """The batch's plant parameters, read field by field, are the schema's own plant model
+    (PlantSpec.apply of the run's design), exactly."""
+    scenarios = [make_scenario(vehicle=v, plant=p) for v, p in runs]
+    sim = BatchSimulation(scenarios)
+    for lane, (run, _) in enumerate(sim.lanes):
+        want, design = scenarios[run].plant_vehicle, scenarios[run].vehicle
+        for name in ("mass", "inertia", "drag", "rot_drag", "rotor_inertia", "gravity"):
+            assert np.array_equal(getattr(sim.plant, name)[lane], getattr(want, name)), name
+            assert np.array_equal(getattr(sim.design, name)[lane], getattr(design, name)), name

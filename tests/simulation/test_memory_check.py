@@ -97,3 +97,26 @@ def test_a_small_batch_is_not_checked_against_the_memory_available(monkeypatch):
     scenario = make_scenario(duration=0.2)
     assert memory.batch_bytes([scenario]) < memory.SMALL_SHARE * memory.physical_memory()
     simulation.BatchSimulation([scenario])
+
+
+def test_a_batch_costed_from_its_read_fields_costs_what_its_runs_cost_one_by_one():
+    runs = [
+        make_scenario(),
+        make_scenario(controllers=["fbl_paper", "fosmc_paper"]),
+        make_scenario(output={"timeseries": True, "decimation": 4}),
+        make_scenario(vehicle="os4", rotors={"enabled": True}, output={"timeseries": True}),
+        make_scenario(sensors={"noise_std": {"position": 0.01}}, output={"timeseries": True}),
+        make_scenario(wind={"turbulence": {"intensity": "light"}}),
+        make_scenario(trajectory={"type": "hover", "position": [0.0, 0.0, 3.0]}),
+        make_scenario(),
+        # as the rotor and sensor runs, without them
+        make_scenario(vehicle="os4", output={"timeseries": True}),
+        make_scenario(output={"timeseries": True}),
+    ]
+    fields = [[getattr(r, f) for r in runs] for f in ("controllers", "rotors", "sensors")]
+    outputs, winds = [r.output for r in runs], [r.wind for r in runs]
+    keys = [memory.trajectory_json(r.trajectory) for r in runs]
+    for some in (runs, runs[:1], runs[2:5], runs[::-1], [runs[8], runs[3]], runs[9:3:-5]):
+        chosen = [runs.index(r) for r in some]
+        read = [[column[i] for i in chosen] for column in (*fields, outputs, winds, keys)]
+        assert memory.batch_runs_bytes(some, *read) == memory.batch_bytes(some)
