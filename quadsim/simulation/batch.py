@@ -35,8 +35,8 @@ import operator
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
-from itertools import chain
+from functools import cached_property, partial
+from itertools import chain, repeat
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -170,6 +170,13 @@ def _parameters(flat: np.ndarray) -> VehicleParams:
                             for f in _PARAM_FIELDS})  # fmt: skip
 
 
+_TIMESERIES = operator.attrgetter("timeseries")
+_DECIMATION = operator.attrgetter("decimation")
+_HEIGHT = operator.attrgetter("height")
+_ENABLED = operator.attrgetter("enabled")
+_TURBULENCE = operator.attrgetter("turbulence")
+_GUSTS = operator.attrgetter("gusts")
+
 #: The fields of a scenario the batch reads, each once per run.
 _RUN_FIELDS = ("duration", "dt", "substeps", "fractional", "controllers", "vehicle", "plant",
                "trajectory", "wind", "disturbances", "initial", "envelope", "thrust_limit",
@@ -285,6 +292,9 @@ class BatchSimulation:
         run's own, in :attr:`metric_plan`).
     metric_plan : MetricPlan
         What the online metrics need (:func:`quadsim.simulation.online_metrics.metric_plan`).
+    timeseries_every : ndarray of int
+        Each run's time-series decimation (``output.decimation``), 0 for a run that writes
+        none.
 
     The constructor refuses a batch whose time series (the scenarios' ``output``) cannot fit
     in memory (:func:`quadsim.simulation.memory.check_memory`); :meth:`integrate` and
@@ -311,9 +321,12 @@ class BatchSimulation:
         self.t = np.arange(self.n_steps + 1) * self.dt
         self.backend = "numba"
         per_run = list(map(len, fields.controllers))
-        self.lanes = [Lane(r, c) for r, n in enumerate(per_run) for c in range(n)]
         self.run_of_lane = run_of_lane = np.repeat(np.arange(len(runs)), per_run)
         self._lane_start = np.concatenate([[0], np.cumsum(per_run)])
+        in_run = np.arange(run_of_lane.size) - self._lane_start[run_of_lane]
+        # Lane._make of each (run, controller) pair, with no Python call per lane
+        pairs = zip(run_of_lane.tolist(), in_run.tolist(), strict=True)
+        self.lanes = list(map(partial(tuple.__new__, Lane), pairs))
         self.controller_specs = list(chain.from_iterable(fields.controllers))
         trajectory_keys = list(map(trajectory_json, fields.trajectory))
         need = batch_runs_bytes(runs, fields.controllers, fields.rotors, fields.sensors,
@@ -323,8 +336,9 @@ class BatchSimulation:
         design, plant = _run_parameters(fields.vehicle, fields.plant)
         self.design = design.take(run_of_lane)
         self.plant = plant.take(run_of_lane)
-        self._ground = _per_lane([g.height if g.enabled else np.nan for g in fields.ground],
-                                 run_of_lane)  # fmt: skip
+        heights = np.fromiter(map(_HEIGHT, fields.ground), float, count=len(runs))
+        enabled = np.fromiter(map(_ENABLED, fields.ground), bool, count=len(runs))
+        self._ground = np.where(enabled, heights, np.nan)[run_of_lane]
         self._build_references(trajectory_keys)
         self._build_exogenous()
         self._build_controllers()
@@ -340,6 +354,9 @@ class BatchSimulation:
         self.envelope = bounds
         self.metric_settings = MetricSettings()
         self.metric_plan = self._metric_plan()
+        written = np.fromiter(map(_TIMESERIES, fields.output), bool, count=len(runs))
+        decimation = np.fromiter(map(_DECIMATION, fields.output), np.int64, count=len(runs))
+        self.timeseries_every = np.where(written, decimation, 0)
 
     # -- construction -------------------------------------------------------------------------
 
@@ -380,7 +397,8 @@ class BatchSimulation:
                 self.disturbances[index[key]][1][start[r] : start[r + 1]] = True
         # Turbulence and gusts: the whole wind history per run, (N+1, R, 3), or None (calm).
         self.wind_series = None
-        if any(w.turbulence is not None or w.gusts for w in winds):
+        turbulent = any(map(operator.is_not, map(_TURBULENCE, winds), repeat(None)))
+        if turbulent or any(map(_GUSTS, winds)):
             altitudes = self.ref_pos[:, self.traj_of_run, 2].mean(axis=0)
             self.wind_series = scenario_wind_series(self.scenarios, self.t, altitudes)
 
@@ -524,9 +542,11 @@ class BatchSimulation:
 
     def _series_every(self, request: SeriesRequest) -> tuple[np.ndarray, bool]:
         """Each lane's decimation (0: no series) and whether the input extremes are kept."""
-        per_run = [series_of(s, request) for s in self.scenarios]
-        every = np.array([d for d, _ in per_run], dtype=np.int64)[self.run_of_lane]
-        return every, any(x for _, x in per_run)
+        if request == "output":  # each run's own: memory.series_of, run by run
+            every = self.timeseries_every[self.run_of_lane]
+            return every, bool(np.any(every > 0))
+        decimation, extremes = series_of(self.scenarios[0], request)  # the same for every run
+        return np.full(len(self.lanes), decimation, dtype=np.int64), extremes
 
     def integrate(
         self, progress: ProgressCallback | None = None, series: SeriesRequest = "output"

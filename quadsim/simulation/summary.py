@@ -11,6 +11,7 @@ here: the batch module imports this one).
 
 from __future__ import annotations
 
+import operator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,19 +42,24 @@ def summarize(sim: Any, result: RunOutput | dict[str, np.ndarray]) -> pd.DataFra
     return pd.DataFrame(summary_columns(sim, result))
 
 
+_NAME = operator.attrgetter("name")
+_TYPE = operator.attrgetter("type")
+
+
 def identifier_columns(sim: Any) -> dict[str, np.ndarray | list]:
     """The columns that say what each lane is: run id, scenario, controller, masses."""
     columns: dict[str, np.ndarray | list] = {}
     # One fingerprint per run, not per lane.
     fingerprints = [s.fingerprint() for s in sim.scenarios]
-    runs = sim.run_of_lane
-    names = [s.name for s in sim.scenarios]
-    columns["run_id"] = [fingerprints[r] for r in runs]
-    columns["scenario"] = [names[r] for r in runs]
-    columns["run_index"] = np.asarray(runs).copy()
+    runs = np.asarray(sim.run_of_lane)
+    of_lane = runs.tolist()
+    names = list(map(_NAME, sim.scenarios))
+    columns["run_id"] = list(map(fingerprints.__getitem__, of_lane))
+    columns["scenario"] = list(map(names.__getitem__, of_lane))
+    columns["run_index"] = runs.copy()
     specs = sim.controller_specs
-    columns["controller"] = [s.name for s in specs]
-    columns["controller_type"] = [s.type for s in specs]
+    columns["controller"] = list(map(_NAME, specs))
+    columns["controller_type"] = list(map(_TYPE, specs))
     columns["design_mass"] = sim.design.mass
     columns["plant_mass"] = sim.plant.mass
     return columns

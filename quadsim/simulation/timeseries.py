@@ -39,7 +39,7 @@ def timeseries_columns(sim: Any, result: RunOutput) -> dict[str, np.ndarray | li
     (:meth:`~quadsim.simulation.batch.BatchSimulation.integrate` with ``series="output"``).
     """
     series = result.series
-    lanes = [i for i, lane in enumerate(sim.lanes) if sim.scenarios[lane.run].output.timeseries]
+    lanes = np.flatnonzero(sim.timeseries_every[sim.run_of_lane] > 0).tolist()
     if not lanes:
         return {"run_id": [], "controller": [], "step": [], "t": []}
     if series is None or not series.extremes or any(series.offset[i] < 0 for i in lanes):
