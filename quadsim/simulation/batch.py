@@ -119,7 +119,7 @@ def _per_lane(values: list, run_of_lane: np.ndarray) -> np.ndarray:
     """Per-run values (numbers or tuples of them) as a per-lane float array; runs that share
     their values (the usual case) make one row, broadcast to every lane."""
     first = values[0]
-    if all(v == first for v in values):
+    if values.count(first) == len(values):
         row = np.array([first], dtype=float)
         return np.broadcast_to(row, (run_of_lane.size, *row.shape[1:])).copy()
     return np.array(values, dtype=float)[run_of_lane]
@@ -176,6 +176,9 @@ _HEIGHT = operator.attrgetter("height")
 _ENABLED = operator.attrgetter("enabled")
 _TURBULENCE = operator.attrgetter("turbulence")
 _GUSTS = operator.attrgetter("gusts")
+_CONSTANT = operator.attrgetter("constant")
+_SS_WINDOW = operator.attrgetter("ss_window")
+_SETTLING_BAND = operator.attrgetter("settling_band")
 
 #: The fields of a scenario the batch reads, each once per run.
 _RUN_FIELDS = ("duration", "dt", "substeps", "fractional", "controllers", "vehicle", "plant",
@@ -383,7 +386,7 @@ class BatchSimulation:
     def _build_exogenous(self) -> None:
         n_lanes = len(self.lanes)
         winds = self._runs.wind
-        self.wind = _per_lane([w.constant for w in winds], self.run_of_lane)
+        self.wind = _per_lane(list(map(_CONSTANT, winds)), self.run_of_lane)
         # Each distinct disturbance is evaluated once per sample and added to its lanes.
         self.disturbances: list[tuple[StepDisturbance | SinusoidDisturbance, np.ndarray]] = []
         index: dict = {}
@@ -444,8 +447,10 @@ class BatchSimulation:
         """Per-lane arrays of the thrust limit, rotor and sensor models (inert where off)."""
         runs, lanes_of, fields = self.scenarios, self.run_of_lane, self._runs
         n_lanes = len(self.lanes)
-        thrust_max = _per_lane([np.nan if x is None else x for x in fields.thrust_limit],
-                               lanes_of)  # fmt: skip
+        limits = fields.thrust_limit
+        if limits.count(None) < len(limits):
+            limits = [np.nan if x is None else x for x in limits]
+        thrust_max = _per_lane(limits, lanes_of)
         rotor_runs = [r for r, rotors in enumerate(fields.rotors) if rotors.enabled]
         sensor_runs = [r for r, sensors in enumerate(fields.sensors) if sensors is not None]
         self.rotor_lanes = (np.flatnonzero(np.isin(lanes_of, rotor_runs)) if rotor_runs
@@ -512,7 +517,7 @@ class BatchSimulation:
         state[:, 0:3] = self.ref_pos[0, first]
         state[:, 8] = self.ref_yaw[0, first]
         rows = list(map(_INITIAL, self._runs.initial))
-        for r in range(n_runs) if any(row != _AT_REST for row in rows) else ():
+        for r in range(n_runs) if rows.count(_AT_REST) < n_runs else ():
             position, velocity, attitude, rates = rows[r]
             if position is not None:
                 state[r, 0:3] = position
@@ -532,8 +537,8 @@ class BatchSimulation:
 
     def _metric_plan(self) -> online.MetricPlan:
         specs = self._runs.metrics
-        window = _per_lane([m.ss_window for m in specs], self.run_of_lane)
-        band = _per_lane([m.settling_band for m in specs], self.run_of_lane)
+        window = _per_lane(list(map(_SS_WINDOW, specs)), self.run_of_lane)
+        band = _per_lane(list(map(_SETTLING_BAND, specs)), self.run_of_lane)
         duration = self.scenarios[0].duration
         segments = [trajectory.step_segments(duration) for trajectory in self.trajectories]
         # without a ground, the metrics' plane is z = 0
