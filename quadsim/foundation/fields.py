@@ -174,6 +174,9 @@ Position2 = tuple[Coordinate, Coordinate]
 Position3 = tuple[Coordinate, Coordinate, Coordinate]
 Velocity3 = tuple[Speed, Speed, Speed]
 Rates3 = tuple[Rate, Rate, Rate]
+#: 3-vectors of non-negative or positive numbers; a scalar means the same value on all three
+#: axes. A field's default may be one number (validated, so broadcast, like a value given);
+#: type checkers see the tuple only, hence the ``type: ignore[assignment]`` of such defaults.
 NonNegative3 = Annotated[
     tuple[
         Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]

@@ -186,14 +186,14 @@ def load_baseline(path: str | Path) -> Baseline:
         if not isinstance(spec, dict) or set(spec) - {"abs", "rel"}:
             problems.append(FieldProblem(where, "must be {abs: ..., rel: ...}", "abs, rel"))
             continue
-        values = {}
+        bounds: dict[str, float] = {}
         for k in ("abs", "rel"):
             v = spec.get(k, getattr(Tolerance(), k))
             if isinstance(v, bool) or not isinstance(v, int | float) or not v >= 0:
                 problems.append(FieldProblem(f"{where}.{k}", f"is {v!r}", "a number >= 0"))
                 v = 0.0
-            values[k] = float(v)
-        tolerances[name] = Tolerance(**values)
+            bounds[k] = float(v)
+        tolerances[name] = Tolerance(**bounds)
     rules: list[Rule] = []
     raw_rules = data.get("rules", [])
     if not isinstance(raw_rules, list):

@@ -145,8 +145,9 @@ def parse_rule(text: str, source: str = "rule") -> Rule:
     if token is None or token[0] != "cmp":
         parser.fail("needs one comparison (<, <=, >, >=, ==) between two expressions")
     right = parser.expression()
-    if parser.peek() is not None:
-        parser.fail(f"unexpected {parser.peek()[1]!r} after the right-hand side")
+    extra = parser.peek()
+    if extra is not None:
+        parser.fail(f"unexpected {extra[1]!r} after the right-hand side")
     parser.check_depth(left, right)
     rule = Rule(text=text.strip(), left=left, comparison=token[1], right=right, scope=scope)
     if not rule.refs:

@@ -8,7 +8,8 @@ from pydantic import BeforeValidator, Field
 
 from ..foundation.fields import NonNegative3, StrictModel, Vector3, _broadcast3
 
-#: A signed 3-vector; a scalar means the same value on all three axes.
+#: A signed 3-vector; a scalar means the same value on all three axes (a default too: see
+#: :data:`quadsim.foundation.fields.NonNegative3` for its ``type: ignore[assignment]``).
 Signed3 = Annotated[Vector3, BeforeValidator(_broadcast3)]
 
 
@@ -30,21 +31,35 @@ class RotorSpec(StrictModel):
 class SensorNoiseSpec(StrictModel):
     """Standard deviations of white Gaussian measurement noise, per sample and axis."""
 
-    position: NonNegative3 = Field(0.0, description="x, y, z [m], >= 0; scalar = all axes")
-    velocity: NonNegative3 = Field(0.0, description="vx, vy, vz [m/s], >= 0; scalar = all axes")
-    attitude: NonNegative3 = Field(
+    position: NonNegative3 = Field(  # type: ignore[assignment]  # a number, broadcast
+        0.0, description="x, y, z [m], >= 0; scalar = all axes"
+    )
+    velocity: NonNegative3 = Field(  # type: ignore[assignment]  # a number, broadcast
+        0.0, description="vx, vy, vz [m/s], >= 0; scalar = all axes"
+    )
+    attitude: NonNegative3 = Field(  # type: ignore[assignment]  # a number, broadcast
         0.0, description="roll, pitch, yaw [rad], >= 0; scalar = all axes"
     )
-    rates: NonNegative3 = Field(0.0, description="p, q, r [rad/s], >= 0; scalar = all axes")
+    rates: NonNegative3 = Field(  # type: ignore[assignment]  # a number, broadcast
+        0.0, description="p, q, r [rad/s], >= 0; scalar = all axes"
+    )
 
 
 class SensorBiasSpec(StrictModel):
     """Constant measurement biases, per axis."""
 
-    position: Signed3 = Field(0.0, description="x, y, z [m]; scalar = all axes")
-    velocity: Signed3 = Field(0.0, description="vx, vy, vz [m/s]; scalar = all axes")
-    attitude: Signed3 = Field(0.0, description="roll, pitch, yaw [rad]; scalar = all axes")
-    rates: Signed3 = Field(0.0, description="p, q, r [rad/s]; scalar = all axes")
+    position: Signed3 = Field(  # type: ignore[assignment]  # a number, broadcast
+        0.0, description="x, y, z [m]; scalar = all axes"
+    )
+    velocity: Signed3 = Field(  # type: ignore[assignment]  # a number, broadcast
+        0.0, description="vx, vy, vz [m/s]; scalar = all axes"
+    )
+    attitude: Signed3 = Field(  # type: ignore[assignment]  # a number, broadcast
+        0.0, description="roll, pitch, yaw [rad]; scalar = all axes"
+    )
+    rates: Signed3 = Field(  # type: ignore[assignment]  # a number, broadcast
+        0.0, description="p, q, r [rad/s]; scalar = all axes"
+    )
 
 
 class SensorSpec(StrictModel):

@@ -191,9 +191,9 @@ def _tagged_members(annotation: Any, discriminator: Any = None) -> dict[Any, typ
     if typing.get_origin(annotation) is typing.Annotated:
         inner, *metadata = typing.get_args(annotation)
         for meta in metadata:
-            found = getattr(meta, "discriminator", None)
-            if found is not None:
-                discriminator = found
+            given = getattr(meta, "discriminator", None)
+            if given is not None:
+                discriminator = given
         return _tagged_members(inner, discriminator)
     if typing.get_origin(annotation) not in (typing.Union, types.UnionType):
         return {}
@@ -236,7 +236,9 @@ def _trace(model: type[BaseModel], loc: tuple[Any, ...]) -> list[_Step]:
     current: list[tuple[Any, Any]] = [(model, None)]
     steps = []
     for part in loc:
-        kind, fields, nxt = None, [], []
+        kind: str | None = None
+        fields: list[tuple[type[BaseModel], str]] = []
+        nxt: list[tuple[Any, Any]] = []
         for annotation, discriminator in current:
             members = _tagged_members(annotation, discriminator)
             if members:

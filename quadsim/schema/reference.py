@@ -33,8 +33,8 @@ def _type_name(annotation: Any) -> str:
     if origin is typing.Literal:
         return " | ".join(repr(a) for a in typing.get_args(annotation))
     if origin in (list, tuple):
-        args = typing.get_args(annotation)
-        inner = ", ".join(_type_name(a) for a in args if a is not Ellipsis)
+        items = typing.get_args(annotation)
+        inner = ", ".join(_type_name(a) for a in items if a is not Ellipsis)
         return f"{origin.__name__}[{inner}]"
     if isinstance(annotation, type):
         if issubclass(annotation, BaseModel):

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import types
 import weakref
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, cast, get_args
 
 from pydantic import (
     BeforeValidator,
@@ -36,6 +37,9 @@ from .controllers import ControllerSpec
 from .hardware import RotorSpec, SensorSpec
 from .trajectory import HoverSpec, SquareSpec, TrajectorySpec
 from .vehicle import PlantSpec, VehicleSpec
+
+if TYPE_CHECKING:
+    from typing_extensions import TypeForm
 
 MAX_STEPS = 10_000_000
 #: Shortest sample time [s] (1 MHz). Delays, transitions and holds are checked against dt,
@@ -214,7 +218,9 @@ class InitialStateSpec(StrictModel):
     )
 
 
-SIGNAL_GROUPS = ("state", "reference", "error", "input", "wind", "diagnostics")
+#: A signal group of ``timeseries.parquet``.
+SignalGroup = Literal["state", "reference", "error", "input", "wind", "diagnostics"]
+SIGNAL_GROUPS: tuple[SignalGroup, ...] = get_args(SignalGroup)
 
 
 class OutputSpec(StrictModel):
@@ -230,7 +236,7 @@ class OutputSpec(StrictModel):
             "over the n steps each kept one stands for"
         ),
     )
-    signals: list[Literal["state", "reference", "error", "input", "wind", "diagnostics"]] = Field(
+    signals: list[SignalGroup] = Field(
         # a factory: pydantic deep-copies a mutable default for every scenario
         default_factory=lambda: list(SIGNAL_GROUPS),
         description=f"signal groups to write, any of {list(SIGNAL_GROUPS)}",
@@ -543,7 +549,7 @@ class Scenario(StrictModel):
         snapshot = TreeSnapshot.take(self)
         token = "" if snapshot is not None else self.model_dump_json(by_alias=True)
         key = id(self)
-        owner = weakref.ref(self, lambda _, key=key: _forget(key, owner))
+        owner: weakref.ref[Scenario] = weakref.ref(self, lambda _: _forget(key, owner))
         _FINGERPRINTS[key] = (owner, snapshot, token, value)
         return value
 
@@ -556,10 +562,10 @@ class Scenario(StrictModel):
 
 #: Remembered fingerprints by scenario id: (weak reference, snapshot, JSON token, value). Kept
 #: outside the model: pydantic would initialise private attributes for every scenario made.
-_FINGERPRINTS: dict[int, tuple] = {}
+_FINGERPRINTS: dict[int, tuple[weakref.ref[Scenario], TreeSnapshot | None, str, str]] = {}
 
 
-def _forget(key: int, owner: weakref.ref) -> None:
+def _forget(key: int, owner: weakref.ref[Scenario]) -> None:
     """Drop a dead scenario's fingerprint (unless its id went to a newer one already)."""
     remembered = _FINGERPRINTS.get(key)
     if remembered is not None and remembered[0] is owner:
@@ -619,7 +625,9 @@ def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, An
 def _rebuild_controller_union() -> None:
     # A controller type registered after this module was imported (in-process registration,
     # e.g. a notebook or a test) joins the union the scenario validates against.
-    Scenario.model_fields["controllers"].annotation = list[spec_union()]
+    # list[the union]: a type built at run time, which type checkers cannot follow.
+    union = types.GenericAlias(list, (spec_union(),))
+    Scenario.model_fields["controllers"].annotation = cast("TypeForm[Any]", union)
     Scenario.model_rebuild(force=True)
 
 

@@ -144,8 +144,9 @@ def _is_model(annotation: Any) -> bool:
 def _tag(model: type[BaseModel]) -> tuple[str, Any] | None:
     """The field (by its key in the data) and value that tag ``model`` in a union."""
     for name, info in model.model_fields.items():
-        if typing.get_origin(info.annotation) is Literal and len(info.annotation.__args__) == 1:
-            return info.alias or name, info.annotation.__args__[0]
+        values = typing.get_args(info.annotation)
+        if typing.get_origin(info.annotation) is Literal and len(values) == 1:
+            return info.alias or name, values[0]
     return None
 
 
@@ -258,13 +259,13 @@ def _template(key: str, annotation: Any) -> str:
     models = [m for m in members if _is_model(m)]
     if not models:
         return _placeholder(key, annotation)
-    model, tag = models[0], _tag(models[0])
+    model = models[0]
     # The tag of a union member first: it says which member the placeholders belong to.
-    tagged = tag is not None and len(models) > 1
-    parts = [f"{tag[0]}: {tag[1]}"] if tagged else []  # type: ignore[index]
+    tag = _tag(model) if len(models) > 1 else None
+    parts = [f"{tag[0]}: {tag[1]}"] if tag is not None else []
     for name, info in model.model_fields.items():
         field_key = info.alias or name
-        if info.is_required() and not (tagged and field_key == tag[0]):  # type: ignore[index]
+        if info.is_required() and not (tag is not None and field_key == tag[0]):
             parts.append(f"{field_key}: {_placeholder(field_key, info.annotation)}")
     return "{" + ", ".join(parts) + "}"
 
@@ -330,8 +331,9 @@ def _elsewhere(annotation: Any, part: str | int) -> str:
             others.append(str(tag[1]))
     if not others:
         return ""
-    key = _tag(next(m for m in _members(annotation) if _is_model(m)))[0]  # type: ignore[index]
-    return f"; it is a field of {key} {', '.join(others)}"
+    tag = _tag(next(m for m in _members(annotation) if _is_model(m)))
+    assert tag is not None  # members above carry a tag, so the union is tagged: all of them do
+    return f"; it is a field of {tag[0]} {', '.join(others)}"
 
 
 def _no_field(name: str, where: str, part: str | int, annotation: Any, node: dict) -> TargetError:
@@ -495,7 +497,7 @@ def _unit_at(model: BaseModel, address: Address) -> str | None:
     return unit
 
 
-def target_unit(name: str, scenario: BaseModel) -> str | None:
+def target_unit(name: str, scenario: Scenario) -> str | None:
     """The unit of parameter ``name`` of ``scenario``, as its schema field declares it.
 
     Parameters

@@ -210,7 +210,10 @@ class CircleSpec(_Spec):
         return self
 
     def build(self) -> Trajectory:
-        period = self.period if self.period is not None else 2.0 * math.pi / self.angular_speed
+        period = self.period
+        if period is None:
+            assert self.angular_speed is not None  # _one_speed: exactly one of the two is given
+            period = 2.0 * math.pi / self.angular_speed
         return Circle(
             radius=self.radius,
             period=period,

@@ -30,10 +30,10 @@ class VehicleSpec(StrictModel):
         description="principal moments of inertia Ix, Iy, Iz [kg m^2], in [1e-9, 1e5] (a 1 g "
         "vehicle of 1 mm size to a 1 t one of 10 m)"
     )
-    drag: NonNegative3 = Field(
+    drag: NonNegative3 = Field(  # type: ignore[assignment]  # a number, broadcast
         0.0, description="linear translational drag Kt per axis [N s/m], >= 0; scalar = all axes"
     )
-    rot_drag: NonNegative3 = Field(
+    rot_drag: NonNegative3 = Field(  # type: ignore[assignment]  # a number, broadcast
         0.0, description="rotational drag Kr per body axis [N m s/rad], >= 0; scalar = all axes"
     )
     rotor_inertia: float = Field(0.0, ge=0, description="rotor inertia Jr [kg m^2], >= 0")

@@ -49,6 +49,7 @@ from ..fractional import make_online_operator
 from ..plant.integrators import RK4
 from ..plant.model import PHI, THETA, VehicleParams
 from ..plant.sensors import STATE_GROUPS, SensorNoise, sensor_seed_sequence
+from ..plant.trajectories import Trajectory
 from ..plant.wind import scenario_wind_series
 from ..schema import PlantSpec, Scenario, VehicleSpec
 from ..schema.scenario import SinusoidDisturbance, StepDisturbance
@@ -161,8 +162,10 @@ _NO_DEVIATION = (None,) * len(PlantSpec.model_fields)
 
 
 #: Columns of each vehicle parameter in a flat row (mass, inertia, drag, rot_drag, Jr, g).
-_PARAM_COLUMNS = {"mass": 0, "inertia": slice(1, 4), "drag": slice(4, 7),
-                  "rot_drag": slice(7, 10), "rotor_inertia": 10, "gravity": 11}  # fmt: skip
+_PARAM_COLUMNS: dict[str, int | slice] = {
+    "mass": 0, "inertia": slice(1, 4), "drag": slice(4, 7),
+    "rot_drag": slice(7, 10), "rotor_inertia": 10, "gravity": 11,
+}  # fmt: skip
 
 
 def _parameters(flat: np.ndarray) -> VehicleParams:
@@ -366,7 +369,7 @@ class BatchSimulation:
     def _build_references(self, keys: list) -> None:
         index: dict = {}
         traj_of_run = []
-        self.trajectories = []
+        self.trajectories: list[Trajectory] = []
         for trajectory, key in zip(self._runs.trajectory, keys, strict=True):
             if key not in index:
                 index[key] = len(self.trajectories)
@@ -627,8 +630,8 @@ class BatchSimulation:
                 driver.GroupRun(loop.compiled_loop(cls), group, operators, banks, len(slots))
             )
 
-        chunks = {op.chunk_length for _, _, _, _, ops in self._groups for op in ops}
-        chunks.discard(None)
+        lengths = (op.chunk_length for _, _, _, _, ops in self._groups for op in ops)
+        chunks = {c for c in lengths if c is not None}
         chunk = min(chunks) if chunks else 512
         if any(c % chunk for c in chunks):
             raise RuntimeError("fractional operators of one batch must share near_field")
@@ -641,12 +644,14 @@ class BatchSimulation:
         shared = (grid, self._refs(), self._plant(), self._exo(n_samples), self.hardware,
                   buffers, metrics, status)  # fmt: skip
         noise = self._sensor_noise
+        before_chunk: Callable[[int, int], loop.Hardware] | None = None
+        if noise is not None:
 
-        def before_chunk(k0: int, k1: int) -> loop.Hardware:
-            return self.hardware._replace(sensor_normals=noise.block(k1 - k0))
+            def with_noise(k0: int, k1: int) -> loop.Hardware:
+                return self.hardware._replace(sensor_normals=noise.block(k1 - k0))
 
-        driver.run_chunks(runs, n_samples, chunk, shared,
-                        before_chunk if noise is not None else None, progress)  # fmt: skip
+            before_chunk = with_noise
+        driver.run_chunks(runs, n_samples, chunk, shared, before_chunk, progress)
         diverged_at = status.diverged_at
         kept.mask_after_divergence(buffers, diverged_at, n_samples)
         return RunOutput(plan, acc, seg, diverged_at, buffers if with_series.any() else None)

@@ -14,8 +14,8 @@ from __future__ import annotations
 import os
 import sys
 import threading
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor, wait
+from collections.abc import Callable, Collection
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from typing import Any, NamedTuple
 
 from .loop import Group, Hardware, make_scratch
@@ -125,7 +125,7 @@ def run_chunks(
     n_samples: int,
     chunk: int,
     shared: tuple,
-    before_chunk: Callable[[int, int], tuple] | None = None,
+    before_chunk: Callable[[int, int], Hardware] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> None:
     """Run every group over samples 0 <= k < n_samples, a chunk at a time.
@@ -204,17 +204,17 @@ class _ChunkInputs:
 
     def __init__(
         self,
-        before_chunk: Callable[[int, int], tuple] | None,
-        hardware: tuple,
+        before_chunk: Callable[[int, int], Hardware] | None,
+        hardware: Hardware,
         bounds: list[tuple[int, int]],
     ):
         self._before_chunk = before_chunk
         self._hardware = hardware
         self._bounds = bounds  # (k0, k1) of each chunk
-        self._drawn: list[tuple] = []
+        self._drawn: list[Hardware] = []
         self._lock = threading.Lock()
 
-    def get(self, index: int) -> tuple:
+    def get(self, index: int) -> Hardware:
         if self._before_chunk is None:
             return self._hardware
         with self._lock:
@@ -228,7 +228,7 @@ def _run_groups_concurrently(
     n_samples: int,
     chunk: int,
     shared: tuple,
-    before_chunk: Callable[[int, int], tuple] | None,
+    before_chunk: Callable[[int, int], Hardware] | None,
     progress: Callable[[int, int], None] | None,
 ) -> None:
     """:func:`run_chunks` for batches with too few lanes to split: each thread takes whole
@@ -267,7 +267,7 @@ def _run_groups_concurrently(
     report_every = max(1, n_steps // 200)
     reported = -1
     try:
-        pending = futures
+        pending: Collection[Future[None]] = futures
         while pending:
             _, pending = wait(pending, timeout=0.02)
             step = min(min(done), n_samples) - 1

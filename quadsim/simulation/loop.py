@@ -54,6 +54,7 @@ from ..controllers.base import (
     N_WORK,
     STANDARD_DIAGNOSTICS,
     TIME,
+    Controller,
     attitude_command,
     cascade_signals,
     filter_update,
@@ -519,7 +520,7 @@ _loops: dict[str, Any] = {}
 _OWN_DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
 
 
-def _source_key(controller: type) -> str:
+def _source_key(controller: type[Controller]) -> str:
     """Hash of the code a controller's compiled loop is made of.
 
     numba checks a cached function only against its own file; the loop's code also comes
@@ -537,7 +538,7 @@ def _source_key(controller: type) -> str:
     return source_digest(packages, extra)[:12]
 
 
-def compiled_loop(controller: type) -> Any:
+def compiled_loop(controller: type[Controller]) -> Any:
     """The compiled loop of one controller type (built and compiled once per process).
 
     Parameters

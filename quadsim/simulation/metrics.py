@@ -212,11 +212,11 @@ def metric_unit(column: str) -> str:
         return "s"
     if column == "z_min":
         return "m"
-    for name, unit in _INPUT_UNITS.items():
+    for name, input_unit in _INPUT_UNITS.items():
         if column == f"{name}_effort":
-            return f"{unit}^2 s"
+            return f"{input_unit}^2 s"
         if column == f"{name}_chattering":
-            return f"{unit}/s"
+            return f"{input_unit}/s"
     signal, _, metric = column.partition("_")
     unit = _SIGNAL_UNITS.get(signal)
     if unit is None:

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import NamedTuple, Protocol, cast
 
 import numpy as np
 
@@ -186,16 +186,24 @@ def window_start(
     return np.searchsorted(t, level, side="left").astype(np.int64)
 
 
+class _AxisStep(StepLike, Protocol):
+    """A step segment that names its axis (0, 1, 2: x, y, z), as ``StepSegment`` does."""
+
+    @property
+    def axis(self) -> int: ...
+
+
 def used_segments(
     t: np.ndarray, segments: Sequence[StepLike], axis: int | None, tol: float | None = None
 ) -> list[tuple]:
     """The segments of ``axis`` (None: all of them) that the step metrics use, as
     (first sample, last sample, t_start, t_end, initial, final, rise): those with a nonzero
-    step and at least two samples; ``rise`` marks the first of them (the rise time's)."""
+    step and at least two samples; ``rise`` marks the first of them (the rise time's).
+    Given an ``axis``, the segments name theirs (:func:`metric_plan` with ``by_axis``)."""
     tol = time_tolerance(t) if tol is None else tol
     out: list[tuple] = []
     for segment in segments:
-        if axis is not None and segment.axis != axis:
+        if axis is not None and cast(_AxisStep, segment).axis != axis:
             continue
         step = float(segment.final) - float(segment.initial)
         t_start, t_end = float(segment.t_start), float(segment.t_end)

@@ -157,7 +157,7 @@ def allocate_series(
     )
 
 
-def lane_columns(series: Series, lane: int, n_samples: int) -> slice:
+def lane_columns(series: Series, lane: int | np.integer, n_samples: int) -> slice:
     """The columns of ``lane`` in the series arrays."""
     start = int(series.offset[lane])
     return slice(start, start + kept_samples(n_samples, int(series.every[lane])))
