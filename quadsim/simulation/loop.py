@@ -213,12 +213,26 @@ class Scratch(NamedTuple):
 SCRATCH_SIZE = 12 * 4 + 4 * 7 + N_SIGNALS + N_WORK + 3 * 3 + 64
 
 
+#: Floats kept free before and after each scratch array: 128 bytes, two cache lines (a line and
+#: the neighbour the hardware prefetches with it).
+SCRATCH_PAD = 16
+
+
+def _padded(*shape: int) -> np.ndarray:
+    """Zeros of ``shape``, alone on their cache lines: the threads' scratch arrays are small
+    and allocated together, and two that shared a line would make the threads that write
+    them every step wait on each other (false sharing)."""
+    size = math.prod(shape)
+    base = np.zeros(size + 2 * SCRATCH_PAD)
+    return base[SCRATCH_PAD : SCRATCH_PAD + size].reshape(shape)
+
+
 def make_scratch(n_stages: int, chunk: int, n_diag: int) -> Scratch:
     """Scratch for a loop call over ``chunk`` samples with ``n_diag`` law diagnostics."""
     return Scratch(
-        np.zeros(SCRATCH_SIZE + n_diag),
-        np.zeros((n_stages, 12)),
-        np.zeros((chunk, chunk_width(n_diag))),
+        _padded(SCRATCH_SIZE + n_diag),
+        _padded(n_stages, 12),
+        _padded(chunk, chunk_width(n_diag)),
     )
 
 
