@@ -84,12 +84,15 @@ class TreeSnapshot:
     over the tree's few lists and dicts, not a serialisation of the tree.
     """
 
-    __slots__ = ("_count", "_owner", "_held")
+    __slots__ = ("_count", "_owner", "_held", "_empty")
 
     def __init__(self, root: CountedModel, containers: list) -> None:
         self._count = _assignments[0]
         self._owner = weakref.ref(root)
-        self._held = tuple((c, _contents(c)) for c in containers)
+        held = [(c, _contents(c)) for c in containers]
+        self._held = tuple((c, h) for c, h in held if h)
+        #: the containers that were empty: unchanged while they still are
+        self._empty = tuple(c for c, h in held if not h)
 
     @classmethod
     def take(cls, root: CountedModel) -> TreeSnapshot | None:
@@ -120,13 +123,10 @@ class TreeSnapshot:
 
     def current(self, root: CountedModel) -> bool:
         """Whether ``root`` is the model snapshotted and nothing in its tree changed since."""
-        if self._count != _assignments[0] or self._owner() is not root:
+        if self._count != _assignments[0] or self._owner() is not root or any(self._empty):
             return False
         for container, held in self._held:
-            if held:
-                if _contents(container) != held:
-                    return False
-            elif container:  # an empty list or dict that has been filled
+            if _contents(container) != held:
                 return False
         return True
 
