@@ -134,29 +134,20 @@ def _run_parameters(vehicles: list, plants: list) -> tuple[VehicleParams, Vehicl
     rows = np.array([(m, *i, *d, *k, j, g) for m, i, d, k, j, g in index], dtype=float)
     design = rows[list(map(index.__getitem__, read))]
     plant = design.copy()
-    deviations = list(map(_DEVIATIONS, plants))
-    deviating = [r for r, row in enumerate(deviations) if row != _NO_DEVIATION]
-    # PlantSpec.updates, a field at a time: `q` replaces the design's q, `q_scale` scales it
-    # (never both: the schema refuses that)
-    columns = zip(*deviations, strict=True) if deviating else ()
-    for name, column in zip(PlantSpec.model_fields, columns, strict=bool(deviating)):
-        runs = [r for r in deviating if column[r] is not None]
-        if not runs:
-            continue
-        values = np.array([column[r] for r in runs], dtype=float)
-        quantity = name.removesuffix("_scale")
-        where = _PARAM_COLUMNS[quantity]
-        if quantity == name:
-            plant[runs, where] = values
-        else:
-            plant[runs, where] = design[runs, where] * (
-                values if quantity == "mass" else values[:, None]
-            )
+    changed: dict[str, tuple[list, list]] = {}
+    deviating = [r for r, row in enumerate(map(_DEVIATIONS, plants)) if row != _NO_DEVIATION]
+    for run in deviating:
+        for name, value in plants[run].updates(vehicles[run]).items():
+            runs, values = changed.setdefault(name, ([], []))
+            runs.append(run)
+            values.append(value)
+    for name, (runs, values) in changed.items():
+        plant[runs, _PARAM_COLUMNS[name]] = values
     return _parameters(design), _parameters(plant)
 
 
-#: Every field of a plant spec (:meth:`quadsim.schema.PlantSpec.updates`), and their values
-#: when the plant is the design model.
+#: Every field of a plant spec that may change the design model, and their values when none
+#: does (:meth:`quadsim.schema.PlantSpec.updates`).
 _DEVIATIONS = operator.attrgetter(*PlantSpec.model_fields)
 _NO_DEVIATION = (None,) * len(PlantSpec.model_fields)
 
@@ -413,8 +404,9 @@ class BatchSimulation:
         groups: dict[str, list[int]] = {}
         if types.count(types[0]) == len(types):  # one type: the usual sweep
             groups[types[0]] = list(range(len(types)))
-        for i, type_name in enumerate(types) if len(groups) == 0 else ():
-            groups.setdefault(type_name, []).append(i)
+        else:
+            for i, type_name in enumerate(types):
+                groups.setdefault(type_name, []).append(i)
         fractional = self.scenarios[0].fractional
         self.controllers: list[tuple[type, np.ndarray]] = []
         self._groups = []

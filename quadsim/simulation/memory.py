@@ -26,7 +26,6 @@ import os
 from collections import Counter
 from collections.abc import Sequence
 from functools import lru_cache
-from itertools import repeat
 from typing import Any, Literal
 
 from ..controllers import registry
@@ -148,20 +147,17 @@ class BatchBytes:
         )
         options = fractional.options
         # the runs of a batch mostly share this: their lanes' cost is computed once
+        lanes_key = _lanes_key(controllers, rotors, sensors, output)
         run = (
-            tuple(map(_TYPE, controllers)),
+            lanes_key,
             duration,
             dt,
             fractional.method,
-            rotors.enabled,
-            sensors is None,
-            output.timeseries,
-            output.decimation,
             tuple(sorted(options.items())) if options else (),
         )
         lanes = self._lanes.get(run)
         if lanes is None:
-            lanes = self._lanes[run] = _run_lanes_bytes(scenario, run[0], self.every)
+            lanes = self._lanes[run] = _run_lanes_bytes(scenario, lanes_key[0], self.every)
         if trajectory_key is None:
             trajectory_key = trajectory_json(scenario.trajectory)
         shared = 0
@@ -196,6 +192,13 @@ def _wind_bytes(samples: int) -> int:
     return 8 * 3 * samples
 
 
+def _lanes_key(controllers: Sequence[Any], rotors: Any, sensors: Any, output: Any) -> tuple:
+    """What decides the cost of a run's lanes, beside the time grid and fractional method:
+    its controller types first, then whether it has rotors and sensors and its series."""
+    types = tuple(map(_TYPE, controllers))
+    return types, rotors.enabled, sensors is None, output.timeseries, output.decimation
+
+
 def _windy(wind: Any) -> bool:
     """Whether a wind spec makes a history (turbulence or gusts), not a constant."""
     return wind.turbulence is not None or bool(wind.gusts)
@@ -212,18 +215,9 @@ def batch_runs_bytes(
 ) -> int:
     """:func:`batch_bytes` of one batch's runs (one time grid and fractional method, each
     keeping its own time series) from the fields the batch has read already, one list per
-    field in run order: the runs are grouped by what decides their lanes' cost and each
-    group is costed once, with no Python call per run."""
-    keys = list(
-        zip(
-            [tuple(map(_TYPE, c)) for c in controllers],
-            map(_ENABLED, rotors),
-            map(operator.is_not, sensors, repeat(None)),
-            map(_TIMESERIES, outputs),
-            map(_DECIMATION, outputs),
-            strict=True,
-        )
-    )
+    field in run order: the runs are grouped by what decides their lanes' cost (the key
+    :meth:`BatchBytes.cost` uses) and each group is costed once."""
+    keys = list(map(_lanes_key, controllers, rotors, sensors, outputs))
     backwards = range(len(keys) - 1, -1, -1)
     first = dict(zip(reversed(keys), backwards, strict=True))  # each key's first run
     total = sum(
@@ -234,11 +228,6 @@ def batch_runs_bytes(
     total += len(set(trajectory_keys)) * _reference_bytes(samples)
     total += sum(map(_windy, winds)) * _wind_bytes(samples)
     return total
-
-
-_ENABLED = operator.attrgetter("enabled")
-_TIMESERIES = operator.attrgetter("timeseries")
-_DECIMATION = operator.attrgetter("decimation")
 
 
 def trajectory_json(trajectory: Any) -> bytes:
