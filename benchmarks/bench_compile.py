@@ -250,7 +250,7 @@ def passes(scratch: Path) -> list[dict]:
 #: Decorators the ``inlining`` part rewrites: the shared helpers every loop inlines, and the
 #: fractional step each operator of a law inlines.
 HELPERS = {
-    "plant/model.py": ("plant_derivative",),
+    "plant/model.py": ("attitude_trig", "plant_derivative_trig"),
     "plant/integrators.py": ("stage_state", "combine"),
     "plant/rotors.py": ("mix_one", "rotor_command", "rotor_speed_at"),
     "plant/sensors.py": ("sensor_measure",),

@@ -436,18 +436,19 @@ def rotational_drift(signals, ix, iy, iz, axis):
 
 @jit(inline="always")
 def cascade_signals(
-    y, ref_pos, ref_vel, ref_acc, ref_yaw, ref_yaw_rate, ref_yaw_acc, k, tr, cp, cs, sig
+    y, trig, ref_pos, ref_vel, ref_acc, ref_yaw, ref_yaw_rate, ref_yaw_acc, k, tr, cp, cs, sig
 ):
     """Fill the per-sample part of ``sig`` (errors, rates, desired accelerations, tilt, the
-    measured state) from the measurement ``y``, the reference (sample k of trajectory tr of
-    the time-major reference arrays) and the command filter.
+    measured state) from the measurement ``y`` and the sines and cosines of its Euler angles
+    ``trig`` (:func:`quadsim.plant.model.attitude_trig`), the reference (sample k of trajectory
+    tr of the time-major reference arrays) and the command filter.
 
     Returns whether the singularity guard is active (cos tilt floored).
     """
-    phi, theta, psi = y[6], y[7], y[8]
+    theta, psi = y[7], y[8]
     p, q, r = y[9], y[10], y[11]
-    s_phi, c_phi = math.sin(phi), math.cos(phi)
-    s_theta, c_theta = math.sin(theta), math.cos(theta)
+    s_phi, c_phi = trig[0], trig[1]
+    s_theta, c_theta = trig[2], trig[3]
     sig[SIN_PHI] = s_phi
     sig[COS_PHI] = c_phi
     sig[SIN_THETA] = s_theta
@@ -480,8 +481,10 @@ def cascade_signals(
 
 
 @jit(inline="always")
-def attitude_command(y, thrust_cmd, ref_pos, ref_vel, ref_acc, k, tr, cp, cs, sig):
-    """Position loop: the raw roll/pitch command (into ``cs[4:6]``) for this sample's thrust."""
+def attitude_command(y, trig, thrust_cmd, ref_pos, ref_vel, ref_acc, k, tr, cp, cs, sig):
+    """Position loop: the raw roll/pitch command (into ``cs[4:6]``) for this sample's thrust,
+    with ``trig`` the sines and cosines of the measured Euler angles (as for
+    :func:`cascade_signals`)."""
     m_hat = sig[MASS]
     ax = (
         ref_acc[k, tr, 0] + sig[DRAG] / m_hat * y[3]
@@ -495,7 +498,7 @@ def attitude_command(y, thrust_cmd, ref_pos, ref_vel, ref_acc, k, tr, cp, cs, si
     # inversion stays finite (the tilt clamp then bounds the command).
     floor = 1e-3 * m_hat * sig[GRAVITY]
     thrust = thrust_cmd if (thrust_cmd >= floor or thrust_cmd != thrust_cmd) else floor
-    c_psi, s_psi = math.cos(y[8]), math.sin(y[8])
+    c_psi, s_psi = trig[5], trig[4]
     scale = m_hat / thrust
     theta_cmd = scale * (ax * c_psi + ay * s_psi)
     phi_cmd = scale * (ax * s_psi - ay * c_psi)

@@ -139,6 +139,19 @@ class Exogenous:
 
 
 @jit(inline="always")
+def attitude_trig(y, out):
+    """Sines and cosines of the Euler angles of the 12-state ``y``, into ``out`` (6,):
+    sin phi, cos phi, sin theta, cos theta, sin psi, cos psi."""
+    # The angles are read before anything is written (``out`` could alias ``y``), so that the
+    # compiler sees one angle per sine-cosine pair and computes the two in one call (sincos).
+    phi, theta, psi = y[6], y[7], y[8]
+    s_phi, c_phi = math.sin(phi), math.cos(phi)
+    s_theta, c_theta = math.sin(theta), math.cos(theta)
+    s_psi, c_psi = math.sin(psi), math.cos(psi)
+    out[0], out[1], out[2], out[3], out[4], out[5] = s_phi, c_phi, s_theta, c_theta, s_psi, c_psi
+
+
+@jit(inline="always")
 def plant_derivative(y, u, m, inertia, drag, rot_drag, g, jr_omega, wind, force, torque, dx):
     """Time derivative of one vehicle's 12-state (the equations of this module's docstring).
 
@@ -163,11 +176,20 @@ def plant_derivative(y, u, m, inertia, drag, rot_drag, g, jr_omega, wind, force,
         Written with dy/dt.
     """
     phi, theta, psi = y[6], y[7], y[8]
+    plant_derivative_trig(
+        y, math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta), math.sin(psi),
+        math.cos(psi), u, m, inertia, drag, rot_drag, g, jr_omega, wind, force, torque, dx,
+    )  # fmt: skip
+
+
+@jit(inline="always")
+def plant_derivative_trig(y, s_phi, c_phi, s_theta, c_theta, s_psi, c_psi, u, m, inertia, drag,
+                          rot_drag, g, jr_omega, wind, force, torque, dx):  # fmt: skip
+    """:func:`plant_derivative` given the sines and cosines of ``y``'s Euler angles, for a
+    caller that has them already (:func:`attitude_trig`): the closed loop's first RK stage
+    starts from the state its cascade has just read."""
     p, q, r = y[9], y[10], y[11]
     ix, iy, iz = inertia[0], inertia[1], inertia[2]
-    s_phi, c_phi = math.sin(phi), math.cos(phi)
-    s_theta, c_theta = math.sin(theta), math.cos(theta)
-    s_psi, c_psi = math.sin(psi), math.cos(psi)
     dx[0] = y[3]
     dx[1] = y[4]
     dx[2] = y[5]

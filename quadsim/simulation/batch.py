@@ -46,7 +46,6 @@ from ..controllers.base import N_CASCADE_STATE, cascade_params
 from ..controllers.dry_run import ensure_checked
 from ..foundation.allocator import POOL, owner, paused_collector, tune_allocator
 from ..fractional import make_online_operator
-from ..plant.integrators import RK4
 from ..plant.model import PHI, THETA, VehicleParams
 from ..plant.sensors import STATE_GROUPS, SensorNoise, sensor_seed_sequence
 from ..plant.trajectories import Trajectory
@@ -627,11 +626,7 @@ class BatchSimulation:
         chunk = min(chunks) if chunks else 512
         if any(c % chunk for c in chunks):
             raise RuntimeError("fractional operators of one batch must share near_field")
-        rk = RK4()
-        grid = loop.Grid(self.dt, self.dt / self.substeps, self.substeps, self.n_steps,
-                         np.ascontiguousarray(rk.A, dtype=float),
-                         np.ascontiguousarray(rk.b, dtype=float),
-                         np.ascontiguousarray(rk.c, dtype=float))  # fmt: skip
+        grid = loop.Grid(self.dt, self.dt / self.substeps, self.substeps, self.n_steps)
         metrics = loop.Metrics(plan, acc, seg)
         shared = (grid, self._refs(), self._plant(), self._exo(n_samples), self.hardware,
                   buffers, metrics, status)  # fmt: skip

@@ -154,8 +154,7 @@ def run_chunks(
         return
     ranges = [lane_ranges(g.group.lanes.shape[0], n_threads) for g in groups]
     report_every = max(1, n_steps // 200)
-    n_stages = grid.b.shape[0]
-    scratch = [[make_scratch(n_stages, chunk, g.n_diag) for _ in range(n_threads)] for g in groups]
+    scratch = [[make_scratch(chunk, g.n_diag) for _ in range(n_threads)] for g in groups]
 
     def advance(part: int, k0: int, k1: int, hw: Hardware) -> None:
         due = []
@@ -241,7 +240,6 @@ def _run_groups_concurrently(
     """
     grid, refs, plant, exo, hardware, series, metrics, status = shared
     n_steps = n_samples - 1
-    n_stages = grid.b.shape[0]
     bounds = [(k0, min(n_samples, k0 + chunk)) for k0 in range(0, n_samples, chunk)]
     inputs = _ChunkInputs(before_chunk, hardware, bounds)
     done = [0] * len(groups)  # samples each group has finished
@@ -249,7 +247,7 @@ def _run_groups_concurrently(
 
     def drive(index: int) -> None:
         g = groups[index]
-        scratch = make_scratch(n_stages, chunk, g.n_diag)
+        scratch = make_scratch(chunk, g.n_diag)
         n_group = g.group.lanes.shape[0]
         for c, (k0, k1) in enumerate(bounds):
             if stop.is_set():

@@ -62,8 +62,8 @@ from ..controllers.base import (
 from ..controllers.compile_errors import compile_error, run_error
 from ..foundation.jit import GuardedDispatcher, bind_dispatchers, numba_module, source_digest
 from ..fractional.compiled import step4  # noqa: F401  (a global of the laws' compiled code)
-from ..plant.integrators import combine, stage_state
-from ..plant.model import ground_contact, plant_derivative
+from ..plant.integrators import RK4, combine, stage_state
+from ..plant.model import attitude_trig, ground_contact, plant_derivative_trig
 from ..plant.rotors import mix_one, rotor_command, rotor_speed_at
 from ..plant.sensors import sensor_measure
 from .online_metrics import accumulate
@@ -97,15 +97,12 @@ __all__ = [
 
 
 class Grid(NamedTuple):
-    """The time grid and the integrator: dt [s], RK step h = dt / substeps [s], the tableau."""
+    """The time grid: dt [s], RK step h = dt / substeps [s], substeps and steps per run."""
 
     dt: float
     h: float
     substeps: int
     n_steps: int
-    a: np.ndarray
-    b: np.ndarray
-    c: np.ndarray
 
 
 class Refs(NamedTuple):
@@ -209,8 +206,15 @@ class Scratch(NamedTuple):
     chunk_rec: np.ndarray
 
 
+#: The plant's integrator, classical RK4. Its tableau is a global of the loop, so numba
+#: compiles it as constants: the stage loops unroll and the zero coefficients drop out
+#: (measured 14 % less CPU per FBL vehicle-step than the same arithmetic with the tableau
+#: passed in as arrays; ``benchmarks/bench_loop_cpu.py``).
+RK_A, RK_B, RK_C = RK4.A, RK4.b, RK4.c
+N_STAGES = RK4.b.shape[0]
+
 #: Floats of :attr:`Scratch.flat`.
-SCRATCH_SIZE = 12 * 4 + 4 * 7 + N_SIGNALS + N_WORK + 3 * 3 + 64
+SCRATCH_SIZE = 12 * 4 + 4 * 7 + N_SIGNALS + N_WORK + 3 * 3 + 6 + 64
 
 
 #: Floats kept free before and after each scratch array: 128 bytes, two cache lines (a line and
@@ -227,11 +231,11 @@ def _padded(*shape: int) -> np.ndarray:
     return base[SCRATCH_PAD : SCRATCH_PAD + size].reshape(shape)
 
 
-def make_scratch(n_stages: int, chunk: int, n_diag: int) -> Scratch:
+def make_scratch(chunk: int, n_diag: int) -> Scratch:
     """Scratch for a loop call over ``chunk`` samples with ``n_diag`` law diagnostics."""
     return Scratch(
         _padded(SCRATCH_SIZE + n_diag),
-        _padded(n_stages, 12),
+        _padded(N_STAGES, 12),
         _padded(chunk, chunk_width(n_diag)),
     )
 
@@ -249,7 +253,6 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, series, metrics, st
     # Every field is unpacked once: reading an array out of a tuple inside the step loop
     # costs a reference count on an array all threads share (atomic, contended).
     n_steps, dt, h, substeps = grid.n_steps, grid.dt, grid.h, grid.substeps
-    rk_a, rk_b, rk_c = grid.a, grid.b, grid.c
     traj_of_lane, ref_pos, ref_vel, ref_acc = refs.traj_of_lane, refs.pos, refs.vel, refs.acc
     ref_yaw, ref_yaw_rate, ref_yaw_acc = refs.yaw, refs.yaw_rate, refs.yaw_acc
     wind, wind_series, use_series, run_of_lane = (
@@ -298,7 +301,7 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, series, metrics, st
         status.diverged_at,
         status.envelope,
     )
-    n_stages = rk_b.shape[0]
+    n_stages = N_STAGES
     n_dist = dist_values.shape[0]
     n_diag = diag_slot.shape[0]
     # Views of the scratch: one lane's working arrays.
@@ -310,6 +313,7 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, series, metrics, st
     work = flat[76 + N_SIGNALS : 76 + N_SIGNALS + N_WORK]
     at = 76 + N_SIGNALS + N_WORK
     w_l, f_l, t_l = flat[at : at + 3], flat[at + 3 : at + 6], flat[at + 6 : at + 9]
+    trig = flat[at + 9 : at + 15]
     diag = flat[SCRATCH_SIZE : SCRATCH_SIZE + n_diag]
     ks = scratch.ks
     # One lane's samples of this chunk, sample-major (quadsim.simulation.records columns).
@@ -354,11 +358,12 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, series, metrics, st
                 for i in range(12):
                     seen[i] = y[i]
             # --- cascade and law ---
-            guard = cascade_signals(seen, ref_pos, ref_vel, ref_acc, ref_yaw, ref_yaw_rate,
+            attitude_trig(seen, trig)
+            guard = cascade_signals(seen, trig, ref_pos, ref_vel, ref_acc, ref_yaw, ref_yaw_rate,
                                     ref_yaw_acc, k, tr, cp, cs, sig)  # fmt: skip
             sig[TIME] = k * dt
             controller_step(params, cstate, sig, ops, j, k, u, diag, work)  # noqa: F821
-            attitude_command(seen, u[0], ref_pos, ref_vel, ref_acc, k, tr, cp, cs, sig)
+            attitude_command(seen, trig, u[0], ref_pos, ref_vel, ref_acc, k, tr, cp, cs, sig)
             chunk_rec[row, PHI_D] = cs[0]
             chunk_rec[row, THETA_D] = cs[1]
             chunk_rec[row, GUARD] = 1.0 if guard else 0.0
@@ -428,9 +433,9 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, series, metrics, st
             t0 = k * dt
             for sub in range(substeps):
                 for s in range(n_stages):
-                    stage_state(y, ks, s, h, rk_a, ys)
+                    stage_state(y, ks, s, h, RK_A, ys)
                     if lagged:
-                        offset = ((t0 + sub * h) + rk_c[s] * h) - t0
+                        offset = ((t0 + sub * h) + RK_C[s] * h) - t0
                         rotor_speed_at(command, held, rate, offset, speed)
                         for i in range(4):
                             speed_sq[i] = speed[i] * speed[i]
@@ -442,9 +447,14 @@ def _advance(k0, k1, grid, refs, plant, exo, hw, group, ops, series, metrics, st
                     else:
                         for c in range(4):
                             u_stage[c] = u[c]
-                    plant_derivative(ys, u_stage, m_p, inertia_p, drag_p, kr_p, g_p,
-                                     jr * residual, w_l, f_l, t_l, ks[s])  # fmt: skip
-                combine(y, ks, h, rk_b, ys)
+                    # The first stage's state is y, whose angles the cascade has just read
+                    # unless a sensor stands between them.
+                    if sensor or sub > 0 or s > 0:
+                        attitude_trig(ys, trig)
+                    plant_derivative_trig(ys, trig[0], trig[1], trig[2], trig[3], trig[4],
+                                          trig[5], u_stage, m_p, inertia_p, drag_p, kr_p, g_p,
+                                          jr * residual, w_l, f_l, t_l, ks[s])  # fmt: skip
+                combine(y, ks, h, RK_B, ys)
                 for i in range(12):
                     y[i] = ys[i]
                 if ground == ground:
