@@ -36,13 +36,16 @@ import time
 from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
-from typing import Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 from ..foundation.errors import FieldProblem, ScenarioError
 from ..foundation.extras import require_extra
 from ..foundation.files import load_json_file
 from .run_options import SCHEDULER_TIMEOUT, executor_problems
 from .workers import tie_to_parent
+
+if TYPE_CHECKING:
+    from dask.typing import Key
 
 __all__ = [
     "DEFAULT_CONNECT_TIMEOUT",
@@ -174,7 +177,12 @@ class InProcess(Launcher):
 
     in_process = True
 
-    def results(self, fn, jobs, progress=None):
+    def results(
+        self,
+        fn: Callable[..., Any],
+        jobs: Mapping[K, tuple],
+        progress: Callable[[K], JobProgress | None] | None = None,
+    ) -> Iterator[tuple[K, Any]]:
         for key, args in jobs.items():
             report = progress(key) if progress is not None else None
             yield key, fn(*args, progress=report) if report is not None else fn(*args)
@@ -210,7 +218,12 @@ class ProcessPool(Launcher):
         )
         self._broken = False
 
-    def results(self, fn, jobs, progress=None):
+    def results(
+        self,
+        fn: Callable[..., Any],
+        jobs: Mapping[K, tuple],
+        progress: Callable[[K], JobProgress | None] | None = None,
+    ) -> Iterator[tuple[K, Any]]:
         pending: dict[Future, Any] = {self._pool.submit(fn, *args): k for k, args in jobs.items()}
         try:
             while pending:
@@ -370,10 +383,15 @@ class DaskCluster(Launcher):
     def description(self) -> dict[str, Any]:
         return {"executor": "dask", "scheduler": self._address, "workers": self.slots}
 
-    def results(self, fn, jobs, progress=None):
+    def results(
+        self,
+        fn: Callable[..., Any],
+        jobs: Mapping[K, tuple],
+        progress: Callable[[K], JobProgress | None] | None = None,
+    ) -> Iterator[tuple[K, Any]]:
         from distributed import as_completed
 
-        keys = {}
+        keys: dict[Key, K] = {}  # task key -> job key
         futures = []
         for key, args in jobs.items():
             # A task key names one result on the scheduler: every job gets a key of its own

@@ -300,8 +300,9 @@ def read_manifest(kind: JobKind, folder: Path) -> dict[str, Any] | None:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        problem = f"is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})"
-        raise damaged(problem) from None
+        raise damaged(
+            f"is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})"
+        ) from None
     if not text.strip():
         raise damaged("is empty")
     try:

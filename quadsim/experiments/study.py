@@ -453,8 +453,10 @@ def _compare(
 ) -> list[dict[str, Any]]:
     """The comparison rows of one controller: preset and tuned, on tuning and held-out members."""
     variants = {"preset": plan.controller}
+    tuned_values = ""  # the tuned row's parameter values (JSON); the preset row has none
     if result.best is not None:
         variants["tuned"] = result.best["controller"]
+        tuned_values = json.dumps(result.best["values"])
     table_plan = _table_plan(plan)
     rows = []
     for variant, controller in variants.items():
@@ -473,7 +475,7 @@ def _compare(
             values = score_summary(table_plan, summary, controller)["aggregates"]
             row.update({column: values[agg] for column, agg in TABLE})
             if variant == "tuned":
-                row["tuned"] = json.dumps(result.best["values"])
+                row["tuned"] = tuned_values
             rows.append(row)
     return rows
 

@@ -259,7 +259,7 @@ def _parameters(spec: SweepSpec, resolved: dict[str, Any]) -> list[Parameter]:
     return out
 
 
-def _draws(spec: SweepSpec, dists: list[Parameter]) -> np.ndarray:
+def _draws(spec: SweepSpec, names: Sequence[str]) -> np.ndarray:
     """Uniform numbers of shape (samples, n_dists): Monte Carlo or Latin hypercube.
 
     Each Monte Carlo parameter has its own named stream of the sweep seed, so its draws do
@@ -272,33 +272,33 @@ def _draws(spec: SweepSpec, dists: list[Parameter]) -> np.ndarray:
 
         rng = np.random.default_rng(stream_seed_sequence(spec.seed, "sweep.lhs"))
         try:
-            sampler = qmc.LatinHypercube(d=len(dists), rng=rng)
+            sampler = qmc.LatinHypercube(d=len(names), rng=rng)
         except TypeError:  # scipy < 1.15 calls it seed
-            sampler = qmc.LatinHypercube(d=len(dists), seed=rng)
+            sampler = qmc.LatinHypercube(d=len(names), seed=rng)
         return sampler.random(spec.samples)
     return np.column_stack(
         [
-            np.random.default_rng(stream_seed_sequence(spec.seed, f"sweep.draws.{p.name}")).random(
+            np.random.default_rng(stream_seed_sequence(spec.seed, f"sweep.draws.{name}")).random(
                 spec.samples
             )
-            for p in dists
+            for name in names
         ]
     )
 
 
 def _point_values(spec: SweepSpec, parameters: list[Parameter]) -> list[dict[str, Scalar]]:
-    lists = [p for p in parameters if not isinstance(p.values, Distribution)]
-    dists = [p for p in parameters if isinstance(p.values, Distribution)]
+    # Parameter name -> its value list, and name -> its distribution (names are unique).
+    lists = {p.name: p.values for p in parameters if not isinstance(p.values, Distribution)}
+    dists = {p.name: p.values for p in parameters if isinstance(p.values, Distribution)}
     if dists and spec.samples is None:
-        raise _param_error(
-            dists[0].name, f"{dists[0].values} is a distribution; give --samples N to draw from it"
-        )
+        name, dist = next(iter(dists.items()))
+        raise _param_error(name, f"{dist} is a distribution; give --samples N to draw from it")
     if spec.samples is not None and not dists:
         raise ScenarioError(
             "sweep", [FieldProblem("--samples", "no parameter is a distribution to draw from")]
         )
     if spec.mode == "zip" and lists:
-        lengths = {p.name: len(p.values) for p in lists}  # type: ignore[arg-type]
+        lengths = {name: len(values) for name, values in lists.items()}
         if len(set(lengths.values())) > 1:
             text = ", ".join(f"{n}: {k}" for n, k in lengths.items())
             raise ScenarioError(
@@ -320,21 +320,23 @@ def _point_values(spec: SweepSpec, parameters: list[Parameter]) -> list[dict[str
                     )
                 ],
             )
-        combos = list(zip(*(p.values for p in lists), strict=True))  # type: ignore[misc]
+        combos = list(zip(*lists.values(), strict=True))
     else:
-        combos = list(itertools.product(*(p.values for p in lists)))  # type: ignore[misc]
-    grid = [dict(zip((p.name for p in lists), combo, strict=True)) for combo in combos]
+        combos = list(itertools.product(*lists.values()))
+    grid = [dict(zip(lists, combo, strict=True)) for combo in combos]
     if not dists:
         return grid
-    u = _draws(spec, dists)
-    draws = np.column_stack([p.values.transform(u[:, j]) for j, p in enumerate(dists)])  # type: ignore[union-attr]
+    u = _draws(spec, list(dists))
+    draws = np.column_stack([dist.transform(u[:, j]) for j, dist in enumerate(dists.values())])
     if spec.mode == "zip" and lists:
         return [
-            {**g, **{p.name: float(row[j]) for j, p in enumerate(dists)}}
+            {**g, **{name: float(row[j]) for j, name in enumerate(dists)}}
             for g, row in zip(grid, draws, strict=True)
         ]
     return [
-        {**g, **{p.name: float(row[j]) for j, p in enumerate(dists)}} for g in grid for row in draws
+        {**g, **{name: float(row[j]) for j, name in enumerate(dists)}}
+        for g in grid
+        for row in draws
     ]
 
 
@@ -397,12 +399,12 @@ def expand(spec: SweepSpec, base: Scenario, overrides: Sequence[Override] = ()) 
     rows = _point_values(spec, parameters)
     rows = _with_seeds(spec, base, resolved, parameters, rows)
     scenarios = []
-    for i, values in enumerate(rows):
+    for i, point in enumerate(rows):
         label = ", ".join(
-            f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items()
+            f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in point.items()
         )
         scenarios.append(
-            _validate(_apply(resolved, parameters, values), f"point {i} ({label})", parameters)
+            _validate(_apply(resolved, parameters, point), f"point {i} ({label})", parameters)
         )
     table = pd.DataFrame(
         {"point": np.arange(len(rows)), **{p.column: [r[p.name] for r in rows] for p in parameters}}

@@ -23,7 +23,7 @@ run also sets is refused (:func:`conflicts`).
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -111,7 +111,7 @@ def _touches(key: tuple[str | int, ...], value: Any, other: tuple[str | int, ...
 
 def conflicts(
     overrides: Sequence[Override],
-    varied: dict[str, Sequence[tuple[str | int, ...]]],
+    varied: Mapping[str, Sequence[tuple[str | int, ...]]],
 ) -> list[FieldProblem]:
     """A problem for each ``--set`` item that sets a field one of ``varied`` also sets
     (:func:`_touches`).
@@ -123,7 +123,7 @@ def conflicts(
     ----------
     overrides : sequence of Override
         The applied ``--set`` items.
-    varied : dict
+    varied : mapping
         What else sets fields of the same scenario: a label (e.g. ``the sweep parameter
         'mass'``) -> its addresses.
     """

@@ -18,7 +18,7 @@ from ...foundation.storage import write_parquet
 from ...schema import Scenario
 from ..chunks import plan_chunks, run_chunk
 from ..launch import InProcess, Launcher
-from ..objectives import aggregate_values
+from ..objectives import Aggregate, Param, aggregate_values
 from .plan import TunePlan
 
 __all__ = ["Evaluator", "TuneProgress", "fly_members", "generation_chunks"]
@@ -96,7 +96,11 @@ class Evaluator:
         for start, end in zip(starts, ends, strict=True):
             u = U[start].copy()
             metrics = {name: column[start:end].copy() for name, column in columns.items()}
-            values = {**aggregate_values(aggregates, metrics), **plan.param_values(u)}
+            # Merged by items: a dict of Aggregate keys is no dict of Aggregate | Param keys.
+            values: dict[Aggregate | Param, float] = dict(
+                aggregate_values(aggregates, metrics).items()
+            )
+            values.update(plan.param_values(u).items())
             objective = plan.objective.value(values)
             checks = [c.evaluate(values) for c in plan.constraints]
             violations = np.array(
@@ -153,10 +157,11 @@ class Evaluator:
 
         def report(i: int) -> Callable[[int, int], None] | None:
             """In-process chunks report within the chunk (``k`` of ``n`` steps)."""
-            if self.progress is None:
+            progress = self.progress
+            if progress is None:
                 return None
             before, size = completed, len(chunks[i])
-            return lambda k, n: self.progress(done0 + before + int(size * k / n), self.best)
+            return lambda k, n: progress(done0 + before + int(size * k / n), self.best)
 
         here = self.launcher.in_process
         jobs = {i: ([scenarios[k] for k in chunk],) for i, chunk in enumerate(chunks)}

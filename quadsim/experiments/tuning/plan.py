@@ -323,7 +323,8 @@ def build_tune(spec: TuneSpec, base: Scenario, overrides: Sequence[Override] = (
             [FieldProblem("objective", "missing", "e.g. mean(z_itae) + mean(z_ss_error_abs)")],
         )
     names = [p.name for p in parameters]
-    unknown = [q.name for e in [objective, *constraints] for q in e.params if q.name not in names]
+    expressions: list[Objective | Constraint] = [objective, *constraints]
+    unknown = [q.name for e in expressions for q in e.params if q.name not in names]
     if unknown:
         raise TuneError(
             "tune",
