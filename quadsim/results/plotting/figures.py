@@ -143,7 +143,9 @@ def figure_plan(
     plain = [r for r in runs if r.timeseries is not None and not r.is_sweep]
     if plain:
         prefix = name or study_name(plain)
-        shared = set.intersection(*(set(r.timeseries.columns) for r in plain))
+        shared = set.intersection(
+            *(set(r.timeseries.columns) for r in plain if r.timeseries is not None)
+        )
         for suffix, (draw, needs) in RUN_FIGURES.items():
             if any(set(columns) <= shared for columns in needs):
                 figures[f"{prefix}_{suffix}"] = partial(draw, plain)

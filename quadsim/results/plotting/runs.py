@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from mpl_toolkits.mplot3d import Axes3D
 
 from ...foundation.errors import FieldProblem
 from ..tables import RunData
@@ -152,6 +153,7 @@ def path_figure(runs: Sequence[RunData], view: str = "3d") -> Figure:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     if view == "3d":
+        assert isinstance(ax, Axes3D)  # add_subplot(projection="3d") made it
         ax.set_zlabel("z [m]")
         ax.set_title("Flown path (3-D)")
     else:

@@ -50,7 +50,7 @@ RUN_STYLES = ("-", "--", ":", "-.")
 
 
 #: The reference: a wide light line under the flown ones (runs differ by line style).
-REFERENCE_STYLE = {"color": "0.75", "lw": 3.0, "ls": "-", "zorder": 1}
+REFERENCE_STYLE: dict[str, Any] = {"color": "0.75", "lw": 3.0, "ls": "-", "zorder": 1}
 
 
 #: Ratio max/min of the positive data from which an axis or colour scale is logarithmic.

@@ -5,11 +5,12 @@ distributions, draws and paired differences.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import matplotlib
 import numpy as np
 import pandas as pd
+from matplotlib.collections import PolyCollection
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
@@ -206,7 +207,9 @@ def distribution_figure(run: RunData, metric: str) -> Figure:
             [shown[i] for i in present], positions=positions[present], showextrema=False,
             widths=0.8,
         )  # fmt: skip
-        for i, body in zip(present, violins["bodies"], strict=True):
+        # matplotlib's stubs type every value as one Collection; "bodies" is a list of them.
+        bodies = cast(list[PolyCollection], violins["bodies"])
+        for i, body in zip(present, bodies, strict=True):
             body.set_facecolor(colors[labels[i]])
             body.set_alpha(0.25)
         boxes = ax.boxplot(
