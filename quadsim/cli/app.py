@@ -283,6 +283,7 @@ def launch_spec(
     """The checked :class:`~quadsim.experiments.launch.LaunchSpec` of the executor options."""
     from ..experiments.launch import LaunchError, LaunchSpec
 
+    # executor: a str (ExecutorOption), one of EXECUTORS by its parser; LaunchSpec checks it too
     spec = LaunchSpec(executor, workers, scheduler, scheduler_file, timeout)  # type: ignore[arg-type]
     problems = spec.problems()
     if problems:

@@ -66,6 +66,7 @@ def compare(
             check_baseline_output(baseline)
         summary = load_summaries(results)
         if update:
+            assert baseline is not None  # refused above, before the summaries are read
             written = update_baseline(summary, baseline)
             console.print(f"baseline written: {baseline} ({len(written.values)} case(s))")
             return
@@ -101,7 +102,7 @@ def plot(
             metavar="FORMATS",
             help=f"Comma-separated: {', '.join(FORMATS.values)}.",
         ),
-    ] = "png",  # type: ignore[assignment]  (the parser reads it)
+    ] = "png",  # str for typer (a list would make the option repeatable); parsed into a list
     dpi: Annotated[
         int,
         typer.Option(

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal, TypedDict, cast
 
 import typer
 from rich.progress import (
@@ -40,6 +40,17 @@ from .app import (
 from .render import format_value, headline, print_statistics, report_divergence
 
 __all__ = ["sweep"]
+
+
+class _RunOptions(TypedDict):
+    """The keyword arguments the sweep command gives both run_options_problems and run_sweep."""
+
+    max_memory: int
+    max_points: int | None
+    executor: Literal["local", "dask"]
+    workers: int
+    timeseries: bool
+    decimation: int | None
 
 
 def _sweep_spec() -> type:
@@ -115,7 +126,7 @@ def sweep(
             metavar="SIZE",
             help="Memory budget of the chunks in flight, e.g. 2GiB, 512MiB.",
         ),
-    ] = "2GiB",  # type: ignore[assignment]  (the parser reads it)
+    ] = "2GiB",  # type: ignore[assignment]  # the parser reads it into bytes
     chunk_points: Annotated[
         int | None,
         typer.Option(parser=number_in(_chunk_points), help="At most this many points per chunk."),
@@ -153,10 +164,11 @@ def sweep(
     from ..experiments.sweep_run import build_spec, plan_line, run_sweep
 
     check_out(out)
-    run_options = {
+    run_options: _RunOptions = {
         "max_memory": max_memory,
         "max_points": chunk_points,
-        "executor": executor,
+        # str for typer (a Literal would change the option's help); the parser admits these only
+        "executor": cast(Literal["local", "dask"], executor),
         "workers": workers,
         "timeseries": timeseries,
         "decimation": decimation,
@@ -249,10 +261,12 @@ def sweep(
         f"{result.chunks_run} chunk(s) run, {result.chunks_reused} reused; "
         f"{diverged} diverged run(s); results: {result.folder}"
     )
-    params = [c for c in result.summary.columns if c.startswith("param_")]
+    param_columns = [c for c in result.summary.columns if c.startswith("param_")]
 
     def label(row: dict) -> str:
-        values = ", ".join(f"{c.removeprefix('param_')}={format_value(row[c])}" for c in params)
+        values = ", ".join(
+            f"{c.removeprefix('param_')}={format_value(row[c])}" for c in param_columns
+        )
         return f"point {row['point']} ({values}) / {row['controller']}"
 
     report_divergence(result.summary, label, fail_on_divergence)

@@ -142,7 +142,7 @@ def tune(
             metavar="SIZE",
             help="Memory budget of one simulated batch, e.g. 2GiB, 512MiB.",
         ),
-    ] = "2GiB",  # type: ignore[assignment]  (the parser reads it)
+    ] = "2GiB",  # type: ignore[assignment]  # the parser reads it into bytes
     chunk_sims: Annotated[
         int | None,
         typer.Option(
