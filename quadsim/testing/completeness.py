@@ -96,7 +96,8 @@ def preset_problems(controller: str | type[Controller]) -> list[str]:
         spec = check_scenario([default_entry(cls)]).controllers[0]
     except ValueError as error:
         return [f"{default_entry(cls)!r} is no complete controller entry: {error}"]
-    if not (isinstance(spec, cls.spec) and spec.type == cls.type):
+    # `type` is the discriminator every registered spec declares; the base spec has none.
+    if not (isinstance(spec, cls.spec) and spec.type == cls.type):  # type: ignore[attr-defined]
         return [f"{default_entry(cls)!r} validates to {type(spec).__name__}, not {cls.spec}"]
     return []
 
