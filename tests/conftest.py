@@ -6,6 +6,11 @@ import os
 
 # Before numpy is imported (see quadsim/__init__.py for why one BLAS thread).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# The command line's rich consoles are made when quadsim.cli.app is imported and keep the
+# terminal size of the environment then (pytest-xdist's workers have COLUMNS=80, LINES=24).
+# Without one, each test's terminal is what it gives the CLI runner (env={"COLUMNS": ...}).
+os.environ.pop("COLUMNS", None)
+os.environ.pop("LINES", None)
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
