@@ -207,9 +207,9 @@ class Scratch(NamedTuple):
 
 
 #: The plant's integrator, classical RK4. Its tableau is a global of the loop, so numba
-#: compiles it as constants: the stage loops unroll and the zero coefficients drop out
-#: (measured 14 % less CPU per FBL vehicle-step than the same arithmetic with the tableau
-#: passed in as arrays; ``benchmarks/bench_loop_cpu.py``).
+#: compiles it as constants: the stage loops unroll and the zero coefficients drop out. The
+#: arithmetic is that of the tableau passed in as arrays, in less time per vehicle-step
+#: (``benchmarks/bench_loop_cpu.py`` measures it).
 RK_A, RK_B, RK_C = RK4.A, RK4.b, RK4.c
 N_STAGES = RK4.b.shape[0]
 
