@@ -135,6 +135,20 @@ def test_plot_command_writes_valid_png_and_svg(two_runs, tmp_path):
     assert named.exit_code == 0 and (tmp_path / "n" / "fig3_inputs.png").is_file()
 
 
+def test_the_library_takes_one_format_as_a_string(two_runs, tmp_path):
+    """``formats="svg"`` is the format svg, for plot_results and save_figures alike (a string
+    is a sequence of its letters, which are no formats)."""
+    from quadsim.results.plotting import plot_results, save_figures
+
+    paths = plot_results([two_runs[0]], tmp_path / "one", formats="svg")
+    assert paths and {p.suffix for p in paths} == {".svg"}
+    assert sorted(p.name for p in (tmp_path / "one").iterdir()) == sorted(p.name for p in paths)
+    figures = make_figures([load_run(two_runs[0])])
+    saved = save_figures(figures, tmp_path / "two", "pdf")
+    assert [p.name for p in saved] == [f"{name}.pdf" for name in figures]
+    assert all(p.read_bytes().startswith(b"%PDF") for p in saved)
+
+
 def test_bad_format_metric_and_folder_exit_2(two_runs, tmp_path):
     bad = runner.invoke(app, ["plot", str(two_runs[0]), "-o", str(tmp_path), "-f", "gif"])
     assert bad.exit_code == 2 and "gif" in bad.output and "png" in bad.output

@@ -179,6 +179,11 @@ def make_figures(
     return {stem: draw() for stem, draw in figure_plan(runs, metrics, name).items()}
 
 
+def _listed(formats: str | Sequence[str]) -> list[str]:
+    """``formats`` as a list: one format given as a string is that format, not its letters."""
+    return [formats] if isinstance(formats, str) else list(formats)
+
+
 def _check_formats(formats: Sequence[str], dpi: int) -> None:
     """The formats and resolution of :mod:`quadsim.results.figure_files`, or PlotError."""
     problems = figure_problems(formats, dpi)
@@ -202,15 +207,17 @@ def _save(fig: Figure, path: Path, fmt: str, dpi: int, replace: bool) -> None:
 def save_figures(
     figures: dict[str, Figure],
     out: str | Path,
-    formats: Sequence[str] = ("png",),
+    formats: str | Sequence[str] = ("png",),
     dpi: int = 100,
     *,
     replace: bool = False,
 ) -> list[Path]:
     """Write each figure as ``out/<name>.<format>`` (atomically); returns the paths.
 
-    Every path is checked before the first is written (:func:`check_figure_files`).
+    ``formats`` is one format (``"svg"``) or several. Every path is checked before the first
+    is written (:func:`check_figure_files`).
     """
+    formats = _listed(formats)
     _check_formats(formats, dpi)
     paths = check_figure_files(out, list(figures), formats, replace=replace)
     for (fig, fmt), path in zip(
@@ -246,7 +253,7 @@ def check_figure_files(
 def plot_results(
     folders: Sequence[str | Path],
     out: str | Path,
-    formats: Sequence[str] = ("png",),
+    formats: str | Sequence[str] = ("png",),
     dpi: int = 100,
     metrics: Sequence[str] | None = None,
     name: str | None = None,
@@ -261,11 +268,14 @@ def plot_results(
 
     Parameters
     ----------
+    formats : str or sequence of str
+        One format (``"svg"``) or several, of :data:`quadsim.results.figure_files.FORMATS`.
     replace : bool
         Replace figure files that exist (``--overwrite``); without it they are refused.
     """
     from ...foundation.paths import check_name, check_output_folder
 
+    formats = _listed(formats)
     _check_formats(formats, dpi)
     check_output_folder(out)
     if name is not None:
