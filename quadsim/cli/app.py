@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
@@ -29,6 +29,9 @@ from typer.core import TyperGroup
 from .. import __version__
 from ..foundation.errors import FieldProblem, InputError, ScenarioError
 from ..foundation.ranges import Choices, Range
+
+if TYPE_CHECKING:  # imported when a command needs it (start-up stays light)
+    from ..experiments.launch import LaunchSpec
 
 __all__ = [
     "FAIL_ON_DIVERGENCE",
@@ -279,7 +282,7 @@ def launch_spec(
     scheduler: str | None,
     scheduler_file: str | None,
     timeout: float,
-):
+) -> LaunchSpec:
     """The checked :class:`~quadsim.experiments.launch.LaunchSpec` of the executor options."""
     from ..experiments.launch import LaunchError, LaunchSpec
 
