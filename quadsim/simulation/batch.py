@@ -61,6 +61,7 @@ from .memory import (
     batch_runs_bytes,
     bytes_per_lane,
     check_memory,
+    output_decimation,
     series_of,
     trajectory_json,
 )
@@ -163,8 +164,6 @@ def _parameters(flat: np.ndarray) -> VehicleParams:
                             for f in _PARAM_FIELDS})  # fmt: skip
 
 
-_TIMESERIES = operator.attrgetter("timeseries")
-_DECIMATION = operator.attrgetter("decimation")
 _HEIGHT = operator.attrgetter("height")
 _ENABLED = operator.attrgetter("enabled")
 _TURBULENCE = operator.attrgetter("turbulence")
@@ -350,9 +349,8 @@ class BatchSimulation:
         self.envelope = bounds
         self.metric_settings = MetricSettings()
         self.metric_plan = self._metric_plan()
-        written = np.fromiter(map(_TIMESERIES, fields.output), bool, count=len(runs))
-        decimation = np.fromiter(map(_DECIMATION, fields.output), np.int64, count=len(runs))
-        self.timeseries_every = np.where(written, decimation, 0)
+        self.timeseries_every = np.fromiter(map(output_decimation, fields.output), np.int64,
+                                            count=len(runs))  # fmt: skip
 
     # -- construction -------------------------------------------------------------------------
 
@@ -401,11 +399,8 @@ class BatchSimulation:
     def _build_controllers(self) -> None:
         types = list(map(operator.attrgetter("type"), self.controller_specs))
         groups: dict[str, list[int]] = {}
-        if types.count(types[0]) == len(types):  # one type: the usual sweep
-            groups[types[0]] = list(range(len(types)))
-        else:
-            for i, type_name in enumerate(types):
-                groups.setdefault(type_name, []).append(i)
+        for i, type_name in enumerate(types):
+            groups.setdefault(type_name, []).append(i)
         fractional = self.scenarios[0].fractional
         self.controllers: list[tuple[type, np.ndarray]] = []
         self._groups = []
@@ -441,9 +436,7 @@ class BatchSimulation:
         """Per-lane arrays of the thrust limit, rotor and sensor models (inert where off)."""
         runs, lanes_of, fields = self.scenarios, self.run_of_lane, self._runs
         n_lanes = len(self.lanes)
-        limits = fields.thrust_limit
-        if limits.count(None) < len(limits):
-            limits = [np.nan if x is None else x for x in limits]
+        limits = [np.nan if x is None else x for x in fields.thrust_limit]
         thrust_max = _per_lane(limits, lanes_of)
         rotor_runs = [r for r, rotors in enumerate(fields.rotors) if rotors.enabled]
         sensor_runs = [r for r, sensors in enumerate(fields.sensors) if sensors is not None]
@@ -541,7 +534,7 @@ class BatchSimulation:
 
     def _series_every(self, request: SeriesRequest) -> tuple[np.ndarray, bool]:
         """Each lane's decimation (0: no series) and whether the input extremes are kept."""
-        if request == "output":  # each run's own: memory.series_of, run by run
+        if request == "output":  # each run's own (memory.series_of: extremes with a series)
             every = self.timeseries_every[self.run_of_lane]
             return every, bool(np.any(every > 0))
         decimation, extremes = series_of(self.scenarios[0], request)  # the same for every run

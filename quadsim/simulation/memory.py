@@ -33,6 +33,7 @@ from ..foundation.allocator import POOL
 from ..foundation.errors import FieldProblem, ScenarioError
 from ..fractional.factory import memory_per_sample
 from ..schema import Scenario
+from ..schema.scenario import OutputSpec
 from .records import kept_samples, series_doubles
 
 __all__ = [
@@ -44,6 +45,7 @@ __all__ = [
     "batch_runs_bytes",
     "bytes_per_lane",
     "check_memory",
+    "output_decimation",
     "series_of",
     "trajectory_json",
 ]
@@ -69,11 +71,17 @@ TABLE_DOUBLES = 2 + 6 + 6 + 3 + 2
 SWEEP_TABLE_DOUBLES = 2 * (12 + 4 + 3 + 3 + 2 + 3)
 
 
+def output_decimation(output: OutputSpec) -> int:
+    """A run's time-series decimation (its ``output`` spec's), 0 for a run that writes none."""
+    return output.decimation if output.timeseries else 0
+
+
 def series_of(scenario: Scenario, request: SeriesRequest) -> tuple[int, bool]:
-    """(decimation, extremes) of one run's lanes under ``request``; decimation 0: none."""
+    """(decimation, extremes) of one run's lanes under ``request``; decimation 0: none. A
+    run's own time series keeps the input extremes of the samples it leaves out."""
     if request == "output":
-        output = scenario.output
-        return (output.decimation, True) if output.timeseries else (0, False)
+        decimation = output_decimation(scenario.output)
+        return decimation, decimation > 0
     if request == "full":
         return 1, False
     if request is None:
@@ -196,7 +204,7 @@ def _lanes_key(controllers: Sequence[Any], rotors: Any, sensors: Any, output: An
     """What decides the cost of a run's lanes, beside the time grid and fractional method:
     its controller types first, then whether it has rotors and sensors and its series."""
     types = tuple(map(_TYPE, controllers))
-    return types, rotors.enabled, sensors is None, output.timeseries, output.decimation
+    return types, rotors.enabled, sensors is not None, output.timeseries, output.decimation
 
 
 def _windy(wind: Any) -> bool:
