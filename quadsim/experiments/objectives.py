@@ -187,8 +187,11 @@ class Constraint:
 
 def aggregate_values(
     aggregates: Sequence[Aggregate], metrics: Mapping[str, np.ndarray]
-) -> dict[Aggregate, float]:
-    """Reduce the member values ``metrics[name]`` (1-D, one per member) for each aggregate."""
+) -> dict[Aggregate | Param, float]:
+    """Reduce the member values ``metrics[name]`` (1-D, one per member) for each aggregate.
+
+    The values an objective reads: a caller adds the ``param(name)`` terms to them.
+    """
     return {a: AGGREGATES[a.func](np.asarray(metrics[a.metric])) for a in aggregates}
 
 

@@ -18,7 +18,7 @@ from ...foundation.storage import write_parquet
 from ...schema import Scenario
 from ..chunks import plan_chunks, run_chunk
 from ..launch import InProcess, Launcher
-from ..objectives import Aggregate, Param, aggregate_values
+from ..objectives import aggregate_values
 from .plan import TunePlan
 
 __all__ = ["Evaluator", "TuneProgress", "fly_members", "generation_chunks"]
@@ -96,10 +96,7 @@ class Evaluator:
         for start, end in zip(starts, ends, strict=True):
             u = U[start].copy()
             metrics = {name: column[start:end].copy() for name, column in columns.items()}
-            # Merged by items: a dict of Aggregate keys is no dict of Aggregate | Param keys.
-            values: dict[Aggregate | Param, float] = dict(
-                aggregate_values(aggregates, metrics).items()
-            )
+            values = aggregate_values(aggregates, metrics)
             values.update(plan.param_values(u).items())
             objective = plan.objective.value(values)
             checks = [c.evaluate(values) for c in plan.constraints]

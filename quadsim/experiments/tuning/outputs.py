@@ -15,7 +15,7 @@ import yaml
 from ...foundation.storage import write_text
 from ...schema.overrides import header_lines
 from ..launch import Launcher
-from ..objectives import Aggregate, Param, aggregate_values
+from ..objectives import Param, aggregate_values
 from .evaluate import fly_members
 from .plan import TunePlan
 
@@ -60,10 +60,7 @@ def score_summary(
     from ``controller`` (a resolved controller mapping, e.g. a preset file's).
     """
     metrics = {a.metric: summary[a.metric].to_numpy() for a in plan.aggregates}
-    # Merged by items: a dict of Aggregate keys is no dict of Aggregate | Param keys.
-    values: dict[Aggregate | Param, float] = dict(
-        aggregate_values(plan.aggregates, metrics).items()
-    )
+    values = aggregate_values(plan.aggregates, metrics)
     values.update((Param(k), v) for k, v in plan.read_values(controller).items())
     objective = plan.objective.value(values)
     checks = {c.text: c.evaluate(values) for c in plan.constraints}
