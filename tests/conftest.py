@@ -68,3 +68,30 @@ def scratch_registry():
     registry._types.update(saved)
     for callback in registry._listeners:
         callback()
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """In a parallel run that needs every built-in loop, compile each in one worker only.
+
+    The oracle test (tests/simulation/test_compiled_equals_oracle.py) runs every built-in
+    controller, so with it in the session every built-in loop is needed. Each pytest-xdist
+    worker compiles (or loads) its share of them before its first test, the costliest first
+    (those with fractional operators), while the other workers compile theirs; a worker that
+    needs a loop of another's share later waits for that compilation and loads it from the
+    disk cache (quadsim.foundation.jit.compile_lock). Without this, workers whose tests
+    need the same loops at the same time compiled each of them side by side.
+    """
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    count = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    oracle = "test_compiled_equals_oracle.py"
+    needed = any(item.path.name == oracle for item in session.items)
+    if count < 2 or not worker.startswith("gw") or not needed:
+        return
+    from quadsim import simulate
+    from quadsim.controllers import controller_types
+    from quadsim.testing.completeness import check_scenario, default_entry
+
+    builtin = [c for c in controller_types().values() if c.__module__.startswith("quadsim.")]
+    builtin.sort(key=lambda c: (-c.n_fractional, c.type))
+    for cls in builtin[int(worker[2:]) :: count]:
+        simulate(check_scenario([default_entry(cls)], duration=0.002))

@@ -22,21 +22,30 @@ Plugin controllers use the same decorator (``from quadsim.jit import jit``).
 Two services for the code around a compiled function: :func:`python_form` gives the plain
 Python form of a ``@jit`` function and of everything it calls (the first-use check of a
 control law runs it on numpy arrays, and an author can debug a law with it), and
-:class:`GuardedDispatcher` announces a compilation on one line while it runs and hands a
-compile error to a translator that says what failed and where.
+:class:`GuardedDispatcher` announces a compilation on one line while it runs, hands a
+compile error to a translator that says what failed and where, and lets one process at a time
+compile a function into the shared disk cache (:func:`compile_lock`): the others wait and load
+it, rather than each compiling it again.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 import sys
 import tempfile
 import threading
 import types
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: processes compile without waiting for each other
+    fcntl = None  # type: ignore[assignment]
 
 __all__ = [
     "GuardedDispatcher",
@@ -44,6 +53,7 @@ __all__ = [
     "bind_dispatchers",
     "build_flags",
     "cache_dir",
+    "compile_lock",
     "compiled",
     "jit",
     "module_digest",
@@ -377,6 +387,76 @@ def python_form(
     return convert(base)
 
 
+# -- one process compiles, the others load ---------------------------------------------------------
+
+#: In-process locks by compile-lock name: the threads of one process take this first, so that
+#: only one of them holds the file lock, and the others wait here without a notice.
+_thread_locks: dict[str, threading.Lock] = {}
+_thread_locks_guard = threading.Lock()
+
+
+@contextmanager
+def compile_lock(name: str, description: str) -> Iterator[None]:
+    """Hold the disk cache's lock of the compiled function ``name`` while it compiles.
+
+    numba writes each compiled function to the disk cache (:func:`cache_dir`) when its
+    compilation ends and loads it from there on first use, but two processes that start
+    using the same new function at once (the workers of a parallel test run, a sweep's
+    executors, two terminals) would each compile it. Under this lock, the first compiles and
+    writes it; the others wait, then find it cached and load it. A process that has to wait
+    says so on stderr (``quadsim: waiting for <description>, which another process is
+    compiling``), since the compile notice is printed by the one that compiles.
+
+    The lock is an advisory lock (``flock``) on ``<cache_dir>/locks/<name>.lock``: the kernel
+    releases it when its holder ends, however it ends, so a killed compilation leaves nothing
+    to clean up. Without a disk cache, on a system without ``fcntl``, where the lock file
+    cannot be made or the file system has no locks, nothing is locked.
+
+    Parameters
+    ----------
+    name : str
+        The compiled function's name, unique per version of its code (a loop's carries the
+        digest of its sources).
+    description : str
+        What compiles, for the waiting notice (``"the fosmc loop"``).
+    """
+    folder = cache_dir()
+    if folder is None or fcntl is None:
+        yield
+        return
+    with _thread_locks_guard:
+        thread_lock = _thread_locks.setdefault(name, threading.Lock())
+    with thread_lock:
+        safe = re.sub(r"[^\w.-]", "_", name)[:100]
+        digest = hashlib.sha256(name.encode()).hexdigest()[:12]
+        path = folder / "locks" / f"{safe}-{digest}.lock"
+        try:
+            path.parent.mkdir(exist_ok=True)
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError:
+            yield
+            return
+        try:
+            _lock_file(fd, description)
+            yield
+        finally:
+            os.close(fd)  # releases the lock
+
+
+def _lock_file(fd: int, description: str) -> None:
+    """Take the exclusive lock of ``fd``, saying so if another process holds it; a file system
+    without locks (some network mounts) leaves it untaken."""
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print(f"quadsim: waiting for {description}, which another process is compiling",
+                  file=sys.stderr, flush=True)  # fmt: skip
+            fcntl.flock(fd, fcntl.LOCK_EX)
+    except OSError:
+        pass
+
+
 # -- announcing compilations and explaining their errors -----------------------------------------
 
 _announced: dict[int, str] = {}  # id(dispatcher) -> what it is, until its compilation starts
@@ -413,7 +493,10 @@ class GuardedDispatcher:
     """A numba dispatcher that says when it compiles and explains why it could not.
 
     Calls go to the dispatcher. The start of a compilation prints ``quadsim: compiling
-    <description> (first use only)`` on stderr (a disk-cache hit prints nothing). An exception
+    <description> (first use only)`` on stderr (a disk-cache hit prints nothing). Until the
+    function has compiled or loaded in this process, a call that caches on disk compiles it
+    for its arguments under its :func:`compile_lock` first, so that processes starting at once
+    compile it once. An exception
     raised while nothing is compiled yet (numba's typing and lowering errors) is passed to
     ``translate``, whose result is raised instead, with numba's traceback left out; one raised
     by the compiled code (with ``NUMBA_BOUNDSCHECK=1``, an index outside an array) is passed
@@ -445,13 +528,27 @@ class GuardedDispatcher:
         self._dispatcher = dispatcher
         self._translate = translate
         self._translate_run = translate_run
+        self._description = description
         _install_listener()
-        where = "first use only" if cached and cache_dir() is not None else "once per process"
+        on_disk = cached and cache_dir() is not None
+        where = "first use only" if on_disk else "once per process"
         with _announce_lock:
             _announced[id(dispatcher)] = f"{description} ({where})"
+        py_func = getattr(dispatcher, "py_func", None)
+        #: The name of its :func:`compile_lock` (None: not cached on disk, nothing to share).
+        self.lock_name = (
+            f"{py_func.__module__}.{py_func.__qualname__}" if on_disk and py_func else None
+        )
 
     def __call__(self, *args: Any) -> Any:
         try:
+            if self.lock_name is not None and not self._dispatcher.signatures:
+                # Compile (or load) for these arguments' types under the lock, then run
+                # outside it: a loop's first call may run a whole simulation.
+                with compile_lock(self.lock_name, self._description):
+                    if not self._dispatcher.signatures:
+                        dispatcher = self._dispatcher
+                        dispatcher.compile(tuple(map(dispatcher.typeof_pyval, args)))
             return self._dispatcher(*args)
         except (OSError, MemoryError):
             raise  # the machine's (a full disk while caching the loop), not the code's

@@ -480,9 +480,14 @@ def test_ctrl_c_in_sweep_says_how_to_resume_and_resume_works(tmp_path):
     base = tmp_path / "short.yaml"
     base.write_text(yaml.safe_dump(BASE))
     out = tmp_path / "o"
+    # Enough chunks that the interrupt lands while some are still to run: a signal that
+    # arrives once the sweep has finished its work leaves the sweep's exit status standing
+    # (quadsim.__main__), and a few short chunks can all finish while a loaded machine
+    # schedules this test again.
+    points = 48
     command = [
         str(QUADSIM), "sweep", str(base), "-o", str(out), "-q",
-        "-p", "beta=linspace(0.1,0.8,8)", "--chunk-points", "1",
+        "-p", f"beta=linspace(0.1,0.8,{points})", "--chunk-points", "1",
     ]  # fmt: skip
 
     def first_chunk_done(proc: subprocess.Popen) -> None:
@@ -500,11 +505,11 @@ def test_ctrl_c_in_sweep_says_how_to_resume_and_resume_works(tmp_path):
     assert "re-run the same command to resume the sweep" in lines[-1]
     (folder,) = out.iterdir()
     done = len(list((folder / "chunks").glob("chunk-*.parquet")))
-    assert 1 <= done < 8 and not (folder / "summary.parquet").exists()
+    assert 1 <= done < points and not (folder / "summary.parquet").exists()
 
     rerun = subprocess.run(command, capture_output=True, text=True, timeout=180)
     assert rerun.returncode == 0, rerun.stderr
-    assert f"{8 - done} chunk(s) run, {done} reused" in rerun.stdout.replace("\n", " ")
+    assert f"{points - done} chunk(s) run, {done} reused" in rerun.stdout.replace("\n", " ")
 
 
 def test_python_dash_m_quadsim_is_the_same_command(tmp_path):

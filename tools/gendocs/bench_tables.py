@@ -200,6 +200,26 @@ def bench_online_metrics(results: Results) -> str:
     )
 
 
+@block("floor_exact_memory.table", "floor_exact_memory", timing=True)
+def floor_exact_memory(results: Results) -> str:
+    record = results["floor_exact_memory"]
+    f = record["figures"]
+    rates = f["vehicle_steps_per_s"]
+    lags = f"{f['mean_lags_exact']:.0f}"
+    rows = [
+        ["PD law, no memory (the floor's pd figure)", "–", num(rates["pd"], 3)],
+        ["eight 64-lag GL sums (the floor's fosmc_proxy figure)", "64", num(rates["proxy"], 3)],
+        ["eight exact GL sums, every lag of the history", lags, num(rates["exact"], 3)],
+    ]
+    ratio = f["exact_over_proxy"]
+    return (
+        table(["bare loop, " + f"{f['lanes']} lanes × {f['steps']} steps, "
+               f"{f['threads']} threads", "lags per sum (mean)", "vehicle-steps/s"], rows)
+        + f"\n\nexact / proxy: {_percent(ratio['median'], ratio['min'], ratio['max'])}.\n\n"
+        + measured_on(record)
+    )  # fmt: skip
+
+
 @block("bench_sweep_memory.table", "bench_sweep_memory", timing=True)
 def bench_sweep_memory(results: Results) -> str:
     record = results["bench_sweep_memory"]

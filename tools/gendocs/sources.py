@@ -125,6 +125,8 @@ SOURCES: dict[str, Source] = {
                deterministic=False),
         Source("bench_online_metrics", "script", "benchmarks/bench_closed_loop.py",
                deterministic=False, args=("--targets",)),
+        Source("floor_exact_memory", "script", "benchmarks/floor_exact_memory.py",
+               deterministic=False),
         Source("bench_sweep_memory", "script", "benchmarks/bench_sweep_memory.py",
                deterministic=False, args=("--study",)),
         Source("bench_tune", "script", "benchmarks/bench_tune.py", deterministic=False),
