@@ -3,7 +3,7 @@
 
 Usage::
 
-    python benchmarks/floor_exact_memory.py [--lanes 4096] [--steps 500] [--repeats 3]
+    python benchmarks/floor_exact_memory.py [--lanes 4096] [--steps 500] [--repeats 5]
 
 ``../shared/tools/numba_floor.py`` times a bare compiled per-lane loop of quadsim's per-step
 work: a 12-state plant, RK4 with held inputs, a PD-type law and, for its FOSMC proxy, eight dot
@@ -15,14 +15,16 @@ threads:
 
 * ``pd``: the law without memory (the floor's PD figure);
 * ``proxy``: eight 64-lag sums per step, a ring of 64 samples per channel (the floor's proxy);
-* ``exact``: eight sums over lags 0..n, the whole history per channel (the exact operator
-  summed directly, the work any exact method does in products: the partitioned method's far
+* ``exact``: eight sums over lags 0..n, the whole history per channel, in order (the exact
+  operator summed directly: the products any exact method makes; the partitioned method's far
   field reorders these sums, and an FFT of a few hundred samples measured no faster, see
-  ``quadsim.fractional.compiled.LOOP_SEGMENT``).
+  ``quadsim.fractional.compiled.LOOP_SEGMENT``);
+* ``exact_simd``: the same sums with their additions reordered into SIMD partial sums, as
+  quadsim's operators sum them (``fastmath={"reassoc"}``), the proxy's sums left in order.
 
-It prints vehicle-steps/s of each and ``exact / proxy``: the most a loop with exact memory can
-reach of the proxy without an asymptotically cheaper convolution. Nothing of quadsim is
-imported; the plant, law and weights are the floor's.
+It prints vehicle-steps/s of each and each exact kind over the proxy: what a bare loop with
+exact memory reaches of the proxy without an asymptotically cheaper convolution. Nothing of
+quadsim is imported; the plant, law and weights are the floor's.
 """
 
 from __future__ import annotations
@@ -67,9 +69,21 @@ def _deriv(x, u, m, out):
     out[11] = ((ix - iy) * p * q - kr * r + u[3]) / iz
 
 
+@njit(fastmath={"reassoc"}, nogil=True)
+def _dot_reassoc(w, row, n):
+    """sum_{j<=n} w_j row_{n-j}, its additions reordered into SIMD partial sums (as quadsim's
+    near and far fields are, quadsim.fractional.compiled._near4); not inlined, so that the
+    flag applies."""
+    s = 0.0
+    for j in range(n + 1):
+        s += w[j] * row[n - j]
+    return s
+
+
 @njit(parallel=True, fastmath=False)
 def _run(states, masses, n_steps, dt, memory):
-    """memory 0: none; 1: the floor's 64-lag ring; 2: every lag of the whole history."""
+    """memory 0: none; 1: the floor's 64-lag ring; 2: every lag of the whole history, summed
+    in order; 3: the same sums in SIMD partial sums."""
     lanes = states.shape[0]
     length = PROXY_LAGS if memory == 1 else max(n_steps, 1)
     w = np.empty(length)
@@ -103,6 +117,10 @@ def _run(states, masses, n_steps, dt, memory):
                     for j in range(n + 1):
                         s += w[j] * hist[c, n - j]
                     corr += s * 1e-9
+            elif memory == 3:
+                for c in range(CHANNELS):
+                    hist[c, n] = ez + c
+                    corr += _dot_reassoc(w, hist[c], n) * 1e-9
             u[0] = 2.0 * (9.8 + 100.0 * ez + 20.0 * ezd + corr) / (np.cos(x[6]) * np.cos(x[7]))
             u[1] = 1.2416 * (-100.0 * x[6] - 20.0 * x[9])
             u[2] = 1.2416 * (-100.0 * x[7] - 20.0 * x[10])
@@ -122,7 +140,7 @@ def _run(states, masses, n_steps, dt, memory):
         states[lane] = x
 
 
-KINDS = {"pd": 0, "proxy": 1, "exact": 2}
+KINDS = {"pd": 0, "proxy": 1, "exact": 2, "exact_simd": 3}
 
 
 def measure(lanes: int, steps: int, repeats: int) -> dict:
@@ -143,23 +161,28 @@ def measure(lanes: int, steps: int, repeats: int) -> dict:
                 _run(states, masses, steps, 1e-3, memory)
                 best = min(best, time.perf_counter() - t0)
             rates[kind].append(lanes * steps / best)
-    ratios = [e / p for e, p in zip(rates["exact"], rates["proxy"], strict=True)]
-    return {
+    out = {
         "lanes": lanes,
         "steps": steps,
         "threads": nb.get_num_threads(),
         "vehicle_steps_per_s": {k: statistics.median(v) for k, v in rates.items()},
-        "exact_over_proxy": {"median": statistics.median(ratios), "min": min(ratios),
-                             "max": max(ratios)},  # fmt: skip
         "mean_lags_exact": (steps + 1) / 2,
     }
+    for kind in ("exact", "exact_simd"):
+        ratios = [e / p for e, p in zip(rates[kind], rates["proxy"], strict=True)]
+        out[f"{kind}_over_proxy"] = _median_range(ratios)
+    return out
+
+
+def _median_range(values: list[float]) -> dict[str, float]:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lanes", type=int, default=4096)
     parser.add_argument("--steps", type=int, default=500)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     args = parser.parse_args()
     out = measure(args.lanes, args.steps, args.repeats)
@@ -167,9 +190,10 @@ def main() -> None:
     print(f"{args.lanes} lanes x {args.steps} steps, threads={out['threads']}")
     for kind in KINDS:
         print(f"  {kind:>5}: {rates[kind]:.3g} vehicle-steps/s")
-    ratio = out["exact_over_proxy"]
-    print(f"  exact / proxy: {ratio['median']:.0%} ({ratio['min']:.0%}-{ratio['max']:.0%}); "
-          f"{out['mean_lags_exact']:.0f} lags per sum on average against {PROXY_LAGS}")  # fmt: skip
+    print(f"  exact sums: {out['mean_lags_exact']:.0f} lags on average, the proxy's {PROXY_LAGS}")
+    for kind in ("exact", "exact_simd"):
+        ratio = out[f"{kind}_over_proxy"]
+        print(f"  {kind} / proxy: {ratio['median']:.0%} ({ratio['min']:.0%}-{ratio['max']:.0%})")
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
 

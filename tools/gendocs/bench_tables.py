@@ -205,19 +205,35 @@ def floor_exact_memory(results: Results) -> str:
     record = results["floor_exact_memory"]
     f = record["figures"]
     rates = f["vehicle_steps_per_s"]
-    lags = f"{f['mean_lags_exact']:.0f}"
     rows = [
-        ["PD law, no memory (the floor's pd figure)", "–", num(rates["pd"], 3)],
-        ["eight 64-lag GL sums (the floor's fosmc_proxy figure)", "64", num(rates["proxy"], 3)],
-        ["eight exact GL sums, every lag of the history", lags, num(rates["exact"], 3)],
-    ]
-    ratio = f["exact_over_proxy"]
+        ["the PD law, no memory (the floor's pd figure)", "–", num(rates["pd"], 3), "–"],
+        ["eight 64-lag GL sums (the floor's fosmc_proxy figure)", "64", num(rates["proxy"], 3),
+         "100 %"],
+        ["eight exact GL sums, in order", f"{f['mean_lags_exact']:.0f}", num(rates["exact"], 3),
+         _ratio(f["exact_over_proxy"])],
+        ["eight exact GL sums, SIMD partial sums (as quadsim's)", f"{f['mean_lags_exact']:.0f}",
+         num(rates["exact_simd"], 3), _ratio(f["exact_simd_over_proxy"])],
+    ]  # fmt: skip
+    # Per vehicle-step: the exact memory costs what exact_simd adds to pd. A simulate() whose
+    # memoryless part costs T (FBL's whole simulate()) flies FOSMC in at least T + memory.
+    pd, proxy, simd = (1.0 / rates[k] for k in ("pd", "proxy", "exact_simd"))
+    memory = simd - pd
+    at_target = proxy / (pd / 0.5 + memory)
+    needed = pd / (proxy / 0.8 - memory)
+    head = ["bare loop, " f"{f['lanes']} lanes × {f['steps']} steps, {f['threads']} threads",
+            "lags per sum (mean)", "vehicle-steps/s", "of the proxy (median, range)"]  # fmt: skip
     return (
-        table(["bare loop, " + f"{f['lanes']} lanes × {f['steps']} steps, "
-               f"{f['threads']} threads", "lags per sum (mean)", "vehicle-steps/s"], rows)
-        + f"\n\nexact / proxy: {_percent(ratio['median'], ratio['min'], ratio['max'])}.\n\n"
+        table(head, rows)
+        + "\n\nWith FBL's whole `simulate()` at its target, 50 % of the pd figure, and the exact"
+        + f" memory of this run, FOSMC's whole `simulate()` reaches at most {100 * at_target:.0f} %"
+        + " of the proxy; 80 % would need FBL's whole `simulate()` at"
+        + f" {100 * needed:.0f} % of the pd figure.\n\n"
         + measured_on(record)
-    )  # fmt: skip
+    )
+
+
+def _ratio(r: dict[str, float]) -> str:
+    return _percent(r["median"], r["min"], r["max"])
 
 
 @block("bench_sweep_memory.table", "bench_sweep_memory", timing=True)
