@@ -193,9 +193,12 @@ def bench_online_metrics(results: Results) -> str:
             + f"; first fingerprints {' / '.join(num(x, 3) for x in first)} µs each",
         ]
     )
+    fresh = sum(b["fingerprint_first_s"] for b in builds) / len(builds)
     return (
         table(["figure", "target", "measured (median and range of the repeats)"], rows)
-        + "\n\n"
+        + "\n\nThe 4096-lane figures time `simulate()` on scenarios whose fingerprints the"
+        + " warm-up has taken; the first `simulate()` of fresh scenarios also takes theirs (the"
+        + f" last row), {num(fresh, 2)} s for 4096.\n\n"
         + measured_on(record)
     )
 
