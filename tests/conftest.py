@@ -75,11 +75,12 @@ def pytest_collection_finish(session: pytest.Session) -> None:
 
     The oracle test (tests/simulation/test_compiled_equals_oracle.py) runs every built-in
     controller, so with it in the session every built-in loop is needed. Each pytest-xdist
-    worker compiles (or loads) its share of them before its first test, the costliest first
-    (those with fractional operators), while the other workers compile theirs; a worker that
-    needs a loop of another's share later waits for that compilation and loads it from the
-    disk cache (quadsim.foundation.jit.compile_lock). Without this, workers whose tests
-    need the same loops at the same time compiled each of them side by side.
+    worker compiles (or loads) its share of them, the costliest first (those with fractional
+    operators), while the other workers compile theirs; then it loads the other shares, waiting
+    for the compilations still running (quadsim.foundation.jit.compile_lock). So every
+    built-in loop is in the disk cache before any test starts, and a command a test runs
+    prints no compile notice. Without this, workers whose tests needed the same loops at the
+    same time compiled each of them side by side.
     """
     worker = os.environ.get("PYTEST_XDIST_WORKER", "")
     count = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
@@ -93,5 +94,6 @@ def pytest_collection_finish(session: pytest.Session) -> None:
 
     builtin = [c for c in controller_types().values() if c.__module__.startswith("quadsim.")]
     builtin.sort(key=lambda c: (-c.n_fractional, c.type))
-    for cls in builtin[int(worker[2:]) :: count]:
+    index = int(worker[2:])
+    for cls in builtin[index::count] + [c for i, c in enumerate(builtin) if i % count != index]:
         simulate(check_scenario([default_entry(cls)], duration=0.002))

@@ -36,6 +36,7 @@ import re
 import sys
 import tempfile
 import threading
+import time
 import types
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -403,9 +404,10 @@ def compile_lock(name: str, description: str) -> Iterator[None]:
     compilation ends and loads it from there on first use, but two processes that start
     using the same new function at once (the workers of a parallel test run, a sweep's
     executors, two terminals) would each compile it. Under this lock, the first compiles and
-    writes it; the others wait, then find it cached and load it. A process that has to wait
-    says so on stderr (``quadsim: waiting for <description>, which another process is
-    compiling``), since the compile notice is printed by the one that compiles.
+    writes it; the others wait, then find it cached and load it. A process that waits longer
+    than :data:`NOTICE_AFTER` (a load from the cache takes less) says so on stderr
+    (``quadsim: waiting for <description>, which another process is compiling``), since the
+    compile notice is printed by the one that compiles.
 
     The lock is an advisory lock (``flock``) on ``<cache_dir>/locks/<name>.lock``: the kernel
     releases it when its holder ends, however it ends, so a killed compilation leaves nothing
@@ -443,16 +445,29 @@ def compile_lock(name: str, description: str) -> Iterator[None]:
             os.close(fd)  # releases the lock
 
 
+#: Seconds a process waits for another's compile lock before it says so. The lock's holder
+#: may only be loading the function from the disk cache (a compiled loop: tenths of a second,
+#: about a second on a loaded machine), which is no news; a compilation takes 10 to 70 s.
+NOTICE_AFTER = 5.0
+
+
 def _lock_file(fd: int, description: str) -> None:
-    """Take the exclusive lock of ``fd``, saying so if another process holds it; a file system
-    without locks (some network mounts) leaves it untaken."""
+    """Take the exclusive lock of ``fd``, saying so if another process holds it longer than
+    :data:`NOTICE_AFTER`; a file system without locks (some network mounts) leaves it
+    untaken."""
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            print(f"quadsim: waiting for {description}, which another process is compiling",
-                  file=sys.stderr, flush=True)  # fmt: skip
-            fcntl.flock(fd, fcntl.LOCK_EX)
+        deadline = time.monotonic() + NOTICE_AFTER
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                return
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    break
+                time.sleep(0.02)
+        print(f"quadsim: waiting for {description}, which another process is compiling",
+              file=sys.stderr, flush=True)  # fmt: skip
+        fcntl.flock(fd, fcntl.LOCK_EX)
     except OSError:
         pass
 
