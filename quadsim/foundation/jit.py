@@ -411,8 +411,10 @@ def compile_lock(name: str, description: str) -> Iterator[None]:
 
     The lock is an advisory lock (``flock``) on ``<cache_dir>/locks/<name>.lock``: the kernel
     releases it when its holder ends, however it ends, so a killed compilation leaves nothing
-    to clean up. Without a disk cache, on a system without ``fcntl``, where the lock file
-    cannot be made or the file system has no locks, nothing is locked.
+    to clean up; a holder that is stopped or stuck is waited for :data:`WAIT_AT_MOST` seconds,
+    then the waiting process compiles the function itself. Without a disk cache, on a system
+    without ``fcntl``, where the lock file cannot be made or the file system has no locks,
+    nothing is locked.
 
     Parameters
     ----------
@@ -449,27 +451,35 @@ def compile_lock(name: str, description: str) -> Iterator[None]:
 #: may only be loading the function from the disk cache (a compiled loop: tenths of a second,
 #: about a second on a loaded machine), which is no news; a compilation takes 10 to 70 s.
 NOTICE_AFTER = 5.0
+#: Seconds after which a process stops waiting and compiles the function itself: the holder
+#: may be stopped (Ctrl-Z) or stuck, and no compilation of quadsim's takes this long.
+WAIT_AT_MOST = 300.0
 
 
 def _lock_file(fd: int, description: str) -> None:
     """Take the exclusive lock of ``fd``, saying so if another process holds it longer than
-    :data:`NOTICE_AFTER`; a file system without locks (some network mounts) leaves it
-    untaken."""
-    try:
-        deadline = time.monotonic() + NOTICE_AFTER
-        while True:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                return
-            except BlockingIOError:
-                if time.monotonic() >= deadline:
-                    break
-                time.sleep(0.02)
-        print(f"quadsim: waiting for {description}, which another process is compiling",
-              file=sys.stderr, flush=True)  # fmt: skip
-        fcntl.flock(fd, fcntl.LOCK_EX)
-    except OSError:
-        pass
+    :data:`NOTICE_AFTER`, and going on without it after :data:`WAIT_AT_MOST`; a file system
+    without locks (some network mounts) leaves it untaken."""
+    started = time.monotonic()
+    noticed = False
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            waited = time.monotonic() - started
+        except OSError:
+            return
+        if waited >= WAIT_AT_MOST:
+            message = (f"quadsim: {description} is still locked by another process after "
+                       f"{WAIT_AT_MOST:.0f} s; compiling it here")  # fmt: skip
+            print(message, file=sys.stderr, flush=True)
+            return
+        if waited >= NOTICE_AFTER and not noticed:
+            print(f"quadsim: waiting for {description}, which another process is compiling",
+                  file=sys.stderr, flush=True)  # fmt: skip
+            noticed = True
+        time.sleep(0.02 if waited < NOTICE_AFTER else 0.1)
 
 
 # -- announcing compilations and explaining their errors -----------------------------------------

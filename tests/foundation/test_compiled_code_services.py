@@ -77,63 +77,93 @@ def test_the_compile_notice_is_one_line_and_silent_on_a_cache_hit(tmp_path):
     assert runs[1].stderr == ""  # loaded from the disk cache: no compilation, no notice
 
 
-def test_a_process_waits_for_the_compilation_of_another_and_loads_its_result(tmp_path):
-    # The holder takes the function's compile lock and compiles it into the shared disk cache;
-    # a process that calls the function meanwhile says it waits, then loads it: one
-    # compilation for both (the workers of a parallel test run, a sweep's executors).
-    (tmp_path / "shared_fn.py").write_text(
-        textwrap.dedent("""
-        import numpy as np
-        from quadsim.foundation.jit import GuardedDispatcher, numba_module
+_SHARED_FUNCTION = """
+import numpy as np
+import quadsim.foundation.jit as jit
 
-        def twice(a):
-            a[0] = 2.0 * a[0]
+jit.NOTICE_AFTER, jit.WAIT_AT_MOST = {notice_after}, {wait_at_most}
 
-        numba = numba_module()
-        guarded = GuardedDispatcher(numba.njit(cache=True)(twice), "the twice function",
-                                    lambda error: RuntimeError("unreachable"))
-    """)
-    )
-    holder_code = textwrap.dedent("""
-        import sys
-        import numpy as np
-        from quadsim.foundation.jit import compile_lock
-        from shared_fn import guarded
+def twice(a):
+    a[0] = 2.0 * a[0]
 
-        with compile_lock(guarded.lock_name, "the twice function"):
-            guarded._dispatcher(np.ones(1))  # compiled and cached without the guard
-            print("held", flush=True)
-            sys.stdin.read()  # until the test closes it
-    """)
-    user_code = textwrap.dedent("""
-        import numpy as np
-        from shared_fn import guarded
+numba = jit.numba_module()
+guarded = jit.GuardedDispatcher(numba.njit(cache=True)(twice), "the twice function",
+                                lambda error: RuntimeError("unreachable"))
+"""
 
-        a = np.full(1, 3.0)
-        guarded(a)
-        print(a[0])
-    """)
+# Takes the function's compile lock, compiles it into the disk cache without the guard, and
+# holds the lock until its stdin is closed.
+_HOLDER = """
+import sys
+import numpy as np
+from quadsim.foundation.jit import compile_lock
+from shared_fn import guarded
+
+with compile_lock(guarded.lock_name, "the twice function"):
+    guarded._dispatcher(np.ones(1))
+    print("held", flush=True)
+    sys.stdin.read()
+"""
+
+_USER = """
+import numpy as np
+from shared_fn import guarded
+
+a = np.full(1, 3.0)
+guarded(a)
+print(a[0])
+"""
+
+
+def _while_another_holds_the_lock(
+    tmp_path, notice_after: float, wait_at_most: float, release: bool
+) -> tuple[list[str], subprocess.CompletedProcess]:
+    """Run _USER while _HOLDER holds the compile lock: the user's first stderr line (read
+    while the lock is held) and how the user ended (after the lock's release if
+    ``release``)."""
+    module = _SHARED_FUNCTION.format(notice_after=notice_after, wait_at_most=wait_at_most)
+    (tmp_path / "shared_fn.py").write_text(module)
     env = {**os.environ, "QUADSIM_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": str(tmp_path)}
     env.pop("NUMBA_CACHE_DIR", None)
     pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True, "env": env}
-    holder = subprocess.Popen([sys.executable, "-c", holder_code], stdin=subprocess.PIPE, **pipes)
+    holder = subprocess.Popen([sys.executable, "-c", _HOLDER], stdin=subprocess.PIPE, **pipes)
     user = None
     try:
         assert holder.stdout.readline() == "held\n", holder.stderr.read()
-        user = subprocess.Popen([sys.executable, "-c", user_code], **pipes)
-        waiting = user.stderr.readline()
-        notice = "quadsim: waiting for the twice function, which another process is compiling"
-        assert waiting == notice + "\n"
-        assert user.poll() is None  # still waiting while the lock is held
-        holder.stdin.close()
+        user = subprocess.Popen([sys.executable, "-c", _USER], **pipes)
+        first = [user.stderr.readline()]
+        if release:
+            assert user.poll() is None  # still waiting while the lock is held
+            holder.stdin.close()
         out, err = user.communicate(timeout=300)
     finally:
         for proc in (holder, user):
             if proc is not None and proc.poll() is None:
                 proc.kill()
-    assert holder.wait(timeout=60) == 0
-    assert user.returncode == 0 and out == "6.0\n"
-    assert err == ""  # loaded what the holder compiled: no compile notice of its own
+    return first, subprocess.CompletedProcess(_USER, user.returncode, out, err)
+
+
+WAITING = "quadsim: waiting for the twice function, which another process is compiling\n"
+
+
+def test_a_process_waits_for_the_compilation_of_another_and_loads_its_result(tmp_path):
+    # One compilation for both (the workers of a parallel test run, a sweep's executors): the
+    # second says it waits, then loads what the first compiled.
+    first, user = _while_another_holds_the_lock(tmp_path, 0.5, 300.0, release=True)
+    assert first == [WAITING]
+    assert user.returncode == 0 and user.stdout == "6.0\n"
+    assert user.stderr == ""  # loaded what the holder compiled: no compile notice of its own
+
+
+def test_a_process_compiles_itself_when_the_lock_stays_held(tmp_path):
+    # A holder that never lets go (stopped with Ctrl-Z, stuck) is waited for WAIT_AT_MOST.
+    first, user = _while_another_holds_the_lock(tmp_path, 0.5, 2.0, release=False)
+    assert first == [WAITING]
+    assert user.returncode == 0 and user.stdout == "6.0\n"
+    assert user.stderr.splitlines() == [
+        "quadsim: the twice function is still locked by another process after 2 s; compiling"
+        " it here",
+    ]  # loaded from the cache the holder wrote: numba finds it there when it compiles
 
 
 def test_a_compile_error_is_translated_and_numba_s_traceback_left_out():
