@@ -564,16 +564,20 @@ class GuardedDispatcher:
         self.lock_name = (
             f"{py_func.__module__}.{py_func.__qualname__}" if on_disk and py_func else None
         )
+        #: The lock the next call compiles under first; None once a call has compiled or
+        #: loaded the function (the loop calls it once per chunk and thread after that).
+        self._lock_first: str | None = self.lock_name
 
     def __call__(self, *args: Any) -> Any:
         try:
-            if self.lock_name is not None and not self._dispatcher.signatures:
+            if self._lock_first is not None:
                 # Compile (or load) for these arguments' types under the lock, then run
                 # outside it: a loop's first call may run a whole simulation.
-                with compile_lock(self.lock_name, self._description):
+                with compile_lock(self._lock_first, self._description):
                     if not self._dispatcher.signatures:
                         dispatcher = self._dispatcher
                         dispatcher.compile(tuple(map(dispatcher.typeof_pyval, args)))
+                self._lock_first = None
             return self._dispatcher(*args)
         except (OSError, MemoryError):
             raise  # the machine's (a full disk while caching the loop), not the code's

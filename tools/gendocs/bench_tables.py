@@ -14,6 +14,16 @@ def _percent(median: float, low: float, high: float) -> str:
     return f"{100 * median:.0f} % ({100 * low:.0f}–{100 * high:.0f})"
 
 
+def _ratio(r: dict[str, float]) -> str:
+    """:func:`_percent` of a results file's ``{"median", "min", "max"}``."""
+    return _percent(r["median"], r["min"], r["max"])
+
+
+#: The targets of the online-metrics benchmark against the floor: FBL's whole ``simulate()``
+#: against its pd figure, FOSMC's against its proxy.
+FBL_OF_PD, FOSMC_OF_PROXY = 0.5, 0.8
+
+
 @block("bench_closed_loop.table", "bench_closed_loop", timing=True)
 def bench_closed_loop(results: Results) -> str:
     record = results["bench_closed_loop"]
@@ -150,8 +160,8 @@ def bench_online_metrics(results: Results) -> str:
     floors = [x for x in (f.get("floor_before"), f.get("floor_after")) if x]
     rows = []
     for controller, floor_key, goal in (
-        ("fbl_paper", "pd", 0.5),
-        ("fosmc_paper", "fosmc_proxy", 0.8),
+        ("fbl_paper", "pd", FBL_OF_PD),
+        ("fosmc_paper", "fosmc_proxy", FOSMC_OF_PROXY),
     ):
         m = f[f"{controller}_4096x500"]
         ratio = m["simulate_over_loop_throughput"]
@@ -159,7 +169,7 @@ def bench_online_metrics(results: Results) -> str:
             [
                 f"{controller}, 4096 × 500: whole `simulate()` / loop alone (throughput)",
                 "≥ 85 %",
-                _percent(ratio["median"], ratio["min"], ratio["max"]),
+                _ratio(ratio),
             ]
         )
         rate = m["simulate_vehicle_steps_per_s"]
@@ -221,22 +231,19 @@ def floor_exact_memory(results: Results) -> str:
     # memoryless part costs T (FBL's whole simulate()) flies FOSMC in at least T + memory.
     pd, proxy, simd = (1.0 / rates[k] for k in ("pd", "proxy", "exact_simd"))
     memory = simd - pd
-    at_target = proxy / (pd / 0.5 + memory)
-    needed = pd / (proxy / 0.8 - memory)
-    head = ["bare loop, " f"{f['lanes']} lanes × {f['steps']} steps, {f['threads']} threads",
+    at_target = proxy / (pd / FBL_OF_PD + memory)
+    needed = pd / (proxy / FOSMC_OF_PROXY - memory)
+    head = [f"bare loop, {f['lanes']} lanes × {f['steps']} steps, {f['threads']} threads",
             "lags per sum (mean)", "vehicle-steps/s", "of the proxy (median, range)"]  # fmt: skip
     return (
         table(head, rows)
-        + "\n\nWith FBL's whole `simulate()` at its target, 50 % of the pd figure, and the exact"
-        + f" memory of this run, FOSMC's whole `simulate()` reaches at most {100 * at_target:.0f} %"
-        + " of the proxy; 80 % would need FBL's whole `simulate()` at"
+        + "\n\nWith FBL's whole `simulate()` at its target,"
+        + f" {100 * FBL_OF_PD:.0f} % of the pd figure, and the exact memory of this run, FOSMC's"
+        + f" whole `simulate()` reaches at most {100 * at_target:.0f} % of the proxy;"
+        + f" {100 * FOSMC_OF_PROXY:.0f} % would need FBL's whole `simulate()` at"
         + f" {100 * needed:.0f} % of the pd figure.\n\n"
         + measured_on(record)
     )
-
-
-def _ratio(r: dict[str, float]) -> str:
-    return _percent(r["median"], r["min"], r["max"])
 
 
 @block("bench_sweep_memory.table", "bench_sweep_memory", timing=True)
